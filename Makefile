@@ -1,0 +1,37 @@
+# Two commands do all the set-up on a fresh machine:  make demo  /  make test
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+PIP    := $(PY) -m pip
+STAMP  := $(VENV)/.installed
+DEVSTAMP := $(VENV)/.installed-dev
+
+.PHONY: demo test venv lint clean
+
+$(PY):
+	$(PYTHON) -m venv $(VENV)
+	$(PIP) install -q --upgrade pip
+
+# torch==2.13.0 is installed only when no torch is importable yet; the package's own
+# range (torch>=2.1) is then satisfied, so no dependency can pull a second torch.
+$(STAMP): $(PY) pyproject.toml
+	$(PY) -c "import torch" 2>/dev/null || $(PIP) install -q torch==2.13.0
+	$(PIP) install -q -e .
+	$(PY) -c "import torch; print('torch', torch.__version__)"
+	touch $(STAMP)
+
+$(DEVSTAMP): $(STAMP)
+	$(PIP) install -q -e ".[dev]"
+	touch $(DEVSTAMP)
+
+venv: $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/gesturegen demo --out demo_out
+
+test: $(DEVSTAMP)
+	$(VENV)/bin/ruff check src tests benchmarks
+	$(PY) -m pytest -q -n 2 tests
+
+clean:
+	rm -rf $(VENV) demo_out .pytest_cache

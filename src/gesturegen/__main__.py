@@ -1,0 +1,3 @@
+from gesturegen.cli import main
+
+raise SystemExit(main())
