@@ -1,3 +1,5 @@
+import dataclasses
+
 import pytest
 
 from gesturegen.config import ConfigError, config_to_dict, load_config
@@ -35,5 +37,5 @@ def test_yaml_round_trip(tmp_path):
 
 def test_frozen():
     cfg = load_config()
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         cfg.train.lr = 1.0  # type: ignore[misc]

@@ -11,7 +11,7 @@ import re
 import unicodedata
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache, lru_cache
 from importlib import resources
 
 import numpy as np
@@ -211,7 +211,7 @@ def occurrence_ramp(
     return out.astype(np.float32)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _lookup_table(schema: LabelSchema, group: str) -> dict[str, int]:
     g = schema.group(group)
     table: dict[str, int] = {}
