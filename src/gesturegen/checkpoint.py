@@ -1,0 +1,135 @@
+"""The self-describing checkpoint directory (one per training run).
+
+Layout::
+
+    RUN/
+      config.yaml            resolved ExperimentConfig
+      meta.json              package version, per-stage step/epoch/best metrics, dims
+      normalizer.npz         copied from the prepared dataset
+      vocab.json             copied from the prepared dataset
+      labels.json            label schema used for training
+      manifest.json          the dataset manifest (for provenance)
+      <module>.safetensors   weights: codec, audio_codec, label_predictor, generator, critic, ...
+      state/<stage>.pt       resumable training state (torch.save, loadable with weights_only)
+      logs/<stage>.csv       metrics per step/epoch; tb/<stage>/ TensorBoard events
+
+Every file is written to a temporary name and renamed.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from dataclasses import asdict
+from pathlib import Path
+
+import torch
+from safetensors.torch import load_file, save_file
+
+from gesturegen import __version__
+from gesturegen.config import ExperimentConfig, load_config, save_config
+from gesturegen.errors import UserError
+from gesturegen.runtime import atomic_write_json
+
+DATASET_FILES = ("normalizer.npz", "vocab.json", "labels.json", "manifest.json")
+
+
+class RunDir:
+    """Read/write access to a checkpoint directory."""
+
+    def __init__(self, root: str | Path):
+        self.root = Path(root)
+
+    # -- creation -------------------------------------------------------------------------
+    def initialise(self, cfg: ExperimentConfig, data_dir: str | Path, dims) -> None:
+        """Create the folder, write config, dims and copies of the dataset's metadata files."""
+        self.root.mkdir(parents=True, exist_ok=True)
+        tmp = self.root / ".config.yaml.tmp"
+        save_config(cfg, tmp)
+        os.replace(tmp, self.root / "config.yaml")
+        for name in DATASET_FILES:
+            src = Path(data_dir) / name
+            if src.is_file():
+                shutil.copyfile(src, self.root / f".{name}.tmp")
+                os.replace(self.root / f".{name}.tmp", self.root / name)
+        meta = self.meta()
+        meta.update({"version": __version__, "dims": asdict(dims), "data": str(data_dir)})
+        meta.setdefault("stages", {})
+        atomic_write_json(self.root / "meta.json", meta)
+
+    # -- metadata -------------------------------------------------------------------------
+    def meta(self) -> dict:
+        p = self.root / "meta.json"
+        if not p.is_file():
+            return {}
+        return json.loads(p.read_text("utf-8"))
+
+    def update_stage(self, stage: str, info: dict) -> None:
+        meta = self.meta()
+        meta.setdefault("stages", {})[stage] = info
+        meta["version"] = __version__
+        atomic_write_json(self.root / "meta.json", meta)
+
+    def config(self) -> ExperimentConfig:
+        p = self.root / "config.yaml"
+        if not p.is_file():
+            raise UserError(f"{p}: missing (not a gesturegen checkpoint directory)")
+        return load_config(p)
+
+    # -- weights --------------------------------------------------------------------------
+    def weights_path(self, name: str) -> Path:
+        return self.root / f"{name}.safetensors"
+
+    def has_weights(self, name: str) -> bool:
+        return self.weights_path(name).is_file()
+
+    def save_weights(self, name: str, module: torch.nn.Module) -> None:
+        state = {k: v.detach().cpu().contiguous().clone() for k, v in module.state_dict().items()}
+        tmp = self.root / f".{name}.safetensors.tmp"
+        save_file(state, str(tmp), metadata={"gesturegen_version": __version__})
+        os.replace(tmp, self.weights_path(name))
+
+    def load_weights(self, name: str, module: torch.nn.Module, strict: bool = True) -> None:
+        p = self.weights_path(name)
+        if not p.is_file():
+            raise UserError(f"{p}: missing weights (train the stage that makes {name!r} first)")
+        try:
+            state = load_file(str(p))
+        except Exception as exc:  # safetensors raises its own error types
+            raise UserError(f"{p}: unreadable weights ({exc})") from None
+        try:
+            module.load_state_dict(state, strict=strict)
+        except RuntimeError as exc:
+            first = str(exc).splitlines()[0]
+            raise UserError(f"{p}: weights do not match the model in config.yaml ({first})") from None
+
+    # -- resumable state ------------------------------------------------------------------
+    def state_path(self, stage: str) -> Path:
+        return self.root / "state" / f"{stage}.pt"
+
+    def save_state(self, stage: str, state: dict) -> None:
+        p = self.state_path(stage)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        tmp = p.with_name(f".{p.name}.tmp")
+        torch.save(state, tmp)
+        os.replace(tmp, p)
+
+    def load_state(self, stage: str) -> dict | None:
+        p = self.state_path(stage)
+        if not p.is_file():
+            return None
+        return torch.load(p, map_location="cpu", weights_only=True)
+
+    def check_files(self, names: tuple[str, ...]) -> None:
+        """Raise UserError naming the first missing file of a usable checkpoint."""
+        for n in ("config.yaml", "meta.json", *DATASET_FILES[:3]):
+            if not (self.root / n).is_file():
+                raise UserError(f"{self.root / n}: missing from checkpoint directory")
+        for n in names:
+            if not self.has_weights(n):
+                raise UserError(f"{self.weights_path(n)}: missing from checkpoint directory")
+        version = self.meta().get("version", "")
+        if version.split(".")[:2] != __version__.split(".")[:2]:
+            raise UserError(f"{self.root / 'meta.json'}: checkpoint of gesturegen {version}, "
+                            f"this is {__version__}")  # fmt: skip
