@@ -6,8 +6,8 @@ from gesturegen.config import ConfigError, config_to_dict, load_config
 
 
 def test_defaults_and_overrides(tmp_path):
-    cfg = load_config(None, ["train.lr=3e-4", "data.stride=4", "model.use_labels=false"])
-    assert cfg.train.lr == pytest.approx(3e-4) and isinstance(cfg.train.lr, float)
+    cfg = load_config(None, ["train.generator.lr=3e-4", "data.stride=4", "model.use_labels=false"])
+    assert cfg.train.generator.lr == pytest.approx(3e-4) and isinstance(cfg.train.generator.lr, float)
     assert cfg.data.stride == 4 and cfg.model.use_labels is False
     assert cfg.data.window_frames == cfg.data.seed_frames + cfg.data.gen_frames
 

@@ -1,0 +1,213 @@
+"""Label encoder: 17 form-and-meaning groups per frame -> embedding with a KL term (paper §4.2).
+
+Per group ``g``: a categorical group embeds its ids ``0..C_g`` (``Embedding(C_g + 1, e)``);
+the continuous ``entity_occurrence`` group maps its float through ``Linear(1, e)``. A per-group
+MLP gives ``mu`` and ``logvar`` and a reparameterised sample (``mu`` in eval mode). Every
+entry equal to ``-1`` (unannotated) gives an **exactly zero** vector, the occurrence group
+included (the reference left that one non-zero, §7.7). The group vectors are concatenated and
+mapped by a bias-free MLP, so a frame without any annotation contributes exactly zero.
+
+The KL term is the mean, over annotated (sample, frame, group) entries only, of the KL
+divergence of ``N(mu, exp(logvar))`` from ``N(0, I)`` per latent dimension.
+
+Training-time label drop (paper §4.3): with probability ``drop_prob`` a *sample* loses all of
+its labels (set to ``-1``); one draw per sample, not per group.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor, nn
+
+from gesturegen.labels import UNANNOTATED, LabelGroup
+
+
+def reparameterise(mu: Tensor, logvar: Tensor, sample: bool) -> Tensor:
+    """Reparameterised Gaussian sample ``mu + eps * exp(logvar / 2)`` (``mu`` if not ``sample``).
+
+    Args:
+        mu: ``(..., D)`` means.
+        logvar: ``(..., D)`` log variances.
+        sample: draw noise (training) or return the mean (evaluation).
+
+    Returns:
+        ``(..., D)`` sample.
+    """
+    if not sample:
+        return mu
+    return mu + torch.randn_like(mu) * torch.exp(0.5 * logvar)
+
+
+def gaussian_kl(mu: Tensor, logvar: Tensor, mask: Tensor | None = None) -> Tensor:
+    """KL(N(mu, exp(logvar)) || N(0, I)) per latent dimension, averaged over entries.
+
+    Per entry the KL is averaged over the latent axis (the reference's per-dimension
+    convention; without a mask this equals ``losses.kl.gaussian_kl``), then averaged over the
+    entries where ``mask`` is True.
+
+    Args:
+        mu: ``(..., D)`` means.
+        logvar: ``(..., D)`` log variances.
+        mask: optional bool ``(...)``; only True entries are averaged (0 if none is True).
+
+    Returns:
+        Scalar tensor.
+    """
+    kl = 0.5 * (mu.pow(2) + logvar.exp() - 1.0 - logvar).mean(-1)
+    if mask is None:
+        return kl.mean()
+    weight = mask.to(kl.dtype)
+    return (kl * weight).sum() / weight.sum().clamp_min(1.0)
+
+
+def drop_all_labels(
+    labels: Tensor, drop_prob: float, generator: torch.Generator | None = None
+) -> Tensor:
+    """Set all labels of a random subset of samples to ``-1`` (one draw per sample).
+
+    Args:
+        labels: ``(B, G, T)`` float labels.
+        drop_prob: probability that a sample loses all of its labels.
+        generator: optional torch RNG (default: the global one).
+
+    Returns:
+        ``(B, G, T)`` labels (a new tensor; the input is not modified).
+    """
+    if drop_prob <= 0.0:
+        return labels
+    u = torch.rand(labels.shape[0], generator=generator, device=labels.device)
+    dropped = (u < drop_prob)[:, None, None]
+    return torch.where(dropped, torch.full_like(labels, float(UNANNOTATED)), labels)
+
+
+@dataclass
+class LabelEncoderOutput:
+    """Result of :class:`LabelEncoder`.
+
+    Attributes:
+        embedding: ``(B, T, Dl)`` fused label embedding (exactly 0 where no group is annotated).
+        group_vectors: ``(B, T, G, e)`` per-group samples (exactly 0 where a group is ``-1``).
+        annotated: ``(B, T, G)`` bool, True where the (possibly dropped) label is not ``-1``.
+        kl: scalar KL term over annotated entries.
+        labels: ``(B, G, T)`` the labels actually used (after the training-time drop).
+    """
+
+    embedding: Tensor
+    group_vectors: Tensor
+    annotated: Tensor
+    kl: Tensor
+    labels: Tensor
+
+
+class _GroupEncoder(nn.Module):
+    """One group: lookup/projection -> MLP -> (mu, logvar)."""
+
+    def __init__(self, n_classes: int, categorical: bool, dim: int, dropout: float) -> None:
+        super().__init__()
+        self.categorical = categorical
+        self.n_classes = n_classes
+        self.lookup = (
+            nn.Embedding(n_classes + 1, dim)
+            if categorical
+            else nn.Sequential(nn.Linear(1, dim), nn.Mish())
+        )
+        self.mlp = nn.Sequential(
+            nn.Linear(dim, dim), nn.Mish(), nn.Dropout(dropout), nn.Linear(dim, dim), nn.Mish()
+        )
+        self.mu = nn.Linear(dim, dim)
+        self.logvar = nn.Linear(dim, dim)
+
+    def forward(self, values: Tensor, annotated: Tensor) -> tuple[Tensor, Tensor]:
+        """``values``/``annotated`` ``(B, T)`` -> ``mu``, ``logvar`` ``(B, T, e)``."""
+        if self.categorical:
+            ids = torch.where(annotated, values.round().long(), 0)
+            h = self.lookup(ids)
+        else:
+            h = self.lookup(torch.where(annotated, values, 0.0)[..., None])
+        h = self.mlp(h)
+        return self.mu(h), self.logvar(h)
+
+
+class LabelEncoder(nn.Module):
+    """Labels ``(B, G, T)`` -> :class:`LabelEncoderOutput`.
+
+    Args:
+        groups: the schema's label groups, in row order of the label array.
+        group_dim: per-group embedding width e.
+        out_dim: fused embedding width Dl.
+        dropout: dropout inside the group MLPs and before the fusion.
+        drop_prob: training-time probability of dropping all labels of a sample.
+    """
+
+    def __init__(
+        self,
+        groups: Sequence[LabelGroup],
+        group_dim: int,
+        out_dim: int,
+        dropout: float,
+        drop_prob: float,
+    ) -> None:
+        super().__init__()
+        self.groups = tuple(groups)
+        self.group_dim = group_dim
+        self.out_dim = out_dim
+        self.drop_prob = drop_prob
+        self.encoders = nn.ModuleList(
+            _GroupEncoder(g.n_classes, g.categorical, group_dim, dropout) for g in self.groups
+        )
+        n_groups = len(self.groups)
+        # Bias-free so that a frame without any annotation maps to exactly zero (Mish(0) = 0).
+        self.fuse = nn.Sequential(
+            nn.Dropout(dropout),
+            nn.Linear(n_groups * group_dim, out_dim, bias=False),
+            nn.Mish(),
+            nn.Linear(out_dim, out_dim, bias=False),
+        )
+
+    def forward(
+        self, labels: Tensor, generator: torch.Generator | None = None
+    ) -> LabelEncoderOutput:
+        """Encode per-frame labels.
+
+        Args:
+            labels: ``(B, G, T)`` float; ``-1`` unannotated, ``0`` none, ``1..C`` class id
+                (the occurrence row holds a float in ``[0, 1]`` or ``-1``).
+            generator: optional torch RNG for the training-time label drop.
+
+        Returns:
+            :class:`LabelEncoderOutput`.
+
+        Raises:
+            ValueError: wrong shape or a class id above the group's class count.
+        """
+        if labels.dim() != 3 or labels.shape[1] != len(self.groups):
+            raise ValueError(
+                f"labels must be (B, {len(self.groups)}, T), got {tuple(labels.shape)}"
+            )
+        if self.training:
+            labels = drop_all_labels(labels, self.drop_prob, generator)
+        values = labels.transpose(1, 2)  # (B, T, G)
+        annotated = values > UNANNOTATED + 0.5
+        mus, logvars = [], []
+        for g, (group, encoder) in enumerate(zip(self.groups, self.encoders)):
+            v, a = values[..., g], annotated[..., g]
+            if group.categorical and bool((torch.where(a, v, 0.0) > group.n_classes + 0.5).any()):
+                raise ValueError(f"label group {group.name}: class id above {group.n_classes}")
+            mu, logvar = encoder(v, a)
+            mus.append(mu)
+            logvars.append(logvar)
+        mu, logvar = torch.stack(mus, dim=2), torch.stack(logvars, dim=2)  # (B, T, G, e)
+        z = reparameterise(mu, logvar, sample=self.training)
+        group_vectors = torch.where(annotated[..., None], z, torch.zeros_like(z))
+        kl = gaussian_kl(mu, logvar, annotated)
+        embedding = self.fuse(group_vectors.flatten(2))
+        return LabelEncoderOutput(
+            embedding=embedding,
+            group_vectors=group_vectors,
+            annotated=annotated,
+            kl=kl,
+            labels=labels,
+        )
