@@ -35,6 +35,10 @@ class DataConfig:
     annotated_ratio: float = 0.2  # share of annotated-corpus samples per batch (paper: 1 of 5)
     speech_encoder_path: str = ""  # optional local wav2vec2/whisper folder (features cached)
     text_encoder_path: str = ""  # optional local BERT-family folder (features cached)
+    audio_window: int = 512  # samples per analysis frame for log-mel, onset strength, energy
+    pitch_fmin: float = 60.0  # lowest pitch searched (Hz); sets the pitch analysis frame length
+    pitch_fmax: float = 500.0  # highest pitch searched (Hz)
+    onset_delta: float = 0.07  # onset peak height above the local mean (envelope in [0, 1])
 
     def __post_init__(self) -> None:
         if self.seed_frames < 1 or self.gen_frames < 1:
@@ -54,7 +58,11 @@ class DataConfig:
 
 @dataclass(frozen=True)
 class CodecConfig:
-    """MotionCodec (VQ_G): hierarchical two-level VQ-VAE over 4-frame windows."""
+    """MotionCodec (VQ_G): hierarchical two-level VQ-VAE over 4-frame windows.
+
+    Defaults follow the reference VQ_G (channels 256, res 128 x 4, 512 codes of dim 4, 20 top +
+    80 bottom ids per window, i.e. a 400-d continuous latent per window).
+    """
 
     window: int = 4  # frames per codec window
     channels: int = 256
@@ -62,31 +70,251 @@ class CodecConfig:
     n_res_blocks: int = 4
     codebook_size: int = 512
     code_dim: int = 4
-    top_tokens: int = 4  # top-level code ids per window
-    bottom_tokens: int = 16  # bottom-level code ids per window
+    top_tokens: int = 20  # top-level code ids per window
+    bottom_tokens: int = 80  # bottom-level code ids per window (a multiple of window)
     ema_decay: float = 0.99
-    commitment_weight: float = 0.25
     dead_code_threshold: float = 1e-3  # restart codes used less than this share of the time
+
+    def __post_init__(self) -> None:
+        if self.window < 1 or self.top_tokens < 1 or self.bottom_tokens < 1:
+            raise ConfigError("codec.window, codec.top_tokens and codec.bottom_tokens must be >= 1")
+        if self.bottom_tokens % self.window:
+            raise ConfigError(
+                f"codec.bottom_tokens ({self.bottom_tokens}) must be a multiple of "
+                f"codec.window ({self.window}): bottom codes are laid out per frame"
+            )
+
+
+@dataclass(frozen=True)
+class AudioCodecConfig:
+    """AudioCodec (VQ_A): VQ-VAE over 0.25 s chunks of raw audio.
+
+    The encoder downsamples each chunk by ``prod(strides)`` with non-overlapping strided
+    convolutions; each remaining position is one code (16 kHz: 4000 / 500 = 8 codes per chunk).
+    """
+
+    chunks_per_second: int = 4  # chunk = sample_rate // chunks_per_second samples (0.25 s)
+    channels: int = 64
+    res_channels: int = 32
+    n_res_blocks: int = 1  # residual blocks per resolution
+    strides: tuple[int, ...] = (5, 5, 5, 4)
+    codebook_size: int = 512
+    code_dim: int = 8
+    ema_decay: float = 0.99
+    dead_code_threshold: float = 1e-3
+    norm_floor: float = 1e-3  # chunk peak below this is not amplified (silence stays quiet)
+
+    def __post_init__(self) -> None:
+        if self.chunks_per_second < 1 or not self.strides or min(self.strides) < 1:
+            raise ConfigError("audio_codec.chunks_per_second and audio_codec.strides must be >= 1")
+        if self.norm_floor <= 0:
+            raise ConfigError("audio_codec.norm_floor must be positive")
+
+
+@dataclass(frozen=True)
+class LabelPredictorConfig:
+    """LabelPredictor (aPN): GRU over VQ_G code ids of the seed frames."""
+
+    embed_dim: int = 32  # per-id embedding (separate tables for top and bottom codes)
+    hidden: int = 128  # GRU hidden size per direction
+    layers: int = 1
+    head_hidden: int = 128
+    dropout: float = 0.2
+
+
+@dataclass(frozen=True)
+class CriticConfig:
+    """MotionCritic (WGAN-div): per-frame condition fusion + dilated temporal convolutions."""
+
+    channels: int = 256
+    res_channels: int = 128
+    n_blocks: int = 4  # dilations 1, 2, 4, ...
+    kernel_size: int = 3
+    label_hidden: int = 64  # per-frame label MLP width
+    head_hidden: int = 256
+    dropout: float = 0.0
+
+
+@dataclass(frozen=True)
+class EmbedderConfig:
+    """MotionEmbedder (FGD feature space): conv encoder of the N generated frames + GRU decoder.
+
+    The encoder has no normalisation across the batch and no dropout, so a clip's feature (the
+    latent mean) does not depend on the batch or the train/eval mode.
+    """
+
+    latent: int = 32  # feature dimension (latent mean mu)
+    channels: tuple[int, ...] = (64, 128, 128)  # encoder widths; stages after the first halve T
+    kernel_size: int = 3  # odd temporal kernel of the encoder convolutions
+    norm_groups: int = 8  # GroupNorm groups (must divide every encoder width)
+    fc_hidden: int = 256  # encoder MLP width between the flattened convs and (mu, logvar)
+    decoder_hidden: int = 128  # decoder GRU width per direction
+    decoder_layers: int = 2
+    dropout: float = 0.1  # decoder dropout only
+    kl_weight: float = 1e-4  # small KL keeps logvar finite; features are mu either way
+    huber_delta: float = 0.0  # reconstruction: 0 = L1, > 0 = Huber with this threshold
+
+    def __post_init__(self) -> None:
+        if self.latent < 1 or not self.channels or min(self.channels) < 1:
+            raise ConfigError("embedder.latent and embedder.channels must be >= 1")
+        if self.kernel_size < 1 or self.kernel_size % 2 != 1:
+            raise ConfigError(f"embedder.kernel_size must be odd, got {self.kernel_size}")
+        if self.norm_groups < 1 or any(c % self.norm_groups for c in self.channels):
+            raise ConfigError(
+                f"embedder.norm_groups ({self.norm_groups}) must divide every width of "
+                f"embedder.channels {list(self.channels)}"
+            )
+        if not 0.0 <= self.dropout < 1.0:
+            raise ConfigError("embedder.dropout must be in [0, 1)")
+        if self.kl_weight < 0 or self.huber_delta < 0:
+            raise ConfigError("embedder.kl_weight and embedder.huber_delta must be >= 0")
+
+
+@dataclass(frozen=True)
+class RecognizerConfig:
+    """LabelRecognizer (control accuracy): dilated residual temporal convs, per-frame heads."""
+
+    channels: int = 128  # per-frame width after the input projection
+    res_channels: int = 128  # inner width of each residual block
+    n_blocks: int = 4  # dilations 1, 2, 4, ... (receptive field 1 + (k - 1) * (2^n - 1))
+    kernel_size: int = 3  # odd temporal kernel
+    dropout: float = 0.1
+
+    def __post_init__(self) -> None:
+        if self.channels < 1 or self.res_channels < 1 or self.n_blocks < 0:
+            raise ConfigError("recognizer.channels/res_channels must be >= 1, n_blocks >= 0")
+        if self.kernel_size < 1 or self.kernel_size % 2 != 1:
+            raise ConfigError(f"recognizer.kernel_size must be odd, got {self.kernel_size}")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ConfigError("recognizer.dropout must be in [0, 1)")
+
+
+@dataclass(frozen=True)
+class LossConfig:
+    """Every loss weight, by name (values of the reference / paper where they exist)."""
+
+    # generator
+    regression: float = 20.0  # joint Huber (body + hand_weight * hands)
+    hand_weight: float = 4.0
+    huber_delta: float = 0.1
+    velocity: float = 20.0  # Huber on signed first differences
+    acceleration: float = 20.0  # Huber on second differences
+    position: float = 0.004  # Huber on rebuilt joint positions
+    bone_length: float = 0.004  # bone lengths vs template lengths
+    lr_distance: float = 0.004  # left-right wrist / elbow offsets
+    hand_distance: float = 0.004  # left-right hand keypoint offsets
+    gan: float = 2.0  # generator WGAN term
+    speaker_kl: float = 0.004
+    label_kl: float = 0.004
+    speaker_contrastive: float = 0.0002
+    contrastive_temperature: float = 0.1
+    onset: float = 1.0  # onset encoder target
+    # critic (WGAN-div)
+    penalty_k: float = 2.0
+    penalty_p: float = 6.0
+    # motion codec
+    codec_recon: float = 1.0
+    codec_velocity: float = 1.0
+    codec_commitment: float = 0.25
+    codec_gan: float = 0.0  # > 0 adds a WGAN-div critic to codec training (paper)
+    # audio codec
+    audio_recon: float = 1.0
+    audio_spectral: float = 1.0
+    audio_commitment: float = 0.25
+    # label predictor (aPN)
+    label_ce: float = 1.0
+    label_occurrence: float = 1.0
 
 
 @dataclass(frozen=True)
 class ModelConfig:
-    """Generator (GRU-Transformer + encoders + temporal aligner)."""
+    """Generator (GRU-Transformer + encoders + temporal aligner).
 
-    hidden: int = 500
-    dropout: float = 0.1
-    use_labels: bool = True
-    use_label_predictor: bool = True
+    Widths of the per-frame encoder outputs are fused in the order documented in
+    ``models/generator.py``. ``dropout`` is the starting value of the dropout schedule.
+    """
+
+    hidden: int = 500  # GRU-Transformer width (paper)
+    dropout: float = 0.1  # starting dropout (trainer raises it every few epochs)
+    use_labels: bool = True  # ablation: form-and-meaning label input
+    use_label_predictor: bool = True  # ablation: frozen aPN over the seed frames
+    use_audio_codec: bool = True  # frozen VQ_A frame latents as an input
+    label_drop_prob: float = 0.25  # training: chance that a sample loses all its labels
+    heads: int = 5  # attention heads (must divide hidden)
+    first_transformer_layers: int = 2  # T1
+    transformer_layers: int = 5  # T2
+    first_gru_layers: int = 1  # G1
+    gru_layers: int = 4  # G2
+    ff_mult: int = 2  # transformer feed-forward width = ff_mult * hidden
+    seed_dim: int = 64  # seed-pose embedding per frame
+    onset_dim: int = 128  # onset/beat embedding per frame
+    onset_channels: int = 64  # audio-rate conv channels of the onset encoder
+    onset_kernel: int = 5  # temporal kernel (audio frames) of the onset encoder
+    audio_codec_dim: int = 64  # projection of VQ_A frame latents
+    speech_dim: int = 32  # projection of optional pretrained speech features
+    text_dim: int = 128  # word embedding per frame
+    speaker_dim: int = 16  # speaker code z (reparameterised)
+    label_group_dim: int = 16  # per-group label embedding e
+    label_dim: int = 32  # fused label embedding per frame
+    apn_dim: int = 128  # summary of the aPN probabilities over the seed frames
+    speaker_proj_dim: int = 128  # speaker-decision embedding for the contrastive loss
+    speaker_channels: int = 128  # conv channels of the speaker decision network
+
+    def __post_init__(self) -> None:
+        if self.hidden < 1 or self.heads < 1 or self.hidden % self.heads:
+            raise ConfigError(f"model.heads ({self.heads}) must divide model.hidden ({self.hidden})")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ConfigError("model.dropout must be in [0, 1)")
+        if not 0.0 <= self.label_drop_prob <= 1.0:
+            raise ConfigError("model.label_drop_prob must be in [0, 1]")
+        if min(self.first_transformer_layers, self.transformer_layers) < 0:
+            raise ConfigError("model transformer layer counts must be >= 0")
+        if min(self.first_gru_layers, self.gru_layers) < 1:
+            raise ConfigError("model GRU layer counts must be >= 1")
+
+
+@dataclass(frozen=True)
+class StageConfig:
+    """Optimisation of one training stage."""
+
+    epochs: int = 100
+    batch_size: int = 190
+    lr: float = 2e-5
+    weight_decay: float = 1e-4
+    betas: tuple[float, ...] = (0.5, 0.999)
+    grad_clip: float = 0.5  # max grad norm (0 = off)
+    max_steps: int = 0  # stop after this many optimiser steps (0 = no limit)
+    steps_per_epoch: int = 0  # cap on batches per epoch (0 = one pass over the sampler)
+    checkpoint_every: int = 500  # steps between resumable checkpoints
+    patience: int = 20  # early stopping: epochs without validation improvement (0 = off)
+    val_batches: int = 0  # validation batches per corpus (0 = all)
+
+
+def _stage(**kw) -> StageConfig:
+    return StageConfig(**kw)
 
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Optimisation shared by the stages."""
+    """Training stages (codec -> apn -> generator), devices and schedules."""
 
     seed: int = 0
-    batch_size: int = 190
-    lr: float = 2e-5
-    epochs: int = 100
+    num_workers: int = 0  # DataLoader workers
+    accelerator: str = "auto"  # cpu | cuda | auto (Fabric)
+    devices: int = 1  # devices per node (Fabric)
+    num_nodes: int = 1
+    precision: str = "32-true"  # Fabric precision, e.g. bf16-mixed on GPUs
+    strategy: str = "auto"  # Fabric strategy (ddp when devices*nodes > 1)
+    codec: StageConfig = field(default_factory=lambda: _stage(epochs=60, batch_size=128, lr=3e-4))
+    apn: StageConfig = field(default_factory=lambda: _stage(epochs=40, batch_size=128, lr=3e-4))
+    generator: StageConfig = field(default_factory=StageConfig)
+    embedder: StageConfig = field(default_factory=lambda: _stage(epochs=60, batch_size=128, lr=3e-4))
+    critic_steps: int = 1  # critic updates per generator update
+    gan_every: int = 1  # adversarial generator term on every k-th generator step
+    gan_warmup_epochs: int = 10  # epochs of pure regression before the GAN term
+    dropout_step: float = 0.05  # dropout increase every `dropout_every` epochs (paper)
+    dropout_every: int = 25
+    dropout_max: float = 0.3
 
 
 @dataclass(frozen=True)
@@ -94,6 +322,12 @@ class ExperimentConfig:
     name: str = "default"
     data: DataConfig = field(default_factory=DataConfig)
     codec: CodecConfig = field(default_factory=CodecConfig)
+    audio_codec: AudioCodecConfig = field(default_factory=AudioCodecConfig)
+    label_predictor: LabelPredictorConfig = field(default_factory=LabelPredictorConfig)
+    critic: CriticConfig = field(default_factory=CriticConfig)
+    embedder: EmbedderConfig = field(default_factory=EmbedderConfig)
+    recognizer: RecognizerConfig = field(default_factory=RecognizerConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
 

@@ -1,0 +1,55 @@
+"""Differentiable forward kinematics over the project's one skeleton tree (torch).
+
+``directions_to_positions_torch`` is the torch twin of
+:func:`gesturegen.skeleton.directions_to_positions`: each joint's position is its parent's
+position plus its direction vector; the root keeps its vector as its position. The tree is
+processed one depth level at a time (all joints of a level in one gather + add), so the cost is
+``depth`` vectorised steps, not ``J`` Python steps.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+import torch
+
+
+@lru_cache(maxsize=8)
+def _levels(parents: tuple[int, ...]) -> tuple[tuple[tuple[int, ...], tuple[int, ...]], ...]:
+    """Joints grouped by depth: ``((joints, their parents), ...)`` for depth 1, 2, ..."""
+    depth = [-1] * len(parents)
+    for _ in range(len(parents)):
+        for j, p in enumerate(parents):
+            if depth[j] < 0 and (p < 0 or depth[p] >= 0):
+                depth[j] = 0 if p < 0 else depth[p] + 1
+    if min(depth) < 0:
+        raise ValueError("parents do not form a tree rooted at a joint with parent -1")
+    out = []
+    for d in range(1, max(depth) + 1):
+        joints = tuple(j for j in range(len(parents)) if depth[j] == d)
+        out.append((joints, tuple(parents[j] for j in joints)))
+    return tuple(out)
+
+
+def directions_to_positions_torch(
+    dirs: torch.Tensor, parents: np.ndarray | torch.Tensor | tuple[int, ...]
+) -> torch.Tensor:
+    """Direction vectors ``(..., J, 3)`` -> positions ``(..., J, 3)`` (differentiable).
+
+    Args:
+        dirs: child - parent vectors per joint; roots (parent -1) hold absolute positions.
+        parents: ``(J,)`` parent index per joint, ``-1`` for the root.
+
+    Returns:
+        Joint positions, same shape and dtype as ``dirs``.
+    """
+    par = tuple(int(p) for p in (parents.tolist() if hasattr(parents, "tolist") else parents))
+    if dirs.shape[-2] != len(par):
+        raise ValueError(f"dirs have {dirs.shape[-2]} joints, parents {len(par)}")
+    pos = dirs
+    for joints, pj in _levels(par):
+        idx = torch.tensor(joints, device=dirs.device)
+        pidx = torch.tensor(pj, device=dirs.device)
+        pos = pos.index_copy(-2, idx, pos.index_select(-2, pidx) + dirs.index_select(-2, idx))
+    return pos
