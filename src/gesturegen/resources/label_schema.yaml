@@ -59,8 +59,8 @@ vocabularies:
     - {name: iconic-beat, gloss: iconic-beat}
     - {name: iconic-deictic-beat, gloss: iconic-deictic-beat}
   hand_shape:
-    - {name: B_spread, gloss: flat hand, fingers spread}
-    - {name: B_loose_spread, gloss: loose flat hand, spread, variants: [B_spread_loose]}
+    - {name: B_spread, gloss: "flat hand, fingers spread"}
+    - {name: B_loose_spread, gloss: "loose flat hand, spread", variants: [B_spread_loose]}
     - {name: G, gloss: index finger extended}
     - {name: 5_bent, gloss: five fingers bent}
     - {name: C, gloss: C shape}
