@@ -1,0 +1,294 @@
+"""Frame-aligned audio features, onset targets and audio loading (pure functions).
+
+Features run at ``cfg.audio_fps = fps * audio_frames_per_motion_frame`` (60 Hz by default), so
+motion frame ``i`` owns feature frames ``[i * A, (i + 1) * A)``. Feature frame ``k`` is centred
+on sample ``round(k * sr / audio_fps)`` (16000 / 60 is not an integer, so frames are placed
+one by one rather than with a fixed hop). Channels, in order (``F = n_mels + 4``):
+
+==========================  =====================================================================
+channels                    meaning
+==========================  =====================================================================
+``0 .. n_mels-1``           log-mel power ``ln(mel + 1e-6)`` of a Hann frame of ``audio_window``
+``n_mels``                  onset strength: mean positive log-mel difference to the previous frame
+``n_mels + 1``              log RMS energy ``ln(max(rms, 1e-5))`` of the same frame
+``n_mels + 2``              pitch ``ln(f0 / Hz)`` when voiced, else 0 (normalised autocorrelation)
+``n_mels + 3``              voiced flag (1 voiced, 0 unvoiced or silent)
+==========================  =====================================================================
+
+The inference pipeline calls these on new audio; nothing here depends on a dataset.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import scipy.fft
+import soundfile as sf
+
+from gesturegen.config import DataConfig
+from gesturegen.errors import UserError
+
+MEL_FLOOR = 1e-6  # added to mel power before the log
+RMS_FLOOR = 1e-5  # log RMS floor (about -100 dBFS)
+SILENCE_RMS = 1e-3  # frames quieter than this (about -60 dBFS) are never voiced
+VOICING_THRESHOLD = 0.45  # normalised autocorrelation peak needed for a voiced frame
+OCTAVE_TOLERANCE = 0.9  # the shortest lag whose peak reaches this share of the best wins
+_CHUNK_FRAMES = 2048  # feature frames processed at once (bounds memory for long audio)
+
+
+# -- layout ----------------------------------------------------------------------------------
+def feature_names(cfg: DataConfig) -> list[str]:
+    """Channel names, length :func:`feature_dim`."""
+    return [f"log_mel_{i}" for i in range(cfg.n_mels)] + [
+        "onset_strength", "log_rms", "log_f0", "voiced",
+    ]  # fmt: skip
+
+
+def feature_dim(cfg: DataConfig) -> int:
+    """F: feature channels per audio frame (``n_mels + 4``)."""
+    return cfg.n_mels + 4
+
+
+def channel(cfg: DataConfig, name: str) -> int:
+    """Index of the channel called ``name`` (see :func:`feature_names`)."""
+    return feature_names(cfg).index(name)
+
+
+def n_audio_frames(n_motion_frames: int, cfg: DataConfig | None = None) -> int:
+    """Ta: feature frames that cover ``n_motion_frames`` motion frames."""
+    cfg = cfg or DataConfig()
+    return int(n_motion_frames) * cfg.audio_frames_per_motion_frame
+
+
+def frame_centers(n_frames: int, sr: int, audio_fps: float) -> np.ndarray:
+    """Sample index ``(Ta,)`` int64 of the centre of each feature frame."""
+    return np.round(np.arange(n_frames, dtype=np.float64) * sr / audio_fps).astype(np.int64)
+
+
+# -- loading ---------------------------------------------------------------------------------
+def resample_audio(audio: np.ndarray, sr: int, target_sr: int) -> np.ndarray:
+    """Resample a mono waveform ``(S,)`` from ``sr`` to ``target_sr`` (float32).
+
+    Uses soxr (high quality; installed with librosa), else scipy's polyphase filter.
+    """
+    audio = np.asarray(audio, np.float32)
+    if int(sr) == int(target_sr):
+        return audio
+    if sr <= 0 or target_sr <= 0:
+        raise ValueError(f"sample rates must be positive, got {sr} -> {target_sr}")
+    try:
+        import soxr
+    except ImportError:  # pragma: no cover - soxr ships with librosa
+        from scipy.signal import resample_poly
+
+        g = math.gcd(int(sr), int(target_sr))
+        return resample_poly(audio, int(target_sr) // g, int(sr) // g).astype(np.float32)
+    return np.asarray(soxr.resample(audio, int(sr), int(target_sr), quality="HQ"), np.float32)
+
+
+def load_audio(path: str | Path, cfg: DataConfig) -> np.ndarray:
+    """Read an audio file as mono float32 ``(S,)`` at ``cfg.sample_rate``.
+
+    Raises:
+        UserError: the file is missing, unreadable, empty or holds non-finite samples.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"{path}: audio file not found")
+    try:
+        audio, sr = sf.read(path, dtype="float32", always_2d=True)
+    except Exception as exc:  # soundfile raises its own LibsndfileError / RuntimeError
+        raise UserError(f"{path}: unreadable audio ({exc})") from None
+    if audio.shape[0] == 0:
+        raise UserError(f"{path}: empty audio (no samples)")
+    audio = audio.mean(axis=1)
+    if not np.isfinite(audio).all():
+        raise UserError(f"{path}: audio contains NaN or inf samples")
+    try:
+        return resample_audio(audio, int(sr), cfg.sample_rate)
+    except ValueError as exc:
+        raise UserError(f"{path}: cannot resample from {sr} Hz ({exc})") from None
+
+
+# -- features --------------------------------------------------------------------------------
+def _hz_to_mel(f: np.ndarray) -> np.ndarray:
+    """Slaney mel scale (linear below 1 kHz, logarithmic above), as librosa's default."""
+    f = np.asarray(f, np.float64)
+    lin = f / (200.0 / 3)
+    log = 15.0 + np.log(np.maximum(f, 1e-10) / 1000.0) / (np.log(6.4) / 27.0)
+    return np.where(f >= 1000.0, log, lin)
+
+
+def _mel_to_hz(m: np.ndarray) -> np.ndarray:
+    m = np.asarray(m, np.float64)
+    return np.where(m >= 15.0, 1000.0 * np.exp((np.log(6.4) / 27.0) * (m - 15.0)), m * 200.0 / 3)
+
+
+@lru_cache(maxsize=8)
+def mel_filterbank(sr: int, n_fft: int, n_mels: int) -> np.ndarray:
+    """Mel filters ``(n_mels, n_fft // 2 + 1)`` float32 over 0 .. sr/2.
+
+    The same matrix as ``librosa.filters.mel(sr=sr, n_fft=n_fft, n_mels=n_mels)`` (Slaney
+    scale and area normalisation), computed in numpy to keep librosa's import off the path.
+    """
+    freqs = np.linspace(0.0, sr / 2.0, 1 + n_fft // 2)
+    mel_f = _mel_to_hz(np.linspace(_hz_to_mel(0.0), _hz_to_mel(sr / 2.0), n_mels + 2))
+    fdiff = np.diff(mel_f)
+    ramps = mel_f[:, None] - freqs[None, :]
+    lower = -ramps[:-2] / fdiff[:-1, None]
+    upper = ramps[2:] / fdiff[1:, None]
+    weights = np.maximum(0.0, np.minimum(lower, upper))
+    weights *= (2.0 / (mel_f[2:] - mel_f[:-2]))[:, None]
+    return weights.astype(np.float32)
+
+
+@lru_cache(maxsize=8)
+def _hann(n: int) -> np.ndarray:
+    return (0.5 - 0.5 * np.cos(2 * np.pi * np.arange(n) / n)).astype(np.float32)
+
+
+def pitch_window(cfg: DataConfig) -> int:
+    """Samples per pitch analysis frame: a power of two holding 3 periods of ``pitch_fmin``."""
+    return 1 << int(math.ceil(math.log2(3 * cfg.sample_rate / cfg.pitch_fmin)))
+
+
+@lru_cache(maxsize=8)
+def _window_autocorr(n: int, n_lags: int) -> np.ndarray:
+    w = _hann(n).astype(np.float64)
+    r = np.fft.irfft(np.abs(np.fft.rfft(w, 2 * n)) ** 2, 2 * n)[:n_lags]
+    return (r / r[0]).astype(np.float32)
+
+
+def _pitch(frames: np.ndarray, sr: int, fmin: float, fmax: float) -> tuple[np.ndarray, np.ndarray]:
+    """f0 ``(n,)`` Hz and voiced ``(n,)`` bool of frames ``(n, W)`` (Boersma autocorrelation)."""
+    n, win = frames.shape
+    lag_min = max(2, int(math.floor(sr / fmax)))
+    lag_max = min(win // 2, int(math.ceil(sr / fmin)))
+    x = frames - frames.mean(axis=1, keepdims=True)
+    rms = np.sqrt(np.mean(x * x, axis=1))
+    spec = scipy.fft.rfft(x * _hann(win), 2 * win, axis=1)
+    r = scipy.fft.irfft((spec * spec.conj()).real, 2 * win, axis=1)[:, : lag_max + 2]
+    r = r / np.maximum(r[:, :1], 1e-12) / _window_autocorr(win, lag_max + 2)
+    seg = r[:, lag_min - 1 : lag_max + 2]  # lags lag_min-1 .. lag_max+1
+    mid = seg[:, 1:-1]  # lags lag_min .. lag_max
+    is_peak = (mid > seg[:, :-2]) & (mid >= seg[:, 2:])
+    vals = np.where(is_peak, mid, -np.inf)
+    best = vals.max(axis=1)
+    cand = is_peak & (mid >= OCTAVE_TOLERANCE * best[:, None])
+    first = np.argmax(cand, axis=1)
+    lag = lag_min + first
+    rows = np.arange(n)
+    a, b, c = r[rows, lag - 1], r[rows, lag], r[rows, lag + 1]
+    denom = a - 2 * b + c
+    shift = np.where(np.abs(denom) > 1e-9, 0.5 * (a - c) / np.where(denom == 0, 1, denom), 0.0)
+    shift = np.clip(shift, -0.5, 0.5)
+    f0 = sr / (lag + shift)
+    voiced = np.isfinite(best) & (best >= VOICING_THRESHOLD) & (rms > SILENCE_RMS)
+    return f0.astype(np.float32), voiced
+
+
+def _frames(padded: np.ndarray, centers: np.ndarray, offset: int, win: int) -> np.ndarray:
+    idx = (centers + offset - win // 2)[:, None] + np.arange(win)[None, :]
+    return padded[idx]
+
+
+def compute_audio_features(
+    audio: np.ndarray, sr: int, cfg: DataConfig, n_frames: int | None = None
+) -> np.ndarray:
+    """Frame-aligned features ``(Ta, F)`` float32 at ``cfg.audio_fps`` (channels: module doc).
+
+    Args:
+        audio: ``(S,)`` mono waveform (any rate; resampled to ``cfg.sample_rate`` first).
+        sr: its sample rate.
+        cfg: data config (rates, ``n_mels``, window sizes, pitch range).
+        n_frames: Ta; default ``ceil(duration * audio_fps)`` (every frame centred inside the
+            audio). Audio is zero-padded where frames reach past its end.
+
+    Returns:
+        ``(Ta, feature_dim(cfg))`` float32; frame ``k`` is centred at ``k / audio_fps`` s.
+    """
+    audio = resample_audio(np.asarray(audio, np.float32).reshape(-1), sr, cfg.sample_rate)
+    sr = cfg.sample_rate
+    afps = cfg.audio_fps
+    if n_frames is None:
+        n_frames = int(math.ceil(len(audio) * afps / sr - 1e-9))
+    out = np.zeros((n_frames, feature_dim(cfg)), np.float32)
+    if n_frames == 0:
+        return out
+    win, pwin = cfg.audio_window, pitch_window(cfg)
+    half = max(win, pwin) // 2 + 1
+    centers = frame_centers(n_frames, sr, afps)
+    tail = max(0, int(centers[-1]) + half + 1 - len(audio))
+    padded = np.pad(audio, (half, half + tail))
+    mel_fb = mel_filterbank(sr, win, cfg.n_mels)
+    hann = _hann(win)
+    m = cfg.n_mels
+    for lo in range(0, n_frames, _CHUNK_FRAMES):
+        c = centers[lo : lo + _CHUNK_FRAMES]
+        hi = lo + len(c)
+        short = _frames(padded, c, half, win)
+        spec = scipy.fft.rfft(short * hann, axis=1)
+        power = (spec * spec.conj()).real
+        out[lo:hi, :m] = np.log(power @ mel_fb.T + MEL_FLOOR)
+        rms = np.sqrt(np.mean(short * short, axis=1))
+        out[lo:hi, m + 1] = np.log(np.maximum(rms, RMS_FLOOR))
+        f0, voiced = _pitch(_frames(padded, c, half, pwin), sr, cfg.pitch_fmin, cfg.pitch_fmax)
+        out[lo:hi, m + 2] = np.where(voiced, np.log(np.maximum(f0, 1.0)), 0.0)
+        out[lo:hi, m + 3] = voiced
+    flux = np.maximum(np.diff(out[:, :m], axis=0), 0.0).mean(axis=1)
+    out[1:, m] = flux
+    return out
+
+
+# -- onsets ----------------------------------------------------------------------------------
+def _peak_pick(env: np.ndarray, fps: float, delta: float) -> np.ndarray:
+    """Indices of onset peaks in an envelope ``(Ta,)`` (librosa-style rules, in numpy)."""
+    n = len(env)
+    env = env.astype(np.float64) - env.min()
+    top = env.max()
+    if n < 3 or top <= 0:
+        return np.zeros(0, np.int64)
+    env = env / top
+    pre_max = post_max = max(1, int(round(0.03 * fps)))
+    avg = max(1, int(round(0.10 * fps)))
+    wait = max(1, int(round(0.03 * fps)))
+    padded = np.pad(env, (pre_max, post_max), constant_values=-np.inf)
+    local_max = np.lib.stride_tricks.sliding_window_view(padded, pre_max + post_max + 1).max(axis=1)
+    csum = np.concatenate([[0.0], np.cumsum(env)])
+    lo = np.clip(np.arange(n) - avg, 0, n)
+    hi = np.clip(np.arange(n) + avg + 1, 0, n)
+    local_mean = (csum[hi] - csum[lo]) / (hi - lo)
+    cand = np.flatnonzero((env >= local_max) & (env >= local_mean + delta) & (env > 0))
+    keep: list[int] = []
+    for k in cand:
+        if not keep or k - keep[-1] > wait:
+            keep.append(int(k))
+    return np.asarray(keep, np.int64)
+
+
+def detect_onsets(
+    features_or_audio: np.ndarray, cfg: DataConfig, sr: int | None = None
+) -> np.ndarray:
+    """Onset target ``(Ta,)`` float32: 1 at detected onsets, else 0.
+
+    Peaks of the onset-strength channel (scaled to ``[0, 1]`` over the input) that are local
+    maxima within +-30 ms, exceed the +-100 ms local mean by ``cfg.onset_delta`` and lie more
+    than 30 ms after the previous onset.
+
+    Args:
+        features_or_audio: features ``(Ta, F)`` from :func:`compute_audio_features`, or a
+            waveform ``(S,)`` (features are computed first).
+        cfg: data config.
+        sr: sample rate of a waveform input (default ``cfg.sample_rate``).
+    """
+    x = np.asarray(features_or_audio)
+    if x.ndim == 1:
+        x = compute_audio_features(x, sr or cfg.sample_rate, cfg)
+    if x.ndim != 2 or x.shape[1] != feature_dim(cfg):
+        raise ValueError(f"expected features (Ta, {feature_dim(cfg)}) or audio (S,), got {x.shape}")
+    out = np.zeros(x.shape[0], np.float32)
+    out[_peak_pick(x[:, channel(cfg, "onset_strength")], cfg.audio_fps, cfg.onset_delta)] = 1.0
+    return out

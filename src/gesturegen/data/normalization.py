@@ -1,0 +1,130 @@
+"""Model-space motion: neck-centred, reboned direction vectors, standardised per joint and axis.
+
+``clip_directions`` turns positions into direction vectors with template bone lengths;
+:class:`Normalizer` holds the mean and std ``(J, 3)`` fitted on the training split only
+(streaming, float64 sums) and is saved as ``normalizer.npz`` (plain arrays, no pickle).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gesturegen.errors import UserError
+from gesturegen.skeleton import NECK, UPPER_BODY, Skeleton, positions_to_directions, rescale_bones
+
+STD_FLOOR = 1e-4  # std of (near-)constant coordinates, e.g. fixed-length bones along one axis
+
+
+def clip_directions(positions: np.ndarray, skeleton: Skeleton = UPPER_BODY) -> np.ndarray:
+    """Direction vectors ``(T, J, 3)`` float32 of neck-centred, reboned positions.
+
+    Equal to ``positions_to_directions(rebone(positions - positions[:, neck]))``: every vector
+    has its template bone length; the root vector points from the neck to the pelvis.
+
+    Args:
+        positions: ``(T, J, 3)`` joint positions (any fps; prepare passes 15 fps).
+        skeleton: the kinematic tree.
+    """
+    positions = np.asarray(positions, np.float32)
+    centred = positions - positions[..., NECK : NECK + 1, :]
+    return rescale_bones(positions_to_directions(centred, skeleton), skeleton).astype(np.float32)
+
+
+def _is_torch(x: Any) -> bool:
+    return type(x).__module__.startswith("torch")
+
+
+class Normalizer:
+    """Per-joint, per-axis standardisation of direction vectors ``(..., J, 3)``.
+
+    Args:
+        mean: ``(J, 3)`` mean of the training directions.
+        std: ``(J, 3)`` standard deviation, floored at :data:`STD_FLOOR`.
+    """
+
+    def __init__(self, mean: np.ndarray, std: np.ndarray) -> None:
+        mean = np.asarray(mean, np.float64)
+        std = np.asarray(std, np.float64)
+        if mean.ndim != 2 or mean.shape[-1] != 3 or std.shape != mean.shape:
+            raise ValueError(f"mean/std must be (J, 3), got {mean.shape} and {std.shape}")
+        self.mean = mean.astype(np.float32)
+        self.std = np.maximum(std, STD_FLOOR).astype(np.float32)
+
+    @property
+    def n_joints(self) -> int:
+        return self.mean.shape[0]
+
+    def _stats_like(self, x: Any):
+        if _is_torch(x):
+            import torch
+
+            dtype = x.dtype if x.is_floating_point() else torch.float32
+            return (torch.as_tensor(self.mean, dtype=dtype, device=x.device),
+                    torch.as_tensor(self.std, dtype=dtype, device=x.device))  # fmt: skip
+        return self.mean, self.std
+
+    def normalize(self, directions: Any) -> Any:
+        """``(..., J, 3)`` directions -> model space ``(x - mean) / std`` (numpy or torch)."""
+        mean, std = self._stats_like(directions)
+        if not _is_torch(directions):
+            directions = np.asarray(directions, np.float32)
+        return (directions - mean) / std
+
+    def denormalize(self, normalized: Any) -> Any:
+        """Inverse of :meth:`normalize`: ``(..., J, 3)`` model space -> direction vectors."""
+        mean, std = self._stats_like(normalized)
+        if not _is_torch(normalized):
+            normalized = np.asarray(normalized, np.float32)
+        return normalized * std + mean
+
+    def save(self, path: str | Path) -> None:
+        """Write ``mean`` and ``std`` to an ``.npz`` atomically (temp name, then rename)."""
+        path = Path(path)
+        tmp = path.with_name(f".{path.name}.tmp{os.getpid()}.npz")
+        np.savez(tmp, mean=self.mean, std=self.std)
+        os.replace(tmp, path)
+
+    @classmethod
+    def load(cls, path: str | Path) -> Normalizer:
+        """Read a ``normalizer.npz``; :class:`UserError` naming the file when it is unusable."""
+        path = Path(path)
+        if not path.is_file():
+            raise UserError(f"{path}: normaliser file not found")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                return cls(z["mean"], z["std"])
+        except (KeyError, ValueError, OSError) as exc:
+            raise UserError(f"{path}: not a normaliser file ({exc})") from None
+
+
+class NormalizerAccumulator:
+    """Streaming mean/std of direction vectors ``(..., J, 3)`` (Chan et al. merge, float64)."""
+
+    def __init__(self, n_joints: int = UPPER_BODY.n_joints) -> None:
+        self.count = 0
+        self.mean = np.zeros((n_joints, 3), np.float64)
+        self.m2 = np.zeros((n_joints, 3), np.float64)
+
+    def update(self, directions: np.ndarray) -> None:
+        """Add a batch of frames ``(..., J, 3)``."""
+        x = np.asarray(directions, np.float64).reshape(-1, *self.mean.shape)
+        n = x.shape[0]
+        if n == 0:
+            return
+        mean_b = x.mean(axis=0)
+        m2_b = ((x - mean_b) ** 2).sum(axis=0)
+        total = self.count + n
+        delta = mean_b - self.mean
+        self.mean = self.mean + delta * (n / total)
+        self.m2 = self.m2 + m2_b + delta**2 * (self.count * n / total)
+        self.count = total
+
+    def finalize(self) -> Normalizer:
+        """The fitted :class:`Normalizer` (population std, floored)."""
+        if self.count == 0:
+            raise ValueError("no frames to fit the normaliser on")
+        return Normalizer(self.mean, np.sqrt(self.m2 / self.count))

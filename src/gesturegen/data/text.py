@@ -1,0 +1,130 @@
+"""Words: the one text normalisation, a JSON-serialisable vocabulary, words -> frame token ids.
+
+Token ids: ``0`` is padding / silence (no word at this frame), ``1`` an unknown word, ``2..``
+the vocabulary built from the training split (most frequent first).
+"""
+
+from __future__ import annotations
+
+import unicodedata
+from collections import Counter
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from gesturegen.data.corpus import WordTiming
+
+PAD = 0
+UNKNOWN = 1
+PAD_TOKEN = "<pad>"
+UNKNOWN_TOKEN = "<unk>"
+_APOSTROPHES = str.maketrans({"\u2019": "'", "\u2018": "'", "\u02bc": "'", "`": "'"})
+
+
+def normalize_word(word: str) -> str:
+    """The project's one word normalisation.
+
+    Lowercase, strip accents (NFKD, combining marks dropped), keep letters, digits and
+    apostrophes (typographic apostrophes become ``'``); apostrophes at either end are dropped
+    (quotes). ``"Kirche,"`` -> ``"kirche"``, ``"Don’t"`` -> ``"don't"``, ``"Café"`` -> ``"cafe"``.
+
+    Args:
+        word: a raw transcript token.
+
+    Returns:
+        The normalised word; ``""`` when nothing is left (punctuation only).
+    """
+    text = unicodedata.normalize("NFKD", str(word).translate(_APOSTROPHES)).lower()
+    kept = "".join(c for c in text if c == "'" or c.isalpha() or c.isdigit())
+    return kept.strip("'")
+
+
+@dataclass(frozen=True)
+class Vocabulary:
+    """Word <-> id table; ``words[0]`` is padding/silence, ``words[1]`` the unknown word."""
+
+    words: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        if self.words[:2] != (PAD_TOKEN, UNKNOWN_TOKEN):
+            raise ValueError(f"vocabulary must start with {PAD_TOKEN!r}, {UNKNOWN_TOKEN!r}")
+        object.__setattr__(self, "_index", {w: i for i, w in enumerate(self.words)})
+
+    @classmethod
+    def build(cls, counts: Mapping[str, int], max_size: int) -> Vocabulary:
+        """The ``max_size`` most frequent words (ties alphabetical), special tokens included.
+
+        Args:
+            counts: normalised word -> occurrences (training split only).
+            max_size: size cap including the two special ids (at least 2).
+        """
+        if max_size < 2:
+            raise ValueError("max_size must be at least 2 (pad and unknown)")
+        ranked = sorted(
+            ((w, c) for w, c in counts.items() if w and w not in (PAD_TOKEN, UNKNOWN_TOKEN)),
+            key=lambda wc: (-wc[1], wc[0]),
+        )
+        return cls((PAD_TOKEN, UNKNOWN_TOKEN, *(w for w, _ in ranked[: max_size - 2])))
+
+    @classmethod
+    def from_words(cls, words: Iterable[str], max_size: int) -> Vocabulary:
+        """Build from raw words (normalised here)."""
+        return cls.build(Counter(normalize_word(w) for w in words), max_size)
+
+    def __len__(self) -> int:
+        return len(self.words)
+
+    def encode(self, word: str) -> int:
+        """Id of ``word`` after :func:`normalize_word`: ``0`` if nothing is left, ``1`` unknown."""
+        key = normalize_word(word)
+        if not key:
+            return PAD
+        return self._index.get(key, UNKNOWN)  # type: ignore[attr-defined]
+
+    def decode(self, token: int) -> str:
+        return self.words[int(token)]
+
+    def to_json(self) -> dict:
+        return {"words": list(self.words)}
+
+    @classmethod
+    def from_json(cls, data: Mapping) -> Vocabulary:
+        """Inverse of :meth:`to_json` (extra keys such as ``speakers`` are ignored)."""
+        return cls(tuple(str(w) for w in data["words"]))
+
+
+def count_words(words: Iterable[WordTiming], counts: Counter | None = None) -> Counter:
+    """Add the normalised words of ``words`` to ``counts`` (a new Counter when None)."""
+    counts = Counter() if counts is None else counts
+    for w in words:
+        key = normalize_word(w.word)
+        if key:
+            counts[key] += 1
+    return counts
+
+
+def words_to_frames(
+    words: Sequence[WordTiming], n_frames: int, fps: float, vocab: Vocabulary
+) -> np.ndarray:
+    """Per-frame token ids ``(T,)`` int64.
+
+    Frame ``k`` sits at time ``k / fps`` and gets the id of the word whose ``[start, end)``
+    contains it (a later word wins where words overlap); frames outside every word get ``0``.
+
+    Args:
+        words: word timings in seconds from the clip start.
+        n_frames: T.
+        fps: frame rate of the output.
+        vocab: the vocabulary that encodes each word.
+    """
+    out = np.zeros(n_frames, np.int64)
+    if n_frames <= 0:
+        return out
+    times = np.arange(n_frames) / float(fps)
+    for w in words:
+        lo = int(np.searchsorted(times, w.start, side="left"))
+        hi = int(np.searchsorted(times, w.end, side="left"))
+        if hi > lo:
+            out[lo:hi] = vocab.encode(w.word)
+    return out
