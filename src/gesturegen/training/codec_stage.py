@@ -45,7 +45,9 @@ def run_codec_stage(fabric, run: RunDir, data: TrainingData, cfg: ExperimentConf
                          lw.huber_delta)  # fmt: skip
         vel = velocity_loss(out.recon, motion, lw.huber_delta)
         terms = {"motion_recon": rec, "motion_velocity": vel, "motion_commit": out.commit_loss}
-        total = lw.codec_recon * rec + lw.codec_velocity * vel + lw.codec_commitment * out.commit_loss
+        total = (
+            lw.codec_recon * rec + lw.codec_velocity * vel + lw.codec_commitment * out.commit_loss
+        )
         if "audio_codec" in wrapped:
             a = wrapped["audio_codec"](batch.audio)
             a_rec = huber(a.recon, a.target, lw.huber_delta)

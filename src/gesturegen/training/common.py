@@ -14,7 +14,9 @@ from gesturegen.models.builders import ModelDims
 def make_optimizer(params, cfg: StageConfig) -> torch.optim.Optimizer:
     """AdamW with the stage's learning rate, betas and weight decay."""
     params = [p for p in params if p.requires_grad]
-    return torch.optim.AdamW(params, lr=cfg.lr, betas=tuple(cfg.betas), weight_decay=cfg.weight_decay)
+    return torch.optim.AdamW(
+        params, lr=cfg.lr, betas=tuple(cfg.betas), weight_decay=cfg.weight_decay
+    )
 
 
 def clip_and_step(fabric, optimizer, modules, max_norm: float) -> None:

@@ -92,7 +92,7 @@ def run_generator_stage(fabric, run: RunDir, data: TrainingData, cfg: Experiment
         real = real.detach().requires_grad_(True)
         fake = fake.detach().requires_grad_(True)
         both = torch.cat([real, fake])
-        rep = (lambda x: None if x is None else torch.cat([x, x]))  # noqa: E731
+        rep = lambda x: None if x is None else torch.cat([x, x])  # noqa: E731
         scores = critic_w(both, rep(cond.audio), rep(cond.text), rep(cond.labels))
         real_s, fake_s = scores.chunk(2)
         loss = critic_loss(real_s, fake_s) + wgan_div_penalty(
