@@ -1,0 +1,271 @@
+"""The end-to-end demo: synth -> prepare -> train -> generate (original + edited labels) -> render.
+
+Everything runs on the embedded synthetic corpora with the packaged tiny config, so it needs
+no data and no network. ``DIR/README.md`` lists what was made and the numbers measured.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from gesturegen import __version__
+from gesturegen.config import ExperimentConfig, load_config
+from gesturegen.data.corpus import read_clip, read_splits
+from gesturegen.labels import load_schema
+from gesturegen.runtime import atomic_write_text
+from gesturegen.skeleton import LEFT_WRIST, RIGHT_WRIST
+
+log = logging.getLogger(__name__)
+
+
+def packaged_config(name: str = "tiny") -> Path:
+    """Path of a config shipped inside the package (a copy of ``configs/<name>.yaml``)."""
+    return Path(str(resources.files("gesturegen").joinpath(f"resources/configs/{name}.yaml")))
+
+
+@dataclass
+class DemoReport:
+    out: Path
+    timings: dict[str, float] = field(default_factory=dict)
+    numbers: dict[str, object] = field(default_factory=dict)
+    files: list[tuple[str, str]] = field(default_factory=list)  # (path, description)
+
+
+def _wrist_speed(positions: np.ndarray, joint: int, frames: slice) -> float:
+    """Mean speed (units per frame) of one joint over a frame range of ``(T, J, 3)``."""
+    p = positions[frames, joint]
+    if len(p) < 2:
+        return 0.0
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=-1).mean())
+
+
+def _pick_clip(corpus: Path, want_words: tuple[str, ...]) -> tuple[Path, dict]:
+    """A held-out (test split) annotated clip, preferring one whose transcript has the words."""
+    splits = read_splits(corpus)
+    test = sorted(c for c, s in splits.items() if s == "test") or sorted(splits)
+    best = None
+    for cid in test:
+        clip = read_clip(corpus / cid)
+        words = [w.word.lower() for w in clip.words]
+        score = sum(w in words for w in want_words)
+        if best is None or score > best[0]:
+            best = (score, corpus / cid, clip)
+    return best[1], {"clip": best[2]}
+
+
+def _first_word(words, candidates: tuple[str, ...]):
+    for w in words:
+        if w.word.lower() in candidates:
+            return w
+    return None
+
+
+def run_demo(out_dir: str | Path, cfg_path: str | Path | None = None,
+             overrides: tuple[str, ...] = (), quick: bool = False) -> DemoReport:  # fmt: skip
+    """Run the whole demo into ``out_dir`` and return what was measured."""
+    from gesturegen.data.prepare import prepare_dataset
+    from gesturegen.data.synthetic import synthesize_corpora
+    from gesturegen.io.motion_file import save_motion_npz
+    from gesturegen.io.timeline import load_timeline
+    from gesturegen.pipeline import GesturePipeline
+    from gesturegen.training.run import train
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rep = DemoReport(out)
+    cfg: ExperimentConfig = load_config(cfg_path or packaged_config("tiny"), list(overrides))
+    sizes = dict(annotated_clips=6, unannotated_clips=12, seconds=12.0) if quick else {}
+
+    t = time.perf_counter()
+    summary = synthesize_corpora(out / "corpus", seed=cfg.train.seed, **sizes)
+    rep.timings["synth"] = time.perf_counter() - t
+    rep.numbers["corpus"] = summary
+    log.info("[1/5] synthetic corpora in %s (%.1f s)", out / "corpus", rep.timings["synth"])
+
+    t = time.perf_counter()
+    corpora = [("saga", out / "corpus" / "saga"), ("bige", out / "corpus" / "bige")]
+    prepare_dataset(out / "data", corpora, cfg)
+    rep.timings["prepare"] = time.perf_counter() - t
+    log.info("[2/5] prepared dataset in %s (%.1f s)", out / "data", rep.timings["prepare"])
+
+    t = time.perf_counter()
+    results = train(out / "run", out / "data", cfg, "all", resume=False)
+    rep.timings["train"] = time.perf_counter() - t
+    rep.numbers["training"] = {
+        k: {"steps": v["step"], "best_epoch": v["best_epoch"],
+            "first_val_loss": v["history"][0]["val_loss"] if v["history"] else None,
+            "best_val_loss": v["best_val_loss"]}
+        for k, v in results.items()
+    }  # fmt: skip
+    log.info("[3/5] trained all stages into %s (%.1f s)", out / "run", rep.timings["train"])
+
+    t = time.perf_counter()
+    pipe = GesturePipeline.from_checkpoint(out / "run")
+    clip_dir, info = _pick_clip(out / "corpus" / "saga", ("left", "right", "church", "roof"))
+    clip = info["clip"]
+    audio, sr = clip.audio, clip.sample_rate
+    schema = load_schema()
+    gen_dir = out / "generated"
+    gen_dir.mkdir(exist_ok=True)
+    n_frames = pipe.n_frames_for(len(audio) / sr)
+    original = schema.intervals_to_frames(clip.labels or [], n_frames, pipe.fps)
+
+    from gesturegen.skeleton import resample
+
+    gt = resample(clip.positions, clip.fps, pipe.fps)[:n_frames]
+    save_motion_npz(gen_dir / "ground_truth.npz", gt, pipe.fps, original, clip.words,
+                    {"clip": clip_dir.name})  # fmt: skip
+    rep.files.append(
+        (str(gen_dir / "ground_truth.npz"), f"ground truth of test clip {clip_dir.name}")
+    )
+
+    timelines = _edited_timelines(clip, gen_dir)
+    runs = {"original": original, **{k: load_timeline(p) for k, p in timelines.items()}}
+    results_motion = {}
+    for name, labels in runs.items():
+        t0 = time.perf_counter()
+        res = pipe.generate(audio, sr, clip.words, labels, clip.speaker, seed=0)
+        dt = time.perf_counter() - t0
+        path = gen_dir / f"{name}.npz"
+        save_motion_npz(path, res.positions, res.fps, res.labels, res.words,
+                        {"clip": clip_dir.name, "labels": name})  # fmt: skip
+        results_motion[name] = res
+        rep.files.append((str(path), f"generated with {name} labels"))
+        rep.numbers.setdefault("generation_rtf", {})[name] = round(len(audio) / sr / dt, 1)
+    rep.timings["generate"] = time.perf_counter() - t
+    log.info("[4/5] generated %d variants of %s (%.1f s)", len(runs), clip_dir.name,
+             rep.timings["generate"])  # fmt: skip
+
+    rep.numbers["steering"] = _steering_numbers(results_motion, timelines, clip, pipe.fps)
+
+    t = time.perf_counter()
+    videos = [
+        ("original", "ground_truth", "generated (original labels) vs ground truth"),
+        *[(k, "original", f"generated ({k}) vs original labels") for k in timelines],
+    ]
+    for name, other, desc in videos:
+        mp4 = out / "videos" / f"{name}.mp4"
+        mp4.parent.mkdir(exist_ok=True)
+        _render(gen_dir / f"{name}.npz", gen_dir / f"{other}.npz", clip_dir / "audio.wav", mp4,
+                name, other)  # fmt: skip
+        rep.files.append((str(mp4), desc))
+    rep.timings["render"] = time.perf_counter() - t
+    log.info("[5/5] rendered %d videos (%.1f s)", len(videos), rep.timings["render"])
+    _write_readme(rep, clip_dir.name, timelines)
+    return rep
+
+
+def _edited_timelines(clip, out: Path) -> dict[str, Path]:
+    """Two edited timelines: a right-hand deictic point on a position word, and a two-handed
+    shaping gesture on an entity word."""
+    position = (
+        _first_word(clip.words, ("left", "right", "behind", "front", "here")) or clip.words[0]
+    )
+    entity = _first_word(clip.words, ("church", "roof", "tower", "fountain", "building",
+                                      "hall", "door", "window", "square", "street")) or clip.words[-1]  # fmt: skip
+    occ_p = sum(1 for w in clip.words[: clip.words.index(position) + 1] if w.word == position.word)
+    occ_e = sum(1 for w in clip.words[: clip.words.index(entity) + 1] if w.word == entity.word)
+    point = {"words": [{"word": position.word, "occurrence": occ_p, "pad_before": 0.3,
+                        "pad_after": 0.4,
+                        "labels": {"phase_right": "stroke", "phrase_right": "deictic",
+                                   "practice_right": "indexing", "hand_shape_right": "G",
+                                   "gesture_position_right": "links" if position.word == "left"
+                                   else "rechts" if position.word == "right" else "hier",
+                                   "extent_right": "LARGE"}}],
+             "defaults": {"phase_left": "", "phase_right": ""}}  # fmt: skip
+    shape = {"words": [{"word": entity.word, "occurrence": occ_e, "pad_before": 0.3,
+                        "pad_after": 0.5,
+                        "labels": {"phase_left": "stroke", "phase_right": "stroke",
+                                   "phrase_left": "iconic", "phrase_right": "iconic",
+                                   "practice_left": "shaping", "practice_right": "shaping",
+                                   "hand_shape_left": "C", "hand_shape_right": "C",
+                                   "extent_left": "LARGE", "extent_right": "LARGE"}}],
+             "defaults": {"phase_left": "", "phase_right": ""}}  # fmt: skip
+    paths = {}
+    for name, tl in (("right_point", point), ("both_shaping", shape)):
+        p = out / f"timeline_{name}.json"
+        atomic_write_text(p, json.dumps(tl, indent=1))
+        paths[name] = p
+    return paths
+
+
+def _steering_numbers(results, timelines, clip, fps) -> dict:
+    """Wrist speeds inside the edited word spans, edited vs original labels."""
+    out = {}
+    for name, path in timelines.items():
+        spec = json.loads(path.read_text())["words"][0]
+        matches = [w for w in clip.words if w.word == spec["word"]]
+        w = matches[spec["occurrence"] - 1]
+        span = slice(
+            int((w.start - spec["pad_before"]) * fps), int((w.end + spec["pad_after"]) * fps) + 1
+        )
+        e, o = results[name].positions, results["original"].positions
+        row = {"word": w.word, "start_s": round(w.start, 2)}
+        for side, j in (("right", RIGHT_WRIST), ("left", LEFT_WRIST)):
+            row[f"{side}_wrist_speed_edited"] = round(_wrist_speed(e, j, span), 5)
+            row[f"{side}_wrist_speed_original"] = round(_wrist_speed(o, j, span), 5)
+        row["right_over_left_edited"] = round(
+            row["right_wrist_speed_edited"] / max(row["left_wrist_speed_edited"], 1e-9), 2
+        )
+        out[name] = row
+    return out
+
+
+def _render(motion: Path, compare: Path, audio: Path, mp4: Path, title: str, other: str) -> None:
+    import argparse
+
+    from gesturegen.commands import render
+
+    parser = argparse.ArgumentParser()
+    render.add_arguments(parser)
+    render.run(parser.parse_args([str(motion), "--compare", str(compare), "--audio", str(audio),
+                                  "--out", str(mp4), "--title", title,
+                                  "--compare-title", other]))  # fmt: skip
+
+
+def _write_readme(rep: DemoReport, clip_id: str, timelines: dict[str, Path]) -> None:
+    lines = [f"# gesturegen demo ({__version__})", "",
+             "Everything here was made by `gesturegen demo` from the embedded synthetic corpora "
+             "with the packaged tiny config, on this machine.", "", "## Files", ""]  # fmt: skip
+    for path, desc in rep.files:
+        lines.append(f"- `{Path(path).relative_to(rep.out)}`: {desc}")
+    for name, p in timelines.items():
+        lines.append(f"- `{p.relative_to(rep.out)}`: the edited label timeline `{name}`")
+    lines += ["", "## Timings (seconds, wall clock)", "", "| step | seconds |", "| --- | --- |"]
+    lines += [f"| {k} | {v:.1f} |" for k, v in rep.timings.items()]
+    lines += [f"| total | {sum(rep.timings.values()):.1f} |", "", "## Training", "",
+              "| stage | steps | best epoch | val loss after epoch 1 | best val loss |",
+              "| --- | --- | --- | --- | --- |"]  # fmt: skip
+    for k, v in rep.numbers["training"].items():
+        first = v["first_val_loss"]
+        lines.append(f"| {k} | {v['steps']} | {v['best_epoch']} | "
+                     f"{first:.4f} | {v['best_val_loss']:.4f} |")  # fmt: skip
+    lines += ["", f"## Steering on held-out clip `{clip_id}`", "",
+              "Mean wrist speed (units per frame) inside the edited word span, with the edited "
+              "timeline and with the clip's original labels:", "",
+              "| timeline | word | right edited | right original | left edited | left original "
+              "| right/left edited |", "| --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+    for name, r in rep.numbers["steering"].items():
+        lines.append(
+            f"| {name} | {r['word']} | {r['right_wrist_speed_edited']} | "
+            f"{r['right_wrist_speed_original']} | {r['left_wrist_speed_edited']} | "
+            f"{r['left_wrist_speed_original']} | {r['right_over_left_edited']} |"
+        )
+    lines += [
+        "",
+        "Generation speed (seconds of motion per second of wall time): "
+        + ", ".join(f"{k} {v}x" for k, v in rep.numbers["generation_rtf"].items()),
+        "",
+    ]
+    atomic_write_text(rep.out / "README.md", "\n".join(lines) + "\n")
+    atomic_write_text(
+        rep.out / "demo_numbers.json",
+        json.dumps({"timings": rep.timings, **rep.numbers}, indent=1, default=str),
+    )

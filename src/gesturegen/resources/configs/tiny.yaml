@@ -1,0 +1,38 @@
+# Smoke / test configuration: every stage trains on the demo corpus in a few minutes on 2 CPU
+# cores. Same architecture as paper.yaml, narrow widths.
+name: tiny
+codec: {channels: 32, res_channels: 16, n_res_blocks: 1, codebook_size: 64, code_dim: 4,
+        top_tokens: 4, bottom_tokens: 8}
+audio_codec: {channels: 16, res_channels: 8, n_res_blocks: 1, codebook_size: 32, code_dim: 4,
+              strides: [10, 10, 5]}
+label_predictor: {embed_dim: 8, hidden: 16, head_hidden: 32, dropout: 0.1}
+critic: {channels: 32, res_channels: 16, n_blocks: 2, label_hidden: 16, head_hidden: 32}
+embedder: {latent: 16, channels: [16, 32, 32], norm_groups: 4, fc_hidden: 64, decoder_hidden: 32,
+           decoder_layers: 1}
+recognizer: {channels: 32, res_channels: 32, n_blocks: 3}
+model:
+  hidden: 64
+  heads: 4
+  first_transformer_layers: 1
+  transformer_layers: 1
+  first_gru_layers: 1
+  gru_layers: 1
+  ff_mult: 2
+  seed_dim: 16
+  onset_dim: 32
+  onset_channels: 16
+  audio_codec_dim: 16
+  text_dim: 32
+  speaker_dim: 8
+  label_group_dim: 8
+  label_dim: 32
+  apn_dim: 16
+  speaker_proj_dim: 16
+  speaker_channels: 16
+train:
+  codec: {epochs: 8, batch_size: 64, lr: 2.0e-3, patience: 0, checkpoint_every: 200}
+  apn: {epochs: 6, batch_size: 64, lr: 2.0e-3, patience: 0, checkpoint_every: 200}
+  embedder: {epochs: 8, batch_size: 64, lr: 2.0e-3, patience: 0, checkpoint_every: 200}
+  generator: {epochs: 12, batch_size: 32, lr: 1.0e-3, patience: 0, checkpoint_every: 200}
+  gan_warmup_epochs: 4
+  dropout_every: 4
