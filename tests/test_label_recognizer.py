@@ -1,0 +1,149 @@
+"""LabelRecognizer (control accuracy): shapes, velocity input, loss masking, learning."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from gesturegen.config import ConfigError, RecognizerConfig, load_config
+from gesturegen.labels import load_schema
+from gesturegen.losses.recognizer import recognizer_loss
+from gesturegen.models.label_predictor import categorical_class_counts
+from gesturegen.models.label_recognizer import LabelRecognizer, frame_velocity
+from gesturegen.skeleton import RIGHT_WRIST, UPPER_BODY
+
+SCHEMA = load_schema()
+COUNTS = categorical_class_counts(SCHEMA)
+CAT_INDEX = [g.index for g in SCHEMA.categorical_groups]
+G = SCHEMA.n_groups
+J = UPPER_BODY.n_joints
+T = 34
+FPS = 15.0
+TINY = RecognizerConfig(channels=32, res_channels=32, n_blocks=2, dropout=0.0)
+
+
+def make(seed: int = 0, cfg: RecognizerConfig = TINY) -> LabelRecognizer:
+    torch.manual_seed(seed)
+    return LabelRecognizer(cfg, J, COUNTS)
+
+
+def wrist_motion(batch: int, gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    """Random poses whose right forearm swings up and down; label 1 = "points up", 0 = not.
+
+    Returns:
+        motion ``(batch, T, J, 3)`` and labels ``(batch, G, T)``: the first categorical group
+        holds the up/down label, every other group is unannotated (-1).
+    """
+    motion = 0.5 * torch.randn(batch, 1, J, 3, generator=gen).expand(batch, T, J, 3).clone()
+    motion = motion + 0.1 * torch.randn(batch, T, J, 3, generator=gen)  # jitter everywhere
+    t = torch.arange(T, dtype=torch.float32)[None, :] / FPS
+    freq = 0.3 + 0.9 * torch.rand(batch, 1, generator=gen)
+    phase = 2 * math.pi * torch.rand(batch, 1, generator=gen)
+    motion[:, :, RIGHT_WRIST, 1] = torch.sin(2 * math.pi * freq * t + phase)
+    labels = torch.full((batch, G, T), -1.0)
+    labels[:, CAT_INDEX[0]] = (motion[:, :, RIGHT_WRIST, 1] > 0).float()
+    return motion, labels
+
+
+def test_shapes_and_predict() -> None:
+    model = make().eval()
+    motion = torch.randn(3, T, J, 3)
+    logits = model(motion)
+    assert [lg.shape for lg in logits] == [(3, T, c) for c in COUNTS]
+    pred = model.predict(motion)
+    assert pred.shape == (3, len(COUNTS), T) and pred.dtype == torch.int64
+    for g, c in enumerate(COUNTS):
+        assert 0 <= pred[:, g].min() and pred[:, g].max() < c
+        assert torch.equal(pred[:, g], logits[g].argmax(-1))
+    assert model(torch.randn(2, 7, J, 3))[0].shape == (2, 7, COUNTS[0])  # any length
+    with pytest.raises(ValueError, match="motion must be"):
+        model(torch.randn(2, T, J - 1, 3))
+
+
+def test_frame_velocity_closed_form() -> None:
+    x = torch.arange(5, dtype=torch.float32)[None, :, None, None].pow(2).expand(2, 5, 3, 3)
+    v = frame_velocity(x)
+    assert v.shape == x.shape
+    assert v[0, :, 0, 0].tolist() == [1.0, 1.0, 3.0, 5.0, 7.0]
+    assert torch.equal(frame_velocity(x[:, :1]), torch.zeros_like(x[:, :1]))
+
+
+def test_per_sample_and_no_batchnorm() -> None:
+    model = make(cfg=RecognizerConfig()).eval()
+    assert not any(isinstance(m, nn.modules.batchnorm._BatchNorm) for m in model.modules())
+    motion = torch.randn(4, T, J, 3)
+    with torch.no_grad():
+        batch = model(motion)
+        alone = model(motion[2:3])
+    for a, b in zip(alone, batch):
+        torch.testing.assert_close(a[0], b[2], atol=1e-6, rtol=0)
+
+
+def test_loss_ignores_unannotated_frames_and_matches_closed_form() -> None:
+    gen = torch.Generator().manual_seed(0)
+    logits = [torch.randn(2, T, c, generator=gen, requires_grad=True) for c in COUNTS]
+    labels = torch.full((2, G, T), -1.0)
+    labels[0, CAT_INDEX[0], :10] = 1.0
+    labels[1, CAT_INDEX[0], 5:8] = 0.0
+    labels[:, CAT_INDEX[2], 20:] = 2.0  # group 1 stays fully unannotated
+    loss = recognizer_loss(logits, labels, CAT_INDEX)
+
+    def group_ce(g: int) -> torch.Tensor:
+        tgt = labels[:, CAT_INDEX[g]]
+        mask = tgt >= 0
+        return F.cross_entropy(logits[g][mask], tgt[mask].long())
+
+    expected = 0.5 * (group_ce(0) + group_ce(2))  # mean over the annotated groups only
+    torch.testing.assert_close(loss, expected)
+
+    loss.backward()
+    grad0 = logits[0].grad
+    unannotated = labels[:, CAT_INDEX[0]] < 0
+    assert grad0[unannotated].abs().max() == 0 and grad0[~unannotated].abs().sum() > 0
+    assert logits[1].grad.abs().max() == 0
+
+    changed = [lg.detach().clone() for lg in logits]
+    changed[0][unannotated] += 100.0 * torch.randn(int(unannotated.sum()), COUNTS[0])
+    torch.testing.assert_close(recognizer_loss(changed, labels, CAT_INDEX), loss.detach())
+
+
+def test_loss_is_zero_with_grad_when_nothing_is_annotated() -> None:
+    logits = [torch.randn(2, T, c, requires_grad=True) for c in COUNTS]
+    loss = recognizer_loss(logits, torch.full((2, G, T), -1.0), CAT_INDEX)
+    assert loss.item() == 0.0 and loss.requires_grad
+    loss.backward()
+    assert all(torch.isfinite(lg.grad).all() and lg.grad.abs().max() == 0 for lg in logits)
+    with pytest.raises(ValueError, match="categorical_index"):
+        recognizer_loss(logits, torch.full((2, G, T), -1.0), CAT_INDEX[:-1])
+
+
+def test_learns_wrist_up_mapping() -> None:
+    model = make(1)
+    gen = torch.Generator().manual_seed(0)
+    test_motion, test_labels = wrist_motion(64, gen)
+    opt = torch.optim.Adam(model.parameters(), lr=3e-3)
+    model.train()
+    for _ in range(120):
+        motion, labels = wrist_motion(16, gen)
+        loss = recognizer_loss(model(motion), labels, CAT_INDEX)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    model.eval()
+    pred = model.predict(test_motion)[:, 0]
+    target = test_labels[:, CAT_INDEX[0]].long()
+    accuracy = (pred == target).float().mean().item()
+    majority = max(target.float().mean().item(), 1 - target.float().mean().item())
+    assert accuracy > 0.9, (accuracy, majority)
+    assert accuracy > majority + 0.2
+
+
+def test_config_section_and_validation() -> None:
+    cfg = load_config(overrides=["recognizer.n_blocks=2", "recognizer.channels=16"])
+    assert cfg.recognizer.n_blocks == 2 and cfg.recognizer.channels == 16
+    with pytest.raises(ConfigError, match="kernel_size"):
+        RecognizerConfig(kernel_size=2)
