@@ -27,3 +27,28 @@ def _single_thread():
         torch.set_num_threads(1)
     except ImportError:  # pragma: no cover
         pass
+
+
+@pytest.fixture(scope="session")
+def tiny_run(tmp_path_factory):
+    """A synthetic corpus, its prepared dataset and a tiny model trained on it (all stages).
+
+    Shared by the pipeline/generation tests: about a minute on 2 cores.
+    Returns ``(corpus_dir, data_dir, run_dir)``.
+    """
+    from gesturegen.config import load_config
+    from gesturegen.data.prepare import prepare_dataset
+    from gesturegen.data.synthetic import synthesize_corpora
+    from gesturegen.training.run import train
+
+    root = tmp_path_factory.mktemp("tiny_run")
+    synthesize_corpora(root / "corpus", annotated_clips=8, unannotated_clips=8, speakers=2,
+                       seconds=12.0, seed=0, progress=False)  # fmt: skip
+    cfg = load_config(ROOT / "configs" / "tiny.yaml", [
+        "train.codec.epochs=3", "train.apn.epochs=2", "train.embedder.epochs=2",
+        "train.generator.epochs=4", "train.gan_warmup_epochs=2",
+    ])  # fmt: skip
+    corpora = [("saga", root / "corpus" / "saga"), ("bige", root / "corpus" / "bige")]
+    prepare_dataset(root / "data", corpora, cfg, progress=False)
+    train(root / "run", root / "data", cfg, "all")
+    return root / "corpus", root / "data", root / "run"

@@ -1,0 +1,128 @@
+"""Inference: long-form chunking, blended joins, streaming, determinism, exports, bad input."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from gesturegen.cli import main
+from gesturegen.data.corpus import read_clip, read_splits
+from gesturegen.pipeline import GesturePipeline
+
+
+@pytest.fixture(scope="module")
+def pipe_and_clip(tiny_run):
+    corpus, _, run = tiny_run
+    saga = corpus / "saga"
+    test = sorted(c for c, s in read_splits(saga).items() if s == "test")
+    return GesturePipeline.from_checkpoint(run), read_clip(saga / test[0]), run, saga / test[0]
+
+
+def test_length_matches_audio_and_is_deterministic(pipe_and_clip):
+    pipe, clip, _, _ = pipe_and_clip
+    for seconds in (0.5, 2.3, 7.9):
+        audio = clip.audio[: int(seconds * clip.sample_rate)]
+        res = pipe.generate(audio, clip.sample_rate, clip.words, None, clip.speaker, seed=3)
+        assert abs(len(res.positions) - seconds * 15) <= 1
+        assert res.positions.shape[1:] == (53, 3) and np.isfinite(res.positions).all()
+    a = pipe.generate(clip.audio, clip.sample_rate, clip.words, None, clip.speaker, seed=1)
+    b = pipe.generate(clip.audio, clip.sample_rate, clip.words, None, clip.speaker, seed=1)
+    np.testing.assert_array_equal(a.positions, b.positions)
+
+
+def test_any_sample_rate_is_resampled(pipe_and_clip):
+    import scipy.signal
+
+    pipe, clip, _, _ = pipe_and_clip
+    audio44 = scipy.signal.resample_poly(clip.audio, 441, 160).astype(np.float32)
+    res = pipe.generate(audio44, 44100, clip.words, None, clip.speaker)
+    assert abs(len(res.positions) - clip.duration * 15) <= 1
+
+
+def test_joins_have_no_jump(pipe_and_clip):
+    """Largest frame-to-frame speed at chunk joins <= 99th percentile inside chunks."""
+    pipe, clip, _, _ = pipe_and_clip
+    res = pipe.generate(clip.audio, clip.sample_rate, clip.words, None, clip.speaker)
+    speed = np.linalg.norm(np.diff(res.positions, axis=0), axis=-1).max(axis=1)  # (T-1,)
+    m = pipe.seed_frames
+    joins = set()
+    for s in res.chunk_starts[1:]:
+        joins.update(range(s - 1, s + m))  # the blended seed region and the step into it
+    inside = np.array([v for i, v in enumerate(speed) if i not in joins])
+    at_joins = np.array([speed[i] for i in sorted(joins) if i < len(speed)])
+    assert len(res.chunk_starts) >= 3
+    assert at_joins.max() <= np.percentile(inside, 99) + 1e-7
+
+
+def test_stream_equals_generate(pipe_and_clip):
+    pipe, clip, _, _ = pipe_and_clip
+    full = pipe.generate(clip.audio, clip.sample_rate, clip.words, None, clip.speaker)
+    chunks = list(pipe.stream(clip.audio, clip.sample_rate, clip.words, None, clip.speaker))
+    assert len(chunks) == len(full.chunk_starts)
+    assert [c.start for c in chunks] == full.chunk_starts
+    np.testing.assert_array_equal(np.concatenate([c.positions for c in chunks]), full.positions)
+
+
+def test_generate_cli_outputs(pipe_and_clip, tmp_path):
+    _, clip, run, clip_dir = pipe_and_clip
+    timeline = tmp_path / "tl.yaml"
+    timeline.write_text("intervals:\n  - {start: 1.0, end: 2.5, labels: {phase_right: stroke, "
+                        "practice_right: indexing}}\ndefaults: {phrase_right: deictic}\n")
+    out = tmp_path / "m.npz"
+    rc = main(["generate", "--checkpoint", str(run), "--audio", str(clip_dir / "audio.wav"),
+               "--words", str(clip_dir / "words.tsv"), "--labels", str(timeline),
+               "--out", str(out), "--bvh", str(tmp_path / "m.bvh"),
+               "--json", str(tmp_path / "m.json"), "--explain"])
+    assert rc == 0
+    z = np.load(out)
+    assert z["positions"].shape[1:] == (53, 3) and float(z["fps"]) == 15
+    assert "labels" in z.files and "parents" in z.files and "joint_names" in z.files
+    doc = json.loads((tmp_path / "m.json").read_text())
+    assert doc["n_frames"] == len(z["positions"])
+    import bvhio
+
+    root = bvhio.readAsHierarchy(str(tmp_path / "m.bvh"))
+    assert root is not None
+    rc = main(["generate", "--checkpoint", str(run), "--audio", str(clip_dir / "audio.wav"),
+               "--text", "go left at the church", "--out", str(tmp_path / "t.npz")])
+    assert rc == 0 and (tmp_path / "t.npz").is_file()
+
+
+@pytest.mark.parametrize("case", ["missing_audio", "empty_audio", "corrupt_audio",
+                                  "bad_timeline", "unknown_group", "unknown_value",
+                                  "missing_weights"])
+def test_bad_input_exit_2_one_line(pipe_and_clip, tmp_path, case):
+    _, clip, run, clip_dir = pipe_and_clip
+    audio = clip_dir / "audio.wav"
+    args = ["--checkpoint", str(run)]
+    if case == "missing_audio":
+        audio = tmp_path / "nope.wav"
+    elif case == "empty_audio":
+        audio = tmp_path / "empty.wav"
+        audio.write_bytes(b"")
+    elif case == "corrupt_audio":
+        audio = tmp_path / "bad.wav"
+        audio.write_bytes(b"RIFF1234WAVEjunkjunkjunk")
+    elif case in ("bad_timeline", "unknown_group", "unknown_value"):
+        tl = tmp_path / "tl.json"
+        tl.write_text({"bad_timeline": "{not json",
+                       "unknown_group": '{"defaults": {"phase_middle": "stroke"}}',
+                       "unknown_value": '{"defaults": {"phase_right": "wiggle"}}'}[case])
+        args += ["--labels", str(tl)]
+    elif case == "missing_weights":
+        broken = tmp_path / "run"
+        broken.mkdir()
+        for f in run.iterdir():
+            if f.is_file() and f.name != "generator.safetensors":
+                (broken / f.name).write_bytes(f.read_bytes())
+        args = ["--checkpoint", str(broken)]
+    out = tmp_path / "o.npz"
+    proc = subprocess.run([sys.executable, "-m", "gesturegen", "generate", *args, "--audio",
+                           str(audio), "--out", str(out), "--bvh", str(tmp_path / "o.bvh")],
+                          capture_output=True, text=True)  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    lines = [ln for ln in proc.stderr.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1 and "Traceback" not in proc.stderr
+    assert not out.exists() and not (tmp_path / "o.bvh").exists()
