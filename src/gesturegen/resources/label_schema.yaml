@@ -83,14 +83,14 @@ vocabularies:
     - {name: D-KO, gloss: at the body}
     - {name: D-O, gloss: far out}
     - {name: D-C, gloss: close}
-    - {name: "0", gloss: none}
+    - {name: "0", gloss: zero}
   extent:
-    - {name: "0", gloss: none}
+    - {name: "0", gloss: zero}
     - {name: SMALL, gloss: small}
     - {name: MEDIUM, gloss: medium}
     - {name: LARGE, gloss: large}
   practice:
-    - {name: "0", gloss: none}
+    - {name: "0", gloss: zero}
     - {name: shaping, gloss: shaping}
     - {name: indexing, gloss: indexing, variants: [pointing]}
     - {name: shaping-modelling, gloss: shaping-modelling, variants: [drawing-modelling, modelling-drawing]}

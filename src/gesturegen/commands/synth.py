@@ -1,0 +1,89 @@
+"""``gesturegen synth``: write the embedded synthetic corpora (annotated + unannotated)."""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+NAME = "synth"
+HELP = (
+    "write a synthetic SaGA-like annotated corpus (OUT/saga) and a larger BiGe-like "
+    "unannotated one (OUT/bige): direction-giving speech, gestures and exact labels"
+)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Register the ``synth`` arguments on its subparser."""
+    p.add_argument("out", metavar="OUT", help="output folder (gets saga/ and bige/)")
+    p.add_argument(
+        "--annotated-clips",
+        type=int,
+        default=16,
+        metavar="N",
+        help="clips of the annotated SaGA-like corpus (default 16; 0 skips it)",
+    )
+    p.add_argument(
+        "--unannotated-clips",
+        type=int,
+        default=48,
+        metavar="N",
+        help="clips of the unannotated BiGe-like corpus (default 48; 0 skips it)",
+    )
+    p.add_argument(
+        "--speakers",
+        type=int,
+        default=4,
+        metavar="K",
+        help="speaker styles (default 4); the unannotated corpus uses all K, the "
+        "annotated one leaves out min(K // 4, 2)",
+    )
+    p.add_argument(
+        "--seconds",
+        type=float,
+        default=20.0,
+        metavar="S",
+        help="length of every clip in seconds (default 20)",
+    )
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        metavar="N",
+        help="random seed; the same seed gives byte-identical files (default 0)",
+    )
+    p.add_argument(
+        "--label-noise",
+        type=float,
+        default=0.0,
+        metavar="P",
+        help="annotation noise: with probability P per label interval, replace "
+        "its value by another class of its group or shift its start and "
+        "end by up to 0.3 s each; the motion keeps the clean labels "
+        "(default 0)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")  # fmt: skip
+
+
+def run(args: argparse.Namespace) -> int:
+    """Write both corpora, print one summary line; returns the exit code."""
+    from gesturegen.data.synthetic import synthesize_corpora
+
+    t0 = time.perf_counter()
+    summary = synthesize_corpora(
+        args.out,
+        annotated_clips=args.annotated_clips,
+        unannotated_clips=args.unannotated_clips,
+        speakers=args.speakers,
+        seconds=args.seconds,
+        seed=args.seed,
+        label_noise=args.label_noise,
+        progress=not args.no_progress,
+    )
+    parts = []
+    for name, kind in (("saga", "annotated"), ("bige", "unannotated")):
+        c = summary["corpora"].get(name)
+        if c:
+            parts.append(f"{c['clips']} {kind} clips ({c['seconds']:.0f} s, "
+                         f"{len(c['speakers'])} speakers) to {c['path']}")  # fmt: skip
+    print(f"synth: wrote {' and '.join(parts)} in {time.perf_counter() - t0:.1f} s")
+    return 0

@@ -1,0 +1,156 @@
+"""BEAT2 / SMPL-X motion -> corpus clips (``gesturegen import beat SRC OUT``).
+
+Raw layout: ``SRC`` is one ``.npz`` or a folder searched recursively for ``*.npz``. Each
+SMPL-X file holds ``poses`` ``(T, 165)`` (axis-angle, 55 joints in SMPL-X order), optionally
+``trans`` ``(T, 3)`` and ``mocap_frame_rate`` (default 30). Other keys (``betas``,
+``expressions``, ``gender``) are ignored. Side files are looked up by stem in the file's
+folder and in BEAT2's sibling folders ``../wave16k`` and ``../textgrid``:
+
+* audio ``<stem>.wav``, else **silence** of the motion's duration;
+* words ``<stem>.TextGrid`` (tier ``words``) / Gentle ``.json`` / ``.tsv`` / ``.vtt``, else none.
+
+Positions come from forward kinematics on the shipped *approximate* SMPL-X skeleton
+(:mod:`~gesturegen.data.readers.smplx_template`; the licensed body model is not available, so
+bone lengths and body shape are approximate, directions follow the data), mapped to our 53
+joints (finger tips filled from the template, confidence 0) and resampled to 15 fps.
+The speaker is the second ``_`` field of BEAT2 names (``2_scott_0_2_2`` -> ``scott``).
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from gesturegen.data.corpus import Clip, validate_clip, write_clip
+from gesturegen.data.readers.common import (
+    DEFAULT_FPS_OUT,
+    SAMPLE_RATE,
+    ImportReport,
+    assign_splits,
+    clip_words,
+    find_audio,
+    fit_audio,
+    load_audio_file,
+    read_side_words,
+    sanitize_id,
+)
+from gesturegen.data.readers.joint_maps import SMPLX, SMPLX_JOINT_NAMES, map_to_upper_body
+from gesturegen.data.readers.smplx_template import smplx_forward_kinematics
+from gesturegen.errors import UserError
+from gesturegen.skeleton import resample
+
+DEFAULT_MOCAP_FPS = 30.0
+_BEAT_NAME = re.compile(r"^\d+_([A-Za-z]+)_")
+
+
+def beat_speaker(stem: str) -> str:
+    """Speaker name from a BEAT2 file stem (``2_scott_0_2_2`` -> ``scott``), else the stem."""
+    m = _BEAT_NAME.match(stem)
+    return m.group(1).lower() if m else stem
+
+
+def load_smplx_motion(
+    path: str | Path, fps_out: float | None = DEFAULT_FPS_OUT, facing: str = "clip"
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """One SMPL-X ``.npz`` -> ``(positions (T, 53, 3), confidence (T, 53), fps)``.
+
+    Raises:
+        UserError: unreadable file, missing ``poses`` or a bad shape.
+    """
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if "poses" not in z:
+                raise UserError(f"{path}: no 'poses' array (keys: {', '.join(z.files)})")
+            poses = np.asarray(z["poses"], np.float64)
+            trans = np.asarray(z["trans"], np.float64) if "trans" in z else None
+            fps = float(z["mocap_frame_rate"]) if "mocap_frame_rate" in z else DEFAULT_MOCAP_FPS
+    except (OSError, ValueError) as exc:
+        raise UserError(f"{path}: unreadable npz ({exc})") from None
+    n_joints = len(SMPLX_JOINT_NAMES)
+    if poses.ndim != 2 or poses.shape[1] % 3 or poses.shape[1] // 3 > n_joints:
+        raise UserError(f"{path}: poses must be (T, 3 * J) with J <= {n_joints}, "
+                        f"got {poses.shape}")  # fmt: skip
+    if poses.shape[0] < 2:
+        raise UserError(f"{path}: fewer than 2 frames")
+    if trans is not None and trans.shape != (poses.shape[0], 3):
+        raise UserError(f"{path}: trans must be ({poses.shape[0]}, 3), got {trans.shape}")
+    if not (np.isfinite(poses).all() and fps > 0):
+        raise UserError(f"{path}: poses contain NaN/inf or the frame rate is not positive")
+    positions = smplx_forward_kinematics(poses, trans)
+    if fps_out:
+        positions = resample(positions, fps, fps_out)
+        fps = float(fps_out)
+    ours, conf = map_to_upper_body(positions, SMPLX_JOINT_NAMES, SMPLX, facing=facing)
+    return ours, conf, fps
+
+
+def import_beat2(
+    src: str | Path,
+    out: str | Path,
+    *,
+    fps_out: float | None = DEFAULT_FPS_OUT,
+    speaker: str | None = None,
+    split_seed: int = 0,
+    facing: str = "clip",
+    corpus: str = "beat2",
+    progress: bool = True,
+) -> ImportReport:
+    """Import BEAT2 / SMPL-X ``.npz`` files under ``src`` into the corpus folder ``out``.
+
+    Args:
+        src: an ``.npz`` file or a folder (searched recursively).
+        out: corpus folder.
+        fps_out: output frame rate (``None`` keeps the source rate).
+        speaker: speaker id for every clip (default: from the BEAT2 file name).
+        split_seed: seed of the split draw by recording (one file = one recording).
+        facing: ``clip`` / ``frame`` / ``none``.
+        corpus: the ``corpus`` field of ``meta.json``.
+        progress: show a tqdm bar.
+    """
+    src, out = Path(src), Path(out)
+    if not src.exists():
+        raise UserError(f"{src}: not found")
+    files = [src] if src.is_file() else sorted(src.rglob("*.npz"))
+    if not files:
+        raise UserError(f"{src}: no .npz files found")
+    report = ImportReport()
+    recordings: dict[str, str] = {}
+    for path in tqdm(files, desc="import beat", unit="file", disable=not progress):
+        cid = sanitize_id(path.stem)
+        if cid in recordings:  # same stem in another folder
+            cid = sanitize_id(f"{path.parent.name}_{path.stem}")
+        folders = [path.parent, path.parent.parent / "wave16k", path.parent.parent / "textgrid"]
+        try:
+            positions, conf, fps = load_smplx_motion(path, fps_out, facing)
+            n_frames = positions.shape[0]
+            audio_path = find_audio(path.stem, folders)
+            audio = load_audio_file(audio_path) if audio_path else None
+            audio = fit_audio(audio, n_frames, fps, SAMPLE_RATE, report, cid)
+            words, words_path = read_side_words(path.stem, folders)
+            words = clip_words(words, max(len(audio) / SAMPLE_RATE, (n_frames - 1) / fps),
+                               report, cid)  # fmt: skip
+            clip = Clip(
+                clip_id=cid, positions=positions, fps=fps, audio=audio, sample_rate=SAMPLE_RATE,
+                words=words, labels=None, speaker=speaker or beat_speaker(path.stem),
+                corpus=corpus, language="en", confidence=conf,
+                extra_meta={"source": path.name, "joint_map": SMPLX.name,
+                            "audio": audio_path.name if audio_path else "silence",
+                            "words": words_path.name if words_path else None,
+                            "positions": "approximate SMPL-X template skeleton"},
+            )  # fmt: skip
+            validate_clip(clip, out / cid)
+        except (UserError, ValueError) as exc:
+            report.skip(path.name, str(exc))
+            continue
+        write_clip(out, clip)
+        report.written.append(cid)
+        recordings[cid] = cid
+        if audio_path is None:
+            report.note(f"{cid}: no audio found for {path.name}; wrote silence")
+    if recordings:
+        assign_splits(out, recordings, split_seed, report=report)
+    return report

@@ -1,0 +1,547 @@
+"""SaGA-style ELAN corpora -> annotated corpus clips (``gesturegen import saga SRC OUT``).
+
+Raw layout (one recording = one clip; the clip id is the recording name)::
+
+    SRC/
+      <rec>.eaf              ELAN annotation with the SaGA tiers (below)
+      <rec>.wav              audio; or a video <rec>.mp4 / <rec>.mov.mp4 / <rec>.mov whose
+                             sound track is extracted with imageio_ffmpeg's ffmpeg
+      <rec>.motion.npz       keypoints in our layout: positions (T, 53, 3), fps,
+                             [confidence (T, 53)], [joint_names] (e.g. from `gesturegen track`)
+        or <rec>.npy         tracking array (T, 53, 3); its frame rate must be given
+                             (``tracking_fps`` / ``--tracking-fps``)
+      <rec>.en.txt           optional English translation, lines ``start;end;sentence``
+        or english/<rec>.eaf.txt_converted.txt   (the reference layout, ``RS;start;end;sentence``)
+
+Times in the sentence file are seconds or milliseconds (``sentence_units``; ``auto`` takes
+milliseconds when the largest end time cannot be seconds of this recording, i.e. exceeds
+1.2 x its duration + 5). Each sentence's time is spread over its words by letter count.
+
+Tiers (names compared case-insensitively without spaces/dots, so ``R.G.Right.Phase`` and
+``R.G.Right Phase`` are the same; known typos accepted):
+
+* ``R.G.{Left,Right}.Phase``, ``.Phrase``, ``.HandShapeShape``, ``.WristDistance``,
+  ``.Extent``, ``.Practice`` -> phase, phrase, hand shape, wrist distance, extent, practice;
+* ``R.S.Form``: the German words (one interval per word; several words in one interval are
+  spread over it by letter count);
+* ``R.S.Semantic Feature`` (also "Sematic"): spoken semantic features;
+* ``R.G.Left Semantic`` / ``R.G.Right Semantic`` (also "Sematic", dotted forms);
+* an English word or sentence tier parallel to R.S.Form: a name containing "english" /
+  "englisch" or ending in ``.en`` / ``_en`` (e.g. ``R.S.Form.en``).
+
+Derived labels (the paper, section 3): for every semantic interval, the words of R.S.Form
+within one second before and after it (``window_s``) are looked up in the lexicons
+(:mod:`~gesturegen.data.readers.lexicons`): spoken semantic intervals give ``spoken_entity``
+(entity lexicon) and ``spoken_position`` (position lexicon); left/right gesture semantic
+intervals give ``gesture_position_left/right``. The majority class labels the interval; a tie
+gives no label. Intervals that get no label are dropped; the share classified is logged (the
+paper reached 96%). Every other label value goes through the schema (``load_schema().encode``);
+unknown values are counted, reported and dropped.
+
+Transcript: the German words are kept. An English translation comes from a parallel tier, the
+sentence file, or the ``translator`` hook (a callable German sentence -> English sentence; none
+is bundled). ``transcript="auto"`` writes English to ``words.tsv`` when there is one (the
+reference trained on the translation) and German otherwise; the other language goes to
+``words.<lang>.tsv`` in the clip folder. ``meta.json`` records ``language`` and ``transcripts``.
+
+Splits: by recording, seeded shuffle, about 84/8/8 (the paper: 21/2/2 videos); an existing
+``splits.json`` in OUT is kept.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from collections import Counter
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from gesturegen.data.corpus import Clip, WordTiming, validate_clip, write_clip
+from gesturegen.data.readers.common import (
+    DEFAULT_FPS_OUT,
+    SAMPLE_RATE,
+    ImportReport,
+    assign_splits,
+    clip_words,
+    find_audio,
+    fit_audio,
+    load_audio_file,
+    sanitize_id,
+)
+from gesturegen.data.readers.lexicons import load_lexicon, vote
+from gesturegen.errors import UserError
+from gesturegen.io.word_timings import spread_text
+from gesturegen.labels import LabelError, LabelInterval, load_schema
+from gesturegen.skeleton import UPPER_BODY, resample
+
+Translator = Callable[[str], str]
+"""German sentence -> English sentence (the pluggable translation hook)."""
+
+HAND_TIERS = {
+    "phase": ("phase",),
+    "phrase": ("phrase",),
+    "hand_shape": ("handshapeshape", "handshape"),
+    "wrist_distance": ("wristdistance",),
+    "extent": ("extent",),
+    "practice": ("practice",),
+}
+"""Group stem -> tier name endings (after ``rg<hand>``) in canonical tier keys."""
+
+_SPOKEN_SEMANTIC = re.compile(r"^rsse(m|ma|man)[a-z]*$")
+_GESTURE_SEMANTIC = re.compile(r"^rg(left|right)se(m|ma|man)[a-z]*$")
+_ENGLISH = re.compile(r"(english|englisch|[._ -]en$)", re.IGNORECASE)
+PAPER_CLASSIFIED_SHARE = 0.96
+
+
+def tier_key(name: str) -> str:
+    """Canonical tier name: casefolded, only letters and digits (``R.G.Right.Phase`` ->
+    ``rgrightphase``)."""
+    return re.sub(r"[^0-9a-z]", "", name.casefold())
+
+
+@dataclass
+class SagaStats:
+    """Lexicon coverage and dropped values of one or more recordings."""
+
+    semantic: int = 0
+    classified: int = 0
+    ties: int = 0
+    unknown: Counter = field(default_factory=Counter)  # (group, value) -> count
+
+    @property
+    def share(self) -> float:
+        return self.classified / self.semantic if self.semantic else float("nan")
+
+    def add(self, other: SagaStats) -> None:
+        self.semantic += other.semantic
+        self.classified += other.classified
+        self.ties += other.ties
+        self.unknown.update(other.unknown)
+
+
+@dataclass(frozen=True)
+class SagaTiers:
+    """Tier names of one ELAN file, resolved by role."""
+
+    labels: dict[str, str]  # group -> tier name
+    words: str | None
+    english: str | None
+    spoken_semantic: tuple[str, ...]
+    gesture_semantic: dict[str, tuple[str, ...]]  # "left"/"right" -> tier names
+
+
+def resolve_tiers(names: Sequence[str]) -> SagaTiers:
+    """Find the SaGA tiers among ``names`` (exact SaGA names, spacing variants, typos)."""
+    keys = {tier_key(n): n for n in names}
+    labels: dict[str, str] = {}
+    for hand in ("left", "right"):
+        for group, endings in HAND_TIERS.items():
+            for end in endings:
+                if f"rg{hand}{end}" in keys:
+                    labels[f"{group}_{hand}"] = keys[f"rg{hand}{end}"]
+                    break
+    words = keys.get("rsform")
+    english = next((n for n in names if n != words and _ENGLISH.search(n)), None)
+    spoken = tuple(n for k, n in keys.items() if _SPOKEN_SEMANTIC.match(k))
+    gesture = {h: tuple(n for k, n in keys.items()
+                        if (m := _GESTURE_SEMANTIC.match(k)) and m.group(1) == h)
+               for h in ("left", "right")}  # fmt: skip
+    return SagaTiers(labels, words, english, spoken, gesture)
+
+
+def _intervals(eaf, tier: str) -> list[tuple[float, float, str]]:
+    """``(start_s, end_s, value)`` of a tier, sorted; unaligned annotations are skipped."""
+    out = []
+    for item in eaf.get_annotation_data_for_tier(tier):
+        start, end, value = item[0], item[1], item[2]
+        if start is None or end is None:
+            continue
+        out.append((start / 1000.0, end / 1000.0, str(value or "")))
+    return sorted(out)
+
+
+def _spread_interval(text: str, start: float, end: float) -> list[WordTiming]:
+    return spread_text(text, end, voiced=[(start, end)]) if end > start else []
+
+
+def words_from_intervals(items: Sequence[tuple[float, float, str]]) -> list[WordTiming]:
+    """Word timings from ``(start, end, text)`` intervals (text spread by letter count)."""
+    out: list[WordTiming] = []
+    for start, end, text in items:
+        if text.strip():
+            out += _spread_interval(text, start, end)
+    return sorted(out, key=lambda w: (w.start, w.end))
+
+
+def read_sentence_file(
+    path: str | Path, duration: float, units: str = "auto"
+) -> list[tuple[float, float, str]]:
+    """``start;end;sentence`` lines (an optional leading tag such as ``RS;`` is ignored).
+
+    Args:
+        path: the file.
+        duration: the recording's duration in seconds (for ``units="auto"``).
+        units: ``"s"``, ``"ms"`` or ``"auto"`` (ms when the largest end exceeds
+            ``1.2 * duration + 5``).
+
+    Returns:
+        ``(start_s, end_s, sentence)`` tuples.
+
+    Raises:
+        UserError: a malformed line (file and line number in the message).
+    """
+    path = Path(path)
+    rows = []
+    for n, line in enumerate(path.read_text("utf-8-sig").splitlines(), 1):
+        if not line.strip() or line.lstrip().startswith("#"):
+            continue
+        parts = line.split(";")
+        try:
+            float(parts[0])
+        except ValueError:
+            parts = parts[1:]  # a tag such as "RS"
+        if len(parts) < 3:
+            raise UserError(f"{path}:{n}: expected start;end;sentence, got {line!r}")
+        try:
+            start, end = float(parts[0]), float(parts[1])
+        except ValueError:
+            raise UserError(f"{path}:{n}: start/end are not numbers") from None
+        if end < start:
+            raise UserError(f"{path}:{n}: sentence ends before it starts")
+        rows.append((start, end, ";".join(parts[2:]).strip()))
+    if units not in ("auto", "s", "ms"):
+        raise UserError(f"sentence time units must be auto, s or ms, got {units!r}")
+    if units == "ms" or (units == "auto" and rows and max(r[1] for r in rows) > 1.2 * duration + 5):
+        rows = [(s / 1000.0, e / 1000.0, t) for s, e, t in rows]
+    return rows
+
+
+def group_sentences(
+    items: Sequence[tuple[float, float, str]], max_gap_s: float = 0.8, max_chars: int = 100
+) -> list[tuple[float, float, str]]:
+    """Join consecutive word intervals into sentences (split at pauses, punctuation, length)."""
+    out: list[tuple[float, float, str]] = []
+    cur: list[tuple[float, float, str]] = []
+    for it in items:
+        if not it[2].strip():
+            continue
+        if cur and (it[0] - cur[-1][1] > max_gap_s
+                    or sum(len(c[2]) + 1 for c in cur) + len(it[2]) > max_chars
+                    or cur[-1][2].rstrip().endswith((".", "?", "!"))):  # fmt: skip
+            out.append((cur[0][0], cur[-1][1], " ".join(c[2].strip() for c in cur)))
+            cur = []
+        cur.append(it)
+    if cur:
+        out.append((cur[0][0], cur[-1][1], " ".join(c[2].strip() for c in cur)))
+    return out
+
+
+def derive_semantic_labels(
+    words: Sequence[WordTiming],
+    spoken: Sequence[tuple[float, float, str]],
+    gesture: dict[str, Sequence[tuple[float, float, str]]],
+    language: str = "de",
+    window_s: float = 1.0,
+) -> tuple[list[LabelInterval], SagaStats]:
+    """Entity / relative-position labels from semantic intervals and the words around them.
+
+    Args:
+        words: the transcript the lexicons are applied to (sorted by start).
+        spoken: ``(start, end, value)`` spoken semantic-feature intervals.
+        gesture: ``"left"``/``"right"`` -> gesture semantic intervals.
+        language: lexicon language (``de``/``en``).
+        window_s: words overlapping ``[start - window_s, end + window_s]`` are looked up.
+
+    Returns:
+        The label intervals (spanning each classified semantic interval) and the counts.
+    """
+    ent, pos = load_lexicon("entities", language), load_lexicon("positions", language)
+    stats = SagaStats()
+
+    def window(start: float, end: float) -> list[str]:
+        lo, hi = start - window_s, end + window_s
+        return [w.word for w in words if w.end >= lo and w.start <= hi]
+
+    def classify(found: list[str]) -> tuple[str | None, bool]:
+        label = vote(found)
+        counts = Counter(found).most_common(2)
+        tie = len(counts) == 2 and counts[0][1] == counts[1][1]
+        return label, tie
+
+    out: list[LabelInterval] = []
+    jobs = [(s, e, v, ("spoken_entity", ent), ("spoken_position", pos)) for s, e, v in spoken]
+    for hand, items in gesture.items():
+        jobs += [(s, e, v, (f"gesture_position_{hand}", pos)) for s, e, v in items]
+    for start, end, value, *targets in jobs:
+        if not value.strip():
+            continue
+        stats.semantic += 1
+        ctx = window(start, end)
+        got, tied = False, False
+        for group, lex in targets:
+            label, tie = classify(lex.match(ctx))
+            tied |= tie
+            if label is not None:
+                out.append(LabelInterval(group, start, end, label))
+                got = True
+        stats.classified += got
+        stats.ties += tied and not got
+    return out, stats
+
+
+def encode_tier_labels(eaf, tiers: SagaTiers, stats: SagaStats) -> list[LabelInterval]:
+    """Label intervals of the hand tiers, values normalised through the schema.
+
+    Unknown values are counted in ``stats.unknown`` and dropped; empty values are skipped.
+    """
+    schema = load_schema()
+    out = []
+    for group, tier in tiers.labels.items():
+        for start, end, value in _intervals(eaf, tier):
+            try:
+                cid = schema.encode(group, value)
+            except LabelError:
+                stats.unknown[(group, value.strip())] += 1
+                continue
+            if cid > 0 and end > start:
+                out.append(LabelInterval(group, start, end, schema.decode(group, cid)))
+    return out
+
+
+def _load_motion(rec: Path, stem: str, tracking_fps: float | None):
+    npz = rec.parent / f"{stem}.motion.npz"
+    npy = rec.parent / f"{stem}.npy"
+    conf = None
+    if npz.is_file():
+        try:
+            with np.load(npz, allow_pickle=False) as z:
+                positions = np.asarray(z["positions"], np.float32)
+                fps = float(z["fps"])
+                conf = np.asarray(z["confidence"], np.float32) if "confidence" in z else None
+                names = tuple(str(n) for n in z["joint_names"]) if "joint_names" in z else None
+        except (KeyError, OSError, ValueError) as exc:
+            raise UserError(f"{npz}: unreadable motion ({exc})") from None
+        if names is not None and names != UPPER_BODY.names:
+            raise UserError(f"{npz}: joint_names differ from the 53-joint layout")
+        where = npz
+    elif npy.is_file():
+        if not tracking_fps:
+            raise UserError(f"{npy}: a tracking .npy needs its frame rate (--tracking-fps)")
+        try:
+            positions = np.asarray(np.load(npy, allow_pickle=False), np.float32)
+        except (OSError, ValueError) as exc:
+            raise UserError(f"{npy}: unreadable tracking array ({exc})") from None
+        fps, where = float(tracking_fps), npy
+    else:
+        raise UserError(f"{rec.parent / (stem + '.motion.npz')}: no keypoints for {rec.name} "
+                        f"(expected {stem}.motion.npz or {stem}.npy)")  # fmt: skip
+    if positions.ndim != 3 or positions.shape[1:] != (UPPER_BODY.n_joints, 3):
+        raise UserError(f"{where}: positions must be (T, {UPPER_BODY.n_joints}, 3), "
+                        f"got {positions.shape}")  # fmt: skip
+    if conf is not None and conf.shape != positions.shape[:2]:
+        raise UserError(f"{where}: confidence must be (T, {UPPER_BODY.n_joints})")
+    return positions, conf, fps
+
+
+def _sentence_file(src_dir: Path, stem: str) -> Path | None:
+    for p in (src_dir / f"{stem}.en.txt", src_dir / f"{stem}.english.txt",
+              src_dir / "english" / f"{stem}.eaf.txt_converted.txt",
+              src_dir / "english" / f"{stem}.txt"):  # fmt: skip
+        if p.is_file():
+            return p
+    return None
+
+
+def read_saga_recording(
+    eaf_path: str | Path,
+    *,
+    fps_out: float | None = DEFAULT_FPS_OUT,
+    speaker: str | None = None,
+    tracking_fps: float | None = None,
+    transcript: str = "auto",
+    window_s: float = 1.0,
+    translator: Translator | None = None,
+    sentence_units: str = "auto",
+    corpus: str = "saga",
+    report: ImportReport | None = None,
+) -> tuple[Clip, dict[str, list[WordTiming]], SagaStats]:
+    """One SaGA recording -> an annotated :class:`Clip` (not yet written).
+
+    Args:
+        eaf_path: ``<rec>.eaf`` (its side files are found by stem, see the module doc).
+        fps_out: output frame rate (``None`` keeps the tracking rate).
+        speaker: speaker id (default: the recording name).
+        tracking_fps: frame rate of a ``<rec>.npy`` tracking array.
+        transcript: ``auto``, ``de`` or ``en``: the language of ``words.tsv``.
+        window_s: half width of the lexicon window around semantic intervals.
+        translator: German sentence -> English sentence, used when no translation is given.
+        sentence_units: units of the sentence file (``auto``/``s``/``ms``).
+        corpus: the ``corpus`` field of ``meta.json``.
+        report: receives notes (audio cut, words dropped).
+
+    Returns:
+        ``(clip, transcripts {lang: words}, stats)``.
+    """
+    import pympi
+
+    eaf_path = Path(eaf_path)
+    stem = eaf_path.name[: -len(".eaf")] if eaf_path.name.endswith(".eaf") else eaf_path.stem
+    try:
+        eaf = pympi.Elan.Eaf(str(eaf_path), suppress_version_warning=True)
+    except Exception as exc:  # pympi raises bare exceptions on malformed XML
+        raise UserError(f"{eaf_path}: unreadable ELAN file ({exc})") from None
+    tiers = resolve_tiers(list(eaf.get_tier_names()))
+    if not tiers.labels and not tiers.spoken_semantic and not any(tiers.gesture_semantic.values()):
+        raise UserError(f"{eaf_path}: no SaGA tiers found (tiers: "
+                        f"{', '.join(eaf.get_tier_names())})")  # fmt: skip
+
+    positions, conf, fps = _load_motion(eaf_path, stem, tracking_fps)
+    if fps_out and abs(fps - fps_out) > 1e-9:
+        positions = resample(positions, fps, fps_out)
+        conf = resample(conf, fps, fps_out) if conf is not None else None
+        fps = float(fps_out)
+    n_frames = positions.shape[0]
+    duration = (n_frames - 1) / fps
+    audio_path = find_audio(stem, [eaf_path.parent])
+    if audio_path is None:
+        raise UserError(f"{eaf_path.parent / (stem + '.wav')}: no audio or video for {stem}")
+    audio = fit_audio(load_audio_file(audio_path), n_frames, fps, SAMPLE_RATE, report, stem)
+    limit = max(len(audio) / SAMPLE_RATE, duration)
+
+    # transcripts
+    raw_de = _intervals(eaf, tiers.words) if tiers.words else []
+    transcripts: dict[str, list[WordTiming]] = {}
+    if raw_de:
+        transcripts["de"] = words_from_intervals(raw_de)
+    english_source = None
+    if tiers.english:
+        transcripts["en"] = words_from_intervals(_intervals(eaf, tiers.english))
+        english_source = f"tier {tiers.english}"
+    elif (sentences := _sentence_file(eaf_path.parent, stem)) is not None:
+        rows = read_sentence_file(sentences, limit, sentence_units)
+        transcripts["en"] = words_from_intervals(rows)
+        english_source = sentences.name
+    elif translator is not None and raw_de:
+        rows = [(s, e, translator(t)) for s, e, t in group_sentences(raw_de)]
+        transcripts["en"] = words_from_intervals(rows)
+        english_source = "translator"
+    transcripts = {k: clip_words(v, limit, report, f"{stem} ({k})") for k, v in transcripts.items()}
+    if transcript == "auto":
+        language = "en" if "en" in transcripts else "de"
+    elif transcript in ("de", "en"):
+        language = transcript
+        if language not in transcripts:
+            raise UserError(f"{eaf_path}: no {language!r} transcript (R.S.Form tier, an English "
+                            f"tier, {stem}.en.txt or a translator)")  # fmt: skip
+    else:
+        raise UserError(f"transcript must be auto, de or en, got {transcript!r}")
+
+    # labels
+    stats = SagaStats()
+    labels = encode_tier_labels(eaf, tiers, stats)
+    lex_lang = "de" if "de" in transcripts else "en"
+    spoken = [iv for t in tiers.spoken_semantic for iv in _intervals(eaf, t)]
+    gesture = {h: [iv for t in names for iv in _intervals(eaf, t)]
+               for h, names in tiers.gesture_semantic.items()}  # fmt: skip
+    derived, sem = derive_semantic_labels(transcripts.get(lex_lang, []), spoken, gesture,
+                                          lex_lang, window_s)  # fmt: skip
+    stats.add(sem)
+    labels = [LabelInterval(iv.group, iv.start, min(iv.end, limit), iv.value)
+              for iv in labels + derived if iv.start < limit]  # fmt: skip
+    labels.sort(key=lambda iv: (iv.group, iv.start))
+
+    meta = {
+        "source": eaf_path.name,
+        "audio": audio_path.name,
+        "transcripts": sorted(transcripts),
+        "english_source": english_source,
+        "semantic_intervals": stats.semantic,
+        "semantic_classified": stats.classified,
+    }
+    clip = Clip(
+        clip_id=sanitize_id(stem), positions=positions, fps=fps, audio=audio,
+        sample_rate=SAMPLE_RATE, words=transcripts.get(language, []), labels=labels,
+        speaker=speaker or stem, corpus=corpus, language=language, confidence=conf,
+        extra_meta=meta,
+    )  # fmt: skip
+    others = {k: v for k, v in transcripts.items() if k != language}
+    return clip, others, stats
+
+
+def _write_words_file(path: Path, words: Sequence[WordTiming]) -> None:
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text("".join(f"{w.start:.3f}\t{w.end:.3f}\t{w.word}\n" for w in words), "utf-8")
+    os.replace(tmp, path)
+
+
+def import_saga(
+    src: str | Path,
+    out: str | Path,
+    *,
+    fps_out: float | None = DEFAULT_FPS_OUT,
+    speaker: str | None = None,
+    split_seed: int = 0,
+    tracking_fps: float | None = None,
+    transcript: str = "auto",
+    window_s: float = 1.0,
+    translator: Translator | None = None,
+    sentence_units: str = "auto",
+    corpus: str = "saga",
+    progress: bool = True,
+) -> ImportReport:
+    """Import every ``*.eaf`` in ``src`` (a folder, or one ``.eaf``) into the corpus ``out``.
+
+    See the module docstring for the layout and the label derivation; the keyword arguments
+    are those of :func:`read_saga_recording`, plus ``split_seed`` for the split by recording.
+
+    Returns:
+        The report; ``stats`` holds ``semantic_intervals``, ``semantic_classified``,
+        ``semantic_ties`` and ``unknown_values``.
+    """
+    src, out = Path(src), Path(out)
+    if not src.exists():
+        raise UserError(f"{src}: not found")
+    files = [src] if src.is_file() else sorted(src.glob("*.eaf"))
+    if not files:
+        raise UserError(f"{src}: no .eaf files found")
+    report = ImportReport()
+    total = SagaStats()
+    recordings: dict[str, str] = {}
+    for path in tqdm(files, desc="import saga", unit="recording", disable=not progress):
+        try:
+            clip, others, stats = read_saga_recording(
+                path, fps_out=fps_out, speaker=speaker, tracking_fps=tracking_fps,
+                transcript=transcript, window_s=window_s, translator=translator,
+                sentence_units=sentence_units, corpus=corpus, report=report,
+            )  # fmt: skip
+            validate_clip(clip, out / clip.clip_id)
+        except (UserError, ValueError) as exc:
+            report.skip(path.name, str(exc))
+            continue
+        folder = write_clip(out, clip)
+        for lang, words in others.items():
+            _write_words_file(folder / f"words.{lang}.tsv", words)
+        total.add(stats)
+        report.written.append(clip.clip_id)
+        recordings[clip.clip_id] = clip.clip_id
+    if total.semantic:
+        report.note(f"semantic features classified by the lexicons: {total.classified} of "
+                    f"{total.semantic} ({100 * total.share:.1f}%; the paper: "
+                    f"{100 * PAPER_CLASSIFIED_SHARE:.0f}%); {total.ties} tie(s); the rest "
+                    f"dropped")  # fmt: skip
+    if total.unknown:
+        items = ", ".join(f"{g}={v!r} x{n}" for (g, v), n in total.unknown.most_common())
+        report.note(f"unknown label values dropped: {items}")
+    report.stats.update({
+        "semantic_intervals": float(total.semantic),
+        "semantic_classified": float(total.classified),
+        "semantic_ties": float(total.ties),
+        "unknown_values": float(sum(total.unknown.values())),
+    })  # fmt: skip
+    if recordings:
+        assign_splits(out, recordings, split_seed, report=report)
+    return report

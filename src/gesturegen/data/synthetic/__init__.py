@@ -1,0 +1,36 @@
+"""The embedded synthetic corpus: direction-giving speech, gestures and exact labels.
+
+``synthesize_corpora(OUT)`` writes an annotated SaGA-like corpus (``OUT/saga``) and an
+unannotated BiGe-like one (``OUT/bige``) in the corpus folder format. Lower-level pieces:
+``synthesize_clip`` (one clip), ``motion_from_labels`` (render motion for given label
+intervals, e.g. to make test data with a known gesture), ``generate_utterance`` (words and
+syllables), ``synthesize_speech`` (audio) and ``speaker_style`` (speaker styles).
+"""
+
+from gesturegen.data.synthetic.corpus import (
+    ANNOTATED_CORPUS,
+    SOURCE_FPS,
+    UNANNOTATED_CORPUS,
+    ClipSpec,
+    assign_splits,
+    corpus_speakers,
+    plan_corpus,
+    synthesize_clip,
+    synthesize_corpora,
+    synthesize_corpus,
+)
+from gesturegen.data.synthetic.grammar import Utterance, count_syllables, generate_utterance
+from gesturegen.data.synthetic.hands import hand_shape_params
+from gesturegen.data.synthetic.motion import frame_count, motion_from_labels, parse_gestures
+from gesturegen.data.synthetic.planner import add_label_noise, plan_gestures, plan_labels
+from gesturegen.data.synthetic.speech import synthesize_speech
+from gesturegen.data.synthetic.style import SpeakerStyle, default_style, speaker_style
+
+__all__ = [
+    "ANNOTATED_CORPUS", "SOURCE_FPS", "UNANNOTATED_CORPUS", "ClipSpec", "SpeakerStyle",
+    "Utterance", "add_label_noise", "assign_splits", "corpus_speakers", "count_syllables",
+    "default_style", "frame_count", "generate_utterance", "hand_shape_params",
+    "motion_from_labels", "parse_gestures", "plan_corpus", "plan_gestures", "plan_labels",
+    "speaker_style", "synthesize_clip", "synthesize_corpora", "synthesize_corpus",
+    "synthesize_speech",
+]  # fmt: skip
