@@ -215,7 +215,7 @@ def test_missing_corpus_or_splits_is_a_user_error(corpora, tmp_path, capsys):
     rc = main(["prepare", str(tmp_path / "o"), "--corpus", f"x={tmp_path / 'nowhere'}"])
     assert rc == 2 and "gesturegen prepare: error:" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
-    with pytest.raises(UserError, match="real-data issue"):
+    with pytest.raises(UserError, match="/models/bert.*not found"):
         prep.check_pretrained_features(DataConfig(text_encoder_path="/models/bert"))
 
 

@@ -5,6 +5,12 @@ Long audio is generated in chunks of ``M + N`` frames at 15 fps; chunk ``k`` sta
 ``k * N`` and is seeded with the last ``M`` frames the previous chunk generated. The ``M``
 frames where two chunks overlap are cross-faded (linear weights ``(j + 1) / (M + 1)`` for the
 new chunk), so joins have no jump. The output has ``round(duration * fps)`` frames.
+
+A generator trained with pretrained text / speech features (checkpoint dims
+``text_feature_dim`` / ``speech_feature_dim`` > 0) gets them from the same local model folders
+(``data.text_encoder_path`` / ``data.speech_encoder_path`` of the checkpoint's config, else the
+folders recorded in the dataset manifest): computed once over the whole input at 15 fps and
+sliced per chunk like the word ids.
 """
 
 from __future__ import annotations
@@ -23,6 +29,12 @@ from gesturegen.config import ExperimentConfig
 from gesturegen.data.audio_features import compute_audio_features, resample_audio
 from gesturegen.data.corpus import WordTiming
 from gesturegen.data.normalization import Normalizer
+from gesturegen.data.pretrained_cache import (
+    SPEECH_FIELD,
+    TEXT_FIELD,
+    PretrainedFeatures,
+    features_for_checkpoint,
+)
 from gesturegen.data.text import Vocabulary, words_to_frames
 from gesturegen.data.windows import gather_windows, sample_offsets, window_audio_samples
 from gesturegen.errors import UserError
@@ -58,10 +70,21 @@ class GenerationResult:
 
 
 class GesturePipeline:
-    """A trained generator plus the data transforms it was trained with."""
+    """A trained generator plus the data transforms it was trained with.
+
+    Args:
+        cfg: the checkpoint's experiment config.
+        generator: the trained generator.
+        normalizer: the dataset's direction-vector normaliser.
+        vocab: the word vocabulary.
+        speakers: speaker names by id.
+        device: torch device string.
+        pretrained: extractors of the pretrained features the generator takes (None: none).
+    """
 
     def __init__(self, cfg: ExperimentConfig, generator: GestureGenerator, normalizer: Normalizer,
-                 vocab: Vocabulary, speakers: Sequence[str], device: str = "cpu"):  # fmt: skip
+                 vocab: Vocabulary, speakers: Sequence[str], device: str = "cpu",
+                 pretrained: PretrainedFeatures | None = None):  # fmt: skip
         self.cfg = cfg
         self.generator = generator.to(device).eval()
         self.normalizer = normalizer
@@ -71,9 +94,19 @@ class GesturePipeline:
         self.schema = load_schema()
         d = cfg.data
         self.fps, self.seed_frames, self.gen_frames = d.fps, d.seed_frames, d.gen_frames
-        if generator.speech_encoder is not None or getattr(generator.text_encoder,
-                                                           "feature_dim", 0):  # fmt: skip
-            log.debug("generator uses pretrained features")
+        self.pretrained = pretrained
+        if self.required_features():
+            log.debug("generator uses pretrained features %s", self.required_features())
+
+    def required_features(self) -> dict[str, int]:
+        """Pretrained fields the generator takes: field name -> width (empty: none)."""
+        out = {}
+        text_dim = int(getattr(self.generator.text_encoder, "feature_dim", 0) or 0)
+        if text_dim > 0:
+            out[TEXT_FIELD] = text_dim
+        if self.generator.speech_encoder is not None:
+            out[SPEECH_FIELD] = int(self.generator.speech_encoder.feature_dim)
+        return out
 
     # -- construction ---------------------------------------------------------------------
     @classmethod
@@ -98,8 +131,15 @@ class GesturePipeline:
 
         vocab_raw = json.loads((run.root / "vocab.json").read_text("utf-8"))
         normalizer = Normalizer.load(run.root / "normalizer.npz")
+        pretrained = None
+        feature_dims = {TEXT_FIELD: dims.text_feature_dim, SPEECH_FIELD: dims.speech_feature_dim}
+        if any(d > 0 for d in feature_dims.values()):
+            manifest_path = run.root / "manifest.json"
+            manifest = (json.loads(manifest_path.read_text("utf-8"))
+                        if manifest_path.is_file() else {})  # fmt: skip
+            pretrained = features_for_checkpoint(cfg.data, manifest, feature_dims, device)
         return cls(cfg, generator, normalizer, Vocabulary.from_json(vocab_raw),
-                   vocab_raw.get("speakers", ["unknown"]), device)  # fmt: skip
+                   vocab_raw.get("speakers", ["unknown"]), device, pretrained)  # fmt: skip
 
     # -- inputs ---------------------------------------------------------------------------
     def speaker_id(self, speaker: str | int | None) -> tuple[int, str]:
@@ -174,12 +214,30 @@ class GesturePipeline:
         starts = np.arange(n_chunks) * n
         chunk_audio = gather_windows(audio, sample_offsets(starts, d), window_audio_samples(d))
         spk_id, spk_name = self.speaker_id(speaker)
+        extra = self._pretrained_features(audio, words, total)
         info = {"labels": table, "speaker": spk_name, "starts": starts.tolist()}
         return self._chunks(starts, feats, word_ids, table_full, chunk_audio, spk_id, seed,
-                            n_out), info  # fmt: skip
+                            n_out, extra), info  # fmt: skip
+
+    def _pretrained_features(self, audio: np.ndarray, words: Sequence[WordTiming],
+                             total: int) -> dict[str, np.ndarray]:  # fmt: skip
+        """``{field: (total, D) float32}`` the generator needs (``audio`` at data.sample_rate)."""
+        needed = self.required_features()
+        if not needed:
+            return {}
+        have = {} if self.pretrained is None else self.pretrained.dims
+        lacking = [f for f in needed if f not in have]
+        if lacking:
+            raise UserError(f"the generator takes pretrained {', '.join(lacking)} but the "
+                            "pipeline has no extractor for them (load it with "
+                            "GesturePipeline.from_checkpoint)")  # fmt: skip
+        out = self.pretrained.clip_features(list(words), audio, self.cfg.data.sample_rate,
+                                            total, self.fps)  # fmt: skip
+        return {f: out[f] for f in needed}
 
     @torch.no_grad()
-    def _chunks(self, starts, feats, word_ids, table, chunk_audio, spk_id, seed, n_out):
+    def _chunks(self, starts, feats, word_ids, table, chunk_audio, spk_id, seed, n_out,
+                extra=None):  # fmt: skip
         m, n = self.seed_frames, self.gen_frames
         window = m + n
         r = self.cfg.data.audio_frames_per_motion_frame
@@ -189,7 +247,10 @@ class GesturePipeline:
         seed_frames = torch.zeros(1, m, j, 3, device=dev)  # the mean pose in model space
         pending = None  # (M, J, 3) tail of the previous chunk, to blend with the next head
         fade = torch.arange(1, m + 1, dtype=torch.float32, device=dev)[:, None, None] / (m + 1)
+        extra = extra or {}
         for k, s in enumerate(starts):
+            pre = {f: torch.from_numpy(np.ascontiguousarray(a[s:s + window][None])).to(dev)
+                   for f, a in extra.items()}  # fmt: skip
             inputs = GeneratorInputs(
                 seed=seed_frames,
                 audio_features=torch.from_numpy(feats[s * r:(s + window) * r][None]).to(dev),
@@ -197,6 +258,8 @@ class GesturePipeline:
                 labels=torch.from_numpy(table[:, s:s + window][None]).to(dev),
                 speaker=torch.tensor([spk_id], device=dev),
                 audio=torch.from_numpy(chunk_audio[k][None].astype(np.float32)).to(dev),
+                text_features=pre.get(TEXT_FIELD),
+                speech_features=pre.get(SPEECH_FIELD),
             )  # fmt: skip
             out = self.generator(inputs).motion[0]  # (window, J, 3)
             head = out[:m]

@@ -21,6 +21,7 @@ from gesturegen.data.batch import ARRAY_FIELDS, OPTIONAL_FIELDS, GestureBatch
 from gesturegen.data.corpus import SPLITS
 from gesturegen.data.normalization import Normalizer
 from gesturegen.data.prepare import FORMAT, FORMAT_VERSION
+from gesturegen.data.pretrained_cache import DIM_KEYS as PRETRAINED_DIM_KEYS
 from gesturegen.errors import UserError
 
 log = logging.getLogger(__name__)
@@ -96,7 +97,8 @@ class PreparedDataset(Dataset):
     pretrained-feature field present): ``motion (T, J, 3) float32``, ``audio (S,) float16``,
     ``audio_features (Ta, F) float16``, ``onsets (Ta,) uint8``, ``words (T,) int32``,
     ``labels (G, T) float32``, scalars ``speaker``, ``corpus``, ``annotated``, ``clip_index``,
-    ``start_frame``.
+    ``start_frame``; when prepared with pretrained encoders also ``text_features (T, Dt)`` /
+    ``speech_features (T, Ds)`` float16 (:func:`collate` makes them float32).
 
     Args:
         root: the prepared dataset folder.
@@ -113,6 +115,8 @@ class PreparedDataset(Dataset):
         folder = self.root / split
         self.fields = [f for f in ITEM_FIELDS + OPTIONAL_FIELDS if (folder / f"{f}.npy").is_file()]
         missing = [f for f in ITEM_FIELDS if f not in self.fields]
+        missing += [f for f, key in PRETRAINED_DIM_KEYS.items()
+                    if int(self.manifest.get(key, 0)) > 0 and f not in self.fields]  # fmt: skip
         if missing:
             raise UserError(f"{folder}: missing arrays {', '.join(missing)}")
         self.corpus = corpus

@@ -11,6 +11,13 @@ Layout of ``OUT`` (one ``.npy`` per field, first axis = window)::
       clips.json         {split: [{clip_id, corpus, dir, n_frames, first_window, n_windows}]}
       train/ val/ test/  motion.npy audio.npy audio_features.npy onsets.npy words.npy labels.npy
                          speaker.npy corpus.npy annotated.npy clip_index.npy start_frame.npy
+                         [text_features.npy speech_features.npy]  (T, D) float16 per window
+
+The optional pretrained fields exist only when ``data.text_encoder_path`` (a local BERT-family
+folder, or ``default`` for the MiniLM bundle) / ``data.speech_encoder_path`` (a local wav2vec
+2.0 folder) is set: per-frame features at ``data.fps`` computed once per clip
+(:mod:`gesturegen.data.pretrained_cache`); the manifest then records ``text_feature_dim`` /
+``speech_feature_dim`` and, under ``pretrained``, each model's folder and file fingerprint.
 
 It streams: pass 1 validates every clip, counts its windows and accumulates the normaliser
 (train split), word and speaker counts; pass 2 recomputes each clip's streams and appends its
@@ -45,6 +52,7 @@ from gesturegen.data.audio_features import (
 )
 from gesturegen.data.corpus import SPLITS, Clip, list_clips, read_clip, read_splits
 from gesturegen.data.normalization import Normalizer, NormalizerAccumulator, clip_directions
+from gesturegen.data.pretrained_cache import PretrainedFeatures, configured_dims
 from gesturegen.data.text import Vocabulary, count_words, words_to_frames
 from gesturegen.data.windows import (
     gather_windows,
@@ -129,15 +137,14 @@ def parse_corpus_arg(text: str) -> CorpusSpec:
 
 
 def check_pretrained_features(cfg: DataConfig) -> dict[str, int]:
-    """Hook for cached pretrained text/speech features: extra field name -> feature dim.
+    """Validate ``data.text_encoder_path`` / ``data.speech_encoder_path``: field name -> dim.
 
-    Nothing is supported yet; a configured encoder path is refused instead of ignored.
+    Reads only each folder's ``config.json`` (no model is loaded); ``{}`` when both are empty.
+
+    Raises:
+        UserError: a configured folder that is missing or not a Hugging Face model folder.
     """
-    for key in ("text_encoder_path", "speech_encoder_path"):
-        if getattr(cfg, key):
-            raise UserError(f"data.{key}={getattr(cfg, key)!r}: pretrained encoder features "
-                            "come with the real-data issue; leave it empty for now")  # fmt: skip
-    return {}
+    return configured_dims(cfg)
 
 
 class _NpyWriter:
@@ -251,13 +258,14 @@ def prepare_dataset(
     out = Path(os.path.abspath(out))
     _check_out(out)
     opened = [_open_corpus(s) for s in specs]
+    features = PretrainedFeatures.from_config(data)  # None unless an encoder path is set
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f"{out.name}.tmp-{os.getpid()}")
     if tmp.exists():
         shutil.rmtree(tmp)
     tmp.mkdir()
     try:
-        result = _prepare_into(tmp, out, specs, opened, cfg, progress)
+        result = _prepare_into(tmp, out, specs, opened, cfg, progress, features)
         _install(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -350,6 +358,7 @@ def _prepare_into(
     opened: list[tuple[dict[str, str], list[str]]],
     cfg: ExperimentConfig,
     progress: bool,
+    features: PretrainedFeatures | None = None,
 ) -> PrepareResult:
     data = cfg.data
     schema = load_schema()
@@ -368,6 +377,8 @@ def _prepare_into(
 
     # -- pass 2: compute every stream per clip and append its windows ------------------------
     specs_by_field = field_specs(data)
+    if features is not None:
+        specs_by_field.update(features.field_specs(t_win))
     writers: dict[str, dict[str, _NpyWriter]] = {}
     clip_lists: dict[str, list[dict]] = {s: [] for s in SPLITS}
     try:
@@ -378,7 +389,7 @@ def _prepare_into(
         with _progress(len(records), "prepare 2/2 write", progress) as bar:
             for rec in records:
                 _write_clip(rec, writers[rec.split], clip_lists[rec.split], specs[rec.corpus],
-                            speaker_ids, vocab, normalizer, data, schema)  # fmt: skip
+                            speaker_ids, vocab, normalizer, data, schema, features)  # fmt: skip
                 bar.update(1)
     finally:
         for ws in writers.values():
@@ -439,6 +450,8 @@ def _prepare_into(
         "skipped": skipped,
         "too_short": too_short,
     }
+    if features is not None:  # absent keys without encoders: unchanged manifests
+        manifest.update(features.manifest_entries())
     _write_json(tmp / "manifest.json", manifest)
     log.info("prepared %s: %s windows from %d clips", out,
              ", ".join(f"{s} {counts[s]}" for s in SPLITS), len(records))  # fmt: skip
@@ -457,6 +470,7 @@ def _write_clip(
     normalizer: Normalizer,
     data: DataConfig,
     schema,
+    features: PretrainedFeatures | None = None,
 ) -> None:
     """Compute one clip's streams at 15 fps / 60 Hz / 16 kHz and append its windows."""
     try:
@@ -478,6 +492,9 @@ def _write_clip(
                                             annotated=clip.annotated)  # (G, K)  # fmt: skip
     except LabelError as exc:
         raise UserError(f"{rec.path / 'labels.tsv'}: {exc}") from None
+    extra = ({} if features is None else
+             features.clip_features(clip.words, clip.audio, clip.sample_rate, rec.n_frames,
+                                    data.fps))  # {field: (K, D)}  # fmt: skip
     all_starts = window_starts(rec.n_frames, t_win, data.stride)
     w = len(all_starts)
     first = writers["motion"].written
@@ -497,6 +514,8 @@ def _write_clip(
         writers["annotated"].append(np.full(n, clip.annotated))
         writers["clip_index"].append(np.full(n, len(clip_list)))
         writers["start_frame"].append(starts)
+        for name, arr in extra.items():
+            writers[name].append(gather_windows(arr, starts, t_win))
     clip_list.append({
         "clip_id": rec.clip_id, "corpus": spec.name, "dir": os.path.abspath(rec.path),
         "n_frames": rec.n_frames, "first_window": first, "n_windows": w,
