@@ -1,0 +1,139 @@
+"""Markdown and CSV tables of evaluation reports (the paper's layout: methods as rows, metrics
+as columns, one block of columns per corpus)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from collections.abc import Sequence
+
+# (column title, key path inside a report row, digits)
+METRIC_COLUMNS: tuple[tuple[str, tuple[str, ...], int], ...] = (
+    ("FGD ↓", ("fgd",), 3),
+    ("Diversity ↑", ("diversity",), 3),
+    ("MAJE ↓", ("maje",), 4),
+    ("BC ↑", ("bc",), 3),
+    ("Control acc. ↑", ("control", "accuracy"), 3),
+)
+CSV_FIELDS = (
+    "variant", "corpus", "annotated", "n_clips", "n_windows", "fgd", "diversity",
+    "diversity_std", "maje", "mpjpe", "bc_emage", "bc_ha2g", "bc_beat2022",
+    "control_accuracy", "control_macro_f1", "control_majority_rate",
+    "control_ceiling_accuracy",
+)  # fmt: skip
+
+
+def lookup(row: dict | None, path: Sequence[str]):
+    """``row[path[0]][path[1]]...`` or ``None`` where any level is missing."""
+    x = row
+    for key in path:
+        if not isinstance(x, dict) or key not in x:
+            return None
+        x = x[key]
+    return x
+
+
+def fmt(value, digits: int = 3) -> str:
+    """A number for a table cell (``-`` for missing or non-finite values)."""
+    if value is None or isinstance(value, bool):
+        return "-"
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return str(value)
+    if not math.isfinite(v):
+        return "-"
+    if v != 0 and abs(v) < 10 ** (-digits):
+        return f"{v:.2e}"
+    return f"{v:.{digits}f}"
+
+
+def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    """A GitHub-flavoured Markdown table."""
+    lines = ["| " + " | ".join(header) + " |", "| " + " | ".join("---" for _ in header) + " |"]
+    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _cells(row: dict | None, ceiling: dict | None = None) -> list[str]:
+    out = []
+    for _title, path, digits in METRIC_COLUMNS:
+        cell = fmt(lookup(row, path), digits)
+        if path == ("control", "accuracy") and ceiling is not None and cell != "-":
+            cell += f" (ceil. {fmt(lookup(ceiling, path), digits)})"
+        out.append(cell)
+    return out
+
+
+def comparison_table(methods: Sequence[tuple[str, dict]], corpora: Sequence[str],
+                     gt_report: dict | None = None) -> str:  # fmt: skip
+    """Rows ``GT`` (from ``gt_report``, if given) and one per ``(name, report)``.
+
+    Args:
+        methods: ``(row title, evaluation report)`` pairs.
+        corpora: corpus names, one block of columns each.
+        gt_report: the report whose ground-truth rows form the ``GT`` line.
+    """
+    header = ["Method"]
+    for c in corpora:
+        header += [f"{c} {title}" for title, _, _ in METRIC_COLUMNS]
+    rows = []
+    if gt_report is not None:
+        line = ["GT"]
+        for c in corpora:
+            line += _cells(lookup(gt_report, ("corpora", c, "rows", "ground_truth")))
+        rows.append(line)
+    for name, rep in methods:
+        line = [name]
+        for c in corpora:
+            line += _cells(lookup(rep, ("corpora", c, "rows", "model")),
+                           lookup(rep, ("corpora", c, "rows", "ground_truth")))  # fmt: skip
+        rows.append(line)
+    return markdown_table(header, rows)
+
+
+def evaluation_table(report: dict, name: str = "model") -> str:
+    """The Markdown table of one report: rows GT and ``name``, columns per corpus."""
+    corpora = list(report.get("corpora", {}))
+    card = report.get("config_card", {})
+    table = comparison_table([(name, report)], corpora, gt_report=report)
+    note = (
+        f"\n\nsplit {card.get('split')}, seed {card.get('seed')}, {card.get('n_clips')} "
+        f"clips, {card.get('n_windows')} windows; BC = {card.get('beat_default')} variant; "
+        "control accuracy over categorical groups (ceil. = recogniser on ground truth)"
+    )
+    return table + note
+
+
+def csv_rows(variant: str, report: dict) -> list[dict]:
+    """One flat row per corpus of ``report`` (fields :data:`CSV_FIELDS`)."""
+    out = []
+    for corpus, sec in report.get("corpora", {}).items():
+        model = sec["rows"]["model"]
+        gt = sec["rows"]["ground_truth"]
+        out.append({
+            "variant": variant, "corpus": corpus, "annotated": sec.get("annotated"),
+            "n_clips": sec.get("n_clips"), "n_windows": sec.get("n_windows"),
+            "fgd": model.get("fgd"), "diversity": model.get("diversity"),
+            "diversity_std": lookup(model, ("diversity_repeats", "std")),
+            "maje": model.get("maje"), "mpjpe": model.get("mpjpe"),
+            "bc_emage": lookup(model, ("beat_consistency", "emage")),
+            "bc_ha2g": lookup(model, ("beat_consistency", "ha2g")),
+            "bc_beat2022": lookup(model, ("beat_consistency", "beat2022")),
+            "control_accuracy": lookup(model, ("control", "accuracy")),
+            "control_macro_f1": lookup(model, ("control", "macro_f1")),
+            "control_majority_rate": lookup(model, ("control", "majority_rate")),
+            "control_ceiling_accuracy": lookup(gt, ("control", "accuracy")),
+        })  # fmt: skip
+    return out
+
+
+def to_csv(rows: Sequence[dict], fields: Sequence[str] = CSV_FIELDS) -> str:
+    """CSV text of ``rows`` (missing values as empty cells)."""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(fields), extrasaction="ignore", lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in fields})
+    return buf.getvalue()

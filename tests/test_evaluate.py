@@ -1,0 +1,191 @@
+"""Embedder stage and ``gesturegen evaluate`` on the shared tiny run (conftest ``tiny_run``)."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+from gesturegen.checkpoint import RunDir
+from gesturegen.cli import main
+from gesturegen.config import load_config
+from gesturegen.data import dataset as ds
+from gesturegen.evaluation.clips import clip_windows, load_eval_clip
+from gesturegen.evaluation.evaluate import BEAT_VARIANT_NAMES, evaluate, select_clips
+from gesturegen.evaluation.models import load_embedder, load_recognizer
+from gesturegen.evaluation.report import fmt, markdown_table
+from gesturegen.labels import load_schema
+from gesturegen.runtime import file_sha1
+from gesturegen.training.run import stages_for
+
+ROWS = ("ground_truth", "model")
+
+
+def _numbers(x):
+    """Every float/int leaf of a nested report section."""
+    if isinstance(x, dict):
+        for v in x.values():
+            yield from _numbers(v)
+    elif isinstance(x, list):
+        for v in x:
+            yield from _numbers(v)
+    elif isinstance(x, (int, float)) and not isinstance(x, bool):
+        yield x
+
+
+@pytest.fixture(scope="module")
+def evaluated(tiny_run, tmp_path_factory):
+    """``gesturegen evaluate`` through the CLI: (report dict, printed stdout, report path)."""
+    _, data, run = tiny_run
+    out = tmp_path_factory.mktemp("evaluate") / "reports" / "report.json"
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = main(["evaluate", "--checkpoint", str(run), "--data", str(data), "--out", str(out),
+                   "--seed", "3", "--diversity-repeats", "5"])  # fmt: skip
+    assert rc == 0
+    return json.loads(out.read_text()), buf.getvalue(), out
+
+
+def test_embedder_stage_writes_both_networks(tiny_run):
+    _, _, run_dir = tiny_run
+    run = RunDir(run_dir)
+    cfg = run.config()
+    assert "embedder" in stages_for("all", cfg)
+    assert run.has_weights("embedder") and run.has_weights("recognizer")
+    info = run.meta()["stages"]["embedder"]
+    assert info["step"] > 0 and info["recognizer"]["step"] > 0
+    assert (run.root / "logs" / "embedder.csv").is_file()
+    assert (run.root / "logs" / "recognizer.csv").is_file()
+    n_joints = run.meta()["dims"]["n_joints"]
+    emb = load_embedder(run, cfg, n_joints)
+    x = torch.randn(3, cfg.data.gen_frames, n_joints, 3)
+    mu = emb.encode(x)
+    assert mu.shape == (3, cfg.embedder.latent)
+    emb.train()  # features are the mean: same in train mode, per sample
+    assert torch.allclose(emb.encode(x), mu)
+    assert torch.allclose(emb.encode(x[:1]), mu[:1], atol=1e-6)
+    rec = load_recognizer(run, cfg, n_joints)
+    pred = rec.predict(torch.randn(1, 20, n_joints, 3))
+    assert pred.shape == (1, len(load_schema().categorical_groups), 20)
+
+
+def test_embedder_stage_skips_recognizer_without_annotated_corpus(tiny_run, tmp_path, caplog):
+    from gesturegen.data.prepare import prepare_dataset
+    from gesturegen.training.run import train
+
+    corpus, _, _ = tiny_run
+    cfg = load_config(None, [
+        "embedder.latent=8", "embedder.channels=[8,8]", "embedder.norm_groups=4",
+        "embedder.fc_hidden=16", "embedder.decoder_hidden=8", "embedder.decoder_layers=1",
+        "train.embedder.epochs=1", "train.embedder.steps_per_epoch=1",
+        "train.embedder.batch_size=8",
+    ])  # fmt: skip
+    prepare_dataset(tmp_path / "data", [("bige", corpus / "bige")], cfg, progress=False)
+    caplog.set_level("INFO")
+    train(tmp_path / "run", tmp_path / "data", cfg, "embedder")
+    run = RunDir(tmp_path / "run")
+    assert run.has_weights("embedder")
+    assert not run.has_weights("recognizer")
+    assert run.meta()["stages"]["embedder"]["recognizer"] is None
+    assert "recogniser is skipped" in caplog.text
+
+
+def test_report_has_every_section(evaluated, tiny_run):
+    report, _, _ = evaluated
+    _, data, run = tiny_run
+    card = report["config_card"]
+    assert card["checkpoint_sha1"] == file_sha1(run / "generator.safetensors")
+    assert card["embedder_sha1"] == file_sha1(run / "embedder.safetensors")
+    assert card["data_manifest_sha1"] == file_sha1(data / "manifest.json")
+    assert card["split"] == "test" and card["seed"] == 3
+    assert card["package_version"]
+    n_test = len(ds.load_clips(data)["test"])
+    assert card["n_samples"] == card["n_clips"] == n_test
+    assert card["n_windows"] == sum(c["n_windows"] for c in report["corpora"].values()) > 0
+    assert set(report["corpora"]) == {"saga", "bige"}
+    assert report["corpora"]["saga"]["annotated"] and not report["corpora"]["bige"]["annotated"]
+    for sec in report["corpora"].values():
+        gt, model = sec["rows"]["ground_truth"], sec["rows"]["model"]
+        assert gt["fgd"] == 0.0 and gt["maje"] == 0.0  # by definition
+        assert model["fgd"] > 0 and model["maje"] > 0
+        for row in (gt, model):
+            assert row["diversity"] > 0
+            assert row["diversity_repeats"]["n"] == 5 and row["diversity_repeats"]["std"] >= 0
+            assert set(row["beat_consistency"]) == set(BEAT_VARIANT_NAMES)
+            assert row["bc"] == row["beat_consistency"]["emage"]
+            for v in row["beat_consistency"].values():
+                assert v is None or 0.0 <= v <= 1.0
+        assert all(math.isfinite(x) for x in _numbers(sec))
+        if sec["annotated"]:
+            for row in (gt, model):  # gt: the recogniser's ceiling on ground truth
+                c = row["control"]
+                assert 0.0 <= c["accuracy"] <= 1.0 and 0.0 <= c["macro_f1"] <= 1.0
+                assert 0.0 < c["majority_rate"] <= 1.0
+                assert "phase_right" in c["per_group"] and "entity_occurrence" not in c[
+                    "per_group"]  # fmt: skip
+        else:
+            assert gt["control"] is None and model["control"] is None
+
+
+def test_markdown_table_is_printed(evaluated):
+    _, text, _ = evaluated
+    lines = [ln for ln in text.splitlines() if ln.startswith("|")]
+    assert lines[0].startswith("| Method |") and "saga FGD" in lines[0] and "bige BC" in lines[0]
+    assert lines[2].startswith("| GT | 0.000 |")
+    assert len(lines) == 4  # header, rule, GT, model
+    assert "ceil." in lines[3]
+
+
+def test_evaluate_twice_gives_identical_numbers(evaluated, tiny_run):
+    report, _, _ = evaluated
+    _, data, run = tiny_run
+    again = evaluate(run, data, seed=3, diversity_repeats=5, progress=False)
+    assert again["corpora"] == report["corpora"]
+    assert again["config_card"] == report["config_card"]
+
+
+def test_ground_truth_windows_equal_the_prepared_windows(tiny_run):
+    _, data, run = tiny_run
+    cfg = RunDir(run).config()
+    entry = ds.load_clips(data)["test"][0]
+    clip = load_eval_clip(entry, cfg, ds.load_normalizer(data), load_schema())
+    starts = clip_windows(len(clip.gt_directions), cfg)
+    assert len(starts) == entry["n_windows"]
+    prepared = ds.PreparedDataset(data, "test")
+    for k, s in enumerate(starts):
+        window = prepared[entry["first_window"] + k]["motion"]
+        mine = clip.gt_directions[s : s + cfg.data.window_frames]
+        np.testing.assert_allclose(mine, window, atol=1e-4)
+
+
+def test_missing_embedder_exits_2_naming_the_file(tiny_run, tmp_path, capsys):
+    _, data, run = tiny_run
+    broken = tmp_path / "run"
+    shutil.copytree(run, broken, ignore=shutil.ignore_patterns("embedder.safetensors", "state",
+                                                               "tb", "logs"))  # fmt: skip
+    out = tmp_path / "report.json"
+    rc = main(["evaluate", "--checkpoint", str(broken), "--data", str(data), "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2
+    assert len(err) == 1 and "embedder.safetensors" in err[0] and "Traceback" not in err[0]
+    assert not out.exists()
+
+
+def test_select_clips_caps_per_corpus():
+    clips = [{"corpus": c, "clip_id": str(i)} for i, c in enumerate("aabbba")]
+    got = select_clips(clips, 2)
+    assert [c["clip_id"] for c in got] == ["0", "1", "2", "3"]
+    assert select_clips(clips, None) == clips
+
+
+def test_table_helpers():
+    assert fmt(None) == "-" and fmt(float("nan")) == "-" and fmt(0.5, 2) == "0.50"
+    assert fmt(1e-6, 3) == "1.00e-06"
+    table = markdown_table(["a", "b"], [["1", "2"]])
+    assert table.splitlines() == ["| a | b |", "| --- | --- |", "| 1 | 2 |"]
