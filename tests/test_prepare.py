@@ -322,7 +322,10 @@ def test_normalizer_streaming_fit_and_round_trip(tmp_path):
     acc2.update(allx)
     np.testing.assert_allclose(acc2.finalize().mean, allx.mean(0), rtol=1e-5)
     np.testing.assert_allclose(norm.mean[:, :2], np.concatenate(chunks).mean(0)[:, :2], rtol=1e-5)
-    np.testing.assert_allclose(norm.std[:, :2], np.concatenate(chunks).std(0)[:, :2], rtol=1e-5)
+    # one angular scale: std_j = s * bone_length_j, s = pooled std of unit directions
+    lengths = UPPER_BODY.bone_lengths.astype(np.float64)[:, None]
+    s = np.sqrt((np.concatenate(chunks).var(0) / lengths**2).mean())
+    np.testing.assert_allclose(norm.std, np.broadcast_to(s * lengths, (53, 3)), rtol=1e-5)
     x = rng.normal(size=(4, 53, 3)).astype(np.float32)
     np.testing.assert_allclose(norm.denormalize(norm.normalize(x)), x, atol=1e-5)
     xt = torch.from_numpy(x)

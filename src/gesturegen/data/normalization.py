@@ -39,7 +39,7 @@ def _is_torch(x: Any) -> bool:
 
 
 class Normalizer:
-    """Per-joint, per-axis standardisation of direction vectors ``(..., J, 3)``.
+    """Standardisation of direction vectors ``(..., J, 3)``: ``(x - mean) / std``.
 
     Args:
         mean: ``(J, 3)`` mean of the training directions.
@@ -123,8 +123,19 @@ class NormalizerAccumulator:
         self.m2 = self.m2 + m2_b + delta**2 * (self.count * n / total)
         self.count = total
 
-    def finalize(self) -> Normalizer:
-        """The fitted :class:`Normalizer` (population std, floored)."""
+    def finalize(self, skeleton: Skeleton = UPPER_BODY) -> Normalizer:
+        """The fitted :class:`Normalizer`: per-coordinate mean, one angular scale.
+
+        The scale of bone ``j`` is ``s * length_j`` where ``s`` is the pooled standard
+        deviation of the *unit* direction vectors over all bones and axes. So every bone's
+        direction error counts alike whatever its length, and nearly constant coordinates
+        (the spine, a finger that barely moves) are not blown up to unit variance, which a
+        per-coordinate standard deviation would do (tracking noise would then dominate the
+        losses).
+        """
         if self.count == 0:
             raise ValueError("no frames to fit the normaliser on")
-        return Normalizer(self.mean, np.sqrt(self.m2 / self.count))
+        lengths = np.asarray(skeleton.bone_lengths, np.float64)[: self.mean.shape[0], None]
+        unit_var = (self.m2 / self.count) / np.maximum(lengths, 1e-12) ** 2
+        scale = float(np.sqrt(max(unit_var.mean(), 1e-12)))
+        return Normalizer(self.mean, np.broadcast_to(scale * lengths, self.mean.shape).copy())
