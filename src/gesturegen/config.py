@@ -318,6 +318,51 @@ class TrainConfig:
 
 
 @dataclass(frozen=True)
+class TrackingConfig:
+    """``gesturegen track``: MediaPipe Holistic options, smoothing, scene cuts, quality control.
+
+    Confidences are per joint in [0, 1] (MediaPipe visibility for the body, hand presence for
+    the hands). Speeds are in skeleton units per second (template bone lengths: shoulder to
+    wrist 0.225).
+    """
+
+    min_detection_confidence: float = 0.5  # MediaPipe person / hand detection threshold
+    min_tracking_confidence: float = 0.5  # MediaPipe landmark tracking threshold
+    max_frame_side: int = 1280  # frames with a longer side are downscaled first (0 = never)
+    smooth_window: int = 5  # centred moving average over frames (odd; 1 = off)
+    scene_threshold: float = 0.1  # mean |grey difference| (0-1) of downscaled frames at a cut
+    scene_grid: int = 32  # frames are averaged to scene_grid x scene_grid grey cells
+    min_clip_seconds: float = 3.0  # scenes shorter than this are dropped
+    min_visibility: float = 0.5  # a joint counts as tracked at this confidence
+    required_joints: tuple[str, ...] = (
+        "neck", "nose", "head_top", "left_shoulder", "right_shoulder",
+        "left_elbow", "right_elbow", "left_wrist", "right_wrist",
+    )  # fmt: skip
+    low_confidence: float = 0.5  # a frame is low-confidence below this mean joint confidence
+    static_speed: float = 0.03  # static below this mean speed of the tracked joints (units/s)
+    max_missing_body: float = 0.2  # most share of frames with a required joint untracked
+    max_missing_hands: float = 0.5  # most share of frames with a hand missing
+    max_low_confidence: float = 0.5  # most share of low-confidence frames
+    max_static: float = 0.9  # most share of static frames
+
+    def __post_init__(self) -> None:
+        shares = ("min_detection_confidence", "min_tracking_confidence", "min_visibility",
+                  "low_confidence", "max_missing_body", "max_missing_hands",
+                  "max_low_confidence", "max_static")  # fmt: skip
+        for name in shares:
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ConfigError(f"tracking.{name} must be in [0, 1], got {getattr(self, name)}")
+        if self.smooth_window < 1 or self.smooth_window % 2 != 1:
+            raise ConfigError(f"tracking.smooth_window must be odd and >= 1, got "
+                              f"{self.smooth_window}")  # fmt: skip
+        if self.max_frame_side < 0 or self.scene_grid < 2:
+            raise ConfigError("tracking.max_frame_side must be >= 0 and tracking.scene_grid >= 2")
+        if self.scene_threshold <= 0 or self.min_clip_seconds <= 0 or self.static_speed < 0:
+            raise ConfigError("tracking.scene_threshold and tracking.min_clip_seconds must be "
+                              "positive, tracking.static_speed >= 0")  # fmt: skip
+
+
+@dataclass(frozen=True)
 class ExperimentConfig:
     name: str = "default"
     data: DataConfig = field(default_factory=DataConfig)
@@ -330,6 +375,7 @@ class ExperimentConfig:
     loss: LossConfig = field(default_factory=LossConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)
 
 
 def load_config(path: str | Path | None = None, overrides: Sequence[str] = ()) -> ExperimentConfig:
