@@ -8,7 +8,7 @@ import logging
 from gesturegen.config import load_config
 
 NAME = "train"
-HELP = "train the stages (codec, apn, generator) on a prepared dataset"
+HELP = "train the stages (codec, apn, embedder, generator) on a prepared dataset"
 log = logging.getLogger(__name__)
 
 
@@ -16,7 +16,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("run", metavar="RUN", help="checkpoint directory to create or resume")
     p.add_argument("--data", required=True, help="prepared dataset (gesturegen prepare)")
     p.add_argument("--config", help="experiment YAML (e.g. configs/tiny.yaml)")
-    p.add_argument("--stage", default="all", help="codec | apn | generator | all (default)")
+    p.add_argument("--stage", default="all", help="codec | apn | embedder | generator | all (default)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run exactly")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config value, e.g. train.generator.lr=1e-4")  # fmt: skip
