@@ -31,7 +31,7 @@ demo: $(STAMP)
 
 test: $(DEVSTAMP)
 	$(VENV)/bin/ruff check src tests benchmarks
-	$(PY) -m pytest -q -n 2 tests
+	$(PY) -m pytest -q -n 2 --dist loadgroup tests
 
 clean:
 	rm -rf $(VENV) demo_out .pytest_cache

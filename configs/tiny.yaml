@@ -1,6 +1,9 @@
 # Smoke / test configuration: every stage trains on the demo corpus in a few minutes on 2 CPU
 # cores. Same architecture as paper.yaml, narrow widths.
 name: tiny
+# Half the samples come from the annotated corpus (the paper: 1 of 5), so that label control
+# is learned from the small demo corpus within minutes.
+data: {annotated_ratio: 0.5}
 codec: {channels: 32, res_channels: 16, n_res_blocks: 1, codebook_size: 64, code_dim: 4,
         top_tokens: 4, bottom_tokens: 8}
 audio_codec: {channels: 16, res_channels: 8, n_res_blocks: 1, codebook_size: 32, code_dim: 4,
@@ -30,9 +33,9 @@ model:
   speaker_proj_dim: 16
   speaker_channels: 16
 train:
-  codec: {epochs: 8, batch_size: 64, lr: 2.0e-3, patience: 0, checkpoint_every: 200}
-  apn: {epochs: 6, batch_size: 64, lr: 2.0e-3, patience: 0, checkpoint_every: 200}
-  embedder: {epochs: 8, batch_size: 64, lr: 2.0e-3, patience: 0, checkpoint_every: 200}
-  generator: {epochs: 12, batch_size: 32, lr: 1.0e-3, patience: 0, checkpoint_every: 200}
-  gan_warmup_epochs: 4
-  dropout_every: 4
+  codec: {epochs: 6, batch_size: 64, lr: 2.0e-3, patience: 0, checkpoint_every: 200}
+  apn: {epochs: 4, batch_size: 64, lr: 2.0e-3, patience: 0, checkpoint_every: 200}
+  embedder: {epochs: 6, batch_size: 64, lr: 2.0e-3, patience: 0, checkpoint_every: 200}
+  generator: {epochs: 24, batch_size: 32, lr: 1.0e-3, patience: 0, checkpoint_every: 200}
+  gan_warmup_epochs: 16
+  dropout_every: 8

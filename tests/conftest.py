@@ -33,7 +33,8 @@ def _single_thread():
 def tiny_run(tmp_path_factory):
     """A synthetic corpus, its prepared dataset and a tiny model trained on it (all stages).
 
-    Shared by the pipeline/generation tests: about a minute on 2 cores.
+    Shared by the pipeline, steering and evaluation tests (one xdist group): about three
+    minutes on one core.
     Returns ``(corpus_dir, data_dir, run_dir)``.
     """
     from gesturegen.config import load_config
@@ -42,12 +43,9 @@ def tiny_run(tmp_path_factory):
     from gesturegen.training.run import train
 
     root = tmp_path_factory.mktemp("tiny_run")
-    synthesize_corpora(root / "corpus", annotated_clips=8, unannotated_clips=8, speakers=2,
-                       seconds=12.0, seed=0, progress=False)  # fmt: skip
-    cfg = load_config(ROOT / "configs" / "tiny.yaml", [
-        "train.codec.epochs=3", "train.apn.epochs=2", "train.embedder.epochs=2",
-        "train.generator.epochs=4", "train.gan_warmup_epochs=2",
-    ])  # fmt: skip
+    synthesize_corpora(root / "corpus", annotated_clips=16, unannotated_clips=16, speakers=4,
+                       seconds=16.0, seed=0, progress=False)  # fmt: skip
+    cfg = load_config(ROOT / "configs" / "tiny.yaml", ["train.embedder.epochs=3"])
     corpora = [("saga", root / "corpus" / "saga"), ("bige", root / "corpus" / "bige")]
     prepare_dataset(root / "data", corpora, cfg, progress=False)
     train(root / "run", root / "data", cfg, "all")

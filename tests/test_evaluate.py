@@ -24,6 +24,8 @@ from gesturegen.labels import load_schema
 from gesturegen.runtime import file_sha1
 from gesturegen.training.run import stages_for
 
+pytestmark = pytest.mark.xdist_group("tiny_run")
+
 ROWS = ("ground_truth", "model")
 
 

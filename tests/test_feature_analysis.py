@@ -20,6 +20,8 @@ from gesturegen.evaluation.feature_analysis import interval_bounds, l1_distance,
 from gesturegen.evaluation.variance_stats import fit_group_effects, mean_ci, stars
 from gesturegen.labels import load_schema
 
+pytestmark = pytest.mark.xdist_group("tiny_run")
+
 
 @pytest.fixture(scope="module")
 def analysis(tiny_run, tmp_path_factory):

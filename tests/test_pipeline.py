@@ -11,6 +11,8 @@ from gesturegen.cli import main
 from gesturegen.data.corpus import read_clip, read_splits
 from gesturegen.pipeline import GesturePipeline
 
+pytestmark = pytest.mark.xdist_group("tiny_run")
+
 
 @pytest.fixture(scope="module")
 def pipe_and_clip(tiny_run):
