@@ -23,6 +23,7 @@ def run_apn_stage(fabric, run: RunDir, data: TrainingData, cfg: ExperimentConfig
                         "split (or set model.use_label_predictor=false)")  # fmt: skip
     dims = data.dims()
     st, lw = cfg.train.apn, cfg.loss
+    data.reset_consumed()
     codec, _, _ = load_frozen(run, cfg, dims, "apn")
     codec.to(fabric.device)
     predictor = builders.build_label_predictor(cfg, dims, codec)
@@ -73,6 +74,7 @@ def run_apn_stage(fabric, run: RunDir, data: TrainingData, cfg: ExperimentConfig
     loop.fit(lambda e, s: data.train_loader(st, e, s, annotated_only=True),
              data.steps_per_epoch(st, annotated_only=True), train_step, validate)  # fmt: skip
     loop.restore_best()
+    loop.write_rank_record(data.consumed)
     if fabric.global_rank == 0:
         run.save_weights("label_predictor", predictor)
         run.update_stage("apn", _summary(loop))

@@ -1,4 +1,12 @@
-"""Stage 1: the motion codec VQ_G (and the audio codec VQ_A) by reconstruction + commitment."""
+"""Stage 1: the motion codec VQ_G (and the audio codec VQ_A) by reconstruction + commitment.
+
+Training windows overlap (a new window every ``data.stride`` frames), so each window's full
+audio would show every sample to the audio codec ``T / stride`` times per epoch. The audio
+codec, which treats 0.25 s chunks independently, is therefore trained on the whole chunks that
+fit in the first ``data.stride`` frames of each window (at least one chunk): about one pass over
+the corpus audio per epoch, several times cheaper, and without the zero-padded partial chunk
+at the window end. The motion codec sees the whole window.
+"""
 
 from __future__ import annotations
 
@@ -21,10 +29,23 @@ def _crop(motion: torch.Tensor, window: int) -> torch.Tensor:
     return motion[:, :t]
 
 
+def audio_crop(audio: torch.Tensor, cfg: ExperimentConfig, chunk: int) -> torch.Tensor:
+    """The audio-codec training crop of window audio: ``(B, S) -> (B, k * chunk)``.
+
+    ``k = max(1, stride_samples // chunk)`` whole chunks from the window start, where
+    ``stride_samples = data.stride * sample_rate / fps`` (never more than the window holds).
+    """
+    d = cfg.data
+    stride_samples = d.stride * d.sample_rate // d.fps
+    k = max(1, min(stride_samples, audio.shape[1]) // chunk)
+    return audio[:, : k * chunk]
+
+
 def run_codec_stage(fabric, run: RunDir, data: TrainingData, cfg: ExperimentConfig,
                     resume: bool) -> dict:  # fmt: skip
     dims = data.dims()
     st, lw = cfg.train.codec, cfg.loss
+    data.reset_consumed()
     codec = builders.build_codec(cfg, dims)
     modules = {"codec": codec}
     if cfg.model.use_audio_codec:
@@ -49,7 +70,7 @@ def run_codec_stage(fabric, run: RunDir, data: TrainingData, cfg: ExperimentConf
             lw.codec_recon * rec + lw.codec_velocity * vel + lw.codec_commitment * out.commit_loss
         )
         if "audio_codec" in wrapped:
-            a = wrapped["audio_codec"](batch.audio)
+            a = wrapped["audio_codec"](audio_crop(batch.audio, cfg, modules["audio_codec"].chunk))
             a_rec = huber(a.recon, a.target, lw.huber_delta)
             a_spec = spectral_loss(a.recon, a.target)
             terms.update(audio_recon=a_rec, audio_spectral=a_spec, audio_commit=a.commit_loss)
@@ -79,6 +100,7 @@ def run_codec_stage(fabric, run: RunDir, data: TrainingData, cfg: ExperimentConf
     loop.fit(lambda e, s: data.train_loader(st, e, s), data.steps_per_epoch(st), train_step,
              validate)  # fmt: skip
     loop.restore_best()
+    loop.write_rank_record(data.consumed)
     if fabric.global_rank == 0:
         for name, m in modules.items():
             run.save_weights(name, m)
@@ -90,4 +112,5 @@ def run_codec_stage(fabric, run: RunDir, data: TrainingData, cfg: ExperimentConf
 def _summary(loop: StageLoop) -> dict:
     s = loop.state
     return {"step": s.step, "epochs": s.epoch, "best_epoch": s.best_epoch + 1,
-            "best_val_loss": s.best_val, "history": s.history}  # fmt: skip
+            "best_val_loss": s.best_val, "bad_epochs": s.bad_epochs,
+            "history": s.history}  # fmt: skip

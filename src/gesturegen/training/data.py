@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import logging
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -14,10 +15,33 @@ from gesturegen.data.batch import GestureBatch
 from gesturegen.errors import UserError
 from gesturegen.models.builders import ModelDims
 
+log = logging.getLogger(__name__)
+
+
+class _RecordingDataset(torch.utils.data.Dataset):
+    """A dataset view that appends every index it serves to ``sink`` (``num_workers=0``)."""
+
+    def __init__(self, dataset: torch.utils.data.Dataset, sink: list[int]) -> None:
+        self.dataset = dataset
+        self.sink = sink
+
+    def __len__(self) -> int:
+        return len(self.dataset)
+
+    def __getitem__(self, i: int):
+        self.sink.append(int(i))
+        return self.dataset[i]
+
 
 @dataclass
 class TrainingData:
-    """A prepared dataset opened for training (rank-aware)."""
+    """A prepared dataset opened for training (rank-aware).
+
+    Attributes:
+        record: when True, training loaders append the dataset indices they serve to
+            ``consumed`` (exact with ``num_workers=0``; used by the per-rank record).
+        consumed: indices served since the last :meth:`reset_consumed`, in order.
+    """
 
     root: Path
     cfg: ExperimentConfig
@@ -25,13 +49,21 @@ class TrainingData:
     vocab: dict
     rank: int = 0
     world_size: int = 1
+    record: bool = False
+    consumed: list[int] = field(default_factory=list)
 
     @classmethod
-    def open(cls, root: str | Path, cfg: ExperimentConfig, rank: int = 0, world_size: int = 1):
+    def open(cls, root: str | Path, cfg: ExperimentConfig, rank: int = 0, world_size: int = 1,
+             record: bool = False):  # fmt: skip
         root = Path(root)
         if not (root / "manifest.json").is_file():
             raise UserError(f"{root / 'manifest.json'}: missing (run `gesturegen prepare` first)")
-        return cls(root, cfg, ds.load_manifest(root), ds.load_vocab(root), rank, world_size)
+        return cls(root, cfg, ds.load_manifest(root), ds.load_vocab(root), rank, world_size,
+                   record)  # fmt: skip
+
+    def reset_consumed(self) -> None:
+        """Forget the recorded indices (a stage starts)."""
+        self.consumed.clear()
 
     # -- dimensions -----------------------------------------------------------------------
     def dims(self) -> ModelDims:
@@ -75,6 +107,10 @@ class TrainingData:
                                         world_size=self.world_size)  # fmt: skip
         sampler.set_epoch(epoch)
         sampler.start_offset = start_batch * stage.batch_size
+        if self.record:
+            if self.cfg.train.num_workers:
+                log.warning("recording consumed indices needs train.num_workers=0")
+            dataset = _RecordingDataset(dataset, self.consumed)
         return torch.utils.data.DataLoader(
             dataset, batch_size=stage.batch_size, sampler=sampler, collate_fn=ds.collate,
             num_workers=self.cfg.train.num_workers, drop_last=True,

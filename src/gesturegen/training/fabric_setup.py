@@ -9,12 +9,36 @@ from gesturegen.config import TrainConfig
 
 log = logging.getLogger(__name__)
 
+THREADS_ENV = "GESTUREGEN_THREADS"  # torch intra-op threads per training process (CPU)
+
+
+def cpu_threads(local_processes: int = 1) -> int:
+    """Intra-op threads for one CPU training process.
+
+    ``GESTUREGEN_THREADS`` wins when set; else an explicit ``OMP_NUM_THREADS`` is respected
+    (returns torch's current count); else ``cpu_count // local_processes``, except that 2 or
+    fewer cores per process give 1 thread. The small models of the CPU configs gain little from
+    intra-op parallelism, while OpenMP threads that share busy cores with other processes wait
+    for each other at every operator (measured: a tiny-config generator step 16x slower with 2
+    threads than with 1 on a loaded 2-core machine).
+    """
+    import torch
+
+    env = os.environ.get(THREADS_ENV, "").strip()
+    if env:
+        return max(1, int(env))
+    if os.environ.get("OMP_NUM_THREADS"):
+        return torch.get_num_threads()
+    per_process = (os.cpu_count() or 1) // max(1, local_processes)
+    return 1 if per_process <= 2 else per_process
+
 
 def make_fabric(cfg: TrainConfig):
     """Create and launch a Fabric for the training config.
 
     Under ``torchrun`` (or SLURM) the process group comes from the environment; otherwise
-    Fabric starts the extra local processes itself when ``devices > 1``.
+    Fabric starts the extra local processes itself when ``devices > 1``. On CPU the torch
+    thread count is set by :func:`cpu_threads`.
     """
     import torch
     from lightning.fabric import Fabric
@@ -38,6 +62,9 @@ def make_fabric(cfg: TrainConfig):
         precision=precision,
     )
     fabric.launch()
+    if accelerator == "cpu":
+        local = int(os.environ.get("LOCAL_WORLD_SIZE", cfg.devices if world > 1 else 1))
+        torch.set_num_threads(cpu_threads(local))
     if fabric.world_size > 1 and fabric.global_rank == 0:
         log.info("distributed training: %d processes (%s)", fabric.world_size, strategy)
     os.environ.setdefault("GESTUREGEN_RANK", str(fabric.global_rank))

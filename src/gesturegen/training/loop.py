@@ -4,20 +4,31 @@ Every stage (codec, apn, generator, ...) gives the loop a ``train_step`` and a `
 function; the loop owns the step counter, the schedule of checkpoints, metric logging (CSV +
 TensorBoard), early stopping with restore of the best epoch, and exact resume: model and
 optimiser states, epoch, batch offset inside the epoch (the sampler skips what was consumed)
-and the torch/Python RNG states are saved every ``checkpoint_every`` steps.
+and the torch (CPU and CUDA), NumPy and Python RNG states of every rank are saved every
+``checkpoint_every`` steps.
+
+Under DDP every rank runs the loop; only rank 0 writes checkpoints, CSV and TensorBoard, and
+the validation metrics of rank 0 are broadcast so all ranks take the same early-stopping and
+best-epoch decisions. With ``GESTUREGEN_RECORD_RANKS=1`` each rank also writes
+``RUN/ranks/<stage>.rank<r>.json`` (the dataset indices it consumed and digests of its final
+weights), for the multi-process tests.
 """
 
 from __future__ import annotations
 
 import copy
 import csv
+import hashlib
+import json
 import logging
 import math
+import os
 import random
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 
+import numpy as np
 import torch
 from tqdm import tqdm
 
@@ -25,6 +36,13 @@ from gesturegen.checkpoint import RunDir
 from gesturegen.config import StageConfig
 
 log = logging.getLogger(__name__)
+
+RECORD_ENV = "GESTUREGEN_RECORD_RANKS"  # "1": every rank writes RUN/ranks/<stage>.rank<r>.json
+
+
+def recording_ranks() -> bool:
+    """Whether the opt-in per-rank record (``GESTUREGEN_RECORD_RANKS=1``) is on."""
+    return os.environ.get(RECORD_ENV, "") not in ("", "0")
 
 
 @dataclass
@@ -102,7 +120,7 @@ class StageLoop:
     def _raw(self, m: torch.nn.Module) -> torch.nn.Module:
         return getattr(m, "module", m)
 
-    def _snapshot(self) -> dict:
+    def _snapshot(self, rng_per_rank: list[dict]) -> dict:
         s = self.state
         return {
             "loop": {"epoch": s.epoch, "batch_in_epoch": s.batch_in_epoch, "step": s.step,
@@ -112,13 +130,27 @@ class StageLoop:
             "modules": {k: self._raw(m).state_dict() for k, m in self.modules.items()},
             "optimizers": {k: o.state_dict() for k, o in self.optimizers.items()},
             "best_modules": getattr(self, "_best_modules", None) or {},
-            "torch_rng": torch.get_rng_state(),
-            "python_rng": list(_flatten_py_state(random.getstate())),
+            "torch_rng": rng_per_rank[0]["torch"],
+            "python_rng": rng_per_rank[0]["python"],
+            "rng_per_rank": rng_per_rank,
         }  # fmt: skip
 
+    def _gather_rng(self) -> list[dict]:
+        """The RNG states of every rank, in rank order (collective under DDP)."""
+        mine = _rng_state()
+        if self.fabric.world_size == 1:
+            return [mine]
+        import torch.distributed as dist
+
+        out: list = [None] * self.fabric.world_size
+        dist.all_gather_object(out, mine)
+        return out
+
     def save_checkpoint(self) -> None:
+        """Write ``state/<stage>.pt`` (rank 0; every rank contributes its RNG states)."""
+        rng = self._gather_rng()
         if self.is_main:
-            self.run.save_state(self.stage, self._snapshot())
+            self.run.save_state(self.stage, self._snapshot(rng))
         self.fabric.barrier()
 
     def try_resume(self) -> bool:
@@ -138,7 +170,13 @@ class StageLoop:
         for k, o in self.optimizers.items():
             o.load_state_dict(snap["optimizers"][k])
         self._best_modules = snap.get("best_modules") or None
-        self._rng_to_restore = (snap["torch_rng"], snap["python_rng"])
+        per_rank = snap.get("rng_per_rank") or [{"torch": snap["torch_rng"],
+                                                 "python": snap["python_rng"]}]  # fmt: skip
+        rank = self.fabric.global_rank
+        if len(per_rank) != self.fabric.world_size:
+            log.warning("%s: checkpoint has RNG states of %d ranks, running %d; resume is not "
+                        "bitwise exact", self.stage, len(per_rank), self.fabric.world_size)  # fmt: skip
+        self._rng_to_restore = per_rank[rank % len(per_rank)]
         log.info("%s: resumed at epoch %d, batch %d, step %d", self.stage, self.state.epoch,
                  self.state.batch_in_epoch, self.state.step)  # fmt: skip
         return True
@@ -146,9 +184,40 @@ class StageLoop:
     def _restore_rng(self) -> None:
         pending = getattr(self, "_rng_to_restore", None)
         if pending is not None:
-            torch.set_rng_state(pending[0])
-            random.setstate(_unflatten_py_state(pending[1]))
+            _set_rng_state(pending)
             self._rng_to_restore = None
+
+    # -- multi-process record --------------------------------------------------------------
+    def write_rank_record(self, consumed: Sequence[int]) -> None:
+        """Opt-in (``GESTUREGEN_RECORD_RANKS=1``): this rank's data and weight digests.
+
+        Writes ``RUN/ranks/<stage>.rank<r>.json`` with ``rank``, ``world_size``, ``step``,
+        ``indices`` (dataset indices of the training windows this rank consumed, in order),
+        ``indices_sha1``, ``trainable_sha1`` (parameters with ``requires_grad``), ``buffers_sha1``
+        and ``per_module`` digests. Every rank writes its own file; nothing else is written.
+        """
+        if not recording_ranks():
+            return
+        rank = self.fabric.global_rank
+        idx = [int(i) for i in consumed]
+        record = {
+            "stage": self.stage, "rank": rank, "world_size": self.fabric.world_size,
+            "step": self.state.step, "indices": idx,
+            "indices_sha1": hashlib.sha1(np.asarray(idx, np.int64).tobytes()).hexdigest(),
+            "trainable_sha1": _digest(
+                (f"{k}.{n}", p) for k, m in self.modules.items()
+                for n, p in self._raw(m).named_parameters() if p.requires_grad),
+            "buffers_sha1": _digest(
+                (f"{k}.{n}", b) for k, m in self.modules.items()
+                for n, b in self._raw(m).named_buffers()),
+            "per_module": {k: _digest((n, p) for n, p in self._raw(m).named_parameters()
+                                      if p.requires_grad) for k, m in self.modules.items()},
+        }  # fmt: skip
+        path = self.run.root / "ranks" / f"{self.stage}.rank{rank}.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.tmp")
+        tmp.write_text(json.dumps(record), "utf-8")
+        os.replace(tmp, path)
 
     # -- main loop ------------------------------------------------------------------------
     def fit(
@@ -172,7 +241,9 @@ class StageLoop:
         cfg, s = self.cfg, self.state
         if cfg.steps_per_epoch:
             steps_in_epoch = min(steps_in_epoch, cfg.steps_per_epoch)
-        stop = False
+        # a resumed stage that already reached max_steps or early stopping does nothing more
+        stop = bool(cfg.max_steps and s.step >= cfg.max_steps) or bool(
+            cfg.patience and s.bad_epochs >= cfg.patience)  # fmt: skip
         while s.epoch < cfg.epochs and not stop:
             if on_epoch_start is not None:
                 on_epoch_start(s.epoch)
@@ -209,6 +280,8 @@ class StageLoop:
                 m.eval()
             with torch.no_grad():
                 val = validate()
+            if self.fabric.world_size > 1:  # one decision for all ranks (rank 0's numbers)
+                val = self.fabric.broadcast(val, src=0)
             val_loss = float(val.get("val_loss", math.nan))
             summary = {"epoch": s.epoch, "val_loss": val_loss,
                        "seconds": time.perf_counter() - t0, **val}  # fmt: skip
@@ -247,6 +320,40 @@ class StageLoop:
         s, cfg = self.state, self.cfg
         return (s.epoch >= cfg.epochs or (cfg.patience and s.bad_epochs >= cfg.patience)
                 or bool(cfg.max_steps and s.step >= cfg.max_steps))  # fmt: skip
+
+
+def _digest(named_tensors: Iterable[tuple[str, torch.Tensor]]) -> str:
+    """SHA-1 over ``name`` and raw bytes of each tensor, sorted by name."""
+    h = hashlib.sha1()
+    for name, t in sorted(named_tensors, key=lambda kv: kv[0]):
+        h.update(name.encode())
+        h.update(t.detach().cpu().contiguous().numpy().tobytes())
+    return h.hexdigest()
+
+
+def _rng_state() -> dict:
+    """This process's RNG states (torch CPU, CUDA if available, NumPy, Python)."""
+    np_state = np.random.get_state()
+    state = {
+        "torch": torch.get_rng_state(),
+        "python": list(_flatten_py_state(random.getstate())),
+        "numpy": {"keys": torch.from_numpy(np_state[1].astype(np.int64)), "pos": int(np_state[2]),
+                  "has_gauss": int(np_state[3]), "gauss": float(np_state[4])},
+    }  # fmt: skip
+    if torch.cuda.is_available() and torch.cuda.is_initialized():
+        state["cuda"] = torch.cuda.get_rng_state()
+    return state
+
+
+def _set_rng_state(state: dict) -> None:
+    torch.set_rng_state(state["torch"])
+    random.setstate(_unflatten_py_state(state["python"]))
+    if "numpy" in state:
+        n = state["numpy"]
+        keys = np.asarray(n["keys"].numpy(), np.uint32)
+        np.random.set_state(("MT19937", keys, n["pos"], n["has_gauss"], n["gauss"]))
+    if "cuda" in state and torch.cuda.is_available():
+        torch.cuda.set_rng_state(state["cuda"])
 
 
 def _flatten_py_state(state) -> list[int]:

@@ -11,14 +11,17 @@ from gesturegen.errors import UserError
 from gesturegen.training.apn_stage import run_apn_stage
 from gesturegen.training.codec_stage import run_codec_stage
 from gesturegen.training.data import TrainingData
+from gesturegen.training.embedder_stage import run_embedder_stage
 from gesturegen.training.fabric_setup import make_fabric
 from gesturegen.training.generator_stage import run_generator_stage
+from gesturegen.training.loop import recording_ranks
 
 log = logging.getLogger(__name__)
 
 STAGES = {
     "codec": run_codec_stage,
     "apn": run_apn_stage,
+    "embedder": run_embedder_stage,
     "generator": run_generator_stage,
 }
 ORDER = ("codec", "apn", "embedder", "generator")
@@ -43,7 +46,8 @@ def train(run_dir: str | Path, data_dir: str | Path, cfg: ExperimentConfig, stag
     from gesturegen.runtime import seed_everything
 
     fabric = make_fabric(cfg.train)
-    data = TrainingData.open(data_dir, cfg, fabric.global_rank, fabric.world_size)
+    data = TrainingData.open(data_dir, cfg, fabric.global_rank, fabric.world_size,
+                             record=recording_ranks())  # fmt: skip
     run = RunDir(run_dir)
     if fabric.global_rank == 0:
         run.initialise(cfg, data_dir, data.dims())
@@ -51,8 +55,7 @@ def train(run_dir: str | Path, data_dir: str | Path, cfg: ExperimentConfig, stag
     results = {}
     for name in stages_for(stage, cfg):
         seed_everything(cfg.train.seed + fabric.global_rank)
-        if resume and name in run.meta().get("stages", {}) and run.state_path(name).is_file() \
-                and _finished(run, name):  # fmt: skip
+        if resume and _finished(run, name, cfg):
             log.info("stage %s already finished; skipping", name)
             continue
         if fabric.global_rank == 0:
@@ -61,5 +64,16 @@ def train(run_dir: str | Path, data_dir: str | Path, cfg: ExperimentConfig, stag
     return results
 
 
-def _finished(run: RunDir, stage: str) -> bool:
-    return bool(run.meta().get("stages", {}).get(stage))
+def _finished(run: RunDir, stage: str, cfg: ExperimentConfig) -> bool:
+    """Whether ``stage`` completed under the *current* config (so ``--resume`` skips it).
+
+    A stage stopped by ``max_steps`` is not finished for a config with a larger (or no)
+    ``max_steps``: resuming continues it from its checkpoint.
+    """
+    info = run.meta().get("stages", {}).get(stage)
+    if not info or not run.state_path(stage).is_file():
+        return False
+    st = getattr(cfg.train, stage)
+    return (int(info.get("epochs", 0)) >= st.epochs
+            or bool(st.patience and int(info.get("bad_epochs", 0)) >= st.patience)
+            or bool(st.max_steps and int(info.get("step", 0)) >= st.max_steps))  # fmt: skip

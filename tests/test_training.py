@@ -1,0 +1,295 @@
+"""The training stages end to end on a small synthetic corpus (tiny config, few steps).
+
+One session-scoped prepared dataset and one ``--stage all`` run are shared by most tests; the
+resume and ablation tests train their own short generator runs next to it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from gesturegen.cli import main
+from gesturegen.config import load_config
+from gesturegen.data.dataset import collate
+from gesturegen.labels import load_schema
+from gesturegen.models.generator import GeneratorInputs
+from gesturegen.pipeline import GesturePipeline
+from gesturegen.training.generator_stage import dropout_at
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = str(ROOT / "configs" / "tiny.yaml")
+
+# short stages: batch 16, a few steps per epoch; the GAN term starts in generator epoch 2
+FAST = [
+    "train.codec.epochs=2", "train.codec.batch_size=16", "train.codec.steps_per_epoch=3",
+    "train.apn.epochs=1", "train.apn.batch_size=16", "train.apn.steps_per_epoch=2",
+    "train.embedder.epochs=1", "train.embedder.batch_size=16", "train.embedder.steps_per_epoch=2",
+    "train.generator.batch_size=16", "train.generator.checkpoint_every=2",
+    "train.gan_warmup_epochs=1", "train.dropout_every=1",
+]  # fmt: skip
+# the learning run: a better codec, 6 x 12 generator steps of pure regression (no GAN term)
+LEARN = [
+    "train.codec.epochs=4", "train.codec.steps_per_epoch=10", "train.generator.epochs=6",
+    "train.generator.steps_per_epoch=12", "train.gan_warmup_epochs=6", "train.dropout_every=4",
+]  # fmt: skip
+STAGE_FILES = ("codec", "audio_codec", "label_predictor", "generator", "critic")
+
+
+def _train(run: Path, data: Path, stage: str, *sets: str, resume: bool = False) -> int:
+    argv = ["train", str(run), "--data", str(data), "--config", TINY, "--stage", stage,
+            "--set", "train.accelerator=cpu"]  # fmt: skip
+    for s in (*FAST, *sets):
+        argv += ["--set", s]
+    if resume:
+        argv.append("--resume")
+    return main(argv)
+
+
+def _meta(run: Path) -> dict:
+    return json.loads((run / "meta.json").read_text())
+
+
+def _tensors(run: Path, name: str) -> dict[str, torch.Tensor]:
+    return load_file(str(run / f"{name}.safetensors"))
+
+
+def _copy_pretrained(src: Path, dst: Path) -> Path:
+    """A run folder with only the codec/apn outputs of ``src`` (no generator state)."""
+    shutil.copytree(src, dst, ignore=shutil.ignore_patterns("generator*", "critic*", "logs", "tb"))
+    (dst / "state" / "generator.pt").unlink(missing_ok=True)
+    meta = _meta(dst)
+    meta["stages"].pop("generator", None)
+    (dst / "meta.json").write_text(json.dumps(meta))
+    return dst
+
+
+@pytest.fixture(scope="session")
+def dataset(tmp_path_factory) -> Path:
+    """A prepared dataset: 12 annotated + 12 unannotated synthetic clips of 10 s, 2 speakers."""
+    from gesturegen.data.synthetic import synthesize_corpora
+
+    root = tmp_path_factory.mktemp("training_data")
+    synthesize_corpora(root / "raw", annotated_clips=12, unannotated_clips=12, speakers=2,
+                       seconds=10.0, seed=0, progress=False)  # fmt: skip
+    out = root / "prepared"
+    rc = main(["prepare", str(out), "--corpus", f"saga={root / 'raw' / 'saga'}",
+               "--corpus", f"bige={root / 'raw' / 'bige'}", "--config", TINY])  # fmt: skip
+    assert rc == 0
+    return out
+
+
+@pytest.fixture(scope="session")
+def full_run(dataset, tmp_path_factory) -> Path:
+    """``--stage all`` with labels and the aPN on."""
+    run = tmp_path_factory.mktemp("runs") / "full"
+    assert _train(run, dataset, "all", *LEARN) == 0
+    return run
+
+
+def test_stage_all_writes_every_stage_output(full_run):
+    for name in STAGE_FILES:
+        assert (full_run / f"{name}.safetensors").is_file(), name
+    stages = _meta(full_run)["stages"]
+    assert {"codec", "apn", "generator"} <= set(stages)
+    assert stages["generator"]["step"] == 6 * 12 and stages["generator"]["epochs"] == 6
+    for name in ("codec", "apn", "generator"):
+        csv = (full_run / "logs" / f"{name}.csv").read_text()
+        assert csv.startswith("step,epoch,metric,value") and "val/val_loss" in csv
+        assert list((full_run / "tb" / name).glob("events.out.tfevents.*")), name
+        assert (full_run / "state" / f"{name}.pt").is_file()
+
+
+def test_generator_validation_loss_drops(full_run):
+    history = _meta(full_run)["stages"]["generator"]["history"]
+    losses = [h["val_loss"] for h in history]
+    assert len(losses) == 6 and all(math.isfinite(v) for v in losses)
+    assert losses[-1] < 0.95 * losses[0], losses  # a clear drop, not noise
+
+
+def test_frozen_modules_bitwise_unchanged_by_generator_steps(full_run):
+    gen = _tensors(full_run, "generator")
+    for name in ("codec", "label_predictor", "audio_codec"):
+        saved = _tensors(full_run, name)
+        assert saved, name
+        assert any("codebook" in k for k in saved) or name == "label_predictor"
+        for key, value in saved.items():  # parameters and buffers (EMA codebooks, usage, ...)
+            inside = gen[f"{name}.{key}"]
+            assert inside.dtype == value.dtype and torch.equal(inside, value), f"{name}.{key}"
+
+
+def _val_inputs(data: Path, cfg, n: int = 4) -> GeneratorInputs:
+    from gesturegen.data.dataset import PreparedDataset
+
+    ds = PreparedDataset(data, "val", corpus="saga")
+    batch = collate([ds[i] for i in range(n)])
+    return GeneratorInputs.from_batch(batch, cfg.data.seed_frames)
+
+
+def _with_right_hand_labels(inputs: GeneratorInputs, phase: int, practice: int):
+    schema = load_schema()
+    labels = inputs.labels.clone()
+    labels[:, schema.group("phase_right").index] = float(phase)
+    labels[:, schema.group("practice_right").index] = float(practice)
+    return GeneratorInputs(**{**inputs.__dict__, "labels": labels})
+
+
+def _outputs_for_labels(run: Path, data: Path) -> tuple[torch.Tensor, torch.Tensor]:
+    pipe = GesturePipeline.from_checkpoint(run)
+    gen = pipe.generator.eval()
+    base = _val_inputs(data, pipe.cfg)
+    with torch.no_grad():
+        a = gen(_with_right_hand_labels(base, phase=0, practice=0)).motion
+        b = gen(_with_right_hand_labels(base, phase=2, practice=3)).motion  # stroke, indexing
+    return a, b
+
+
+def test_label_path_changes_the_output(full_run, dataset):
+    assert load_config(full_run / "config.yaml").model.use_labels
+    a, b = _outputs_for_labels(full_run, dataset)
+    m = load_config(full_run / "config.yaml").data.seed_frames
+    diff = (a - b).abs()[:, m:]  # generated frames
+    assert torch.isfinite(a).all() and torch.isfinite(b).all()
+    # a visible change (trained: max ~1, mean ~0.02 in normalised units), not rounding noise
+    assert diff.max() > 0.05 and diff.mean() > 1e-3, (float(diff.max()), float(diff.mean()))
+
+
+@pytest.fixture(scope="session")
+def ablation_run(dataset, tmp_path_factory) -> Path:
+    """``--stage all`` with use_labels=false and use_label_predictor=false."""
+    run = tmp_path_factory.mktemp("runs") / "ablation"
+    rc = _train(run, dataset, "all", "train.generator.epochs=2", "train.generator.steps_per_epoch=3",
+                "model.use_labels=false", "model.use_label_predictor=false")  # fmt: skip
+    assert rc == 0
+    return run
+
+
+def test_without_labels_the_label_input_is_ignored(ablation_run, dataset):
+    a, b = _outputs_for_labels(ablation_run, dataset)
+    assert GesturePipeline.from_checkpoint(ablation_run).generator.label_encoder is None
+    assert torch.equal(a, b)
+
+
+def test_ablation_without_label_predictor_skips_apn(ablation_run):
+    stages = _meta(ablation_run)["stages"]
+    assert "apn" not in stages and not (ablation_run / "label_predictor.safetensors").exists()
+    assert stages["generator"]["step"] == 6
+    assert all(math.isfinite(h["val_loss"]) for h in stages["generator"]["history"])
+    gen = _tensors(ablation_run, "generator")
+    assert not any(k.startswith(("label_predictor.", "label_encoder.", "label_summary."))
+                   for k in gen)  # fmt: skip
+    assert any(k.startswith("codec.") for k in gen)
+
+
+def test_resume_after_kill_gives_identical_weights(full_run, dataset, tmp_path):
+    """Uninterrupted vs. stopped at step 4 (mid epoch 2, GAN on) then ``--resume``."""
+    sets = ("train.generator.epochs=3", "train.generator.steps_per_epoch=3")
+    straight = _copy_pretrained(full_run, tmp_path / "straight")
+    killed = _copy_pretrained(full_run, tmp_path / "killed")
+    assert _train(straight, dataset, "generator", *sets) == 0
+    assert _train(killed, dataset, "generator", *sets, "train.generator.max_steps=4") == 0
+    assert _meta(killed)["stages"]["generator"]["step"] == 4
+    assert _train(killed, dataset, "generator", *sets, resume=True) == 0
+    assert _meta(killed)["stages"]["generator"]["step"] == 9
+    for name in ("generator", "critic"):
+        a, b = _tensors(straight, name), _tensors(killed, name)
+        assert a.keys() == b.keys()
+        for key in a:
+            assert torch.equal(a[key], b[key]), f"{name}.{key}"
+    ha = _meta(straight)["stages"]["generator"]["history"]
+    hb = _meta(killed)["stages"]["generator"]["history"]
+    assert [h["val_loss"] for h in ha] == [h["val_loss"] for h in hb]
+    # resuming a finished stage does nothing
+    before = (killed / "generator.safetensors").stat().st_mtime_ns
+    assert _train(killed, dataset, "generator", *sets, resume=True) == 0
+    assert (killed / "generator.safetensors").stat().st_mtime_ns == before
+    # the interrupted span ran the critic (GAN term on from generator epoch 2)
+    assert "train/critic" in (killed / "logs" / "generator.csv").read_text()
+
+
+def test_stage_with_missing_inputs_is_refused(dataset, tmp_path, capsys):
+    run = tmp_path / "fresh"
+    assert _train(run, dataset, "generator") == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("gesturegen train: error: ")
+    assert str(run / "codec.safetensors") in err[0] and "codec stage" in err[0]
+    assert not (run / "generator.safetensors").exists()
+
+
+def test_dropout_schedule_closed_form():
+    cfg = load_config(ROOT / "configs" / "paper.yaml")
+    t = cfg.train
+    assert (cfg.model.dropout, t.dropout_step, t.dropout_every, t.dropout_max) == (
+        0.1, 0.05, 25, 0.3)  # fmt: skip
+    for epoch in range(0, 400, 7):
+        expected = min(0.3, 0.1 + 0.05 * (epoch // 25))
+        assert dropout_at(cfg, epoch) == pytest.approx(expected, abs=1e-12)
+    assert dropout_at(cfg, 24) == pytest.approx(0.1) and dropout_at(cfg, 25) == pytest.approx(0.15)
+    assert dropout_at(cfg, 10_000) == pytest.approx(0.3)
+    steady = load_config(None, ["train.dropout_every=0"])
+    assert dropout_at(steady, 500) == pytest.approx(steady.model.dropout)
+
+
+@pytest.mark.slow
+def test_paper_config_builds_full_size_and_trains_one_step_on_cpu():
+    """The paper-size generator and critic run a full generator-stage step (batch 2)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "train_step", ROOT / "benchmarks" / "train_step.py"
+    )
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    cfg = load_config(ROOT / "configs" / "paper.yaml")
+    assert cfg.model.hidden == 500 and cfg.train.generator.batch_size == 190
+    torch.manual_seed(0)
+    dims = bench.bench_dims(cfg)
+    modules = bench.build_all(cfg, dims)
+    gen, critic = modules["generator"], modules["critic"]
+    assert sum(p.numel() for p in gen.trainable_parameters()) > 30_000_000
+    before = {n: p.detach().clone() for n, p in gen.named_parameters() if p.requires_grad}
+    critic_before = [p.detach().clone() for p in critic.parameters()]
+    rate = bench.time_steps("paper", cfg, dims, modules, batch_size=2, warmup=1, steps=1,
+                            device="cpu")  # fmt: skip
+    assert rate > 0  # two full steps ran (the warm-up one checks that every loss is finite)
+    changed = [n for n, p in gen.named_parameters() if p.requires_grad
+               and not torch.equal(p, before[n])]  # fmt: skip
+    assert len(changed) > 0.9 * len(before)
+    assert all(torch.isfinite(p).all() for p in gen.parameters())
+    assert any(not torch.equal(p, q) for p, q in zip(critic.parameters(), critic_before))
+
+
+def test_critic_mish_has_finite_second_derivatives():
+    """The generator stage's critic survives the WGAN-div double backward at large inputs."""
+    from lightning.fabric import Fabric
+
+    from gesturegen.models import builders
+    from gesturegen.training.common import SafeMish, clip_and_step, with_safe_mish
+
+    x = torch.tensor([-300.0, -5.0, 0.0, 1.0, 90.0, 300.0], requires_grad=True)
+    safe = SafeMish()
+    assert torch.allclose(safe(x), torch.nn.functional.mish(x), atol=1e-6)
+    (g,) = torch.autograd.grad(safe(x).sum(), x, create_graph=True)
+    (g2,) = torch.autograd.grad(g.sum(), x)
+    assert torch.isfinite(g2).all()
+    cfg = load_config(TINY)
+    dims = builders.ModelDims.from_config(cfg, audio_feature_dim=8, vocab_size=12, n_speakers=3)
+    critic = builders.build_critic(cfg, dims)
+    assert with_safe_mish(critic) > 0
+    assert not any(isinstance(m, torch.nn.Mish) for m in critic.modules())
+    # a non-finite gradient skips the update and leaves the weights as they were
+    fabric = Fabric(accelerator="cpu", devices=1)
+    lin = torch.nn.Linear(2, 1)
+    opt = torch.optim.AdamW(lin.parameters(), lr=0.1)
+    before = [p.detach().clone() for p in lin.parameters()]
+    (lin(torch.tensor([[float("inf"), 1.0]])) * 0.0).sum().backward()
+    assert not clip_and_step(fabric, opt, [lin], 0.5)
+    assert all(torch.equal(p, q) for p, q in zip(lin.parameters(), before))
+    assert all(p.grad is None for p in lin.parameters())
