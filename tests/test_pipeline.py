@@ -43,19 +43,28 @@ def test_any_sample_rate_is_resampled(pipe_and_clip):
     assert abs(len(res.positions) - clip.duration * 15) <= 1
 
 
-def test_joins_have_no_jump(pipe_and_clip):
-    """Largest frame-to-frame speed at chunk joins <= 99th percentile inside chunks."""
-    pipe, clip, _, _ = pipe_and_clip
-    res = pipe.generate(clip.audio, clip.sample_rate, clip.words, None, clip.speaker)
-    speed = np.linalg.norm(np.diff(res.positions, axis=0), axis=-1).max(axis=1)  # (T-1,)
+def test_joins_have_no_jump(pipe_and_clip, tiny_run):
+    """Largest frame-to-frame speed at chunk joins <= 99th percentile inside chunks.
+
+    Pooled over every test clip of both corpora. A join step is the step into the first
+    frame the new chunk generated (frame ``start + M``) and the step after it.
+    """
+    pipe = pipe_and_clip[0]
+    corpus = tiny_run[0]
     m = pipe.seed_frames
-    joins = set()
-    for s in res.chunk_starts[1:]:
-        joins.update(range(s - 1, s + m))  # the blended seed region and the step into it
-    inside = np.array([v for i, v in enumerate(speed) if i not in joins])
-    at_joins = np.array([speed[i] for i in sorted(joins) if i < len(speed)])
-    assert len(res.chunk_starts) >= 3
-    assert at_joins.max() <= np.percentile(inside, 99) + 1e-7
+    at_joins, inside = [], []
+    for name in ("saga", "bige"):
+        for cid, split in sorted(read_splits(corpus / name).items()):
+            if split != "test":
+                continue
+            clip = read_clip(corpus / name / cid)
+            res = pipe.generate(clip.audio, clip.sample_rate, clip.words, None, clip.speaker)
+            speed = np.linalg.norm(np.diff(res.positions, axis=0), axis=-1).max(axis=1)
+            joins = {i for s in res.chunk_starts[1:] for i in (s + m - 1, s + m)}
+            assert len(res.chunk_starts) >= 3
+            at_joins += [speed[i] for i in sorted(joins) if i < len(speed)]
+            inside += [v for i, v in enumerate(speed) if i not in joins]
+    assert max(at_joins) <= np.percentile(inside, 99), (max(at_joins), np.percentile(inside, 99))
 
 
 def test_stream_equals_generate(pipe_and_clip):
@@ -70,13 +79,31 @@ def test_stream_equals_generate(pipe_and_clip):
 def test_generate_cli_outputs(pipe_and_clip, tmp_path):
     _, clip, run, clip_dir = pipe_and_clip
     timeline = tmp_path / "tl.yaml"
-    timeline.write_text("intervals:\n  - {start: 1.0, end: 2.5, labels: {phase_right: stroke, "
-                        "practice_right: indexing}}\ndefaults: {phrase_right: deictic}\n")
+    timeline.write_text(
+        "intervals:\n  - {start: 1.0, end: 2.5, labels: {phase_right: stroke, "
+        "practice_right: indexing}}\ndefaults: {phrase_right: deictic}\n"
+    )
     out = tmp_path / "m.npz"
-    rc = main(["generate", "--checkpoint", str(run), "--audio", str(clip_dir / "audio.wav"),
-               "--words", str(clip_dir / "words.tsv"), "--labels", str(timeline),
-               "--out", str(out), "--bvh", str(tmp_path / "m.bvh"),
-               "--json", str(tmp_path / "m.json"), "--explain"])
+    rc = main(
+        [
+            "generate",
+            "--checkpoint",
+            str(run),
+            "--audio",
+            str(clip_dir / "audio.wav"),
+            "--words",
+            str(clip_dir / "words.tsv"),
+            "--labels",
+            str(timeline),
+            "--out",
+            str(out),
+            "--bvh",
+            str(tmp_path / "m.bvh"),
+            "--json",
+            str(tmp_path / "m.json"),
+            "--explain",
+        ]
+    )
     assert rc == 0
     z = np.load(out)
     assert z["positions"].shape[1:] == (53, 3) and float(z["fps"]) == 15
@@ -87,14 +114,34 @@ def test_generate_cli_outputs(pipe_and_clip, tmp_path):
 
     root = bvhio.readAsHierarchy(str(tmp_path / "m.bvh"))
     assert root is not None
-    rc = main(["generate", "--checkpoint", str(run), "--audio", str(clip_dir / "audio.wav"),
-               "--text", "go left at the church", "--out", str(tmp_path / "t.npz")])
+    rc = main(
+        [
+            "generate",
+            "--checkpoint",
+            str(run),
+            "--audio",
+            str(clip_dir / "audio.wav"),
+            "--text",
+            "go left at the church",
+            "--out",
+            str(tmp_path / "t.npz"),
+        ]
+    )
     assert rc == 0 and (tmp_path / "t.npz").is_file()
 
 
-@pytest.mark.parametrize("case", ["missing_audio", "empty_audio", "corrupt_audio",
-                                  "bad_timeline", "unknown_group", "unknown_value",
-                                  "missing_weights"])
+@pytest.mark.parametrize(
+    "case",
+    [
+        "missing_audio",
+        "empty_audio",
+        "corrupt_audio",
+        "bad_timeline",
+        "unknown_group",
+        "unknown_value",
+        "missing_weights",
+    ],
+)
 def test_bad_input_exit_2_one_line(pipe_and_clip, tmp_path, case):
     _, clip, run, clip_dir = pipe_and_clip
     audio = clip_dir / "audio.wav"
@@ -109,9 +156,13 @@ def test_bad_input_exit_2_one_line(pipe_and_clip, tmp_path, case):
         audio.write_bytes(b"RIFF1234WAVEjunkjunkjunk")
     elif case in ("bad_timeline", "unknown_group", "unknown_value"):
         tl = tmp_path / "tl.json"
-        tl.write_text({"bad_timeline": "{not json",
-                       "unknown_group": '{"defaults": {"phase_middle": "stroke"}}',
-                       "unknown_value": '{"defaults": {"phase_right": "wiggle"}}'}[case])
+        tl.write_text(
+            {
+                "bad_timeline": "{not json",
+                "unknown_group": '{"defaults": {"phase_middle": "stroke"}}',
+                "unknown_value": '{"defaults": {"phase_right": "wiggle"}}',
+            }[case]
+        )
         args += ["--labels", str(tl)]
     elif case == "missing_weights":
         broken = tmp_path / "run"

@@ -2,15 +2,10 @@
 
 ``GesturePipeline.from_checkpoint(RUN)`` rebuilds the generator from a checkpoint directory.
 Long audio is generated in chunks of ``M + N`` frames at 15 fps; chunk ``k`` starts at frame
-``k * N`` and is seeded with the last ``M`` frames the previous chunk generated. The ``M``
-frames where two chunks overlap are cross-faded (linear weights ``(j + 1) / (M + 1)`` for the
-new chunk), so joins have no jump. The output has ``round(duration * fps)`` frames.
-
-A generator trained with pretrained text / speech features (checkpoint dims
-``text_feature_dim`` / ``speech_feature_dim`` > 0) gets them from the same local model folders
-(``data.text_encoder_path`` / ``data.speech_encoder_path`` of the checkpoint's config, else the
-folders recorded in the dataset manifest): computed once over the whole input at 15 fps and
-sliced per chunk like the word ids.
+``k * N`` and is seeded with the last ``M`` frames of the motion so far. Joins are seamless
+in position and velocity (:func:`continue_chunk`): the overlap keeps the previous chunk's
+frames, then the motion hands over smoothly to the new chunk. The output has
+``round(duration * fps)`` frames.
 """
 
 from __future__ import annotations
@@ -47,6 +42,50 @@ from gesturegen.skeleton import UPPER_BODY, directions_to_positions
 log = logging.getLogger(__name__)
 
 REQUIRED_WEIGHTS = ("generator",)
+
+
+def continue_chunk(
+    out: torch.Tensor,
+    pending: torch.Tensor | None,
+    seed_frames: int,
+    gen_frames: int,
+    momentum: float = 0.7,
+) -> torch.Tensor:
+    """Join a new chunk to the motion so far (the one join rule of the project).
+
+    The ``M`` overlap frames keep the previous chunk's motion (``pending``). Over the next
+    ``K = N // 2`` frames the result hands over, with smoothstep weights, from a continuation
+    of the previous motion (its last velocity, decaying by ``momentum`` per frame) to the new
+    chunk shifted by the offset between ``pending``'s last frame and the new chunk's last seed
+    row (the shift itself fades out linearly over the same ``K`` frames). So position and
+    velocity are continuous at the join, whatever the new chunk's reproduction of its seed.
+
+    Args:
+        out: ``(..., M + N, J, 3)`` the new chunk's output (model space); its first ``M``
+            rows are the model's reproduction of the seed.
+        pending: ``(..., M, J, 3)`` the previous chunk's last ``M`` frames (not emitted yet),
+            or None for the first chunk.
+        seed_frames: M.
+        gen_frames: N.
+        momentum: per-frame decay of the continued velocity.
+
+    Returns:
+        ``(..., M + N, J, 3)``: ``pending`` followed by the joined new frames.
+    """
+    if pending is None:
+        return out
+    m, n = seed_frames, gen_frames
+    k_max = max(1, n // 2)
+    k = torch.arange(1, n + 1, dtype=out.dtype, device=out.device)[:, None, None]  # (N, 1, 1)
+    last = pending[..., -1:, :, :]
+    velocity = last - pending[..., -2:-1, :, :] if m > 1 else torch.zeros_like(last)
+    x = (k / k_max).clamp(max=1.0)
+    offset = (last - out[..., m - 1 : m, :, :]) * (1 - x)
+    shifted = out[..., m:, :, :] + offset
+    decay = torch.cumsum(momentum**k, dim=0)  # sum_{i<=k} momentum^i
+    continued = last + velocity * decay
+    w = x * x * (3 - 2 * x)  # smoothstep: 0 at the join, 1 after K frames
+    return torch.cat([pending, (1 - w) * continued + w * shifted], dim=-3)
 
 
 @dataclass
@@ -245,8 +284,7 @@ class GesturePipeline:
         dev = self.device
         torch.manual_seed(seed)
         seed_frames = torch.zeros(1, m, j, 3, device=dev)  # the mean pose in model space
-        pending = None  # (M, J, 3) tail of the previous chunk, to blend with the next head
-        fade = torch.arange(1, m + 1, dtype=torch.float32, device=dev)[:, None, None] / (m + 1)
+        pending = None  # (M, J, 3) frames of the previous chunk not emitted yet (its tail)
         extra = extra or {}
         for k, s in enumerate(starts):
             pre = {f: torch.from_numpy(np.ascontiguousarray(a[s:s + window][None])).to(dev)
@@ -262,10 +300,8 @@ class GesturePipeline:
                 speech_features=pre.get(SPEECH_FIELD),
             )  # fmt: skip
             out = self.generator(inputs).motion[0]  # (window, J, 3)
-            head = out[:m]
-            if pending is not None:
-                head = pending * (1 - fade) + head * fade
-            body = torch.cat([head, out[m:n]]) if n > m else head[:n]
+            out = continue_chunk(out, pending, m, n)
+            body = out[:n]
             last = k == len(starts) - 1
             emit = torch.cat([body, out[n:]]) if last else body
             seed_frames = out[n : n + m][None]

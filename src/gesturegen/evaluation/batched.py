@@ -3,7 +3,7 @@
 :func:`generate_label_variants` is :meth:`GesturePipeline.generate` for ``B`` label tables at
 once: the same chunk grid (chunks of ``M + N`` frames starting every ``N`` frames, each seeded
 with the last ``M`` frames of the previous chunk, the first with the mean pose), the same
-cross-fade of the ``M`` overlapping frames and the same audio, word and speaker inputs, with a
+join rule (``pipeline.continue_chunk``) and the same audio, word and speaker inputs, with a
 batch axis over the label tables. The generator is in eval mode (no sampling), so each row
 equals a separate ``generate`` call up to float rounding (tested).
 """
@@ -22,6 +22,7 @@ from gesturegen.data.text import words_to_frames
 from gesturegen.data.windows import gather_windows, sample_offsets, window_audio_samples
 from gesturegen.errors import UserError
 from gesturegen.models.generator import GeneratorInputs
+from gesturegen.pipeline import continue_chunk
 from gesturegen.skeleton import UPPER_BODY, directions_to_positions
 
 
@@ -84,7 +85,6 @@ def generate_label_variants(
     torch.manual_seed(seed)
     seed_frames = torch.zeros(b, m, j, 3, device=dev)
     pending = None
-    fade = torch.arange(1, m + 1, dtype=torch.float32, device=dev)[:, None, None] / (m + 1)
     out_dirs = torch.zeros(b, n_out, j, 3, device=dev)
     labels_t = torch.from_numpy(tables).to(dev)
 
@@ -102,10 +102,8 @@ def generate_label_variants(
             audio=rep(chunk_audio[k].astype(np.float32)),
         )
         out = pipe.generator(inputs).motion  # (B, window, J, 3)
-        head = out[:, :m]
-        if pending is not None:
-            head = pending * (1 - fade) + head * fade
-        body = torch.cat([head, out[:, m:n]], 1) if n > m else head[:, :n]
+        out = continue_chunk(out, pending, m, n)
+        body = out[:, :n]
         emit = torch.cat([body, out[:, n:]], 1) if k == len(starts) - 1 else body
         seed_frames = out[:, n : n + m]
         pending = out[:, n : n + m]
