@@ -179,3 +179,22 @@ def test_bad_input_exit_2_one_line(pipe_and_clip, tmp_path, case):
     lines = [ln for ln in proc.stderr.strip().splitlines() if ln.strip()]
     assert len(lines) == 1 and "Traceback" not in proc.stderr
     assert not out.exists() and not (tmp_path / "o.bvh").exists()
+
+
+def test_beat2_speech_fixture_with_textgrid(pipe_and_clip, tmp_path):
+    """Real 62 s conversational speech with its Praat alignment goes through `generate`."""
+    from conftest import fixture_path
+
+    wav = fixture_path("speech", "2_scott_0_2_2.wav")
+    grid = fixture_path("speech", "2_scott_0_2_2.TextGrid")
+    run = pipe_and_clip[2]
+    out = tmp_path / "beat2.npz"
+    rc = main(["generate", "--checkpoint", str(run), "--audio", str(wav), "--words", str(grid),
+               "--out", str(out)])  # fmt: skip
+    assert rc == 0
+    import soundfile as sf
+
+    duration = sf.info(str(wav)).duration
+    z = np.load(out)
+    assert abs(len(z["positions"]) - duration * 15) <= 1
+    assert len(z["word_text"]) > 50  # the TextGrid words were used

@@ -87,13 +87,13 @@ def run_demo(out_dir: str | Path, cfg_path: str | Path | None = None,
     summary = synthesize_corpora(out / "corpus", seed=cfg.train.seed, **sizes)
     rep.timings["synth"] = time.perf_counter() - t
     rep.numbers["corpus"] = summary
-    log.info("[1/5] synthetic corpora in %s (%.1f s)", out / "corpus", rep.timings["synth"])
+    log.info("[1/6] synthetic corpora in %s (%.1f s)", out / "corpus", rep.timings["synth"])
 
     t = time.perf_counter()
     corpora = [("saga", out / "corpus" / "saga"), ("bige", out / "corpus" / "bige")]
     prepare_dataset(out / "data", corpora, cfg)
     rep.timings["prepare"] = time.perf_counter() - t
-    log.info("[2/5] prepared dataset in %s (%.1f s)", out / "data", rep.timings["prepare"])
+    log.info("[2/6] prepared dataset in %s (%.1f s)", out / "data", rep.timings["prepare"])
 
     t = time.perf_counter()
     results = train(out / "run", out / "data", cfg, "all", resume=False)
@@ -104,7 +104,7 @@ def run_demo(out_dir: str | Path, cfg_path: str | Path | None = None,
             "best_val_loss": v["best_val_loss"]}
         for k, v in results.items()
     }  # fmt: skip
-    log.info("[3/5] trained all stages into %s (%.1f s)", out / "run", rep.timings["train"])
+    log.info("[3/6] trained all stages into %s (%.1f s)", out / "run", rep.timings["train"])
 
     t = time.perf_counter()
     pipe = GesturePipeline.from_checkpoint(out / "run")
@@ -140,7 +140,7 @@ def run_demo(out_dir: str | Path, cfg_path: str | Path | None = None,
         rep.files.append((str(path), f"generated with {name} labels"))
         rep.numbers.setdefault("generation_rtf", {})[name] = round(len(audio) / sr / dt, 1)
     rep.timings["generate"] = time.perf_counter() - t
-    log.info("[4/5] generated %d variants of %s (%.1f s)", len(runs), clip_dir.name,
+    log.info("[4/6] generated %d variants of %s (%.1f s)", len(runs), clip_dir.name,
              rep.timings["generate"])  # fmt: skip
 
     rep.numbers["steering"] = _steering_numbers(results_motion, timelines, clip, pipe.fps)
@@ -157,9 +157,33 @@ def run_demo(out_dir: str | Path, cfg_path: str | Path | None = None,
                 name, other)  # fmt: skip
         rep.files.append((str(mp4), desc))
     rep.timings["render"] = time.perf_counter() - t
-    log.info("[5/5] rendered %d videos (%.1f s)", len(videos), rep.timings["render"])
+    log.info("[5/6] rendered %d videos (%.1f s)", len(videos), rep.timings["render"])
+
+    t = time.perf_counter()
+    _evaluate(rep, out)
+    rep.timings["evaluate"] = time.perf_counter() - t
+    log.info("[6/6] evaluated the model and its label guidance (%.1f s)", rep.timings["evaluate"])
     _write_readme(rep, clip_dir.name, timelines)
     return rep
+
+
+def _evaluate(rep: DemoReport, out: Path) -> None:
+    """Test-split metrics (FGD, Diversity, MAJE, beat consistency, control accuracy) and the
+    paper's feature-variance analysis, written into the demo folder."""
+    from gesturegen.evaluation.evaluate import evaluate, write_report
+    from gesturegen.evaluation.feature_analysis import analyze_features, stats_markdown
+    from gesturegen.evaluation.report import evaluation_table
+
+    report = evaluate(out / "run", out / "data", split="test", seed=0, diversity_repeats=20,
+                      progress=False)  # fmt: skip
+    write_report(out / "evaluation" / "report.json", report)
+    rep.numbers["evaluation_table"] = evaluation_table(report, "tiny demo model")
+    rep.files.append((str(out / "evaluation" / "report.json"), "test-split metrics per corpus"))
+    analysis = analyze_features(out / "run", out / "data", out / "feature_analysis",
+                                split="test", interval_s=20.0, max_values=3)  # fmt: skip
+    rep.numbers["feature_table"] = stats_markdown(analysis)
+    for name, path in analysis.get("files", {}).items():
+        rep.files.append((str(path), f"feature-variance analysis: {name}"))
 
 
 def _edited_timelines(clip, out: Path) -> dict[str, Path]:
@@ -264,6 +288,10 @@ def _write_readme(rep: DemoReport, clip_id: str, timelines: dict[str, Path]) -> 
         + ", ".join(f"{k} {v}x" for k, v in rep.numbers["generation_rtf"].items()),
         "",
     ]
+    if "evaluation_table" in rep.numbers:
+        lines += ["## Evaluation (test split)", "", rep.numbers["evaluation_table"], "",
+                  "## Guidance by target features (test split, 20 s intervals)", "",
+                  rep.numbers["feature_table"], ""]  # fmt: skip
     atomic_write_text(rep.out / "README.md", "\n".join(lines) + "\n")
     atomic_write_text(
         rep.out / "demo_numbers.json",
