@@ -62,28 +62,31 @@ def load_frozen(run: RunDir, cfg: ExperimentConfig, dims: ModelDims, stage: str)
     Returns ``(codec, audio_codec | None, label_predictor | None)`` as needed by ``stage``.
     Raises UserError naming the missing stage output.
     """
-    if not run.has_weights("codec"):
-        raise UserError(f"{run.weights_path('codec')}: missing; stage '{stage}' needs the codec "
-                        "stage first (gesturegen train RUN --data DATA --stage codec)")  # fmt: skip
-    codec = builders.build_codec(cfg, dims)
-    run.load_weights("codec", codec)
-    codec.freeze()
-    audio_codec = None
+
+    def frozen(name: str, build, hint: str):
+        if not run.has_weights(name):
+            raise UserError(f"{run.weights_path(name)}: missing; {hint}")
+        module = build()
+        run.load_weights(name, module)
+        module.freeze()
+        return module
+
+    codec = frozen("codec", lambda: builders.build_codec(cfg, dims),
+                   f"stage '{stage}' needs the codec stage first "
+                   "(gesturegen train RUN --data DATA --stage codec)")  # fmt: skip
+    audio_codec = predictor = None
     if stage == "generator" and cfg.model.use_audio_codec:
-        if not run.has_weights("audio_codec"):
-            raise UserError(f"{run.weights_path('audio_codec')}: missing; run the codec stage "
-                            "(or set model.use_audio_codec=false)")  # fmt: skip
-        audio_codec = builders.build_audio_codec(cfg, dims)
-        run.load_weights("audio_codec", audio_codec)
-        audio_codec.freeze()
-    predictor = None
+        audio_codec = frozen(
+            "audio_codec",
+            lambda: builders.build_audio_codec(cfg, dims),
+            "run the codec stage (or set model.use_audio_codec=false)",
+        )
     if stage == "generator" and cfg.model.use_label_predictor:
-        if not run.has_weights("label_predictor"):
-            raise UserError(f"{run.weights_path('label_predictor')}: missing; run the apn stage "
-                            "(or set model.use_label_predictor=false)")  # fmt: skip
-        predictor = builders.build_label_predictor(cfg, dims, codec)
-        run.load_weights("label_predictor", predictor)
-        predictor.freeze()
+        predictor = frozen(
+            "label_predictor",
+            lambda: builders.build_label_predictor(cfg, dims, codec),
+            "run the apn stage (or set model.use_label_predictor=false)",
+        )
     return codec, audio_codec, predictor
 
 
