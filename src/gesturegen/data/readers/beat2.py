@@ -22,20 +22,11 @@ import re
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
-from gesturegen.data.corpus import Clip, validate_clip, write_clip
 from gesturegen.data.readers.common import (
     DEFAULT_FPS_OUT,
-    SAMPLE_RATE,
     ImportReport,
-    assign_splits,
-    clip_words,
-    find_audio,
-    fit_audio,
-    load_audio_file,
-    read_side_words,
-    sanitize_id,
+    import_motion_files,
 )
 from gesturegen.data.readers.joint_maps import SMPLX, SMPLX_JOINT_NAMES, map_to_upper_body
 from gesturegen.data.readers.smplx_template import smplx_forward_kinematics
@@ -111,46 +102,20 @@ def import_beat2(
         corpus: the ``corpus`` field of ``meta.json``.
         progress: show a tqdm bar.
     """
-    src, out = Path(src), Path(out)
-    if not src.exists():
-        raise UserError(f"{src}: not found")
-    files = [src] if src.is_file() else sorted(src.rglob("*.npz"))
-    if not files:
-        raise UserError(f"{src}: no .npz files found")
-    report = ImportReport()
-    recordings: dict[str, str] = {}
-    for path in tqdm(files, desc="import beat", unit="file", disable=not progress):
-        cid = sanitize_id(path.stem)
-        if cid in recordings:  # same stem in another folder
-            cid = sanitize_id(f"{path.parent.name}_{path.stem}")
-        folders = [path.parent, path.parent.parent / "wave16k", path.parent.parent / "textgrid"]
-        try:
-            positions, conf, fps = load_smplx_motion(path, fps_out, facing)
-            n_frames = positions.shape[0]
-            audio_path = find_audio(path.stem, folders)
-            audio = load_audio_file(audio_path) if audio_path else None
-            audio = fit_audio(audio, n_frames, fps, SAMPLE_RATE, report, cid)
-            words, words_path = read_side_words(path.stem, folders)
-            words = clip_words(words, max(len(audio) / SAMPLE_RATE, (n_frames - 1) / fps),
-                               report, cid)  # fmt: skip
-            clip = Clip(
-                clip_id=cid, positions=positions, fps=fps, audio=audio, sample_rate=SAMPLE_RATE,
-                words=words, labels=None, speaker=speaker or beat_speaker(path.stem),
-                corpus=corpus, language="en", confidence=conf,
-                extra_meta={"source": path.name, "joint_map": SMPLX.name,
-                            "audio": audio_path.name if audio_path else "silence",
-                            "words": words_path.name if words_path else None,
-                            "positions": "approximate SMPL-X template skeleton"},
-            )  # fmt: skip
-            validate_clip(clip, out / cid)
-        except (UserError, ValueError) as exc:
-            report.skip(path.name, str(exc))
-            continue
-        write_clip(out, clip)
-        report.written.append(cid)
-        recordings[cid] = cid
-        if audio_path is None:
-            report.note(f"{cid}: no audio found for {path.name}; wrote silence")
-    if recordings:
-        assign_splits(out, recordings, split_seed, report=report)
-    return report
+
+    def load(path: Path):
+        positions, conf, fps = load_smplx_motion(path, fps_out, facing)
+        return (
+            positions,
+            conf,
+            fps,
+            {"joint_map": SMPLX.name, "positions": "approximate SMPL-X template skeleton"},
+        )
+
+    return import_motion_files(
+        src, out, suffix=".npz", desc="import beat", load=load,
+        side_folders=lambda p: [p.parent, p.parent.parent / "wave16k",
+                                p.parent.parent / "textgrid"],
+        speaker_of=lambda p: speaker or beat_speaker(p.stem),
+        corpus=corpus, split_seed=split_seed, progress=progress,
+    )  # fmt: skip

@@ -22,20 +22,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
-from gesturegen.data.corpus import Clip, validate_clip, write_clip
 from gesturegen.data.readers.common import (
     DEFAULT_FPS_OUT,
-    SAMPLE_RATE,
     ImportReport,
-    assign_splits,
-    clip_words,
-    find_audio,
-    fit_audio,
-    load_audio_file,
-    read_side_words,
-    sanitize_id,
+    import_motion_files,
 )
 from gesturegen.data.readers.joint_maps import BVH_MAPS, JointMap, choose_map, map_to_upper_body
 from gesturegen.errors import UserError
@@ -102,44 +93,14 @@ def import_bvh(
     Returns:
         The :class:`ImportReport` (clips written, files skipped with the reason).
     """
-    src, out = Path(src), Path(out)
-    if not src.exists():
-        raise UserError(f"{src}: not found")
-    files = [src] if src.is_file() else sorted(src.rglob("*.bvh"))
-    if not files:
-        raise UserError(f"{src}: no .bvh files found")
-    report = ImportReport()
-    recordings: dict[str, str] = {}
-    for path in tqdm(files, desc="import bvh", unit="file", disable=not progress):
-        cid = sanitize_id(path.stem)
-        if cid in recordings:  # same stem in another folder
-            cid = sanitize_id(f"{path.parent.name}_{path.stem}")
-        try:
-            positions, conf, fps, jmap = load_bvh_motion(path, fps_out, facing=facing)
-            n_frames = positions.shape[0]
-            audio_path = find_audio(path.stem, [path.parent])
-            audio = load_audio_file(audio_path) if audio_path else None
-            audio = fit_audio(audio, n_frames, fps, SAMPLE_RATE, report, cid)
-            words, words_path = read_side_words(path.stem, [path.parent])
-            words = clip_words(words, max(len(audio) / SAMPLE_RATE, (n_frames - 1) / fps),
-                               report, cid)  # fmt: skip
-            clip = Clip(
-                clip_id=cid, positions=positions, fps=fps, audio=audio, sample_rate=SAMPLE_RATE,
-                words=words, labels=None, speaker=speaker or path.parent.name or "unknown",
-                corpus=corpus, language="en", confidence=conf,
-                extra_meta={"source": path.name, "joint_map": jmap.name,
-                            "audio": audio_path.name if audio_path else "silence",
-                            "words": words_path.name if words_path else None},
-            )  # fmt: skip
-            validate_clip(clip, out / cid)
-        except (UserError, ValueError) as exc:
-            report.skip(path.name, str(exc))
-            continue
-        write_clip(out, clip)
-        report.written.append(cid)
-        recordings[cid] = cid
-        if audio_path is None:
-            report.note(f"{cid}: no audio beside {path.name}; wrote silence")
-    if recordings:
-        assign_splits(out, recordings, split_seed, report=report)
-    return report
+
+    def load(path: Path):
+        positions, conf, fps, jmap = load_bvh_motion(path, fps_out, facing=facing)
+        return positions, conf, fps, {"joint_map": jmap.name}
+
+    return import_motion_files(
+        src, out, suffix=".bvh", desc="import bvh", load=load,
+        side_folders=lambda p: [p.parent],
+        speaker_of=lambda p: speaker or p.parent.name or "unknown",
+        corpus=corpus, split_seed=split_seed, progress=progress,
+    )  # fmt: skip

@@ -20,15 +20,24 @@ import random
 import subprocess
 import tempfile
 from collections import Counter
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import soundfile as sf
+from tqdm import tqdm
 
 from gesturegen.data.audio_features import resample_audio
-from gesturegen.data.corpus import SPLITS, WordTiming, read_splits, write_splits
+from gesturegen.data.corpus import (
+    SPLITS,
+    Clip,
+    WordTiming,
+    read_splits,
+    validate_clip,
+    write_clip,
+    write_splits,
+)
 from gesturegen.errors import UserError
 
 log = logging.getLogger(__name__)
@@ -284,3 +293,68 @@ def assign_splits(
             + (f" ({kept} kept from the existing splits.json)" if kept else "")
         )
     return splits
+
+
+def import_motion_files(
+    src: str | Path,
+    out: str | Path,
+    *,
+    suffix: str,
+    desc: str,
+    load: Callable[[Path], tuple[np.ndarray, np.ndarray, float, dict]],
+    side_folders: Callable[[Path], Sequence[Path]],
+    speaker_of: Callable[[Path], str],
+    corpus: str,
+    split_seed: int = 0,
+    progress: bool = True,
+) -> ImportReport:
+    """The loop shared by the mocap importers: one motion file = one clip = one recording.
+
+    Finds every ``*suffix`` file under ``src``, loads its motion with ``load(path) ->
+    (positions (T,53,3), confidence (T,53), fps, extra meta)``, attaches the same-stem audio
+    (silence when there is none) and word file found in ``side_folders(path)``, validates and
+    writes each clip atomically, skips bad files with the reason, and draws the splits by
+    recording (an existing ``splits.json`` is kept).
+    """
+    src, out = Path(src), Path(out)
+    if not src.exists():
+        raise UserError(f"{src}: not found")
+    files = [src] if src.is_file() else sorted(src.rglob(f"*{suffix}"))
+    if not files:
+        raise UserError(f"{src}: no {suffix} files found")
+    report = ImportReport()
+    recordings: dict[str, str] = {}
+    for path in tqdm(files, desc=desc, unit="file", disable=not progress):
+        cid = sanitize_id(path.stem)
+        if cid in recordings:  # same stem in another folder
+            cid = sanitize_id(f"{path.parent.name}_{path.stem}")
+        folders = side_folders(path)
+        try:
+            positions, conf, fps, extra = load(path)
+            n_frames = positions.shape[0]
+            audio_path = find_audio(path.stem, folders)
+            audio = load_audio_file(audio_path) if audio_path else None
+            audio = fit_audio(audio, n_frames, fps, SAMPLE_RATE, report, cid)
+            words, words_path = read_side_words(path.stem, folders)
+            words = clip_words(words, max(len(audio) / SAMPLE_RATE, (n_frames - 1) / fps),
+                               report, cid)  # fmt: skip
+            clip = Clip(
+                clip_id=cid, positions=positions, fps=fps, audio=audio, sample_rate=SAMPLE_RATE,
+                words=words, labels=None, speaker=speaker_of(path), corpus=corpus,
+                language="en", confidence=conf,
+                extra_meta={"source": path.name,
+                            "audio": audio_path.name if audio_path else "silence",
+                            "words": words_path.name if words_path else None, **extra},
+            )  # fmt: skip
+            validate_clip(clip, out / cid)
+        except (UserError, ValueError) as exc:
+            report.skip(path.name, str(exc))
+            continue
+        write_clip(out, clip)
+        report.written.append(cid)
+        recordings[cid] = cid
+        if audio_path is None:
+            report.note(f"{cid}: no audio found for {path.name}; wrote silence")
+    if recordings:
+        assign_splits(out, recordings, split_seed, report=report)
+    return report
