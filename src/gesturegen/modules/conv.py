@@ -9,6 +9,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from gesturegen.modules.activations import StableMish
+
 
 class ResBlock1d(nn.Module):
     """Pre-activation residual block ``x + conv1x1(act(conv_k(act(x))))``.
@@ -37,9 +39,9 @@ class ResBlock1d(nn.Module):
             raise ValueError(f"kernel_size must be odd, got {kernel_size}")
         pad = dilation * (kernel_size - 1) // 2
         self.net = nn.Sequential(
-            nn.Mish(),
+            StableMish(),
             nn.Conv1d(channels, hidden, kernel_size, padding=pad, dilation=dilation),
-            nn.Mish(),
+            StableMish(),
             nn.Dropout(dropout),
             nn.Conv1d(hidden, channels, 1),
         )
