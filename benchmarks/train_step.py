@@ -31,7 +31,7 @@ from gesturegen.models import builders
 from gesturegen.models.builders import ModelDims
 from gesturegen.models.generator import FROZEN_MODULES
 from gesturegen.skeleton import UPPER_BODY, positions_to_directions, template_pose
-from gesturegen.training.common import Denormalizer, make_optimizer
+from gesturegen.training.common import Denormalizer, make_optimizer, with_safe_mish
 from gesturegen.training.fabric_setup import cpu_threads
 from gesturegen.training.generator_stage import GeneratorStep
 
@@ -95,6 +95,7 @@ def build_all(cfg: ExperimentConfig, dims: ModelDims) -> dict[str, torch.nn.Modu
     out = {"codec": codec, "audio_codec": audio_codec, "label_predictor": predictor,
            "generator": builders.build_generator(cfg, dims, codec, predictor, audio_codec),
            "critic": builders.build_critic(cfg, dims)}  # fmt: skip
+    with_safe_mish(out["critic"])  # as the generator stage does
     return {k: v for k, v in out.items() if v is not None}
 
 

@@ -271,11 +271,10 @@ def test_critic_mish_has_finite_second_derivatives():
     from lightning.fabric import Fabric
 
     from gesturegen.models import builders
-    from gesturegen.modules.activations import StableMish
-    from gesturegen.training.common import clip_and_step
+    from gesturegen.training.common import SafeMish, clip_and_step, with_safe_mish
 
     x = torch.tensor([-300.0, -5.0, 0.0, 1.0, 90.0, 300.0], requires_grad=True)
-    safe = StableMish()
+    safe = SafeMish()
     assert torch.allclose(safe(x), torch.nn.functional.mish(x), atol=1e-6)
     (g,) = torch.autograd.grad(safe(x).sum(), x, create_graph=True)
     (g2,) = torch.autograd.grad(g.sum(), x)
@@ -283,7 +282,7 @@ def test_critic_mish_has_finite_second_derivatives():
     cfg = load_config(TINY)
     dims = builders.ModelDims.from_config(cfg, audio_feature_dim=8, vocab_size=12, n_speakers=3)
     critic = builders.build_critic(cfg, dims)
-    assert any(isinstance(m, StableMish) for m in critic.modules())
+    assert with_safe_mish(critic) > 0
     assert not any(isinstance(m, torch.nn.Mish) for m in critic.modules())
     # a non-finite gradient skips the update and leaves the weights as they were
     fabric = Fabric(accelerator="cpu", devices=1)

@@ -20,7 +20,6 @@ import torch
 from torch import nn
 
 from gesturegen.config import CriticConfig
-from gesturegen.modules.activations import StableMish
 from gesturegen.modules.conv import ResStack1d
 
 
@@ -58,7 +57,7 @@ class MotionCritic(nn.Module):
         self.label_in = (
             nn.Sequential(
                 nn.Linear(2 * label_dim, cfg.label_hidden),
-                StableMish(),
+                nn.Mish(),
                 nn.Linear(cfg.label_hidden, c, bias=False),
             )
             if label_dim > 0
@@ -68,12 +67,12 @@ class MotionCritic(nn.Module):
         nn.init.normal_(self.position, std=0.02)
         self.temporal = nn.Sequential(
             ResStack1d(c, cfg.res_channels, cfg.n_blocks, cfg.kernel_size, 2, cfg.dropout),
-            StableMish(),
+            nn.Mish(),
         )
         self.head = nn.Sequential(
             nn.Flatten(1),
             nn.Linear(c * window_frames, cfg.head_hidden),
-            StableMish(),
+            nn.Mish(),
             nn.Linear(cfg.head_hidden, 1),
         )
 

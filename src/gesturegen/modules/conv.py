@@ -9,8 +9,6 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from gesturegen.modules.activations import StableMish
-
 
 class ResBlock1d(nn.Module):
     """Pre-activation residual block ``x + conv1x1(act(conv_k(act(x))))``.
@@ -39,9 +37,9 @@ class ResBlock1d(nn.Module):
             raise ValueError(f"kernel_size must be odd, got {kernel_size}")
         pad = dilation * (kernel_size - 1) // 2
         self.net = nn.Sequential(
-            StableMish(),
+            nn.Mish(),
             nn.Conv1d(channels, hidden, kernel_size, padding=pad, dilation=dilation),
-            StableMish(),
+            nn.Mish(),
             nn.Dropout(dropout),
             nn.Conv1d(hidden, channels, 1),
         )

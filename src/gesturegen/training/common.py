@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 
 import torch
+import torch.nn.functional as F
 
 from gesturegen.checkpoint import RunDir
 from gesturegen.config import ExperimentConfig, StageConfig
@@ -87,6 +88,35 @@ def load_frozen(run: RunDir, cfg: ExperimentConfig, dims: ModelDims, stage: str)
             "run the apn stage (or set model.use_label_predictor=false)",
         )
     return codec, audio_codec, predictor
+
+
+class SafeMish(torch.nn.Module):
+    """Mish written as ``x * tanh(softplus(x))``: the values of ``nn.Mish`` (shape-preserving,
+    any ``(...)`` tensor), with finite second derivatives for large inputs."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x * torch.tanh(F.softplus(x))
+
+
+def with_safe_mish(module: torch.nn.Module) -> int:
+    """Replace every ``nn.Mish`` inside ``module`` by :class:`SafeMish`, in place.
+
+    Workaround for the critic: the double backward of PyTorch's fused Mish returns NaN for
+    inputs above about 88 (``exp`` overflows), and the WGAN-div penalty differentiates the
+    critic twice. Once the critic's activations grow that large every critic update has a NaN
+    gradient (skipped by :func:`clip_and_step`), the critic stops learning and the generator
+    drifts against a frozen critic. No parameters change, so weights load either way.
+
+    Returns:
+        How many modules were replaced.
+    """
+    count = 0
+    for parent in module.modules():
+        for name, child in list(parent.named_children()):
+            if isinstance(child, torch.nn.Mish):
+                setattr(parent, name, SafeMish())
+                count += 1
+    return count
 
 
 class Denormalizer(torch.nn.Module):

@@ -34,6 +34,7 @@ from gesturegen.training.common import (
     clip_and_step,
     load_frozen,
     make_optimizer,
+    with_safe_mish,
 )
 from gesturegen.training.data import TrainingData, per_corpus_mean
 from gesturegen.training.loop import StageLoop
@@ -80,6 +81,7 @@ def run_generator_stage(fabric, run: RunDir, data: TrainingData, cfg: Experiment
     codec, audio_codec, predictor = load_frozen(run, cfg, dims, "generator")
     generator = builders.build_generator(cfg, dims, codec, predictor, audio_codec)
     critic = builders.build_critic(cfg, dims)
+    with_safe_mish(critic)  # finite double backward (WGAN-div penalty) for large activations
     opt_g = make_optimizer(generator.trainable_parameters(), st)
     opt_d = make_optimizer(critic.parameters(), st)
     gen_w = fabric.setup_module(generator)
