@@ -43,13 +43,15 @@ def build(name: str) -> GesturePipeline:
     cfg = load_config(ROOT / "configs" / f"{name}.yaml")
     words = ("go", "left", "at", "the", "church", "then", "right")
     vocab = Vocabulary(("<pad>", "<unk>", *words))
-    dims = ModelDims.from_config(cfg, audio_feature_dim=feature_dim(cfg.data),
-                                 vocab_size=len(vocab), n_speakers=4)  # fmt: skip
+    dims = ModelDims.from_config(
+        cfg, audio_feature_dim=feature_dim(cfg.data), vocab_size=len(vocab), n_speakers=4
+    )
     torch.manual_seed(0)
     codec = builders.build_codec(cfg, dims)
     audio_codec = builders.build_audio_codec(cfg, dims) if cfg.model.use_audio_codec else None
-    predictor = (builders.build_label_predictor(cfg, dims, codec)
-                 if cfg.model.use_label_predictor else None)  # fmt: skip
+    predictor = (
+        builders.build_label_predictor(cfg, dims, codec) if cfg.model.use_label_predictor else None
+    )
     gen = builders.build_generator(cfg, dims, codec, predictor, audio_codec)
     j = dims.n_joints
     norm = Normalizer(np.zeros((j, 3), np.float32), np.full((j, 3), 0.05, np.float32))
@@ -63,8 +65,9 @@ def build(name: str) -> GesturePipeline:
 
 def words_for(seconds: float) -> list[WordTiming]:
     vocab = ("go", "left", "at", "the", "church", "then", "right")
-    return [WordTiming(i * 0.4, i * 0.4 + 0.3, vocab[i % len(vocab)])
-            for i in range(int(seconds / 0.4))]  # fmt: skip
+    return [
+        WordTiming(i * 0.4, i * 0.4 + 0.3, vocab[i % len(vocab)]) for i in range(int(seconds / 0.4))
+    ]
 
 
 def bench(name: str, seconds: float) -> None:

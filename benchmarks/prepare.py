@@ -35,8 +35,12 @@ def _with_synthetic(out: Path, annotated: int, unannotated: int, seconds: float)
         from gesturegen.data.synthetic import synthesize_corpora
     except ImportError:
         return False
-    wanted = {"annotated_clips": annotated, "unannotated_clips": unannotated,
-              "seconds": seconds, "seed": 0}  # fmt: skip
+    wanted = {
+        "annotated_clips": annotated,
+        "unannotated_clips": unannotated,
+        "seconds": seconds,
+        "seed": 0,
+    }
     params = inspect.signature(synthesize_corpora).parameters
     kwargs = {k: v for k, v in wanted.items() if k in params}
     try:
@@ -57,8 +61,17 @@ def build_corpora(out: Path, annotated: int, unannotated: int, seconds: float) -
         from helpers_corpus import make_corpus
 
         make_corpus(out, "saga", n_clips=annotated, seconds=seconds, annotated=True, seed=1)
-        make_corpus(out, "bige", n_clips=unannotated, seconds=seconds, annotated=False, seed=2,
-                    fps=25.0, sample_rate=22050, speakers=("ted_1", "ted_2", "ted_3"))  # fmt: skip
+        make_corpus(
+            out,
+            "bige",
+            n_clips=unannotated,
+            seconds=seconds,
+            annotated=False,
+            seed=2,
+            fps=25.0,
+            sample_rate=22050,
+            speakers=("ted_1", "ted_2", "ted_3"),
+        )
         source = "tests/helpers_corpus.py"
     dirs = sorted(p.parent for p in out.glob("*/splits.json"))
     print(f"built {len(dirs)} corpora in {out} with the {source}")
@@ -98,8 +111,11 @@ def main() -> int:
             corpora = build_corpora(work / f"corpus-{label}", n // 5, n - n // 5, args.seconds)
             seconds, wall, peak = run_prepare(work / f"prepared-{label}", corpora)
             peaks[label] = peak
-            print(f"prepare {label}: {seconds:.1f} s corpus / {wall:.2f} s wall "
-                  f"({seconds / wall:.0f}x real time), peak RSS {peak:.0f} MB", flush=True)  # fmt: skip
+            print(
+                f"prepare {label}: {seconds:.1f} s corpus / {wall:.2f} s wall "
+                f"({seconds / wall:.0f}x real time), peak RSS {peak:.0f} MB",
+                flush=True,
+            )
         demo, big = peaks["demo"], peaks[f"{args.scale}x"]
         print(f"peak memory ratio {args.scale}x / demo: {big / demo:.2f}")
     finally:

@@ -35,9 +35,11 @@ def main(argv: list[str] | None = None) -> int:
         )
         cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
     rate = summary["seconds"] / cpu
-    print(f"synth: {rate:.1f} s of corpus per CPU second "
-          f"({summary['seconds']:.0f} s of corpus, {summary['clips']} clips, {cpu:.2f} CPU s, "
-          f"{wall:.2f} s wall; target >= {TARGET:.0f})")  # fmt: skip
+    print(
+        f"synth: {rate:.1f} s of corpus per CPU second "
+        f"({summary['seconds']:.0f} s of corpus, {summary['clips']} clips, {cpu:.2f} CPU s, "
+        f"{wall:.2f} s wall; target >= {TARGET:.0f})"
+    )
     return 0 if rate >= TARGET else 1
 
 

@@ -100,10 +100,12 @@ def main() -> int:
     post = time.perf_counter() - start
     holistic_fps = n / tracked.tracking_seconds
     wall_fps = n / tracked.wall_seconds
-    print(f"track {w}x{h} ({name}), {n} frames, {n_cores} cores: holistic {holistic_fps:.1f} "
-          f"frames/s, decode+cuts+holistic {wall_fps:.1f} frames/s, mapping+QC "
-          f"{n / max(post, 1e-9):.0f} frames/s ({wall_fps / tracked.info.fps:.2f}x real time "
-          f"at {tracked.info.fps:g} fps)")  # fmt: skip
+    print(
+        f"track {w}x{h} ({name}), {n} frames, {n_cores} cores: holistic {holistic_fps:.1f} "
+        f"frames/s, decode+cuts+holistic {wall_fps:.1f} frames/s, mapping+QC "
+        f"{n / max(post, 1e-9):.0f} frames/s ({wall_fps / tracked.info.fps:.2f}x real time "
+        f"at {tracked.info.fps:g} fps)"
+    )
     return 0
 
 

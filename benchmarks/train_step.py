@@ -87,14 +87,19 @@ def random_batch(cfg: ExperimentConfig, dims: ModelDims, b: int, seed: int = 0) 
 def build_all(cfg: ExperimentConfig, dims: ModelDims) -> dict[str, torch.nn.Module]:
     """Frozen codec, audio codec and aPN, then generator and critic (as the stage builds them)."""
     codec = builders.build_codec(cfg, dims).freeze()
-    audio_codec = builders.build_audio_codec(cfg, dims).freeze() if cfg.model.use_audio_codec \
-        else None  # fmt: skip
+    audio_codec = (
+        builders.build_audio_codec(cfg, dims).freeze() if cfg.model.use_audio_codec else None
+    )
     predictor = None
     if cfg.model.use_label_predictor:
         predictor = builders.build_label_predictor(cfg, dims, codec).freeze()
-    out = {"codec": codec, "audio_codec": audio_codec, "label_predictor": predictor,
-           "generator": builders.build_generator(cfg, dims, codec, predictor, audio_codec),
-           "critic": builders.build_critic(cfg, dims)}  # fmt: skip
+    out = {
+        "codec": codec,
+        "audio_codec": audio_codec,
+        "label_predictor": predictor,
+        "generator": builders.build_generator(cfg, dims, codec, predictor, audio_codec),
+        "critic": builders.build_critic(cfg, dims),
+    }
     with_safe_mish(out["critic"])  # as the generator stage does
     return {k: v for k, v in out.items() if v is not None}
 
@@ -118,8 +123,16 @@ def print_counts(name: str, modules: dict[str, torch.nn.Module]) -> int:
     return builders.count_parameters(modules["generator"])["trainable"]
 
 
-def time_steps(name: str, cfg: ExperimentConfig, dims: ModelDims, modules: dict, batch_size: int,
-               warmup: int, steps: int, device: str) -> float:  # fmt: skip
+def time_steps(
+    name: str,
+    cfg: ExperimentConfig,
+    dims: ModelDims,
+    modules: dict,
+    batch_size: int,
+    warmup: int,
+    steps: int,
+    device: str,
+) -> float:
     """Samples per second of full generator-stage steps (critic update + adversarial term).
 
     Raises:
@@ -160,21 +173,30 @@ def time_steps(name: str, cfg: ExperimentConfig, dims: ModelDims, modules: dict,
     elapsed = time.perf_counter() - t0
     rate = batch_size * steps / elapsed
     print(f"{name:6s} warm-up {warmup} step(s) (forward+backward, critic on): {first:.2f} s")
-    print(f"{name:6s} generator step with critic: {rate:.2f} samples/s "
-          f"({elapsed / steps:.3f} s/step, batch {batch_size}, {steps} timed steps, "
-          f"{torch.get_num_threads()} thread(s), {device})")  # fmt: skip
+    print(
+        f"{name:6s} generator step with critic: {rate:.2f} samples/s "
+        f"({elapsed / steps:.3f} s/step, batch {batch_size}, {steps} timed steps, "
+        f"{torch.get_num_threads()} thread(s), {device})"
+    )
     return rate
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--configs", nargs="+", default=[str(ROOT / "configs" / "tiny.yaml"),
-                                                     str(ROOT / "configs" / "paper.yaml")])  # fmt: skip
+    p.add_argument(
+        "--configs",
+        nargs="+",
+        default=[str(ROOT / "configs" / "tiny.yaml"), str(ROOT / "configs" / "paper.yaml")],
+    )
     p.add_argument("--batch", type=int, default=0, help="batch size (0: the config's)")
     p.add_argument("--warmup", type=int, default=2)
     p.add_argument("--steps", type=int, default=3)
-    p.add_argument("--threads", type=int, default=0,
-                   help="torch threads (0: what `gesturegen train` uses on CPU)")  # fmt: skip
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=0,
+        help="torch threads (0: what `gesturegen train` uses on CPU)",
+    )
     p.add_argument("--device", default="cpu", help="cpu | cuda")
     args = p.parse_args(argv)
     if args.threads:
@@ -190,8 +212,10 @@ def main(argv: list[str] | None = None) -> int:
         modules = build_all(cfg, dims)
         n_gen = print_counts(name, modules)
         low, high = REFERENCE_GENERATOR
-        print(f"{name:6s} generator trainable {n_gen / 1e6:.2f} M vs reference ~{low / 1e6:.0f}-"
-              f"{high / 1e6:.0f} M ({n_gen / ((low + high) / 2):.2f}x the midpoint)")  # fmt: skip
+        print(
+            f"{name:6s} generator trainable {n_gen / 1e6:.2f} M vs reference ~{low / 1e6:.0f}-"
+            f"{high / 1e6:.0f} M ({n_gen / ((low + high) / 2):.2f}x the midpoint)"
+        )
         batch = args.batch or cfg.train.generator.batch_size
         time_steps(name, cfg, dims, modules, batch, args.warmup, args.steps, args.device)
     return 0

@@ -43,8 +43,15 @@ def tiny_run(tmp_path_factory):
     from gesturegen.training.run import train
 
     root = tmp_path_factory.mktemp("tiny_run")
-    synthesize_corpora(root / "corpus", annotated_clips=16, unannotated_clips=16, speakers=4,
-                       seconds=16.0, seed=0, progress=False)  # fmt: skip
+    synthesize_corpora(
+        root / "corpus",
+        annotated_clips=16,
+        unannotated_clips=16,
+        speakers=4,
+        seconds=16.0,
+        seed=0,
+        progress=False,
+    )
     cfg = load_config(ROOT / "configs" / "tiny.yaml", ["train.embedder.epochs=3"])
     corpora = [("saga", root / "corpus" / "saga"), ("bige", root / "corpus" / "bige")]
     prepare_dataset(root / "data", corpora, cfg, progress=False)

@@ -111,10 +111,20 @@ def make_corpus(
     return corpus_dir
 
 
-def make_two_corpora(root: str | Path, seconds: float = 4.0, n_annotated: int = 6,
-                     n_unannotated: int = 12) -> list[tuple[str, Path]]:  # fmt: skip
+def make_two_corpora(
+    root: str | Path, seconds: float = 4.0, n_annotated: int = 6, n_unannotated: int = 12
+) -> list[tuple[str, Path]]:
     """An annotated corpus (30 fps motion) and an unannotated one (25 fps, 22.05 kHz audio)."""
     a = make_corpus(root, "saga", n_clips=n_annotated, seconds=seconds, annotated=True, seed=1)
-    b = make_corpus(root, "bige", n_clips=n_unannotated, seconds=seconds, annotated=False,
-                    seed=2, fps=25.0, sample_rate=22050, speakers=("ted_1", "ted_2", "ted_3"))  # fmt: skip
+    b = make_corpus(
+        root,
+        "bige",
+        n_clips=n_unannotated,
+        seconds=seconds,
+        annotated=False,
+        seed=2,
+        fps=25.0,
+        sample_rate=22050,
+        speakers=("ted_1", "ted_2", "ted_3"),
+    )
     return [("saga", a), ("bige", b)]

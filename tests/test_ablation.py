@@ -23,8 +23,14 @@ TINY = Path(__file__).resolve().parents[1] / "configs" / "tiny.yaml"
 def _budget() -> list[str]:
     out = []
     for st in STAGES:
-        out += ["--set", f"train.{st}.epochs=1", "--set", f"train.{st}.steps_per_epoch=1",
-                "--set", f"train.{st}.batch_size=8"]  # fmt: skip
+        out += [
+            "--set",
+            f"train.{st}.epochs=1",
+            "--set",
+            f"train.{st}.steps_per_epoch=1",
+            "--set",
+            f"train.{st}.batch_size=8",
+        ]
     return out
 
 
@@ -35,8 +41,15 @@ def corpus_and_data(tmp_path_factory):
     from gesturegen.data.synthetic import synthesize_corpora
 
     root = tmp_path_factory.mktemp("ablation")
-    synthesize_corpora(root / "corpus", annotated_clips=4, unannotated_clips=4, speakers=2,
-                       seconds=8.0, seed=0, progress=False)  # fmt: skip
+    synthesize_corpora(
+        root / "corpus",
+        annotated_clips=4,
+        unannotated_clips=4,
+        speakers=2,
+        seconds=8.0,
+        seed=0,
+        progress=False,
+    )
     cfg = load_config(TINY)
     prepare_dataset(
         root / "data",
@@ -53,8 +66,20 @@ def ablated(corpus_and_data, tmp_path_factory):
     out = tmp_path_factory.mktemp("ablate") / "abl"
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        rc = main(["ablate", "--data", str(data), "--out", str(out), "--config", str(TINY),
-                   "--max-clips", "1", *_budget()])  # fmt: skip
+        rc = main(
+            [
+                "ablate",
+                "--data",
+                str(data),
+                "--out",
+                str(out),
+                "--config",
+                str(TINY),
+                "--max-clips",
+                "1",
+                *_budget(),
+            ]
+        )
     assert rc == 0
     return out, buf.getvalue()
 
@@ -81,7 +106,12 @@ def test_markdown_table_rows(ablated):
     md = (out / "ablation.md").read_text()
     lines = [ln for ln in md.splitlines() if ln.startswith("|")]
     assert [ln.split("|")[1].strip() for ln in lines[2:]] == [
-        "GT", "full", "w/o features", "w/o aPN", "w/o both"]  # fmt: skip
+        "GT",
+        "full",
+        "w/o features",
+        "w/o aPN",
+        "w/o both",
+    ]
     assert "saga FGD" in lines[0] and "bige Control acc." in lines[0]
     assert "| GT |" in printed
 
@@ -91,9 +121,11 @@ def test_variants_share_stages_and_differ_in_flags(ablated):
     shared = RunDir(out / SHARED_DIR)
     assert set(shared.meta()["stages"]) == {"codec", "apn", "embedder"}
     flags = {
-        "full": (True, True), "without_features": (False, True),
-        "without_apn": (True, False), "without_both": (False, False),
-    }  # fmt: skip
+        "full": (True, True),
+        "without_features": (False, True),
+        "without_apn": (True, False),
+        "without_both": (False, False),
+    }
     generators = set()
     for name, (labels, apn) in flags.items():
         run = RunDir(out / name)
@@ -116,8 +148,9 @@ def test_bad_input(corpus_and_data, tmp_path):
     corpus, data = corpus_and_data
     with pytest.raises(UserError, match="unknown ablation variant"):
         run_ablation(data, tmp_path / "a", TINY, variants=["full", "nope"])
-    prepare_dataset(tmp_path / "bige_only", [("bige", corpus / "bige")], load_config(TINY),
-                    progress=False)  # fmt: skip
+    prepare_dataset(
+        tmp_path / "bige_only", [("bige", corpus / "bige")], load_config(TINY), progress=False
+    )
     with pytest.raises(UserError, match="annotated corpus"):
         run_ablation(tmp_path / "bige_only", tmp_path / "b", TINY)
     assert not (tmp_path / "b").exists()

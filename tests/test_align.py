@@ -35,7 +35,8 @@ def test_number_words_and_letter_rules():
     assert letter_to_sound("chat") == "CH AE T"
     known = {"diffuse": "D IH F Y UW S", "style": "S T AY L", "gesture": "JH EH S CH ER"}
     assert pronunciation("diffusestylegesture", "DiffuseStyleGesture", known.get) == (
-        "D IH F Y UW S S T AY L JH EH S CH ER")  # fmt: skip
+        "D IH F Y UW S S T AY L JH EH S CH ER"
+    )
     assert pronunciation("tts", "TTS", known.get) == "T IY T IY EH S"
 
 
@@ -60,10 +61,14 @@ def test_without_pocketsphinx_one_line_error_and_fallback(monkeypatch, caplog):
 
 
 def _start_errors(words, ref) -> np.ndarray:
-    sm = difflib.SequenceMatcher(a=[w.word for w in words], b=[w.word for w in ref],
-                                 autojunk=False)  # fmt: skip
-    return np.array([abs(words[b.a + k].start - ref[b.b + k].start)
-                     for b in sm.get_matching_blocks() for k in range(b.size)])  # fmt: skip
+    sm = difflib.SequenceMatcher(a=[w.word for w in words], b=[w.word for w in ref], autojunk=False)
+    return np.array(
+        [
+            abs(words[b.a + k].start - ref[b.b + k].start)
+            for b in sm.get_matching_blocks()
+            for k in range(b.size)
+        ]
+    )
 
 
 def test_align_fixture_against_reference_alignments():

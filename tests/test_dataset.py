@@ -115,8 +115,10 @@ def test_val_loader_is_sequential_and_rank_sharded(root):
     ds = PreparedDataset(root, "val")
     full = torch.cat([b.motion for b in make_loader(root, "val", 2, CFG.data, drop_last=False)])
     np.testing.assert_array_equal(full.numpy(), np.stack([ds[i]["motion"] for i in range(len(ds))]))
-    parts = [make_loader(root, "val", 1, CFG.data, rank=r, world_size=2, drop_last=False)
-             for r in range(2)]  # fmt: skip
+    parts = [
+        make_loader(root, "val", 1, CFG.data, rank=r, world_size=2, drop_last=False)
+        for r in range(2)
+    ]
     assert list(parts[0].sampler) == list(range(0, len(ds), 2))
     assert list(parts[1].sampler) == list(range(1, len(ds), 2))
 
@@ -168,8 +170,9 @@ def test_sampler_single_pool_and_determinism():
 def test_sampler_ranks_are_disjoint_and_cover_the_draw():
     ann = pools(3000, 0.2)
     world = 3
-    samplers = [MixedCorpusSampler(ann, 0.2, 1000, seed=1, rank=r, world_size=world)
-                for r in range(world)]  # fmt: skip
+    samplers = [
+        MixedCorpusSampler(ann, 0.2, 1000, seed=1, rank=r, world_size=world) for r in range(world)
+    ]
     seqs = [np.fromiter(iter(s), np.int64) for s in samplers]
     assert [len(x) for x in seqs] == [len(s) for s in samplers] == [334] * world
     full = samplers[0].epoch_indices()

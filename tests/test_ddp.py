@@ -29,13 +29,20 @@ STEPS = {"codec": 3, "apn": 2, "generator": 3}
 # codec and generator: one short epoch (validation, broadcast decision, restore of the best
 # epoch); apn: stopped mid-epoch by max_steps
 SETS = [
-    "train.accelerator=cpu", "train.devices=2",
-    "train.codec.batch_size=8", "train.codec.epochs=1", "train.codec.steps_per_epoch=3",
-    "train.apn.batch_size=4", "train.apn.max_steps=2",
-    "train.embedder.batch_size=8", "train.embedder.max_steps=1",
-    "train.generator.batch_size=8", "train.generator.epochs=1",
-    "train.generator.steps_per_epoch=3", "train.gan_warmup_epochs=0",
-]  # fmt: skip
+    "train.accelerator=cpu",
+    "train.devices=2",
+    "train.codec.batch_size=8",
+    "train.codec.epochs=1",
+    "train.codec.steps_per_epoch=3",
+    "train.apn.batch_size=4",
+    "train.apn.max_steps=2",
+    "train.embedder.batch_size=8",
+    "train.embedder.max_steps=1",
+    "train.generator.batch_size=8",
+    "train.generator.epochs=1",
+    "train.generator.steps_per_epoch=3",
+    "train.gan_warmup_epochs=0",
+]
 
 pytestmark = pytest.mark.skipif(not dist.is_gloo_available(), reason="gloo backend unavailable")
 
@@ -46,15 +53,49 @@ def ddp_run(tmp_path_factory) -> tuple[Path, Path, subprocess.CompletedProcess]:
 
     root = tmp_path_factory.mktemp("ddp")
     # 88 training windows (44 annotated): 5 batches of 8 per rank and epoch (apn: of 4)
-    synthesize_corpora(root / "raw", annotated_clips=8, unannotated_clips=8, speakers=2,
-                       seconds=8.0, seed=1, progress=False)  # fmt: skip
+    synthesize_corpora(
+        root / "raw",
+        annotated_clips=8,
+        unannotated_clips=8,
+        speakers=2,
+        seconds=8.0,
+        seed=1,
+        progress=False,
+    )
     data = root / "prepared"
-    assert main(["prepare", str(data), "--corpus", f"saga={root / 'raw' / 'saga'}",
-                 "--corpus", f"bige={root / 'raw' / 'bige'}", "--config", TINY]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "prepare",
+                str(data),
+                "--corpus",
+                f"saga={root / 'raw' / 'saga'}",
+                "--corpus",
+                f"bige={root / 'raw' / 'bige'}",
+                "--config",
+                TINY,
+            ]
+        )
+        == 0
+    )
     run = root / "run"
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2",
-           "-m", "gesturegen", "train", str(run), "--data", str(data), "--config", TINY,
-           "--stage", "all"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--standalone",
+        "--nproc_per_node=2",
+        "-m",
+        "gesturegen",
+        "train",
+        str(run),
+        "--data",
+        str(data),
+        "--config",
+        TINY,
+        "--stage",
+        "all",
+    ]
     for s in SETS:
         cmd += ["--set", s]
     env = {**os.environ, "GESTUREGEN_RECORD_RANKS": "1", "OMP_NUM_THREADS": "1"}
@@ -84,9 +125,13 @@ def test_ranks_see_their_own_shard_and_end_with_identical_weights(ddp_run, stage
     ratio = 1.0 if stage == "apn" else cfg.data.annotated_ratio
     if stage == "apn":
         assert mask[r0["indices"]].all() and mask[r1["indices"]].all()
-    sampler = MixedCorpusSampler(mask, ratio, num_samples=max(int(mask.sum()) if stage == "apn"
-                                                             else len(ds), st.batch_size),
-                                 seed=cfg.train.seed, world_size=2)  # fmt: skip
+    sampler = MixedCorpusSampler(
+        mask,
+        ratio,
+        num_samples=max(int(mask.sum()) if stage == "apn" else len(ds), st.batch_size),
+        seed=cfg.train.seed,
+        world_size=2,
+    )
     draw = sampler.epoch_indices(0)
     assert r0["indices"] == draw[0::2][:n].tolist()
     assert r1["indices"] == draw[1::2][:n].tolist()

@@ -216,9 +216,17 @@ def test_transformer_stack_and_backbone_shapes() -> None:
     # order matters through the positions even for a permutation-equivariant core
     assert not torch.allclose(stack(x.flip(1)).flip(1), stack(x))
     bb = GRUTransformer(
-        in_dim=11, hidden=8, n_heads=2, first_transformer_layers=1, transformer_layers=1,
-        first_gru_layers=1, gru_layers=2, ff_dim=16, dropout=0.1, skip_dim=3,
-    ).eval()  # fmt: skip
+        in_dim=11,
+        hidden=8,
+        n_heads=2,
+        first_transformer_layers=1,
+        transformer_layers=1,
+        first_gru_layers=1,
+        gru_layers=2,
+        ff_dim=16,
+        dropout=0.1,
+        skip_dim=3,
+    ).eval()
     for t in (34, 62):
         assert bb(torch.randn(2, t, 11), torch.randn(2, t, 3)).shape == (2, t, 8)
     with pytest.raises(ValueError):

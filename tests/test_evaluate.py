@@ -48,8 +48,21 @@ def evaluated(tiny_run, tmp_path_factory):
     out = tmp_path_factory.mktemp("evaluate") / "reports" / "report.json"
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        rc = main(["evaluate", "--checkpoint", str(run), "--data", str(data), "--out", str(out),
-                   "--seed", "3", "--diversity-repeats", "5"])  # fmt: skip
+        rc = main(
+            [
+                "evaluate",
+                "--checkpoint",
+                str(run),
+                "--data",
+                str(data),
+                "--out",
+                str(out),
+                "--seed",
+                "3",
+                "--diversity-repeats",
+                "5",
+            ]
+        )
     assert rc == 0
     return json.loads(out.read_text()), buf.getvalue(), out
 
@@ -82,12 +95,20 @@ def test_embedder_stage_skips_recognizer_without_annotated_corpus(tiny_run, tmp_
     from gesturegen.training.run import train
 
     corpus, _, _ = tiny_run
-    cfg = load_config(None, [
-        "embedder.latent=8", "embedder.channels=[8,8]", "embedder.norm_groups=4",
-        "embedder.fc_hidden=16", "embedder.decoder_hidden=8", "embedder.decoder_layers=1",
-        "train.embedder.epochs=1", "train.embedder.steps_per_epoch=1",
-        "train.embedder.batch_size=8",
-    ])  # fmt: skip
+    cfg = load_config(
+        None,
+        [
+            "embedder.latent=8",
+            "embedder.channels=[8,8]",
+            "embedder.norm_groups=4",
+            "embedder.fc_hidden=16",
+            "embedder.decoder_hidden=8",
+            "embedder.decoder_layers=1",
+            "train.embedder.epochs=1",
+            "train.embedder.steps_per_epoch=1",
+            "train.embedder.batch_size=8",
+        ],
+    )
     prepare_dataset(tmp_path / "data", [("bige", corpus / "bige")], cfg, progress=False)
     caplog.set_level("INFO")
     train(tmp_path / "run", tmp_path / "data", cfg, "embedder")
@@ -129,8 +150,7 @@ def test_report_has_every_section(evaluated, tiny_run):
                 c = row["control"]
                 assert 0.0 <= c["accuracy"] <= 1.0 and 0.0 <= c["macro_f1"] <= 1.0
                 assert 0.0 < c["majority_rate"] <= 1.0
-                assert "phase_right" in c["per_group"] and "entity_occurrence" not in c[
-                    "per_group"]  # fmt: skip
+                assert "phase_right" in c["per_group"] and "entity_occurrence" not in c["per_group"]
         else:
             assert gt["control"] is None and model["control"] is None
 
@@ -169,8 +189,9 @@ def test_ground_truth_windows_equal_the_prepared_windows(tiny_run):
 def test_missing_embedder_exits_2_naming_the_file(tiny_run, tmp_path, capsys):
     _, data, run = tiny_run
     broken = tmp_path / "run"
-    shutil.copytree(run, broken, ignore=shutil.ignore_patterns("embedder.safetensors", "state",
-                                                               "tb", "logs"))  # fmt: skip
+    shutil.copytree(
+        run, broken, ignore=shutil.ignore_patterns("embedder.safetensors", "state", "tb", "logs")
+    )
     out = tmp_path / "report.json"
     rc = main(["evaluate", "--checkpoint", str(broken), "--data", str(data), "--out", str(out)])
     err = capsys.readouterr().err.strip().splitlines()

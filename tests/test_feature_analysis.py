@@ -30,8 +30,21 @@ def analysis(tiny_run, tmp_path_factory):
     out = tmp_path_factory.mktemp("features") / "fa"
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        rc = main(["analyze-features", "--checkpoint", str(run), "--data", str(data), "--out",
-                   str(out), "--interval-s", "5", "--max-values", "2"])  # fmt: skip
+        rc = main(
+            [
+                "analyze-features",
+                "--checkpoint",
+                str(run),
+                "--data",
+                str(data),
+                "--out",
+                str(out),
+                "--interval-s",
+                "5",
+                "--max-values",
+                "2",
+            ]
+        )
     assert rc == 0
     return out, buf.getvalue()
 
@@ -174,12 +187,32 @@ def test_mean_ci_and_stars():
 
 def test_bad_arguments_exit_2(tiny_run, tmp_path, capsys):
     _, data, run = tiny_run
-    rc = main(["analyze-features", "--checkpoint", str(run), "--data", str(data), "--out",
-               str(tmp_path / "fa"), "--interval-s", "0"])  # fmt: skip
+    rc = main(
+        [
+            "analyze-features",
+            "--checkpoint",
+            str(run),
+            "--data",
+            str(data),
+            "--out",
+            str(tmp_path / "fa"),
+            "--interval-s",
+            "0",
+        ]
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "--interval-s" in err[0]
-    rc = main(["analyze-features", "--checkpoint", str(tmp_path / "nope"), "--data", str(data),
-               "--out", str(tmp_path / "fa")])  # fmt: skip
+    rc = main(
+        [
+            "analyze-features",
+            "--checkpoint",
+            str(tmp_path / "nope"),
+            "--data",
+            str(data),
+            "--out",
+            str(tmp_path / "fa"),
+        ]
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "nope" in err[0]
     assert not (tmp_path / "fa").exists()

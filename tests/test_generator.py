@@ -37,19 +37,37 @@ SCHEMA = load_schema()
 F_AUDIO = 6
 TINY = ExperimentConfig(
     codec=CodecConfig(
-        channels=16, res_channels=8, n_res_blocks=1, codebook_size=16, code_dim=2,
-        top_tokens=2, bottom_tokens=4,
+        channels=16,
+        res_channels=8,
+        n_res_blocks=1,
+        codebook_size=16,
+        code_dim=2,
+        top_tokens=2,
+        bottom_tokens=4,
     ),
     audio_codec=AudioCodecConfig(channels=8, res_channels=4, codebook_size=16, code_dim=2),
     label_predictor=LabelPredictorConfig(embed_dim=8, hidden=8, head_hidden=16),
     critic=CriticConfig(channels=16, res_channels=8, n_blocks=2, label_hidden=8, head_hidden=16),
     model=ModelConfig(
-        hidden=16, heads=2, first_transformer_layers=1, transformer_layers=1,
-        first_gru_layers=1, gru_layers=2, seed_dim=8, onset_dim=8, onset_channels=8,
-        audio_codec_dim=8, text_dim=8, speaker_dim=4, label_group_dim=4, label_dim=8,
-        apn_dim=8, speaker_proj_dim=8, speaker_channels=8,
+        hidden=16,
+        heads=2,
+        first_transformer_layers=1,
+        transformer_layers=1,
+        first_gru_layers=1,
+        gru_layers=2,
+        seed_dim=8,
+        onset_dim=8,
+        onset_channels=8,
+        audio_codec_dim=8,
+        text_dim=8,
+        speaker_dim=4,
+        label_group_dim=4,
+        label_dim=8,
+        apn_dim=8,
+        speaker_proj_dim=8,
+        speaker_channels=8,
     ),
-)  # fmt: skip
+)
 DIMS = ModelDims.from_config(TINY, audio_feature_dim=F_AUDIO, vocab_size=20, n_speakers=5)
 
 
@@ -306,11 +324,16 @@ def test_inputs_from_training_batch(generator: GestureGenerator) -> None:
     b, t = ref.words.shape
     motion = torch.randn(b, t, DIMS.n_joints, 3)
     batch = GestureBatch(
-        motion=motion, audio=ref.audio, audio_features=ref.audio_features,
-        onsets=torch.zeros(b, t * DIMS.audio_frames_per_frame), words=ref.words,
-        labels=ref.labels, speaker=ref.speaker, corpus=torch.zeros(b, dtype=torch.long),
+        motion=motion,
+        audio=ref.audio,
+        audio_features=ref.audio_features,
+        onsets=torch.zeros(b, t * DIMS.audio_frames_per_frame),
+        words=ref.words,
+        labels=ref.labels,
+        speaker=ref.speaker,
+        corpus=torch.zeros(b, dtype=torch.long),
         annotated=torch.ones(b, dtype=torch.bool),
-    )  # fmt: skip
+    )
     inputs = GeneratorInputs.from_batch(batch, DIMS.seed_frames)
     assert torch.equal(inputs.seed, motion[:, : DIMS.seed_frames])
     assert generator(inputs).motion.shape == motion.shape

@@ -8,11 +8,24 @@ import pytest
 from gesturegen.labels import LabelError, LabelInterval, load_schema, occurrence_ramp
 
 GROUPS = [
-    "spoken_entity", "entity_occurrence", "phase_left", "phase_right", "phrase_left",
-    "phrase_right", "gesture_position_left", "gesture_position_right", "spoken_position",
-    "hand_shape_left", "hand_shape_right", "wrist_distance_left", "wrist_distance_right",
-    "extent_left", "extent_right", "practice_left", "practice_right",
-]  # fmt: skip
+    "spoken_entity",
+    "entity_occurrence",
+    "phase_left",
+    "phase_right",
+    "phrase_left",
+    "phrase_right",
+    "gesture_position_left",
+    "gesture_position_right",
+    "spoken_position",
+    "hand_shape_left",
+    "hand_shape_right",
+    "wrist_distance_left",
+    "wrist_distance_right",
+    "extent_left",
+    "extent_right",
+    "practice_left",
+    "practice_right",
+]
 
 
 def test_group_order_and_sizes():
@@ -27,15 +40,26 @@ def test_group_order_and_sizes():
 @pytest.mark.parametrize(
     "group,value,expected",
     [
-        ("phase_right", "stroke", 2), ("phase_right", "stroke ", 2), ("phase_right", "Stroke\n", 2),
-        ("phrase_left", "deictic-beat", 3), ("phrase_left", "discourse/beat", 5),
-        ("phrase_left", "iconic ", 2), ("hand_shape_right", "B_spread_loose", 2),
-        ("hand_shape_right", "c", 5), ("spoken_entity", "church", 5), ("spoken_entity", "Kirche", 5),
-        ("spoken_entity", "Tuer", 6), ("spoken_position", "left", 1), ("spoken_position", "links", 1),
-        ("practice_right", "modelling-drawing", 4), ("extent_left", "large", 4),
-        ("extent_left", "0", 1), ("phase_left", "", 0), ("wrist_distance_left", "d-ce", 1),
+        ("phase_right", "stroke", 2),
+        ("phase_right", "stroke ", 2),
+        ("phase_right", "Stroke\n", 2),
+        ("phrase_left", "deictic-beat", 3),
+        ("phrase_left", "discourse/beat", 5),
+        ("phrase_left", "iconic ", 2),
+        ("hand_shape_right", "B_spread_loose", 2),
+        ("hand_shape_right", "c", 5),
+        ("spoken_entity", "church", 5),
+        ("spoken_entity", "Kirche", 5),
+        ("spoken_entity", "Tuer", 6),
+        ("spoken_position", "left", 1),
+        ("spoken_position", "links", 1),
+        ("practice_right", "modelling-drawing", 4),
+        ("extent_left", "large", 4),
+        ("extent_left", "0", 1),
+        ("phase_left", "", 0),
+        ("wrist_distance_left", "d-ce", 1),
     ],
-)  # fmt: skip
+)
 def test_variants_normalise_once(group, value, expected):
     assert load_schema().encode(group, value) == expected
 
@@ -69,8 +93,10 @@ def test_occurrence_ramp_overlap_takes_max():
 
 def test_intervals_to_frames_encoding():
     s = load_schema()
-    ivs = [LabelInterval("phase_right", 1.0, 2.0, "stroke"),
-           LabelInterval("spoken_entity", 3.0, 3.5, "church")]  # fmt: skip
+    ivs = [
+        LabelInterval("phase_right", 1.0, 2.0, "stroke"),
+        LabelInterval("spoken_entity", 3.0, 3.5, "church"),
+    ]
     f = s.intervals_to_frames(ivs, n_frames=75, fps=15)
     assert f.shape == (17, 75) and f.dtype == np.float32
     pr = s.group("phase_right").index
@@ -82,8 +108,12 @@ def test_intervals_to_frames_encoding():
 
 
 def test_cli_labels_json():
-    out = subprocess.run([sys.executable, "-m", "gesturegen", "labels", "--json"],
-                         capture_output=True, text=True, check=True)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-m", "gesturegen", "labels", "--json"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     data = json.loads(out.stdout)
     assert [g["name"] for g in data["groups"]] == GROUPS
     ent = data["groups"][0]

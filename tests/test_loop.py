@@ -16,7 +16,7 @@ Y = X @ torch.arange(5.0) + 0.1
 def _batches(epoch, start):
     order = torch.randperm(64, generator=torch.Generator().manual_seed(epoch))
     for b in range(start, 8):
-        idx = order[b * 8:(b + 1) * 8]
+        idx = order[b * 8 : (b + 1) * 8]
         yield X[idx], Y[idx]
 
 

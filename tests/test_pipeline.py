@@ -172,9 +172,23 @@ def test_bad_input_exit_2_one_line(pipe_and_clip, tmp_path, case):
                 (broken / f.name).write_bytes(f.read_bytes())
         args = ["--checkpoint", str(broken)]
     out = tmp_path / "o.npz"
-    proc = subprocess.run([sys.executable, "-m", "gesturegen", "generate", *args, "--audio",
-                           str(audio), "--out", str(out), "--bvh", str(tmp_path / "o.bvh")],
-                          capture_output=True, text=True)  # fmt: skip
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "gesturegen",
+            "generate",
+            *args,
+            "--audio",
+            str(audio),
+            "--out",
+            str(out),
+            "--bvh",
+            str(tmp_path / "o.bvh"),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 2, proc.stderr
     lines = [ln for ln in proc.stderr.strip().splitlines() if ln.strip()]
     assert len(lines) == 1 and "Traceback" not in proc.stderr
@@ -189,8 +203,19 @@ def test_beat2_speech_fixture_with_textgrid(pipe_and_clip, tmp_path):
     grid = fixture_path("speech", "2_scott_0_2_2.TextGrid")
     run = pipe_and_clip[2]
     out = tmp_path / "beat2.npz"
-    rc = main(["generate", "--checkpoint", str(run), "--audio", str(wav), "--words", str(grid),
-               "--out", str(out)])  # fmt: skip
+    rc = main(
+        [
+            "generate",
+            "--checkpoint",
+            str(run),
+            "--audio",
+            str(wav),
+            "--words",
+            str(grid),
+            "--out",
+            str(out),
+        ]
+    )
     assert rc == 0
     import soundfile as sf
 

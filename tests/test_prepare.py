@@ -34,8 +34,17 @@ SECONDS = 3.0
 def corpora(tmp_path_factory) -> list[tuple[str, Path]]:
     root = tmp_path_factory.mktemp("corpora")
     a = make_corpus(root, "saga", n_clips=6, seconds=SECONDS, annotated=True, seed=1)
-    b = make_corpus(root, "bige", n_clips=6, seconds=SECONDS, annotated=False, seed=2,
-                    fps=25.0, sample_rate=22050, speakers=("ted_1", "ted_2"))  # fmt: skip
+    b = make_corpus(
+        root,
+        "bige",
+        n_clips=6,
+        seconds=SECONDS,
+        annotated=False,
+        seed=2,
+        fps=25.0,
+        sample_rate=22050,
+        speakers=("ted_1", "ted_2"),
+    )
     return [("saga", a), ("bige", b)]
 
 
@@ -95,7 +104,11 @@ def test_layout_shapes_and_dtypes(prepared):
     assert m["skipped"] == []
     vocab = json.loads((prepared / "vocab.json").read_text())
     assert vocab["speakers"][0] == "unknown" and set(vocab["speakers"][1:]) == {
-        "spk_a", "spk_b", "ted_1", "ted_2"}  # fmt: skip
+        "spk_a",
+        "spk_b",
+        "ted_1",
+        "ted_2",
+    }
     assert vocab["words"][:2] == ["<pad>", "<unk>"] and "church" in vocab["words"]
     assert vocab["corpora"] == ["saga", "bige"]
     assert json.loads((prepared / "labels.json").read_text()) == load_schema().to_json()
@@ -130,8 +143,9 @@ def test_labels_words_motion_content(prepared):
     norm = Normalizer.load(prepared / "normalizer.npz")
     dirs = norm.denormalize(load(prepared, "val", "motion"))
     lengths = np.linalg.norm(dirs, axis=-1)
-    np.testing.assert_allclose(lengths, np.broadcast_to(UPPER_BODY.bone_lengths, lengths.shape),
-                               rtol=1e-3, atol=1e-5)  # fmt: skip
+    np.testing.assert_allclose(
+        lengths, np.broadcast_to(UPPER_BODY.bone_lengths, lengths.shape), rtol=1e-3, atol=1e-5
+    )
     # training windows are standardised by construction
     train = load(prepared, "train", "motion").reshape(-1, UPPER_BODY.n_joints, 3)
     assert abs(train.mean()) < 0.2 and 0.5 < train.std() < 1.5
@@ -229,8 +243,9 @@ def test_refuses_to_overwrite_a_non_dataset_folder(corpora, tmp_path):
 
 
 # -- atomicity -----------------------------------------------------------------------------------
-def test_interrupted_prepare_leaves_nothing_that_looks_complete(corpora, prepared, tmp_path,
-                                                                monkeypatch):  # fmt: skip
+def test_interrupted_prepare_leaves_nothing_that_looks_complete(
+    corpora, prepared, tmp_path, monkeypatch
+):
     real = prep.compute_audio_features
     calls = {"n": 0}
 
@@ -294,8 +309,7 @@ def test_words_to_frames_hand_case():
     vocab = Vocabulary(("<pad>", "<unk>", "go", "left"))
     words = [WordTiming(0.0, 0.2, "go"), WordTiming(0.2, 0.45, "left"), WordTiming(0.6, 0.7, "x")]
     # fps 10: frames at 0.0 0.1 | 0.2 0.3 0.4 | 0.5 | 0.6 | 0.7 ...
-    np.testing.assert_array_equal(words_to_frames(words, 9, 10, vocab),
-                                  [2, 2, 3, 3, 3, 0, 1, 0, 0])  # fmt: skip
+    np.testing.assert_array_equal(words_to_frames(words, 9, 10, vocab), [2, 2, 3, 3, 3, 0, 1, 0, 0])
     assert words_to_frames(words, 9, 10, vocab).dtype == np.int64
 
 
@@ -347,8 +361,9 @@ def test_clip_directions_are_neck_centred_and_reboned():
     pos = smooth_motion(10, 15, rng, amp=0.05) * 1.7 + np.array([1.0, 2.0, 3.0], np.float32)
     d = clip_directions(pos)
     assert d.shape == pos.shape and d.dtype == np.float32
-    np.testing.assert_allclose(np.linalg.norm(d, axis=-1),
-                               np.broadcast_to(UPPER_BODY.bone_lengths, (10, 53)), rtol=1e-4)  # fmt: skip
+    np.testing.assert_allclose(
+        np.linalg.norm(d, axis=-1), np.broadcast_to(UPPER_BODY.bone_lengths, (10, 53)), rtol=1e-4
+    )
     assert not np.allclose(bone_lengths(pos), UPPER_BODY.bone_lengths)  # input was not reboned
     shifted = clip_directions(pos + 5.0)  # translation invariant (neck-centred)
     np.testing.assert_allclose(shifted, d, atol=1e-5)

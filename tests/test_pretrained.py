@@ -20,8 +20,24 @@ from gesturegen.errors import UserError
 
 transformers = pytest.importorskip("transformers", reason="the 'text' extra is not installed")
 
-VOCAB = ["[PAD]", "[UNK]", "[CLS]", "[SEP]", "[MASK]", "the", "church", "tower", "left",
-         "right", "go", "stair", "##case", "spiral", "and", "is"]  # fmt: skip
+VOCAB = [
+    "[PAD]",
+    "[UNK]",
+    "[CLS]",
+    "[SEP]",
+    "[MASK]",
+    "the",
+    "church",
+    "tower",
+    "left",
+    "right",
+    "go",
+    "stair",
+    "##case",
+    "spiral",
+    "and",
+    "is",
+]
 
 
 @pytest.fixture(scope="module")
@@ -34,9 +50,14 @@ def tiny_bert(tmp_path_factory):
     tok = transformers.BertTokenizerFast.from_pretrained(str(d))  # reads d/vocab.txt
     assert tok.tokenize("staircase") == ["stair", "##case"]
     tok.save_pretrained(d)
-    cfg = transformers.BertConfig(vocab_size=len(VOCAB), hidden_size=32, num_hidden_layers=2,
-                                  num_attention_heads=2, intermediate_size=64,
-                                  max_position_embeddings=64)  # fmt: skip
+    cfg = transformers.BertConfig(
+        vocab_size=len(VOCAB),
+        hidden_size=32,
+        num_hidden_layers=2,
+        num_attention_heads=2,
+        intermediate_size=64,
+        max_position_embeddings=64,
+    )
     transformers.BertModel(cfg).save_pretrained(d)
     return d
 
@@ -48,10 +69,17 @@ def tiny_wav2vec(tmp_path_factory):
     torch.manual_seed(0)
     d = tmp_path_factory.mktemp("tiny_w2v")
     cfg = transformers.Wav2Vec2Config(
-        hidden_size=16, num_hidden_layers=1, num_attention_heads=2, intermediate_size=32,
-        conv_dim=(8, 8), conv_stride=(5, 4), conv_kernel=(10, 4), num_conv_pos_embeddings=8,
-        num_conv_pos_embedding_groups=2, vocab_size=8,
-    )  # fmt: skip
+        hidden_size=16,
+        num_hidden_layers=1,
+        num_attention_heads=2,
+        intermediate_size=32,
+        conv_dim=(8, 8),
+        conv_stride=(5, 4),
+        conv_kernel=(10, 4),
+        num_conv_pos_embeddings=8,
+        num_conv_pos_embedding_groups=2,
+        vocab_size=8,
+    )
     transformers.Wav2Vec2Model(cfg).save_pretrained(d)
     return d
 

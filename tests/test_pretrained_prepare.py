@@ -21,8 +21,24 @@ from helpers_corpus import make_two_corpora
 transformers = pytest.importorskip("transformers", reason="the 'text' extra is not installed")
 
 ROOT = Path(__file__).resolve().parents[1]
-VOCAB = ["[PAD]", "[UNK]", "[CLS]", "[SEP]", "[MASK]", "go", "left", "at", "the", "church",
-         "then", "right", "tower", "behind", "fount", "##ain"]  # fmt: skip
+VOCAB = [
+    "[PAD]",
+    "[UNK]",
+    "[CLS]",
+    "[SEP]",
+    "[MASK]",
+    "go",
+    "left",
+    "at",
+    "the",
+    "church",
+    "then",
+    "right",
+    "tower",
+    "behind",
+    "fount",
+    "##ain",
+]
 DT, DS = 24, 12  # tiny model widths
 STAGE_KEYS = ("epochs=1", "steps_per_epoch=2", "batch_size=8", "val_batches=1")
 
@@ -34,9 +50,14 @@ def _tiny_bert(d: Path) -> Path:
     d.mkdir(parents=True)
     (d / "vocab.txt").write_text("\n".join(VOCAB) + "\n", "utf-8")
     transformers.BertTokenizerFast.from_pretrained(str(d)).save_pretrained(d)
-    cfg = transformers.BertConfig(vocab_size=len(VOCAB), hidden_size=DT, num_hidden_layers=1,
-                                  num_attention_heads=2, intermediate_size=32,
-                                  max_position_embeddings=64)  # fmt: skip
+    cfg = transformers.BertConfig(
+        vocab_size=len(VOCAB),
+        hidden_size=DT,
+        num_hidden_layers=1,
+        num_attention_heads=2,
+        intermediate_size=32,
+        max_position_embeddings=64,
+    )
     transformers.BertModel(cfg).save_pretrained(d)
     return d
 
@@ -46,10 +67,17 @@ def _tiny_wav2vec(d: Path) -> Path:
 
     torch.manual_seed(0)
     cfg = transformers.Wav2Vec2Config(
-        hidden_size=DS, num_hidden_layers=1, num_attention_heads=2, intermediate_size=16,
-        conv_dim=(8, 8), conv_stride=(5, 4), conv_kernel=(10, 4), num_conv_pos_embeddings=8,
-        num_conv_pos_embedding_groups=2, vocab_size=8,
-    )  # fmt: skip
+        hidden_size=DS,
+        num_hidden_layers=1,
+        num_attention_heads=2,
+        intermediate_size=16,
+        conv_dim=(8, 8),
+        conv_stride=(5, 4),
+        conv_kernel=(10, 4),
+        num_conv_pos_embeddings=8,
+        num_conv_pos_embedding_groups=2,
+        vocab_size=8,
+    )
     transformers.Wav2Vec2Model(cfg).save_pretrained(d)
     return d
 
@@ -63,8 +91,10 @@ def setup(tmp_path_factory):
     overrides = [f"train.{s}.{k}" for s in ("codec", "generator") for k in STAGE_KEYS]
     overrides.append("model.use_label_predictor=false")
     plain_cfg = load_config(ROOT / "configs" / "tiny.yaml", overrides)
-    cfg = load_config(ROOT / "configs" / "tiny.yaml", overrides + [
-        f"data.text_encoder_path={bert}", f"data.speech_encoder_path={w2v}"])  # fmt: skip
+    cfg = load_config(
+        ROOT / "configs" / "tiny.yaml",
+        overrides + [f"data.text_encoder_path={bert}", f"data.speech_encoder_path={w2v}"],
+    )
     prep.prepare_dataset(root / "data", corpora, cfg, progress=False)
     prep.prepare_dataset(root / "plain", corpora, plain_cfg, progress=False)
     return {"root": root, "bert": bert, "w2v": w2v, "cfg": cfg, "corpora": corpora}
@@ -136,8 +166,9 @@ def test_loader_batches_features_as_float32(setup):
 
 def test_bad_model_folders_are_user_errors(setup, tmp_path):
     assert prep.check_pretrained_features(DataConfig()) == {}
-    dims = configured_dims(DataConfig(text_encoder_path=str(setup["bert"]),
-                                      speech_encoder_path=str(setup["w2v"])))  # fmt: skip
+    dims = configured_dims(
+        DataConfig(text_encoder_path=str(setup["bert"]), speech_encoder_path=str(setup["w2v"]))
+    )
     assert dims == {"text_features": DT, "speech_features": DS}
     gone = tmp_path / "no_such_model"
     with pytest.raises(UserError, match=f"{gone}.*text_encoder_path.*not found"):
@@ -166,10 +197,15 @@ def test_train_and_generate_with_features(setup, tmp_path):
     bert, w2v = tmp_path / "bert", tmp_path / "w2v"
     shutil.copytree(setup["bert"], bert)
     shutil.copytree(setup["w2v"], w2v)
-    cfg = load_config(ROOT / "configs" / "tiny.yaml", [
-        f"train.{s}.{k}" for s in ("codec", "generator") for k in STAGE_KEYS] + [
-        "model.use_label_predictor=false", f"data.text_encoder_path={bert}",
-        f"data.speech_encoder_path={w2v}"])  # fmt: skip
+    cfg = load_config(
+        ROOT / "configs" / "tiny.yaml",
+        [f"train.{s}.{k}" for s in ("codec", "generator") for k in STAGE_KEYS]
+        + [
+            "model.use_label_predictor=false",
+            f"data.text_encoder_path={bert}",
+            f"data.speech_encoder_path={w2v}",
+        ],
+    )
     run = tmp_path / "run"
     train(run, setup["root"] / "data", cfg, "codec")
     train(run, setup["root"] / "data", cfg, "generator")

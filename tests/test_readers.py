@@ -32,8 +32,11 @@ from gesturegen.labels import load_schema
 from gesturegen.skeleton import UPPER_BODY, bone_lengths, template_pose
 
 S = UPPER_BODY
-FINGER_JOINTS = [j for j, n in enumerate(S.names)
-                 if any(f in n for f in ("thumb", "index", "middle", "ring", "pinky"))]  # fmt: skip
+FINGER_JOINTS = [
+    j
+    for j, n in enumerate(S.names)
+    if any(f in n for f in ("thumb", "index", "middle", "ring", "pinky"))
+]
 
 
 # ----------------------------------------------------------------------------- lexicons
@@ -47,7 +50,10 @@ def test_lexicons_cover_all_classes_and_vote():
             assert load_lexicon(kind, lang).classes() == names  # 18 entity / 13 position groups
     de = load_lexicon("entities", "de")
     assert de.match("Die Dorfkirche , zwei Kirchtürme und die Wendeltreppe".split()) == [
-        "Kirche", "Turm", "Treppe"]  # fmt: skip
+        "Kirche",
+        "Turm",
+        "Treppe",
+    ]
     assert load_lexicon("entities", "en").match("the town hall".split()) == ["Rathaus"]
     pos = load_lexicon("positions", "de")
     assert pos.match(["weg"]) == ["_none"]
@@ -180,11 +186,15 @@ def test_smplx_fk_closed_forms():
 def _textgrid(words: list[tuple[float, float, str]], xmax: float) -> str:
     items = "".join(
         f"        intervals [{k + 1}]:\n            xmin = {s}\n            xmax = {e}\n"
-        f'            text = "{w}"\n' for k, (s, e, w) in enumerate(words))  # fmt: skip
-    return ('File type = "ooTextFile"\nObject class = "TextGrid"\n\nxmin = 0\n'
-            f"xmax = {xmax}\ntiers? <exists>\nsize = 1\nitem []:\n    item [1]:\n"
-            '        class = "IntervalTier"\n        name = "words"\n        xmin = 0\n'
-            f"        xmax = {xmax}\n        intervals: size = {len(words)}\n{items}")  # fmt: skip
+        f'            text = "{w}"\n'
+        for k, (s, e, w) in enumerate(words)
+    )
+    return (
+        'File type = "ooTextFile"\nObject class = "TextGrid"\n\nxmin = 0\n'
+        f"xmax = {xmax}\ntiers? <exists>\nsize = 1\nitem []:\n    item [1]:\n"
+        '        class = "IntervalTier"\n        name = "words"\n        xmin = 0\n'
+        f"        xmax = {xmax}\n        intervals: size = {len(words)}\n{items}"
+    )
 
 
 def test_import_beat2_synthetic(tmp_path):
@@ -196,8 +206,13 @@ def test_import_beat2_synthetic(tmp_path):
     for d in ("smplxflame_30", "wave16k", "textgrid"):
         (root / d).mkdir(parents=True)
     stem = "2_scott_0_1_1"
-    np.savez(root / "smplxflame_30" / f"{stem}.npz", poses=poses, trans=np.zeros((n, 3)),
-             betas=np.zeros(300), mocap_frame_rate=np.array(30.0))  # fmt: skip
+    np.savez(
+        root / "smplxflame_30" / f"{stem}.npz",
+        poses=poses,
+        trans=np.zeros((n, 3)),
+        betas=np.zeros(300),
+        mocap_frame_rate=np.array(30.0),
+    )
     sf.write(root / "wave16k" / f"{stem}.wav", 0.05 * rng.standard_normal(32000), 16000)
     (root / "textgrid" / f"{stem}.TextGrid").write_text(
         _textgrid([(0.0, 0.3, ""), (0.3, 0.8, "hello"), (0.8, 1.4, "world")], 2.0), "utf-8"
@@ -208,8 +223,11 @@ def test_import_beat2_synthetic(tmp_path):
     assert clip.positions.shape == (31, 53, 3) and clip.fps == 15.0
     assert clip.speaker == "scott" == beat_speaker(stem)
     assert [w.word for w in clip.words] == ["hello", "world"]
-    tips = [S.index(f"{s}_{f}_4") for s in ("left", "right")
-            for f in ("thumb", "index", "middle", "ring", "pinky")]  # fmt: skip
+    tips = [
+        S.index(f"{s}_{f}_4")
+        for s in ("left", "right")
+        for f in ("thumb", "index", "middle", "ring", "pinky")
+    ]
     assert (clip.confidence[:, tips] == 0).all()
     assert (
         np.delete(
@@ -220,8 +238,9 @@ def test_import_beat2_synthetic(tmp_path):
         == 1
     ).all()
     # arms hang below the shoulders
-    assert (clip.positions[:, S.index("left_wrist"), 1]
-            < clip.positions[:, S.index("left_shoulder"), 1]).all()  # fmt: skip
+    assert (
+        clip.positions[:, S.index("left_wrist"), 1] < clip.positions[:, S.index("left_shoulder"), 1]
+    ).all()
 
 
 def test_smplx_bad_file(tmp_path):
@@ -234,27 +253,46 @@ def test_smplx_bad_file(tmp_path):
 
 FPS_TRACK = 25.0
 DURATION = 10.0
-WORDS_DE = [(500, 900, "Die"), (900, 1400, "Kirche"), (1400, 1800, "steht"), (1800, 2200, "links"),
-            (3200, 3600, "Kirche"), (3600, 3900, "und"), (4100, 4400, "Turm"),
-            (4600, 5000, "daneben"), (6200, 6600, "Treppe"), (7100, 7500, "Fenster"),
-            (7600, 7900, "weg"), (8600, 8900, "Fenster")]  # fmt: skip
+WORDS_DE = [
+    (500, 900, "Die"),
+    (900, 1400, "Kirche"),
+    (1400, 1800, "steht"),
+    (1800, 2200, "links"),
+    (3200, 3600, "Kirche"),
+    (3600, 3900, "und"),
+    (4100, 4400, "Turm"),
+    (4600, 5000, "daneben"),
+    (6200, 6600, "Treppe"),
+    (7100, 7500, "Fenster"),
+    (7600, 7900, "weg"),
+    (8600, 8900, "Fenster"),
+]
 TIERS = {
     "R.S.Form": WORDS_DE,
-    "R.S.Form.en": [(500, 2200, "The church is on the left"),
-                    (3200, 5000, "church and tower next to it")],
-    "R.S.Sematic Feature": [(1000, 1500, "Entity"), (4000, 4500, "Entity"),
-                            (7000, 7500, "Entity")],  # typo variant, as in SaGA
+    "R.S.Form.en": [
+        (500, 2200, "The church is on the left"),
+        (3200, 5000, "church and tower next to it"),
+    ],
+    "R.S.Sematic Feature": [
+        (1000, 1500, "Entity"),
+        (4000, 4500, "Entity"),
+        (7000, 7500, "Entity"),
+    ],  # typo variant, as in SaGA
     "R.G.Right Semantic": [(1900, 2400, "Shape")],
     "R.G.Left Sematic": [(4600, 5000, "RelPos")],
-    "R.G.Right.Phase": [(1000, 1400, "prep"), (1400, 2000, "stroke "), (2000, 2600, "retr"),
-                        (5000, 5500, "unclear-thing")],
+    "R.G.Right.Phase": [
+        (1000, 1400, "prep"),
+        (1400, 2000, "stroke "),
+        (2000, 2600, "retr"),
+        (5000, 5500, "unclear-thing"),
+    ],
     "R.G.Left Phase": [(4000, 4800, "stroke")],
     "R.G.Left.Phrase": [(4000, 5000, "deictic-beat")],
     "R.G.Right.HandShapeShape": [(1400, 2000, "B_spread_loose")],
     "R.G.Right.WristDistance": [(1400, 2000, "D-EK")],
     "R.G.Right.Extent": [(1400, 2000, "MEDIUM")],
     "R.G.Right.Practice": [(1400, 2000, "modelling-drawing")],
-}  # fmt: skip
+}
 
 
 def _write_saga(src: Path, stem: str, rng: np.random.Generator) -> None:
@@ -268,8 +306,13 @@ def _write_saga(src: Path, stem: str, rng: np.random.Generator) -> None:
     eaf.to_file(str(src / f"{stem}.eaf"))
     n = int(DURATION * FPS_TRACK) + 1
     pos = template_pose()[None] + 0.01 * rng.standard_normal((n, 53, 3)).astype(np.float32)
-    np.savez(src / f"{stem}.motion.npz", positions=pos, fps=np.float32(FPS_TRACK),
-             joint_names=np.asarray(S.names), confidence=np.ones((n, 53), np.float32))  # fmt: skip
+    np.savez(
+        src / f"{stem}.motion.npz",
+        positions=pos,
+        fps=np.float32(FPS_TRACK),
+        joint_names=np.asarray(S.names),
+        confidence=np.ones((n, 53), np.float32),
+    )
     sf.write(src / f"{stem}.wav", 0.05 * rng.standard_normal(int(DURATION * 44100)), 44100)
 
 
@@ -285,8 +328,10 @@ def test_saga_tier_resolution_accepts_variants():
     assert tiers.labels["hand_shape_right"] == "R.G.Right.HandShapeShape"
     assert tiers.words == "R.S.Form" and tiers.english == "R.S.Form.en"
     assert tiers.spoken_semantic == ("R.S.Sematic Feature",)
-    assert tiers.gesture_semantic == {"left": ("R.G.Left Sematic",),
-                                      "right": ("R.G.Right Semantic",)}  # fmt: skip
+    assert tiers.gesture_semantic == {
+        "left": ("R.G.Left Sematic",),
+        "right": ("R.G.Right Semantic",),
+    }
 
 
 def test_saga_import_gives_hand_computed_frame_labels(tmp_path):
@@ -360,8 +405,15 @@ def test_saga_sentence_file_and_german_transcript(tmp_path):
     report = import_saga(src, tmp_path / "out", progress=False)
     clip = read_clip(tmp_path / "out" / "V5K1")
     assert report.written == ["V5K1"] and clip.language == "en"
-    assert [w.word for w in clip.words] == ["the", "church", "stands", "left", "church", "and",
-                                            "tower"]  # fmt: skip
+    assert [w.word for w in clip.words] == [
+        "the",
+        "church",
+        "stands",
+        "left",
+        "church",
+        "and",
+        "tower",
+    ]
     assert clip.words[0].start == pytest.approx(0.5) and clip.words[3].end == pytest.approx(2.2)
     widths = [w.end - w.start for w in clip.words[:4]]
     assert widths[1] / widths[0] == pytest.approx(2.0, rel=0.01)  # letter count 6:3
@@ -405,10 +457,22 @@ def test_saga_missing_keypoints_is_reported(tmp_path):
 
         from gesturegen.commands.import_data import run
 
-        run(SimpleNamespace(source="saga", src=str(src), out=str(tmp_path / "o"), fps_out=15.0,
-                            speaker=None, split_seed=0, no_progress=True, corpus_name=None,
-                            tracking_fps=None, transcript="auto", window_s=1.0,
-                            sentence_units="auto"))  # fmt: skip
+        run(
+            SimpleNamespace(
+                source="saga",
+                src=str(src),
+                out=str(tmp_path / "o"),
+                fps_out=15.0,
+                speaker=None,
+                split_seed=0,
+                no_progress=True,
+                corpus_name=None,
+                tracking_fps=None,
+                transcript="auto",
+                window_s=1.0,
+                sentence_units="auto",
+            )
+        )
 
 
 # ----------------------------------------------------------------------------- folders + CLI
@@ -436,8 +500,7 @@ def test_folder_generic_flat_layout(tmp_path):
     src = tmp_path / "raw"
     src.mkdir()
     n = 46  # 3 s at 15 fps
-    np.savez(src / "talk.npz", positions=np.repeat(template_pose()[None], n, 0),
-             fps=np.float32(15))  # fmt: skip
+    np.savez(src / "talk.npz", positions=np.repeat(template_pose()[None], n, 0), fps=np.float32(15))
     sf.write(src / "talk.wav", np.zeros(48000, np.float32), 16000)
     (src / "talk.vtt").write_text("WEBVTT\n\n00:00:00.500 --> 00:00:01.500\nhello world\n", "utf-8")
     (src / "talk.labels.tsv").write_text("phase_right\t0.5\t1.0\tstroke\n", "utf-8")
@@ -452,8 +515,19 @@ def test_folder_generic_flat_layout(tmp_path):
 
 def test_import_cli(tmp_path, capsys):
     out = tmp_path / "corpus"
-    rc = main(["import", "bvh", str(fixture_path("bvh", "cmu_01_01.bvh")), str(out),
-               "--no-progress", "--speaker", "cmu01", "--fps-out", "30"])  # fmt: skip
+    rc = main(
+        [
+            "import",
+            "bvh",
+            str(fixture_path("bvh", "cmu_01_01.bvh")),
+            str(out),
+            "--no-progress",
+            "--speaker",
+            "cmu01",
+            "--fps-out",
+            "30",
+        ]
+    )
     text = capsys.readouterr().out
     assert rc == 0 and "written 1 clip(s)" in text and "1 valid clip(s)" in text
     errors: list[str] = []
@@ -483,8 +557,17 @@ def test_saga_audio_from_video(tmp_path):
     src = tmp_path / "saga"
     src.mkdir()
     _write_saga(src, "V8K1", np.random.default_rng(6))
-    cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-nostdin", "-v", "error", "-i", str(src / "V8K1.wav"),
-           "-c:a", "aac", str(src / "V8K1.mov.mp4")]  # fmt: skip
+    cmd = [
+        imageio_ffmpeg.get_ffmpeg_exe(),
+        "-nostdin",
+        "-v",
+        "error",
+        "-i",
+        str(src / "V8K1.wav"),
+        "-c:a",
+        "aac",
+        str(src / "V8K1.mov.mp4"),
+    ]
     subprocess.run(cmd, check=True)
     (src / "V8K1.wav").unlink()
     report = import_saga(src, tmp_path / "out", progress=False)

@@ -67,8 +67,9 @@ def test_side_by_side_and_captions():
     assert caps[5].startswith("church\n") and "R: stroke" in caps[5]
     assert caps[0] == "" and caps[16].startswith("left\n") and "stroke" not in caps[16]
     style = RenderStyle(width=320, height=240, font_size=11)
-    frames = list(render_frames(_motion(), FPS, caps, "ours", _motion(lift="right"), caps,
-                                "reference", style))  # fmt: skip
+    frames = list(
+        render_frames(_motion(), FPS, caps, "ours", _motion(lift="right"), caps, "reference", style)
+    )
     assert frames[0].shape == (240, 640, 3)
     plain = next(render_frames(_motion(), FPS, None, "", _motion(lift="right"), None, "", style))
     bottom = slice(240 - 30, 240)
@@ -100,8 +101,9 @@ def test_write_video_with_audio(tmp_path):
 def test_motion_npz_round_trip_and_json(tmp_path):
     pos, lab = _motion(), _labels()
     conf = np.ones((T, S.n_joints), np.float32)
-    path = save_motion_npz(tmp_path / "m.npz", pos, FPS, lab, WORDS,
-                           {"seed": 3, "speaker": "a", "confidence": conf})  # fmt: skip
+    path = save_motion_npz(
+        tmp_path / "m.npz", pos, FPS, lab, WORDS, {"seed": 3, "speaker": "a", "confidence": conf}
+    )
     m = load_motion_npz(path)
     np.testing.assert_array_equal(m.positions, pos)
     assert m.fps == FPS and m.joint_names == S.names and (m.parents == S.parents).all()

@@ -23,8 +23,9 @@ def test_round_trip_exact_for_template_lengths():
     rng = np.random.default_rng(0)
     d = rng.normal(size=(7, 53, 3))
     pos = sk.directions_to_positions(d, rebone=True)  # any pose with template lengths
-    np.testing.assert_allclose(sk.bone_lengths(pos), np.broadcast_to(sk.UPPER_BODY.bone_lengths,
-                               (7, 53)), rtol=1e-6)  # fmt: skip
+    np.testing.assert_allclose(
+        sk.bone_lengths(pos), np.broadcast_to(sk.UPPER_BODY.bone_lengths, (7, 53)), rtol=1e-6
+    )
     back = sk.directions_to_positions(sk.positions_to_directions(pos), rebone=True)
     np.testing.assert_allclose(back, pos, atol=1e-12)
     plain = sk.directions_to_positions(sk.positions_to_directions(pos))

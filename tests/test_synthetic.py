@@ -41,8 +41,7 @@ SECONDS = 10.0
 @pytest.fixture(scope="module")
 def corpus(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("synth")
-    synthesize_corpora(out, annotated_clips=6, unannotated_clips=4, seconds=SECONDS,
-                       progress=False)  # fmt: skip
+    synthesize_corpora(out, annotated_clips=6, unannotated_clips=4, seconds=SECONDS, progress=False)
     return out
 
 
@@ -63,17 +62,20 @@ def _path_length(positions: np.ndarray, joint: int, a: float, b: float, fps: flo
 
 def _stroke(side: str, **labels: str) -> list[LabelInterval]:
     """A right/left stroke at 1.0-1.5 s with a hold and the given form labels."""
-    out = [LabelInterval(f"phase_{side}", 0.6, 1.0, "prep"),
-           LabelInterval(f"phase_{side}", 1.0, 1.5, "stroke"),
-           LabelInterval(f"phase_{side}", 1.5, 1.8, "post.hold"),
-           LabelInterval(f"phase_{side}", 1.8, 2.3, "retr")]  # fmt: skip
+    out = [
+        LabelInterval(f"phase_{side}", 0.6, 1.0, "prep"),
+        LabelInterval(f"phase_{side}", 1.0, 1.5, "stroke"),
+        LabelInterval(f"phase_{side}", 1.5, 1.8, "post.hold"),
+        LabelInterval(f"phase_{side}", 1.8, 2.3, "retr"),
+    ]
     out += [LabelInterval(f"{g}_{side}", 1.0, 1.8, v) for g, v in labels.items()]
     return out
 
 
 def _render(intervals, duration=3.0, seed=0) -> np.ndarray:
-    return motion_from_labels(intervals, [], duration, SOURCE_FPS, default_style(),
-                              np.random.default_rng(seed))  # fmt: skip
+    return motion_from_labels(
+        intervals, [], duration, SOURCE_FPS, default_style(), np.random.default_rng(seed)
+    )
 
 
 def test_same_seed_gives_identical_files_and_another_seed_differs(tmp_path):
@@ -91,8 +93,10 @@ def test_same_seed_gives_identical_files_and_another_seed_differs(tmp_path):
 
 
 def test_clips_validate_and_read_back(corpus):
-    for folder, name, annotated in (("saga", ANNOTATED_CORPUS, True),
-                                    ("bige", UNANNOTATED_CORPUS, False)):  # fmt: skip
+    for folder, name, annotated in (
+        ("saga", ANNOTATED_CORPUS, True),
+        ("bige", UNANNOTATED_CORPUS, False),
+    ):
         clips = _clips(corpus / folder)  # read_clip validates
         assert len(clips) == (6 if annotated else 4)
         for clip in clips:
@@ -178,8 +182,17 @@ def test_grammar_speaks_every_entity_and_position_with_multiword_glosses():
 
 
 def test_syllable_counts():
-    counts = {"fountain": 2, "square": 1, "church": 1, "together": 3, "towards": 2,
-              "building": 2, "the": 1, "roughly": 2, "sculpture": 2}  # fmt: skip
+    counts = {
+        "fountain": 2,
+        "square": 1,
+        "church": 1,
+        "together": 3,
+        "towards": 2,
+        "building": 2,
+        "the": 1,
+        "roughly": 2,
+        "sculpture": 2,
+    }
     assert {w: count_syllables(w) for w in counts} == counts
 
 
@@ -214,11 +227,18 @@ def test_audio_has_rhythm_energy_and_pitch_accents(corpus):
 def test_labelled_stroke_hand_moves_more_in_generated_clips(corpus):
     ratios = []
     for clip in _clips(corpus / "saga"):
-        strokes = {h: [(iv.start, iv.end) for iv in clip.labels
-                       if iv.group == f"phase_{h}" and iv.value == "stroke"]
-                   for h in ("left", "right")}  # fmt: skip
-        for hand, other, j_hand, j_other in (("left", "right", LEFT_WRIST, RIGHT_WRIST),
-                                             ("right", "left", RIGHT_WRIST, LEFT_WRIST)):  # fmt: skip
+        strokes = {
+            h: [
+                (iv.start, iv.end)
+                for iv in clip.labels
+                if iv.group == f"phase_{h}" and iv.value == "stroke"
+            ]
+            for h in ("left", "right")
+        }
+        for hand, other, j_hand, j_other in (
+            ("left", "right", LEFT_WRIST, RIGHT_WRIST),
+            ("right", "left", RIGHT_WRIST, LEFT_WRIST),
+        ):
             for a, b in strokes[hand]:
                 if any(min(b, e) > max(a, s) for s, e in strokes[other]):
                     continue  # two-handed stroke
@@ -231,8 +251,11 @@ def test_labelled_stroke_hand_moves_more_in_generated_clips(corpus):
 
 @pytest.mark.parametrize("side", ["left", "right"])
 def test_motion_from_labels_moves_the_requested_hand(side):
-    pos = _render(_stroke(side, practice="indexing", gesture_position="in front",
-                          hand_shape="G", extent="MEDIUM"))  # fmt: skip
+    pos = _render(
+        _stroke(
+            side, practice="indexing", gesture_position="in front", hand_shape="G", extent="MEDIUM"
+        )
+    )
     j_hand, j_other = (LEFT_WRIST, RIGHT_WRIST) if side == "left" else (RIGHT_WRIST, LEFT_WRIST)
     moved = _path_length(pos, j_hand, 1.0, 1.5, SOURCE_FPS)
     still = _path_length(pos, j_other, 1.0, 1.5, SOURCE_FPS)
@@ -246,8 +269,15 @@ def test_indexing_points_toward_the_spoken_direction():
     tip = UPPER_BODY.index("right_index_4")
     moves = {}
     for position in ("left", "right", "on top", "below"):
-        pos = _render(_stroke("right", practice="indexing", gesture_position=position,
-                              hand_shape="G", extent="LARGE"))  # fmt: skip
+        pos = _render(
+            _stroke(
+                "right",
+                practice="indexing",
+                gesture_position=position,
+                hand_shape="G",
+                extent="LARGE",
+            )
+        )
         moves[position] = pos[int(1.5 * SOURCE_FPS), wrist] - pos[int(1.0 * SOURCE_FPS), wrist]
         finger = pos[int(1.6 * SOURCE_FPS), tip] - pos[int(1.6 * SOURCE_FPS), wrist]
         moves[position + " finger"] = finger / np.linalg.norm(finger)
@@ -264,9 +294,12 @@ def test_hand_shapes_give_distinct_finger_configurations():
     for shape in ("G", "5"):
         pos = _render(_stroke("right", practice="shaping", hand_shape=shape))
         f = int(1.6 * SOURCE_FPS)
-        tips[shape] = np.array([np.linalg.norm(pos[f, UPPER_BODY.index(f"right_{n}_4")]
-                                               - pos[f, wrist])
-                                for n in ("index", "middle", "ring", "pinky")])  # fmt: skip
+        tips[shape] = np.array(
+            [
+                np.linalg.norm(pos[f, UPPER_BODY.index(f"right_{n}_4")] - pos[f, wrist])
+                for n in ("index", "middle", "ring", "pinky")
+            ]
+        )
     assert abs(tips["G"][0] - tips["5"][0]) < 0.003  # index extended in both
     assert (tips["5"][1:] - tips["G"][1:] > 0.01).all(), tips  # the others curled in G
     c = hand_shape_params("C")
@@ -278,8 +311,12 @@ def test_hand_shapes_give_distinct_finger_configurations():
 def test_extent_and_wrist_distance_follow_the_labels():
     wrist = UPPER_BODY.index("right_wrist")
     centre = np.array([0.0, -0.05, 0.0])
-    size = {e: _path_length(_render(_stroke("right", practice="drawing", extent=e)), wrist,
-                            1.0, 1.5, SOURCE_FPS) for e in ("SMALL", "MEDIUM", "LARGE")}  # fmt: skip
+    size = {
+        e: _path_length(
+            _render(_stroke("right", practice="drawing", extent=e)), wrist, 1.0, 1.5, SOURCE_FPS
+        )
+        for e in ("SMALL", "MEDIUM", "LARGE")
+    }
     assert size["SMALL"] < size["MEDIUM"] < size["LARGE"], size
     dist = {}
     for zone in ("D-KO", "D-C", "D-O"):
@@ -304,8 +341,21 @@ def test_label_noise_changes_labels_but_not_motion(tmp_path):
 
 def test_cli_synth_and_bad_arguments(tmp_path, capsys):
     out = tmp_path / "corpus"
-    args = ["synth", str(out), "--annotated-clips", "1", "--unannotated-clips", "2",
-            "--speakers", "2", "--seconds", "4", "--seed", "3", "--no-progress"]  # fmt: skip
+    args = [
+        "synth",
+        str(out),
+        "--annotated-clips",
+        "1",
+        "--unannotated-clips",
+        "2",
+        "--speakers",
+        "2",
+        "--seconds",
+        "4",
+        "--seed",
+        "3",
+        "--no-progress",
+    ]
     assert main(args) == 0
     assert capsys.readouterr().out.startswith("synth: wrote 1 annotated clips")
     assert len(list_clips(out / "saga")) == 1 and len(list_clips(out / "bige")) == 2

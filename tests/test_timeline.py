@@ -68,11 +68,13 @@ def test_intervals_words_defaults(tmp_path, schema):
 
 
 def test_word_entries_phrase_pads_and_short_words(tmp_path, schema):
-    data = {"words": [
-        {"word": "town hall", "labels": {"extent_right": "LARGE"}},
-        {"word": "the", "pad_before": 0.2, "pad_after": 0.1, "labels": {"phase_left": "prep"}},
-        {"word": "blip", "labels": {"phase_right": "stroke"}},
-    ]}  # fmt: skip
+    data = {
+        "words": [
+            {"word": "town hall", "labels": {"extent_right": "LARGE"}},
+            {"word": "the", "pad_before": 0.2, "pad_after": 0.1, "labels": {"phase_left": "prep"}},
+            {"word": "blip", "labels": {"phase_right": "stroke"}},
+        ]
+    }
     words = [*WORDS, WordTiming(3.51, 3.53, "blip")]  # shorter than a frame
     f = load_timeline(_write(tmp_path, data), schema).to_frames(words, T, FPS, schema)
     ext = f[schema.group("extent_right").index]
@@ -108,9 +110,19 @@ def test_occurrence_ramp_derived_explicit_and_unannotated(tmp_path, schema):
 
 
 def test_yaml_with_glosses_and_titles(tmp_path, schema):
-    data = {"intervals": [{"start": 0.0, "end": 1.0, "labels": {
-        "Gesture Phase (right)": "preparation", "practice_right": "pointing",
-        "hand_shape_left": "index finger extended"}}]}  # fmt: skip
+    data = {
+        "intervals": [
+            {
+                "start": 0.0,
+                "end": 1.0,
+                "labels": {
+                    "Gesture Phase (right)": "preparation",
+                    "practice_right": "pointing",
+                    "hand_shape_left": "index finger extended",
+                },
+            }
+        ]
+    }
     f = load_timeline(_write(tmp_path, data, "t.yaml"), schema).to_frames([], T, FPS)
     assert f[schema.group("phase_right").index, 0] == schema.encode("phase_right", "prep")
     assert f[schema.group("practice_right").index, 0] == schema.encode("practice_right", "indexing")
@@ -120,23 +132,35 @@ def test_yaml_with_glosses_and_titles(tmp_path, schema):
 @pytest.mark.parametrize(
     ("data", "message"),
     [
-        ({"intervals": [{}, {}, {"start": 0, "end": 1, "labels": {"phase_right": "strok"}}]},
-         "timeline.json: intervals[2].labels.phase_right: unknown value 'strok' "
-         "(known: prep, stroke, retr, post.hold, pre.hold)"),
-        ({"defaults": {"phase_middle": "stroke"}},
-         "timeline.json: defaults.phase_middle: unknown label group 'phase_middle'"),
-        ({"intervals": [{"start": 2, "end": 1, "labels": {}}]},
-         "timeline.json: intervals[0]: needs 0 <= start < end"),
-        ({"intervals": [{"start": "a", "end": 1, "labels": {}}]},
-         "timeline.json: intervals[0].start: must be a number"),
-        ({"words": [{"word": "x", "occurrence": 0, "labels": {}}]},
-         "timeline.json: words[0].occurrence: must be an integer >= 1"),
+        (
+            {"intervals": [{}, {}, {"start": 0, "end": 1, "labels": {"phase_right": "strok"}}]},
+            "timeline.json: intervals[2].labels.phase_right: unknown value 'strok' "
+            "(known: prep, stroke, retr, post.hold, pre.hold)",
+        ),
+        (
+            {"defaults": {"phase_middle": "stroke"}},
+            "timeline.json: defaults.phase_middle: unknown label group 'phase_middle'",
+        ),
+        (
+            {"intervals": [{"start": 2, "end": 1, "labels": {}}]},
+            "timeline.json: intervals[0]: needs 0 <= start < end",
+        ),
+        (
+            {"intervals": [{"start": "a", "end": 1, "labels": {}}]},
+            "timeline.json: intervals[0].start: must be a number",
+        ),
+        (
+            {"words": [{"word": "x", "occurrence": 0, "labels": {}}]},
+            "timeline.json: words[0].occurrence: must be an integer >= 1",
+        ),
         ({"word": []}, "timeline.json: unknown key 'word'"),
-        ({"intervals": [{"start": 0, "end": 1, "labels": {"extent_left": "HUGE"}}]},
-         "intervals[0].labels.extent_left: unknown value 'HUGE'"),
+        (
+            {"intervals": [{"start": 0, "end": 1, "labels": {"extent_left": "HUGE"}}]},
+            "intervals[0].labels.extent_left: unknown value 'HUGE'",
+        ),
         ([1, 2], "timeline.json: a timeline must be a mapping"),
     ],
-)  # fmt: skip
+)
 def test_validation_errors_name_the_entry(tmp_path, monkeypatch, data, message):
     monkeypatch.chdir(tmp_path)
     _write(tmp_path, data)
@@ -203,8 +227,10 @@ def test_elan_with_saga_tiers(tmp_path, schema):
 
 
 def test_explain_table(tmp_path, schema):
-    data = {"intervals": [{"start": 1.0, "end": 2.0, "labels": {"phase_right": "stroke"}}],
-            "words": [{"word": "church", "labels": {"spoken_entity": "church"}}]}  # fmt: skip
+    data = {
+        "intervals": [{"start": 1.0, "end": 2.0, "labels": {"phase_right": "stroke"}}],
+        "words": [{"word": "church", "labels": {"spoken_entity": "church"}}],
+    }
     f = load_timeline(_write(tmp_path, data), schema).to_frames(WORDS, T, FPS, schema)
     table = explain_table(f, FPS, schema, WORDS)
     lines = table.splitlines()

@@ -47,19 +47,28 @@ def synthetic_frame(t: float, rng: np.random.Generator, hands=(True, True), wave
     """One MediaPipe-like frame (MediaPipe axes: x right, y down, z away), arms waving."""
     world = rng.normal(0, 0.3, (N_POSE_LANDMARKS, 3))  # unused landmarks: noise
     pts = {
-        "left_hip": (0.1, 0.0, 0.0), "right_hip": (-0.1, 0.0, 0.02),
-        "left_shoulder": (0.18, -0.5, 0.0), "right_shoulder": (-0.18, -0.5, 0.01),
-        "left_elbow": (0.24, -0.26, 0.02), "right_elbow": (-0.23, -0.27, 0.0),
-        "nose": (0.0, -0.66, -0.1), "left_eye": (0.03, -0.69, -0.08),
-        "right_eye": (-0.03, -0.69, -0.08), "left_ear": (0.07, -0.67, 0.0),
-        "right_ear": (-0.07, -0.67, 0.0), "mouth_left": (0.02, -0.62, -0.09),
+        "left_hip": (0.1, 0.0, 0.0),
+        "right_hip": (-0.1, 0.0, 0.02),
+        "left_shoulder": (0.18, -0.5, 0.0),
+        "right_shoulder": (-0.18, -0.5, 0.01),
+        "left_elbow": (0.24, -0.26, 0.02),
+        "right_elbow": (-0.23, -0.27, 0.0),
+        "nose": (0.0, -0.66, -0.1),
+        "left_eye": (0.03, -0.69, -0.08),
+        "right_eye": (-0.03, -0.69, -0.08),
+        "left_ear": (0.07, -0.67, 0.0),
+        "right_ear": (-0.07, -0.67, 0.0),
+        "mouth_left": (0.02, -0.62, -0.09),
         "mouth_right": (-0.02, -0.62, -0.09),
-    }  # fmt: skip
+    }
     for name, xyz in pts.items():
         world[POSE_INDEX[name]] = xyz
     phase = 2 * np.pi * 0.8 * t
-    world[POSE_INDEX["left_wrist"]] = (0.22 + wave * np.sin(phase), -0.05 - wave * np.cos(phase),
-                                       -0.15)  # fmt: skip
+    world[POSE_INDEX["left_wrist"]] = (
+        0.22 + wave * np.sin(phase),
+        -0.05 - wave * np.cos(phase),
+        -0.15,
+    )
     world[POSE_INDEX["right_wrist"]] = (-0.2, -0.04 + wave * np.sin(phase), -0.12)
     world += rng.normal(0, 1e-4, world.shape)
     image = world * 400.0 + np.array([320.0, 420.0, 0.0])  # pixels, same axes
@@ -78,9 +87,12 @@ def synthetic_frame(t: float, rng: np.random.Generator, hands=(True, True), wave
             for k in range(4):
                 h[1 + 4 * f + k] = base + k * 9 * _unit(d + rng.normal(0, 0.1, 3))
         hand_arrays.append(h)
-    return FrameLandmarks(world.astype(np.float32), image.astype(np.float32),
-                          np.full(N_POSE_LANDMARKS, 0.95, np.float32),
-                          *(a.astype(np.float32) for a in hand_arrays))  # fmt: skip
+    return FrameLandmarks(
+        world.astype(np.float32),
+        image.astype(np.float32),
+        np.full(N_POSE_LANDMARKS, 0.95, np.float32),
+        *(a.astype(np.float32) for a in hand_arrays),
+    )
 
 
 def synthetic_sequence(n: int, seed: int = 0, **kw) -> LandmarkSequence:
@@ -95,15 +107,19 @@ def test_mapping_has_template_bone_lengths_and_tracked_directions():
     seq = synthetic_sequence(20)
     out = map_landmarks(seq, smooth_window=1)
     assert out.positions.shape == (20, S.n_joints, 3) and out.confidence.shape == (20, S.n_joints)
-    np.testing.assert_allclose(bone_lengths(out.positions)[:, 1:], np.broadcast_to(
-        S.bone_lengths[1:], (20, S.n_joints - 1)), atol=1e-5)  # fmt: skip
+    np.testing.assert_allclose(
+        bone_lengths(out.positions)[:, 1:],
+        np.broadcast_to(S.bone_lengths[1:], (20, S.n_joints - 1)),
+        atol=1e-5,
+    )
     np.testing.assert_allclose(out.positions[:, S.index("neck")], 0.0, atol=1e-6)
     world = to_skeleton_axes(seq.pose_world.astype(np.float64))
     # forearm: body wrist - elbow keeps the tracker's direction
     for side in ("left", "right"):
         want = _unit(world[:, POSE_INDEX[f"{side}_wrist"]] - world[:, POSE_INDEX[f"{side}_elbow"]])
-        got = _unit(out.positions[:, S.index(f"{side}_wrist")]
-                    - out.positions[:, S.index(f"{side}_elbow")])  # fmt: skip
+        got = _unit(
+            out.positions[:, S.index(f"{side}_wrist")] - out.positions[:, S.index(f"{side}_elbow")]
+        )
         np.testing.assert_allclose(got, want, atol=1e-5)
     # y up, subject's left at +x, nose in front (+z)
     p = out.positions
@@ -129,9 +145,13 @@ def test_mapping_has_template_bone_lengths_and_tracked_directions():
 
 def test_mapping_is_invariant_to_scale_and_position_of_the_person():
     seq = synthetic_sequence(8, seed=3)
-    moved = LandmarkSequence(seq.pose_world * 1.7 + 0.3, seq.pose_image * 0.5 + 40.0,
-                             seq.visibility, seq.left_hand * 0.5 + 40.0,
-                             seq.right_hand * 0.5 + 40.0)  # fmt: skip
+    moved = LandmarkSequence(
+        seq.pose_world * 1.7 + 0.3,
+        seq.pose_image * 0.5 + 40.0,
+        seq.visibility,
+        seq.left_hand * 0.5 + 40.0,
+        seq.right_hand * 0.5 + 40.0,
+    )
     a, b = map_landmarks(seq), map_landmarks(moved)
     np.testing.assert_allclose(a.positions, b.positions, atol=1e-4)
 
@@ -162,24 +182,27 @@ def test_frames_without_a_person_are_interpolated_with_zero_confidence():
     mid = 0.5 * (out.positions[3, :11] + out.positions[5, :11])
     assert np.abs(out.positions[4, :11] - mid).max() < 0.02
     nobody = map_landmarks(LandmarkSequence.stack([FrameLandmarks.empty()] * 3))
-    np.testing.assert_allclose(nobody.positions[:, :11], np.broadcast_to(template_pose()[:11],
-                               (3, 11, 3)), atol=1e-5)  # fmt: skip
+    np.testing.assert_allclose(
+        nobody.positions[:, :11], np.broadcast_to(template_pose()[:11], (3, 11, 3)), atol=1e-5
+    )
     assert (nobody.confidence == 0).all()
 
 
 def test_smoothing_reduces_jitter_and_keeps_bone_lengths():
     seq = synthetic_sequence(40, seed=1)
     jitter = np.random.default_rng(0).normal(0, 0.01, seq.pose_world.shape).astype(np.float32)
-    noisy = LandmarkSequence(seq.pose_world + jitter, seq.pose_image, seq.visibility,
-                             seq.left_hand, seq.right_hand)  # fmt: skip
+    noisy = LandmarkSequence(
+        seq.pose_world + jitter, seq.pose_image, seq.visibility, seq.left_hand, seq.right_hand
+    )
     raw, smoothed = map_landmarks(noisy, smooth_window=1), map_landmarks(noisy, smooth_window=5)
 
     def jerk(p):
         return np.abs(np.diff(p[:, :11], n=2, axis=0)).mean()
 
     assert jerk(smoothed.positions) < 0.5 * jerk(raw.positions)
-    np.testing.assert_allclose(bone_lengths(smoothed.positions)[:, 1:].mean(0), S.bone_lengths[1:],
-                               atol=1e-5)  # fmt: skip
+    np.testing.assert_allclose(
+        bone_lengths(smoothed.positions)[:, 1:].mean(0), S.bone_lengths[1:], atol=1e-5
+    )
 
 
 # ----------------------------------------------------------------------------- quality
@@ -224,8 +247,9 @@ def test_tracking_config_is_part_of_the_experiment_config():
     with pytest.raises(ConfigError, match="smooth_window"):
         load_config(None, ["tracking.smooth_window=4"])
     with pytest.raises(ConfigError, match="required_joints"):
-        quality_report(np.zeros((3, 53, 3)), np.ones((3, 53)), FPS,
-                       TrackingConfig(required_joints=("elbow",)))  # fmt: skip
+        quality_report(
+            np.zeros((3, 53, 3)), np.ones((3, 53)), FPS, TrackingConfig(required_joints=("elbow",))
+        )
 
 
 # ----------------------------------------------------------------------------- scene cuts
@@ -287,8 +311,9 @@ def _write_video(path: Path, frames: list[np.ndarray], fps: float, seconds_audio
     t = np.arange(int(seconds_audio * sr)) / sr
     sf.write(wav, (0.3 * np.sin(2 * np.pi * 220 * t)).astype(np.float32), sr)
     h, w = frames[0].shape[:2]
-    writer = imageio_ffmpeg.write_frames(str(path), (w, h), fps=fps, audio_path=str(wav),
-                                         audio_codec="aac", ffmpeg_log_level="error")  # fmt: skip
+    writer = imageio_ffmpeg.write_frames(
+        str(path), (w, h), fps=fps, audio_path=str(wav), audio_codec="aac", ffmpeg_log_level="error"
+    )
     writer.send(None)
     for f in frames:
         writer.send(np.ascontiguousarray(f))
@@ -341,8 +366,14 @@ def test_pipeline_skips_failing_clips_unless_the_filter_is_off(tmp_path, caplog)
     assert report.written == [] and report.clips[0].quality.missing_hands == 1.0
     assert "missing hands 1.00 > 0.50" in "\n".join(report.lines())
     with caplog.at_level("WARNING"):
-        report = track_videos([video], tmp_path / "c2", cfg, tracker_factory=factory,
-                              quality_filter=False, progress=False)  # fmt: skip
+        report = track_videos(
+            [video],
+            tmp_path / "c2",
+            cfg,
+            tracker_factory=factory,
+            quality_filter=False,
+            progress=False,
+        )
     assert report.written == ["nohands_s000"]
     assert "quality filter OFF" in caplog.text
     meta = json.loads((tmp_path / "c2" / "nohands_s000" / "meta.json").read_text())
@@ -386,8 +417,21 @@ def test_acceptance_tracks_a_real_photo_with_mediapipe(tmp_path, capsys):
     video = tmp_path / "person.mp4"
     _write_video(video, frames, FPS, n / FPS)
     corpus = tmp_path / "corpus"
-    assert main(["track", str(video), "--out", str(corpus), "--no-progress",
-                 "--no-quality-filter", "--set", "tracking.min_clip_seconds=2.5"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "track",
+                str(video),
+                "--out",
+                str(corpus),
+                "--no-progress",
+                "--no-quality-filter",
+                "--set",
+                "tracking.min_clip_seconds=2.5",
+            ]
+        )
+        == 0
+    )
     printed = capsys.readouterr().out
     clip = read_clip(corpus / "person_s000")
     assert clip.positions.shape == (n, S.n_joints, 3)  # every frame, one scene
@@ -395,14 +439,21 @@ def test_acceptance_tracks_a_real_photo_with_mediapipe(tmp_path, capsys):
     assert conf is not None and conf.shape == (n, S.n_joints)
     assert np.isfinite(clip.positions[conf > 0.5]).all() and np.isfinite(clip.positions).all()
     assert (conf[:, [S.index("nose"), S.index("neck")]] > 0.5).mean() > 0.9  # the face is seen
-    np.testing.assert_allclose(bone_lengths(clip.positions)[:, 1:].mean(0), S.bone_lengths[1:],
-                               atol=1e-4)  # fmt: skip
+    np.testing.assert_allclose(
+        bone_lengths(clip.positions)[:, 1:].mean(0), S.bone_lengths[1:], atol=1e-4
+    )
     q = clip.extra_meta["quality"]
     assert q["missing_hands"] > 0.8 and not q["passed"]  # hands out of frame: reported honestly
     assert "missing hands" in " ".join(q["reasons"]) and "quality filter OFF" in printed
     assert clip.extra_meta["tracker"].startswith("mediapipe")
-    assert main(["prepare", str(tmp_path / "data"), "--corpus", f"tracked={corpus}",
-                 "--no-progress"]) == 0  # fmt: skip
-    assert main(["render", str(corpus / "person_s000" / "motion.npz"),
-                 "--out", str(tmp_path / "x.mp4")]) == 0  # fmt: skip
+    assert (
+        main(["prepare", str(tmp_path / "data"), "--corpus", f"tracked={corpus}", "--no-progress"])
+        == 0
+    )
+    assert (
+        main(
+            ["render", str(corpus / "person_s000" / "motion.npz"), "--out", str(tmp_path / "x.mp4")]
+        )
+        == 0
+    )
     assert (tmp_path / "x.mp4").stat().st_size > 1000

@@ -28,23 +28,45 @@ TINY = str(ROOT / "configs" / "tiny.yaml")
 
 # short stages: batch 16, a few steps per epoch; the GAN term starts in generator epoch 2
 FAST = [
-    "train.codec.epochs=2", "train.codec.batch_size=16", "train.codec.steps_per_epoch=3",
-    "train.apn.epochs=1", "train.apn.batch_size=16", "train.apn.steps_per_epoch=2",
-    "train.embedder.epochs=1", "train.embedder.batch_size=16", "train.embedder.steps_per_epoch=2",
-    "train.generator.batch_size=16", "train.generator.checkpoint_every=2",
-    "train.gan_warmup_epochs=1", "train.dropout_every=1",
-]  # fmt: skip
+    "train.codec.epochs=2",
+    "train.codec.batch_size=16",
+    "train.codec.steps_per_epoch=3",
+    "train.apn.epochs=1",
+    "train.apn.batch_size=16",
+    "train.apn.steps_per_epoch=2",
+    "train.embedder.epochs=1",
+    "train.embedder.batch_size=16",
+    "train.embedder.steps_per_epoch=2",
+    "train.generator.batch_size=16",
+    "train.generator.checkpoint_every=2",
+    "train.gan_warmup_epochs=1",
+    "train.dropout_every=1",
+]
 # the learning run: a better codec, 6 x 12 generator steps of pure regression (no GAN term)
 LEARN = [
-    "train.codec.epochs=4", "train.codec.steps_per_epoch=10", "train.generator.epochs=6",
-    "train.generator.steps_per_epoch=12", "train.gan_warmup_epochs=6", "train.dropout_every=4",
-]  # fmt: skip
+    "train.codec.epochs=4",
+    "train.codec.steps_per_epoch=10",
+    "train.generator.epochs=6",
+    "train.generator.steps_per_epoch=12",
+    "train.gan_warmup_epochs=6",
+    "train.dropout_every=4",
+]
 STAGE_FILES = ("codec", "audio_codec", "label_predictor", "generator", "critic")
 
 
 def _train(run: Path, data: Path, stage: str, *sets: str, resume: bool = False) -> int:
-    argv = ["train", str(run), "--data", str(data), "--config", TINY, "--stage", stage,
-            "--set", "train.accelerator=cpu"]  # fmt: skip
+    argv = [
+        "train",
+        str(run),
+        "--data",
+        str(data),
+        "--config",
+        TINY,
+        "--stage",
+        stage,
+        "--set",
+        "train.accelerator=cpu",
+    ]
     for s in (*FAST, *sets):
         argv += ["--set", s]
     if resume:
@@ -76,11 +98,28 @@ def dataset(tmp_path_factory) -> Path:
     from gesturegen.data.synthetic import synthesize_corpora
 
     root = tmp_path_factory.mktemp("training_data")
-    synthesize_corpora(root / "raw", annotated_clips=12, unannotated_clips=12, speakers=2,
-                       seconds=10.0, seed=0, progress=False)  # fmt: skip
+    synthesize_corpora(
+        root / "raw",
+        annotated_clips=12,
+        unannotated_clips=12,
+        speakers=2,
+        seconds=10.0,
+        seed=0,
+        progress=False,
+    )
     out = root / "prepared"
-    rc = main(["prepare", str(out), "--corpus", f"saga={root / 'raw' / 'saga'}",
-               "--corpus", f"bige={root / 'raw' / 'bige'}", "--config", TINY])  # fmt: skip
+    rc = main(
+        [
+            "prepare",
+            str(out),
+            "--corpus",
+            f"saga={root / 'raw' / 'saga'}",
+            "--corpus",
+            f"bige={root / 'raw' / 'bige'}",
+            "--config",
+            TINY,
+        ]
+    )
     assert rc == 0
     return out
 
@@ -164,8 +203,15 @@ def test_label_path_changes_the_output(full_run, dataset):
 def ablation_run(dataset, tmp_path_factory) -> Path:
     """``--stage all`` with use_labels=false and use_label_predictor=false."""
     run = tmp_path_factory.mktemp("runs") / "ablation"
-    rc = _train(run, dataset, "all", "train.generator.epochs=2", "train.generator.steps_per_epoch=3",
-                "model.use_labels=false", "model.use_label_predictor=false")  # fmt: skip
+    rc = _train(
+        run,
+        dataset,
+        "all",
+        "train.generator.epochs=2",
+        "train.generator.steps_per_epoch=3",
+        "model.use_labels=false",
+        "model.use_label_predictor=false",
+    )
     assert rc == 0
     return run
 
@@ -182,8 +228,9 @@ def test_ablation_without_label_predictor_skips_apn(ablation_run):
     assert stages["generator"]["step"] == 6
     assert all(math.isfinite(h["val_loss"]) for h in stages["generator"]["history"])
     gen = _tensors(ablation_run, "generator")
-    assert not any(k.startswith(("label_predictor.", "label_encoder.", "label_summary."))
-                   for k in gen)  # fmt: skip
+    assert not any(
+        k.startswith(("label_predictor.", "label_encoder.", "label_summary.")) for k in gen
+    )
     assert any(k.startswith("codec.") for k in gen)
 
 
@@ -227,7 +274,11 @@ def test_dropout_schedule_closed_form():
     cfg = load_config(ROOT / "configs" / "paper.yaml")
     t = cfg.train
     assert (cfg.model.dropout, t.dropout_step, t.dropout_every, t.dropout_max) == (
-        0.1, 0.05, 25, 0.3)  # fmt: skip
+        0.1,
+        0.05,
+        25,
+        0.3,
+    )
     for epoch in range(0, 400, 7):
         expected = min(0.3, 0.1 + 0.05 * (epoch // 25))
         assert dropout_at(cfg, epoch) == pytest.approx(expected, abs=1e-12)
@@ -256,11 +307,13 @@ def test_paper_config_builds_full_size_and_trains_one_step_on_cpu():
     assert sum(p.numel() for p in gen.trainable_parameters()) > 30_000_000
     before = {n: p.detach().clone() for n, p in gen.named_parameters() if p.requires_grad}
     critic_before = [p.detach().clone() for p in critic.parameters()]
-    rate = bench.time_steps("paper", cfg, dims, modules, batch_size=2, warmup=1, steps=1,
-                            device="cpu")  # fmt: skip
+    rate = bench.time_steps(
+        "paper", cfg, dims, modules, batch_size=2, warmup=1, steps=1, device="cpu"
+    )
     assert rate > 0  # two full steps ran (the warm-up one checks that every loss is finite)
-    changed = [n for n, p in gen.named_parameters() if p.requires_grad
-               and not torch.equal(p, before[n])]  # fmt: skip
+    changed = [
+        n for n, p in gen.named_parameters() if p.requires_grad and not torch.equal(p, before[n])
+    ]
     assert len(changed) > 0.9 * len(before)
     assert all(torch.isfinite(p).all() for p in gen.parameters())
     assert any(not torch.equal(p, q) for p, q in zip(critic.parameters(), critic_before))

@@ -163,8 +163,10 @@ def test_tsv_separators_header_and_errors(tmp_path):
 
 
 def test_webvtt_cues_spread_by_letters(tmp_path):
-    vtt = "WEBVTT\n\n1\n00:00:01.000 --> 00:00:02.000\nab <b>abcd</b>\n\nNOTE x\n\n" \
-          "00:00:03.000 --> 00:00:04.000 align:start\nz\n"  # fmt: skip
+    vtt = (
+        "WEBVTT\n\n1\n00:00:01.000 --> 00:00:02.000\nab <b>abcd</b>\n\nNOTE x\n\n"
+        "00:00:03.000 --> 00:00:04.000 align:start\nz\n"
+    )
     words = read_webvtt(_write(tmp_path, "a.vtt", vtt))
     assert len(words) == 3
     assert words[0].start == pytest.approx(1.0) and words[0].end == pytest.approx(1 + 2 / 6)
@@ -182,8 +184,12 @@ def test_webvtt_inline_word_timestamps(tmp_path):
     )
     words = read_webvtt(_write(tmp_path, "b.vtt", vtt))
     assert [(w.start, w.end) for w in words] == [
-        (0.5, 1.0), (1.0, 2.0), (2.0, 3.0), (3.01, 4.0), (4.0, 5.0)
-    ]  # fmt: skip
+        (0.5, 1.0),
+        (1.0, 2.0),
+        (2.0, 3.0),
+        (3.01, 4.0),
+        (4.0, 5.0),
+    ]
     assert read_word_timings(tmp_path / "b.vtt") == words
     with pytest.raises(UserError, match=r"c.vtt:1: not a WebVTT"):
         read_webvtt(_write(tmp_path, "c.vtt", "hello\n"))

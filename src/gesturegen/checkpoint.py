@@ -102,7 +102,9 @@ class RunDir:
             module.load_state_dict(state, strict=strict)
         except RuntimeError as exc:
             first = str(exc).splitlines()[0]
-            raise UserError(f"{p}: weights do not match the model in config.yaml ({first})") from None
+            raise UserError(
+                f"{p}: weights do not match the model in config.yaml ({first})"
+            ) from None
 
     # -- resumable state ------------------------------------------------------------------
     def state_path(self, stage: str) -> Path:
@@ -131,5 +133,7 @@ class RunDir:
                 raise UserError(f"{self.weights_path(n)}: missing from checkpoint directory")
         version = self.meta().get("version", "")
         if version.split(".")[:2] != __version__.split(".")[:2]:
-            raise UserError(f"{self.root / 'meta.json'}: checkpoint of gesturegen {version}, "
-                            f"this is {__version__}")  # fmt: skip
+            raise UserError(
+                f"{self.root / 'meta.json'}: checkpoint of gesturegen {version}, "
+                f"this is {__version__}"
+            )

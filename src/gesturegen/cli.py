@@ -17,9 +17,19 @@ from gesturegen.errors import UserError
 from gesturegen.labels import LabelError
 
 COMMANDS = (
-    "labels", "synth", "prepare", "train", "generate", "evaluate", "ablate",
-    "analyze_features", "render", "demo", "import_data", "track",
-)  # fmt: skip
+    "labels",
+    "synth",
+    "prepare",
+    "train",
+    "generate",
+    "evaluate",
+    "ablate",
+    "analyze_features",
+    "render",
+    "demo",
+    "import_data",
+    "track",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -59,8 +69,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"gesturegen {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except FileNotFoundError as exc:
-        print(f"gesturegen {args.command}: error: {exc.filename or exc}: file not found",
-              file=sys.stderr)  # fmt: skip
+        print(
+            f"gesturegen {args.command}: error: {exc.filename or exc}: file not found",
+            file=sys.stderr,
+        )
         return 2
     except KeyboardInterrupt:
         print(f"gesturegen {args.command}: interrupted", file=sys.stderr)

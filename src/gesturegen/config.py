@@ -262,7 +262,9 @@ class ModelConfig:
 
     def __post_init__(self) -> None:
         if self.hidden < 1 or self.heads < 1 or self.hidden % self.heads:
-            raise ConfigError(f"model.heads ({self.heads}) must divide model.hidden ({self.hidden})")
+            raise ConfigError(
+                f"model.heads ({self.heads}) must divide model.hidden ({self.hidden})"
+            )
         if not 0.0 <= self.dropout < 1.0:
             raise ConfigError("model.dropout must be in [0, 1)")
         if not 0.0 <= self.label_drop_prob <= 1.0:
@@ -308,7 +310,9 @@ class TrainConfig:
     codec: StageConfig = field(default_factory=lambda: _stage(epochs=60, batch_size=128, lr=3e-4))
     apn: StageConfig = field(default_factory=lambda: _stage(epochs=40, batch_size=128, lr=3e-4))
     generator: StageConfig = field(default_factory=StageConfig)
-    embedder: StageConfig = field(default_factory=lambda: _stage(epochs=60, batch_size=128, lr=3e-4))
+    embedder: StageConfig = field(
+        default_factory=lambda: _stage(epochs=60, batch_size=128, lr=3e-4)
+    )
     critic_steps: int = 1  # critic updates per generator update
     gan_every: int = 1  # adversarial generator term on every k-th generator step
     gan_warmup_epochs: int = 10  # epochs of pure regression before the GAN term
@@ -335,9 +339,16 @@ class TrackingConfig:
     min_clip_seconds: float = 3.0  # scenes shorter than this are dropped
     min_visibility: float = 0.5  # a joint counts as tracked at this confidence
     required_joints: tuple[str, ...] = (
-        "neck", "nose", "head_top", "left_shoulder", "right_shoulder",
-        "left_elbow", "right_elbow", "left_wrist", "right_wrist",
-    )  # fmt: skip
+        "neck",
+        "nose",
+        "head_top",
+        "left_shoulder",
+        "right_shoulder",
+        "left_elbow",
+        "right_elbow",
+        "left_wrist",
+        "right_wrist",
+    )
     low_confidence: float = 0.5  # a frame is low-confidence below this mean joint confidence
     static_speed: float = 0.03  # static below this mean speed of the tracked joints (units/s)
     max_missing_body: float = 0.2  # most share of frames with a required joint untracked
@@ -346,20 +357,30 @@ class TrackingConfig:
     max_static: float = 0.9  # most share of static frames
 
     def __post_init__(self) -> None:
-        shares = ("min_detection_confidence", "min_tracking_confidence", "min_visibility",
-                  "low_confidence", "max_missing_body", "max_missing_hands",
-                  "max_low_confidence", "max_static")  # fmt: skip
+        shares = (
+            "min_detection_confidence",
+            "min_tracking_confidence",
+            "min_visibility",
+            "low_confidence",
+            "max_missing_body",
+            "max_missing_hands",
+            "max_low_confidence",
+            "max_static",
+        )
         for name in shares:
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ConfigError(f"tracking.{name} must be in [0, 1], got {getattr(self, name)}")
         if self.smooth_window < 1 or self.smooth_window % 2 != 1:
-            raise ConfigError(f"tracking.smooth_window must be odd and >= 1, got "
-                              f"{self.smooth_window}")  # fmt: skip
+            raise ConfigError(
+                f"tracking.smooth_window must be odd and >= 1, got {self.smooth_window}"
+            )
         if self.max_frame_side < 0 or self.scene_grid < 2:
             raise ConfigError("tracking.max_frame_side must be >= 0 and tracking.scene_grid >= 2")
         if self.scene_threshold <= 0 or self.min_clip_seconds <= 0 or self.static_speed < 0:
-            raise ConfigError("tracking.scene_threshold and tracking.min_clip_seconds must be "
-                              "positive, tracking.static_speed >= 0")  # fmt: skip
+            raise ConfigError(
+                "tracking.scene_threshold and tracking.min_clip_seconds must be "
+                "positive, tracking.static_speed >= 0"
+            )
 
 
 @dataclass(frozen=True)

@@ -67,8 +67,12 @@ def _first_word(words, candidates: tuple[str, ...]):
     return None
 
 
-def run_demo(out_dir: str | Path, cfg_path: str | Path | None = None,
-             overrides: tuple[str, ...] = (), quick: bool = False) -> DemoReport:  # fmt: skip
+def run_demo(
+    out_dir: str | Path,
+    cfg_path: str | Path | None = None,
+    overrides: tuple[str, ...] = (),
+    quick: bool = False,
+) -> DemoReport:
     """Run the whole demo into ``out_dir`` and return what was measured."""
     from gesturegen.data.prepare import prepare_dataset
     from gesturegen.data.synthetic import synthesize_corpora
@@ -99,11 +103,14 @@ def run_demo(out_dir: str | Path, cfg_path: str | Path | None = None,
     results = train(out / "run", out / "data", cfg, "all", resume=False)
     rep.timings["train"] = time.perf_counter() - t
     rep.numbers["training"] = {
-        k: {"steps": v["step"], "best_epoch": v["best_epoch"],
+        k: {
+            "steps": v["step"],
+            "best_epoch": v["best_epoch"],
             "first_val_loss": v["history"][0]["val_loss"] if v["history"] else None,
-            "best_val_loss": v["best_val_loss"]}
+            "best_val_loss": v["best_val_loss"],
+        }
         for k, v in results.items()
-    }  # fmt: skip
+    }
     log.info("[3/6] trained all stages into %s (%.1f s)", out / "run", rep.timings["train"])
 
     t = time.perf_counter()
@@ -120,8 +127,9 @@ def run_demo(out_dir: str | Path, cfg_path: str | Path | None = None,
     from gesturegen.skeleton import resample
 
     gt = resample(clip.positions, clip.fps, pipe.fps)[:n_frames]
-    save_motion_npz(gen_dir / "ground_truth.npz", gt, pipe.fps, original, clip.words,
-                    {"clip": clip_dir.name})  # fmt: skip
+    save_motion_npz(
+        gen_dir / "ground_truth.npz", gt, pipe.fps, original, clip.words, {"clip": clip_dir.name}
+    )
     rep.files.append(
         (str(gen_dir / "ground_truth.npz"), f"ground truth of test clip {clip_dir.name}")
     )
@@ -134,14 +142,24 @@ def run_demo(out_dir: str | Path, cfg_path: str | Path | None = None,
         res = pipe.generate(audio, sr, clip.words, labels, clip.speaker, seed=0)
         dt = time.perf_counter() - t0
         path = gen_dir / f"{name}.npz"
-        save_motion_npz(path, res.positions, res.fps, res.labels, res.words,
-                        {"clip": clip_dir.name, "labels": name})  # fmt: skip
+        save_motion_npz(
+            path,
+            res.positions,
+            res.fps,
+            res.labels,
+            res.words,
+            {"clip": clip_dir.name, "labels": name},
+        )
         results_motion[name] = res
         rep.files.append((str(path), f"generated with {name} labels"))
         rep.numbers.setdefault("generation_rtf", {})[name] = round(len(audio) / sr / dt, 1)
     rep.timings["generate"] = time.perf_counter() - t
-    log.info("[4/6] generated %d variants of %s (%.1f s)", len(runs), clip_dir.name,
-             rep.timings["generate"])  # fmt: skip
+    log.info(
+        "[4/6] generated %d variants of %s (%.1f s)",
+        len(runs),
+        clip_dir.name,
+        rep.timings["generate"],
+    )
 
     rep.numbers["steering"] = _steering_numbers(results_motion, timelines, clip, pipe.fps)
 
@@ -153,8 +171,14 @@ def run_demo(out_dir: str | Path, cfg_path: str | Path | None = None,
     for name, other, desc in videos:
         mp4 = out / "videos" / f"{name}.mp4"
         mp4.parent.mkdir(exist_ok=True)
-        _render(gen_dir / f"{name}.npz", gen_dir / f"{other}.npz", clip_dir / "audio.wav", mp4,
-                name, other)  # fmt: skip
+        _render(
+            gen_dir / f"{name}.npz",
+            gen_dir / f"{other}.npz",
+            clip_dir / "audio.wav",
+            mp4,
+            name,
+            other,
+        )
         rep.files.append((str(mp4), desc))
     rep.timings["render"] = time.perf_counter() - t
     log.info("[5/6] rendered %d videos (%.1f s)", len(videos), rep.timings["render"])
@@ -174,13 +198,20 @@ def _evaluate(rep: DemoReport, out: Path) -> None:
     from gesturegen.evaluation.feature_analysis import analyze_features, stats_markdown
     from gesturegen.evaluation.report import evaluation_table
 
-    report = evaluate(out / "run", out / "data", split="test", seed=0, diversity_repeats=20,
-                      progress=False)  # fmt: skip
+    report = evaluate(
+        out / "run", out / "data", split="test", seed=0, diversity_repeats=20, progress=False
+    )
     write_report(out / "evaluation" / "report.json", report)
     rep.numbers["evaluation_table"] = evaluation_table(report, "tiny demo model")
     rep.files.append((str(out / "evaluation" / "report.json"), "test-split metrics per corpus"))
-    analysis = analyze_features(out / "run", out / "data", out / "feature_analysis",
-                                split="test", interval_s=20.0, max_values=3)  # fmt: skip
+    analysis = analyze_features(
+        out / "run",
+        out / "data",
+        out / "feature_analysis",
+        split="test",
+        interval_s=20.0,
+        max_values=3,
+    )
     rep.numbers["feature_table"] = stats_markdown(analysis)
     for name, path in analysis.get("files", {}).items():
         rep.files.append((str(path), f"feature-variance analysis: {name}"))
@@ -192,26 +223,72 @@ def _edited_timelines(clip, out: Path) -> dict[str, Path]:
     position = (
         _first_word(clip.words, ("left", "right", "behind", "front", "here")) or clip.words[0]
     )
-    entity = _first_word(clip.words, ("church", "roof", "tower", "fountain", "building",
-                                      "hall", "door", "window", "square", "street")) or clip.words[-1]  # fmt: skip
+    entity = (
+        _first_word(
+            clip.words,
+            (
+                "church",
+                "roof",
+                "tower",
+                "fountain",
+                "building",
+                "hall",
+                "door",
+                "window",
+                "square",
+                "street",
+            ),
+        )
+        or clip.words[-1]
+    )
     occ_p = sum(1 for w in clip.words[: clip.words.index(position) + 1] if w.word == position.word)
     occ_e = sum(1 for w in clip.words[: clip.words.index(entity) + 1] if w.word == entity.word)
-    point = {"words": [{"word": position.word, "occurrence": occ_p, "pad_before": 0.3,
-                        "pad_after": 0.4,
-                        "labels": {"phase_right": "stroke", "phrase_right": "deictic",
-                                   "practice_right": "indexing", "hand_shape_right": "G",
-                                   "gesture_position_right": "links" if position.word == "left"
-                                   else "rechts" if position.word == "right" else "hier",
-                                   "extent_right": "LARGE"}}],
-             "defaults": {"phase_left": "", "phase_right": ""}}  # fmt: skip
-    shape = {"words": [{"word": entity.word, "occurrence": occ_e, "pad_before": 0.3,
-                        "pad_after": 0.5,
-                        "labels": {"phase_left": "stroke", "phase_right": "stroke",
-                                   "phrase_left": "iconic", "phrase_right": "iconic",
-                                   "practice_left": "shaping", "practice_right": "shaping",
-                                   "hand_shape_left": "C", "hand_shape_right": "C",
-                                   "extent_left": "LARGE", "extent_right": "LARGE"}}],
-             "defaults": {"phase_left": "", "phase_right": ""}}  # fmt: skip
+    point = {
+        "words": [
+            {
+                "word": position.word,
+                "occurrence": occ_p,
+                "pad_before": 0.3,
+                "pad_after": 0.4,
+                "labels": {
+                    "phase_right": "stroke",
+                    "phrase_right": "deictic",
+                    "practice_right": "indexing",
+                    "hand_shape_right": "G",
+                    "gesture_position_right": "links"
+                    if position.word == "left"
+                    else "rechts"
+                    if position.word == "right"
+                    else "hier",
+                    "extent_right": "LARGE",
+                },
+            }
+        ],
+        "defaults": {"phase_left": "", "phase_right": ""},
+    }
+    shape = {
+        "words": [
+            {
+                "word": entity.word,
+                "occurrence": occ_e,
+                "pad_before": 0.3,
+                "pad_after": 0.5,
+                "labels": {
+                    "phase_left": "stroke",
+                    "phase_right": "stroke",
+                    "phrase_left": "iconic",
+                    "phrase_right": "iconic",
+                    "practice_left": "shaping",
+                    "practice_right": "shaping",
+                    "hand_shape_left": "C",
+                    "hand_shape_right": "C",
+                    "extent_left": "LARGE",
+                    "extent_right": "LARGE",
+                },
+            }
+        ],
+        "defaults": {"phase_left": "", "phase_right": ""},
+    }
     paths = {}
     for name, tl in (("right_point", point), ("both_shaping", shape)):
         p = out / f"timeline_{name}.json"
@@ -249,33 +326,65 @@ def _render(motion: Path, compare: Path, audio: Path, mp4: Path, title: str, oth
 
     parser = argparse.ArgumentParser()
     render.add_arguments(parser)
-    render.run(parser.parse_args([str(motion), "--compare", str(compare), "--audio", str(audio),
-                                  "--out", str(mp4), "--title", title,
-                                  "--compare-title", other]))  # fmt: skip
+    render.run(
+        parser.parse_args(
+            [
+                str(motion),
+                "--compare",
+                str(compare),
+                "--audio",
+                str(audio),
+                "--out",
+                str(mp4),
+                "--title",
+                title,
+                "--compare-title",
+                other,
+            ]
+        )
+    )
 
 
 def _write_readme(rep: DemoReport, clip_id: str, timelines: dict[str, Path]) -> None:
-    lines = [f"# gesturegen demo ({__version__})", "",
-             "Everything here was made by `gesturegen demo` from the embedded synthetic corpora "
-             "with the packaged tiny config, on this machine.", "", "## Files", ""]  # fmt: skip
+    lines = [
+        f"# gesturegen demo ({__version__})",
+        "",
+        "Everything here was made by `gesturegen demo` from the embedded synthetic corpora "
+        "with the packaged tiny config, on this machine.",
+        "",
+        "## Files",
+        "",
+    ]
     for path, desc in rep.files:
         lines.append(f"- `{Path(path).relative_to(rep.out)}`: {desc}")
     for name, p in timelines.items():
         lines.append(f"- `{p.relative_to(rep.out)}`: the edited label timeline `{name}`")
     lines += ["", "## Timings (seconds, wall clock)", "", "| step | seconds |", "| --- | --- |"]
     lines += [f"| {k} | {v:.1f} |" for k, v in rep.timings.items()]
-    lines += [f"| total | {sum(rep.timings.values()):.1f} |", "", "## Training", "",
-              "| stage | steps | best epoch | val loss after epoch 1 | best val loss |",
-              "| --- | --- | --- | --- | --- |"]  # fmt: skip
+    lines += [
+        f"| total | {sum(rep.timings.values()):.1f} |",
+        "",
+        "## Training",
+        "",
+        "| stage | steps | best epoch | val loss after epoch 1 | best val loss |",
+        "| --- | --- | --- | --- | --- |",
+    ]
     for k, v in rep.numbers["training"].items():
         first = v["first_val_loss"]
-        lines.append(f"| {k} | {v['steps']} | {v['best_epoch']} | "
-                     f"{first:.4f} | {v['best_val_loss']:.4f} |")  # fmt: skip
-    lines += ["", f"## Steering on held-out clip `{clip_id}`", "",
-              "Mean wrist speed (units per frame) inside the edited word span, with the edited "
-              "timeline and with the clip's original labels:", "",
-              "| timeline | word | right edited | right original | left edited | left original "
-              "| right/left edited |", "| --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+        lines.append(
+            f"| {k} | {v['steps']} | {v['best_epoch']} | {first:.4f} | {v['best_val_loss']:.4f} |"
+        )
+    lines += [
+        "",
+        f"## Steering on held-out clip `{clip_id}`",
+        "",
+        "Mean wrist speed (units per frame) inside the edited word span, with the edited "
+        "timeline and with the clip's original labels:",
+        "",
+        "| timeline | word | right edited | right original | left edited | left original "
+        "| right/left edited |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
     for name, r in rep.numbers["steering"].items():
         lines.append(
             f"| {name} | {r['word']} | {r['right_wrist_speed_edited']} | "
@@ -289,9 +398,16 @@ def _write_readme(rep: DemoReport, clip_id: str, timelines: dict[str, Path]) -> 
         "",
     ]
     if "evaluation_table" in rep.numbers:
-        lines += ["## Evaluation (test split)", "", rep.numbers["evaluation_table"], "",
-                  "## Guidance by target features (test split, 20 s intervals)", "",
-                  rep.numbers["feature_table"], ""]  # fmt: skip
+        lines += [
+            "## Evaluation (test split)",
+            "",
+            rep.numbers["evaluation_table"],
+            "",
+            "## Guidance by target features (test split, 20 s intervals)",
+            "",
+            rep.numbers["feature_table"],
+            "",
+        ]
     atomic_write_text(rep.out / "README.md", "\n".join(lines) + "\n")
     atomic_write_text(
         rep.out / "demo_numbers.json",

@@ -173,8 +173,11 @@ class LabelSchema:
     def to_json(self) -> dict:
         return {
             "version": self.version,
-            "occurrence": {"rise_s": self.rise_s, "fall_s": self.fall_s,
-                           "sources": list(self.occurrence_sources)},
+            "occurrence": {
+                "rise_s": self.rise_s,
+                "fall_s": self.fall_s,
+                "sources": list(self.occurrence_sources),
+            },
             "groups": [
                 {
                     "name": g.name,
@@ -186,7 +189,7 @@ class LabelSchema:
                 }
                 for g in self.groups
             ],
-        }  # fmt: skip
+        }
 
 
 def occurrence_ramp(
@@ -245,10 +248,15 @@ def load_schema() -> LabelSchema:
             )
         groups.append(
             LabelGroup(
-                name=g["name"], index=i, kind=g["kind"], title=g.get("title", g["name"]),
-                hand=g.get("hand"), vocabulary=vocab, classes=classes,
+                name=g["name"],
+                index=i,
+                kind=g["kind"],
+                title=g.get("title", g["name"]),
+                hand=g.get("hand"),
+                vocabulary=vocab,
+                classes=classes,
             )
-        )  # fmt: skip
+        )
     occ = raw["occurrence"]
     return LabelSchema(
         version=int(raw["version"]),

@@ -121,9 +121,16 @@ class GesturePipeline:
         pretrained: extractors of the pretrained features the generator takes (None: none).
     """
 
-    def __init__(self, cfg: ExperimentConfig, generator: GestureGenerator, normalizer: Normalizer,
-                 vocab: Vocabulary, speakers: Sequence[str], device: str = "cpu",
-                 pretrained: PretrainedFeatures | None = None):  # fmt: skip
+    def __init__(
+        self,
+        cfg: ExperimentConfig,
+        generator: GestureGenerator,
+        normalizer: Normalizer,
+        vocab: Vocabulary,
+        speakers: Sequence[str],
+        device: str = "cpu",
+        pretrained: PretrainedFeatures | None = None,
+    ):
         self.cfg = cfg
         self.generator = generator.to(device).eval()
         self.normalizer = normalizer
@@ -162,8 +169,11 @@ class GesturePipeline:
         dims = ModelDims(**dims_raw)
         codec = builders.build_codec(cfg, dims)
         audio_codec = builders.build_audio_codec(cfg, dims) if cfg.model.use_audio_codec else None
-        predictor = (builders.build_label_predictor(cfg, dims, codec)
-                     if cfg.model.use_label_predictor else None)  # fmt: skip
+        predictor = (
+            builders.build_label_predictor(cfg, dims, codec)
+            if cfg.model.use_label_predictor
+            else None
+        )
         generator = builders.build_generator(cfg, dims, codec, predictor, audio_codec)
         run.load_weights("generator", generator)
         import json
@@ -174,11 +184,19 @@ class GesturePipeline:
         feature_dims = {TEXT_FIELD: dims.text_feature_dim, SPEECH_FIELD: dims.speech_feature_dim}
         if any(d > 0 for d in feature_dims.values()):
             manifest_path = run.root / "manifest.json"
-            manifest = (json.loads(manifest_path.read_text("utf-8"))
-                        if manifest_path.is_file() else {})  # fmt: skip
+            manifest = (
+                json.loads(manifest_path.read_text("utf-8")) if manifest_path.is_file() else {}
+            )
             pretrained = features_for_checkpoint(cfg.data, manifest, feature_dims, device)
-        return cls(cfg, generator, normalizer, Vocabulary.from_json(vocab_raw),
-                   vocab_raw.get("speakers", ["unknown"]), device, pretrained)  # fmt: skip
+        return cls(
+            cfg,
+            generator,
+            normalizer,
+            Vocabulary.from_json(vocab_raw),
+            vocab_raw.get("speakers", ["unknown"]),
+            device,
+            pretrained,
+        )
 
     # -- inputs ---------------------------------------------------------------------------
     def speaker_id(self, speaker: str | int | None) -> tuple[int, str]:
@@ -211,23 +229,41 @@ class GesturePipeline:
         return labels.to_frames(list(words), n_frames, self.fps, self.schema)
 
     # -- generation -----------------------------------------------------------------------
-    def stream(self, audio: np.ndarray, sr: int = 16000, words: Sequence[WordTiming] = (),
-               labels=None, speaker: str | int | None = None,
-               seed: int = 0) -> Iterator[MotionChunk]:  # fmt: skip
+    def stream(
+        self,
+        audio: np.ndarray,
+        sr: int = 16000,
+        words: Sequence[WordTiming] = (),
+        labels=None,
+        speaker: str | int | None = None,
+        seed: int = 0,
+    ) -> Iterator[MotionChunk]:
         """Yield the motion chunk by chunk as soon as each is final."""
         yield from self._run(audio, sr, words, labels, speaker, seed)[0]
 
-    def generate(self, audio: np.ndarray, sr: int = 16000, words: Sequence[WordTiming] = (),
-                 labels=None, speaker: str | int | None = None,
-                 seed: int = 0) -> GenerationResult:  # fmt: skip
+    def generate(
+        self,
+        audio: np.ndarray,
+        sr: int = 16000,
+        words: Sequence[WordTiming] = (),
+        labels=None,
+        speaker: str | int | None = None,
+        seed: int = 0,
+    ) -> GenerationResult:
         """Generate the whole motion for ``audio`` (``(S,)`` mono at ``sr``)."""
         chunks, info = self._run(audio, sr, words, labels, speaker, seed)
         parts = list(chunks)
         positions = np.concatenate([c.positions for c in parts])
         directions = np.concatenate([c.directions for c in parts])
-        return GenerationResult(positions=positions, directions=directions,
-                                labels=info["labels"], words=list(words), fps=self.fps,
-                                speaker=info["speaker"], chunk_starts=info["starts"])  # fmt: skip
+        return GenerationResult(
+            positions=positions,
+            directions=directions,
+            labels=info["labels"],
+            words=list(words),
+            fps=self.fps,
+            speaker=info["speaker"],
+            chunk_starts=info["starts"],
+        )
 
     def _run(self, audio, sr, words, labels, speaker, seed):
         d = self.cfg.data
@@ -247,19 +283,23 @@ class GesturePipeline:
         feats = compute_audio_features(audio, d.sample_rate, d, n_frames=total * r)
         word_ids = words_to_frames(list(words), total, self.fps, self.vocab)
         table = self.label_table(labels, words, n_out)
-        table_full = np.concatenate(
-            [table, np.repeat(table[:, -1:], total - n_out, axis=1)], axis=1
-        ) if total > n_out else table  # fmt: skip
+        table_full = (
+            np.concatenate([table, np.repeat(table[:, -1:], total - n_out, axis=1)], axis=1)
+            if total > n_out
+            else table
+        )
         starts = np.arange(n_chunks) * n
         chunk_audio = gather_windows(audio, sample_offsets(starts, d), window_audio_samples(d))
         spk_id, spk_name = self.speaker_id(speaker)
         extra = self._pretrained_features(audio, words, total)
         info = {"labels": table, "speaker": spk_name, "starts": starts.tolist()}
-        return self._chunks(starts, feats, word_ids, table_full, chunk_audio, spk_id, seed,
-                            n_out, extra), info  # fmt: skip
+        return self._chunks(
+            starts, feats, word_ids, table_full, chunk_audio, spk_id, seed, n_out, extra
+        ), info
 
-    def _pretrained_features(self, audio: np.ndarray, words: Sequence[WordTiming],
-                             total: int) -> dict[str, np.ndarray]:  # fmt: skip
+    def _pretrained_features(
+        self, audio: np.ndarray, words: Sequence[WordTiming], total: int
+    ) -> dict[str, np.ndarray]:
         """``{field: (total, D) float32}`` the generator needs (``audio`` at data.sample_rate)."""
         needed = self.required_features()
         if not needed:
@@ -267,16 +307,18 @@ class GesturePipeline:
         have = {} if self.pretrained is None else self.pretrained.dims
         lacking = [f for f in needed if f not in have]
         if lacking:
-            raise UserError(f"the generator takes pretrained {', '.join(lacking)} but the "
-                            "pipeline has no extractor for them (load it with "
-                            "GesturePipeline.from_checkpoint)")  # fmt: skip
-        out = self.pretrained.clip_features(list(words), audio, self.cfg.data.sample_rate,
-                                            total, self.fps)  # fmt: skip
+            raise UserError(
+                f"the generator takes pretrained {', '.join(lacking)} but the "
+                "pipeline has no extractor for them (load it with "
+                "GesturePipeline.from_checkpoint)"
+            )
+        out = self.pretrained.clip_features(
+            list(words), audio, self.cfg.data.sample_rate, total, self.fps
+        )
         return {f: out[f] for f in needed}
 
     @torch.no_grad()
-    def _chunks(self, starts, feats, word_ids, table, chunk_audio, spk_id, seed, n_out,
-                extra=None):  # fmt: skip
+    def _chunks(self, starts, feats, word_ids, table, chunk_audio, spk_id, seed, n_out, extra=None):
         m, n = self.seed_frames, self.gen_frames
         window = m + n
         r = self.cfg.data.audio_frames_per_motion_frame
@@ -287,18 +329,20 @@ class GesturePipeline:
         pending = None  # (M, J, 3) frames of the previous chunk not emitted yet (its tail)
         extra = extra or {}
         for k, s in enumerate(starts):
-            pre = {f: torch.from_numpy(np.ascontiguousarray(a[s:s + window][None])).to(dev)
-                   for f, a in extra.items()}  # fmt: skip
+            pre = {
+                f: torch.from_numpy(np.ascontiguousarray(a[s : s + window][None])).to(dev)
+                for f, a in extra.items()
+            }
             inputs = GeneratorInputs(
                 seed=seed_frames,
-                audio_features=torch.from_numpy(feats[s * r:(s + window) * r][None]).to(dev),
-                words=torch.from_numpy(word_ids[s:s + window][None]).long().to(dev),
-                labels=torch.from_numpy(table[:, s:s + window][None]).to(dev),
+                audio_features=torch.from_numpy(feats[s * r : (s + window) * r][None]).to(dev),
+                words=torch.from_numpy(word_ids[s : s + window][None]).long().to(dev),
+                labels=torch.from_numpy(table[:, s : s + window][None]).to(dev),
                 speaker=torch.tensor([spk_id], device=dev),
                 audio=torch.from_numpy(chunk_audio[k][None].astype(np.float32)).to(dev),
                 text_features=pre.get(TEXT_FIELD),
                 speech_features=pre.get(SPEECH_FIELD),
-            )  # fmt: skip
+            )
             out = self.generator(inputs).motion[0]  # (window, J, 3)
             out = continue_chunk(out, pending, m, n)
             body = out[:n]

@@ -40,14 +40,24 @@ def _hand(side: str, body_wrist: int, offset: int, thumb: tuple[float, ...]):
 
 def _build_tree():
     names = [
-        "pelvis", "spine", "neck", "nose", "head_top",
-        "left_shoulder", "left_elbow", "left_wrist",
-        "right_shoulder", "right_elbow", "right_wrist",
-    ]  # fmt: skip
+        "pelvis",
+        "spine",
+        "neck",
+        "nose",
+        "head_top",
+        "left_shoulder",
+        "left_elbow",
+        "left_wrist",
+        "right_shoulder",
+        "right_elbow",
+        "right_wrist",
+    ]
     parents = [-1, 0, 1, 2, 3, 2, 5, 6, 2, 8, 9]
     lengths = [0.2, 0.1, 0.1, 0.07, 0.07, 0.05, 0.10, 0.075, 0.05, 0.10, 0.075]
-    for side, wrist, thumb in (("left", 7, (0.015, 0.0115, 0.009, 0.008)),
-                               ("right", 10, (0.01, 0.01, 0.01, 0.005))):  # fmt: skip
+    for side, wrist, thumb in (
+        ("left", 7, (0.015, 0.0115, 0.009, 0.008)),
+        ("right", 10, (0.01, 0.01, 0.01, 0.005)),
+    ):
         n, p, ln = _hand(side, wrist, len(names), thumb)
         names += n
         parents += p

@@ -16,14 +16,23 @@ log = logging.getLogger(__name__)
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint", required=True, metavar="RUN", help="trained run directory")
     p.add_argument("--data", required=True, metavar="DATA", help="prepared dataset")
-    p.add_argument("--split", default="test", choices=("train", "val", "test"),
-                   help="split to evaluate (default: test)")  # fmt: skip
+    p.add_argument(
+        "--split",
+        default="test",
+        choices=("train", "val", "test"),
+        help="split to evaluate (default: test)",
+    )
     p.add_argument("--out", required=True, metavar="REPORT.json", help="report to write")
     p.add_argument("--max-clips", type=int, metavar="N", help="at most N clips per corpus")
     p.add_argument("--seed", type=int, default=0, help="generation and pairing seed (default 0)")
     p.add_argument("--device", default="cpu", help="cpu or cuda (default: cpu)")
-    p.add_argument("--diversity-repeats", type=int, default=100, metavar="R",
-                   help="diversity draws of 1000 pairs for the spread (default 100)")  # fmt: skip
+    p.add_argument(
+        "--diversity-repeats",
+        type=int,
+        default=100,
+        metavar="R",
+        help="diversity draws of 1000 pairs for the spread (default 100)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -35,9 +44,15 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"{out}: --out must end in .json")
     if out.is_dir():
         raise UserError(f"{out}: is a directory")
-    report = evaluate(args.checkpoint, args.data, split=args.split, seed=args.seed,
-                      max_clips=args.max_clips, device=args.device,
-                      diversity_repeats=args.diversity_repeats)  # fmt: skip
+    report = evaluate(
+        args.checkpoint,
+        args.data,
+        split=args.split,
+        seed=args.seed,
+        max_clips=args.max_clips,
+        device=args.device,
+        diversity_repeats=args.diversity_repeats,
+    )
     write_report(out, report)
     print(evaluation_table(report, name=Path(args.checkpoint).name or "model"))
     log.info("report: %s", out)

@@ -36,7 +36,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--explain", action="store_true", help="print the per-frame label table the model received"
     )
-    p.add_argument("--device", default="cpu", help="cpu or cuda")  # fmt: skip
+    p.add_argument("--device", default="cpu", help="cpu or cuda")
 
 
 def load_words(args, audio, sr):
@@ -50,8 +50,10 @@ def load_words(args, audio, sr):
 
             return align_transcript(audio, sr, args.text)
         except (ImportError, UserError) as exc:
-            log.info("forced alignment unavailable (%s); spreading the text over voiced audio",
-                     str(exc).splitlines()[0])  # fmt: skip
+            log.info(
+                "forced alignment unavailable (%s); spreading the text over voiced audio",
+                str(exc).splitlines()[0],
+            )
         return spread_text(args.text, len(audio) / sr, voiced_intervals(audio, sr))
     return []
 
@@ -76,14 +78,22 @@ def run(args: argparse.Namespace) -> int:
     if args.explain:
         print(explain_table(result.labels, result.fps, pipe.schema, result.words))
     written = []
-    extra = {"speaker": result.speaker, "seed": args.seed, "checkpoint": str(args.checkpoint),
-             "audio": os.path.abspath(args.audio)}  # fmt: skip
+    extra = {
+        "speaker": result.speaker,
+        "seed": args.seed,
+        "checkpoint": str(args.checkpoint),
+        "audio": os.path.abspath(args.audio),
+    }
     try:
-        written.append(save_motion_npz(out, result.positions, result.fps, result.labels,
-                                       result.words, extra))  # fmt: skip
+        written.append(
+            save_motion_npz(out, result.positions, result.fps, result.labels, result.words, extra)
+        )
         if args.json_out:
-            written.append(save_motion_json(args.json_out, result.positions, result.fps,
-                                            result.labels, result.words))  # fmt: skip
+            written.append(
+                save_motion_json(
+                    args.json_out, result.positions, result.fps, result.labels, result.words
+                )
+            )
         if args.bvh:
             from gesturegen.io.bvh import write_bvh
 

@@ -68,8 +68,12 @@ def run(args: argparse.Namespace) -> int:
     if args.corpus_name:
         kwargs["corpus"] = args.corpus_name
     if args.source == "saga":
-        kwargs.update(tracking_fps=args.tracking_fps, transcript=args.transcript,
-                      window_s=args.window_s, sentence_units=args.sentence_units)  # fmt: skip
+        kwargs.update(
+            tracking_fps=args.tracking_fps,
+            transcript=args.transcript,
+            window_s=args.window_s,
+            sentence_units=args.sentence_units,
+        )
     elif args.source in ("bvh", "beat"):
         kwargs["facing"] = args.facing
     report = reader(args.src, args.out, **kwargs)

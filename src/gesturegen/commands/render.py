@@ -31,14 +31,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def _captions(motion: MotionFile, enabled: bool) -> list[str] | None:
     if not enabled:
         return None
-    return frame_captions(motion.n_frames, motion.fps, motion.words, motion.labels,
-                          motion.label_groups or None)  # fmt: skip
+    return frame_captions(
+        motion.n_frames, motion.fps, motion.words, motion.labels, motion.label_groups or None
+    )
 
 
 def _positions(motion: MotionFile, path: Path) -> np.ndarray:
     if motion.positions.shape[1] != UPPER_BODY.n_joints:
-        raise UserError(f"{path}: has {motion.positions.shape[1]} joints, the renderer draws the "
-                        f"{UPPER_BODY.n_joints}-joint skeleton")  # fmt: skip
+        raise UserError(
+            f"{path}: has {motion.positions.shape[1]} joints, the renderer draws the "
+            f"{UPPER_BODY.n_joints}-joint skeleton"
+        )
     return motion.positions
 
 
@@ -57,22 +60,34 @@ def run(args: argparse.Namespace) -> int:
         if abs(other.fps - motion.fps) > 1e-6:  # show both on the first motion's clock
             compare = resample(compare, other.fps, motion.fps)
             if compare_caps is not None:
-                idx = np.minimum(np.round(np.arange(len(compare)) * other.fps / motion.fps),
-                                 len(compare_caps) - 1).astype(int)  # fmt: skip
+                idx = np.minimum(
+                    np.round(np.arange(len(compare)) * other.fps / motion.fps),
+                    len(compare_caps) - 1,
+                ).astype(int)
                 compare_caps = [compare_caps[i] for i in idx]
     if args.audio is not None and not args.audio.is_file():
         raise UserError(f"{args.audio}: audio file not found")
     style = RenderStyle(width=args.width - args.width % 2, height=args.height - args.height % 2)
     n_frames = max(len(positions), 0 if compare is None else len(compare))
     frames = render_frames(
-        positions, motion.fps, _captions(motion, not args.no_captions),
+        positions,
+        motion.fps,
+        _captions(motion, not args.no_captions),
         title=args.title if args.title is not None else args.motion.stem,
-        compare=compare, compare_captions=compare_caps,
-        compare_title=(args.compare_title if args.compare_title is not None
-                       else args.compare.stem if args.compare else ""),
+        compare=compare,
+        compare_captions=compare_caps,
+        compare_title=(
+            args.compare_title
+            if args.compare_title is not None
+            else args.compare.stem
+            if args.compare
+            else ""
+        ),
         style=style,
-    )  # fmt: skip
+    )
     write_video(args.out, frames, motion.fps, args.audio, n_frames=n_frames, progress=True)
-    print(f"wrote {args.out} ({n_frames} frames, {n_frames / motion.fps:.2f} s at "
-          f"{motion.fps:g} fps{', with audio' if args.audio else ''})")  # fmt: skip
+    print(
+        f"wrote {args.out} ({n_frames} frames, {n_frames / motion.fps:.2f} s at "
+        f"{motion.fps:g} fps{', with audio' if args.audio else ''})"
+    )
     return 0

@@ -61,7 +61,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "end by up to 0.3 s each; the motion keeps the clean labels "
         "(default 0)",
     )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")  # fmt: skip
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -83,7 +83,9 @@ def run(args: argparse.Namespace) -> int:
     for name, kind in (("saga", "annotated"), ("bige", "unannotated")):
         c = summary["corpora"].get(name)
         if c:
-            parts.append(f"{c['clips']} {kind} clips ({c['seconds']:.0f} s, "
-                         f"{len(c['speakers'])} speakers) to {c['path']}")  # fmt: skip
+            parts.append(
+                f"{c['clips']} {kind} clips ({c['seconds']:.0f} s, "
+                f"{len(c['speakers'])} speakers) to {c['path']}"
+            )
     print(f"synth: wrote {' and '.join(parts)} in {time.perf_counter() - t0:.1f} s")
     return 0

@@ -13,13 +13,25 @@ HELP = "track people in videos (MediaPipe Holistic) into corpus clips, with qual
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("videos", nargs="+", metavar="VIDEO", help="video files to track")
-    p.add_argument("--out", required=True, metavar="CORPUS_DIR",
-                   help="corpus folder to write (created; splits.json there is kept)")  # fmt: skip
+    p.add_argument(
+        "--out",
+        required=True,
+        metavar="CORPUS_DIR",
+        help="corpus folder to write (created; splits.json there is kept)",
+    )
     p.add_argument("--config", metavar="CFG", help="experiment config YAML (tracking section)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="config override, e.g. tracking.max_static=0.95 (repeatable)")  # fmt: skip
-    p.add_argument("--no-quality-filter", action="store_true",
-                   help="also write clips failing quality control (logged)")  # fmt: skip
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="config override, e.g. tracking.max_static=0.95 (repeatable)",
+    )
+    p.add_argument(
+        "--no-quality-filter",
+        action="store_true",
+        help="also write clips failing quality control (logged)",
+    )
     p.add_argument("--speaker", default=None, help="speaker id of every clip (default: video stem)")
     p.add_argument("--corpus-name", default=None, help="'corpus' field of meta.json")
     p.add_argument("--language", default="en", help="'language' field of meta.json (default en)")
@@ -35,15 +47,23 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = load_config(args.config, args.set)
     report = track_videos(
-        args.videos, args.out, cfg.tracking, quality_filter=not args.no_quality_filter,
-        speaker=args.speaker, corpus=args.corpus_name, language=args.language,
-        split_seed=args.split_seed, progress=not args.no_progress,
-    )  # fmt: skip
+        args.videos,
+        args.out,
+        cfg.tracking,
+        quality_filter=not args.no_quality_filter,
+        speaker=args.speaker,
+        corpus=args.corpus_name,
+        language=args.language,
+        split_seed=args.split_seed,
+        progress=not args.no_progress,
+    )
     if len(report.failed_videos) == len(args.videos):
         raise UserError("; ".join(reason for _, reason in report.failed_videos))
     for line in report.lines():
         print(line)
     if not report.written:
-        raise UserError(f"no clip written to {args.out} (all scenes too short or failing quality "
-                        "control; see above, or use --no-quality-filter)")  # fmt: skip
+        raise UserError(
+            f"no clip written to {args.out} (all scenes too short or failing quality "
+            "control; see above, or use --no-quality-filter)"
+        )
     return 1 if report.failed_videos else 0

@@ -43,8 +43,11 @@ _CHUNK_FRAMES = 2048  # feature frames processed at once (bounds memory for long
 def feature_names(cfg: DataConfig) -> list[str]:
     """Channel names, length :func:`feature_dim`."""
     return [f"log_mel_{i}" for i in range(cfg.n_mels)] + [
-        "onset_strength", "log_rms", "log_f0", "voiced",
-    ]  # fmt: skip
+        "onset_strength",
+        "log_rms",
+        "log_f0",
+        "voiced",
+    ]
 
 
 def feature_dim(cfg: DataConfig) -> int:

@@ -29,9 +29,16 @@ from dataclasses import dataclass
 import torch
 
 ARRAY_FIELDS = (
-    "motion", "audio", "audio_features", "onsets", "words", "labels", "speaker", "corpus",
+    "motion",
+    "audio",
+    "audio_features",
+    "onsets",
+    "words",
+    "labels",
+    "speaker",
+    "corpus",
     "annotated",
-)  # fmt: skip
+)
 OPTIONAL_FIELDS = ("text_features", "speech_features")
 
 

@@ -83,8 +83,9 @@ def write_clip(corpus_dir: str | Path, clip: Clip) -> Path:
     if clip.confidence is not None:
         arrays["confidence"] = np.asarray(clip.confidence, np.float32)
     np.savez(tmp / "motion.npz", **arrays)
-    sf.write(tmp / "audio.wav", np.asarray(clip.audio, np.float32), clip.sample_rate,
-             subtype="PCM_16")  # fmt: skip
+    sf.write(
+        tmp / "audio.wav", np.asarray(clip.audio, np.float32), clip.sample_rate, subtype="PCM_16"
+    )
     (tmp / "words.tsv").write_text(
         "".join(f"{w.start:.3f}\t{w.end:.3f}\t{w.word}\n" for w in clip.words), "utf-8"
     )
@@ -196,14 +197,23 @@ def read_clip(clip_dir: str | Path, validate: bool = True) -> Clip:
         labels = read_label_intervals(d / "labels.tsv")
     elif meta.get("annotated"):
         raise ClipError(f"{d / 'labels.tsv'}: missing although meta.json says annotated")
-    extra = {k: v for k, v in meta.items()
-             if k not in ("speaker", "corpus", "language", "annotated")}  # fmt: skip
+    extra = {
+        k: v for k, v in meta.items() if k not in ("speaker", "corpus", "language", "annotated")
+    }
     clip = Clip(
-        clip_id=d.name, positions=positions, fps=fps, audio=audio, sample_rate=int(sr),
-        words=words, labels=labels, speaker=str(meta.get("speaker", "unknown")),
-        corpus=str(meta.get("corpus", d.parent.name)), language=str(meta.get("language", "en")),
-        confidence=confidence, extra_meta=extra,
-    )  # fmt: skip
+        clip_id=d.name,
+        positions=positions,
+        fps=fps,
+        audio=audio,
+        sample_rate=int(sr),
+        words=words,
+        labels=labels,
+        speaker=str(meta.get("speaker", "unknown")),
+        corpus=str(meta.get("corpus", d.parent.name)),
+        language=str(meta.get("language", "en")),
+        confidence=confidence,
+        extra_meta=extra,
+    )
     if validate:
         validate_clip(clip, d)
     return clip
@@ -214,8 +224,9 @@ def validate_clip(clip: Clip, where: str | Path = "") -> None:
     d = Path(where) if where else Path(clip.clip_id)
     pos = clip.positions
     if pos.ndim != 3 or pos.shape[1:] != (UPPER_BODY.n_joints, 3):
-        raise ClipError(f"{d / 'motion.npz'}: positions must be (T, {UPPER_BODY.n_joints}, 3), "
-                        f"got {pos.shape}")  # fmt: skip
+        raise ClipError(
+            f"{d / 'motion.npz'}: positions must be (T, {UPPER_BODY.n_joints}, 3), got {pos.shape}"
+        )
     if pos.shape[0] < 2:
         raise ClipError(f"{d / 'motion.npz'}: fewer than 2 frames")
     if not np.isfinite(pos).all():
@@ -228,13 +239,17 @@ def validate_clip(clip: Clip, where: str | Path = "") -> None:
         raise ClipError(f"{d / 'audio.wav'}: empty audio")
     motion_s = (pos.shape[0] - 1) / clip.fps
     if clip.duration - motion_s > MAX_AUDIO_EXCESS_S:
-        raise ClipError(f"{d / 'motion.npz'}: motion ({motion_s:.2f} s) is shorter than audio "
-                        f"({clip.duration:.2f} s) by more than {MAX_AUDIO_EXCESS_S} s")  # fmt: skip
+        raise ClipError(
+            f"{d / 'motion.npz'}: motion ({motion_s:.2f} s) is shorter than audio "
+            f"({clip.duration:.2f} s) by more than {MAX_AUDIO_EXCESS_S} s"
+        )
     limit = max(clip.duration, motion_s) + 0.05
     for w in clip.words:
         if w.start < -0.05 or w.end > limit or w.end < w.start:
-            raise ClipError(f"{d / 'words.tsv'}: word {w.word!r} at {w.start:.2f}-{w.end:.2f} s "
-                            f"is outside the clip (0-{clip.duration:.2f} s)")  # fmt: skip
+            raise ClipError(
+                f"{d / 'words.tsv'}: word {w.word!r} at {w.start:.2f}-{w.end:.2f} s "
+                f"is outside the clip (0-{clip.duration:.2f} s)"
+            )
     if clip.labels is not None:
         schema = load_schema()
         for iv in clip.labels:

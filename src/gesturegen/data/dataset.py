@@ -51,8 +51,10 @@ def load_manifest(root: str | Path) -> dict:
     if manifest.get("format") != FORMAT or not manifest.get("complete"):
         raise UserError(f"{root}: not a complete prepared dataset (run `gesturegen prepare`)")
     if int(manifest.get("format_version", 0)) > FORMAT_VERSION:
-        raise UserError(f"{root}: dataset format {manifest['format_version']} is newer than "
-                        f"this gesturegen ({FORMAT_VERSION}); re-run prepare")  # fmt: skip
+        raise UserError(
+            f"{root}: dataset format {manifest['format_version']} is newer than "
+            f"this gesturegen ({FORMAT_VERSION}); re-run prepare"
+        )
     return manifest
 
 
@@ -115,8 +117,11 @@ class PreparedDataset(Dataset):
         folder = self.root / split
         self.fields = [f for f in ITEM_FIELDS + OPTIONAL_FIELDS if (folder / f"{f}.npy").is_file()]
         missing = [f for f in ITEM_FIELDS if f not in self.fields]
-        missing += [f for f, key in PRETRAINED_DIM_KEYS.items()
-                    if int(self.manifest.get(key, 0)) > 0 and f not in self.fields]  # fmt: skip
+        missing += [
+            f
+            for f, key in PRETRAINED_DIM_KEYS.items()
+            if int(self.manifest.get(key, 0)) > 0 and f not in self.fields
+        ]
         if missing:
             raise UserError(f"{folder}: missing arrays {', '.join(missing)}")
         self.corpus = corpus
@@ -286,16 +291,25 @@ class MixedCorpusSampler(Sampler[int]):
                 sampler has yielded, exact with ``num_workers=0`` (workers prefetch ahead).
         """
         offset = self._position if consumed is None else int(consumed)
-        return {"epoch": self.epoch, "offset": offset, "seed": self.seed,
-                "num_samples": self.num_samples, "rank": self.rank,
-                "world_size": self.world_size}  # fmt: skip
+        return {
+            "epoch": self.epoch,
+            "offset": offset,
+            "seed": self.seed,
+            "num_samples": self.num_samples,
+            "rank": self.rank,
+            "world_size": self.world_size,
+        }
 
     def load_state_dict(self, state: dict) -> None:
         """Continue the epoch ``state["epoch"]`` after ``state["offset"]`` samples."""
         for key in ("seed", "num_samples", "world_size"):
             if key in state and int(state[key]) != getattr(self, key):
-                log.warning("sampler %s changed since the checkpoint (%s -> %s)", key,
-                            state[key], getattr(self, key))  # fmt: skip
+                log.warning(
+                    "sampler %s changed since the checkpoint (%s -> %s)",
+                    key,
+                    state[key],
+                    getattr(self, key),
+                )
         self.epoch = int(state["epoch"])
         self.start_offset = int(state["offset"])
         self._position = self.start_offset
@@ -339,11 +353,22 @@ def make_loader(
     dataset = PreparedDataset(root, split, corpus=corpus)
     sampler: Sampler[int]
     if split == "train" and shuffle:
-        sampler = MixedCorpusSampler(dataset.annotated_mask(), data_cfg.annotated_ratio,
-                                     num_samples=len(dataset), seed=seed, rank=rank,
-                                     world_size=world_size)  # fmt: skip
+        sampler = MixedCorpusSampler(
+            dataset.annotated_mask(),
+            data_cfg.annotated_ratio,
+            num_samples=len(dataset),
+            seed=seed,
+            rank=rank,
+            world_size=world_size,
+        )
     else:
         sampler = ShardedSequentialSampler(len(dataset), rank, world_size)
-    return DataLoader(dataset, batch_size=batch_size, sampler=sampler, collate_fn=collate,
-                      num_workers=num_workers, drop_last=drop_last,
-                      persistent_workers=num_workers > 0)  # fmt: skip
+    return DataLoader(
+        dataset,
+        batch_size=batch_size,
+        sampler=sampler,
+        collate_fn=collate,
+        num_workers=num_workers,
+        drop_last=drop_last,
+        persistent_workers=num_workers > 0,
+    )

@@ -63,8 +63,10 @@ class Normalizer:
             import torch
 
             dtype = x.dtype if x.is_floating_point() else torch.float32
-            return (torch.as_tensor(self.mean, dtype=dtype, device=x.device),
-                    torch.as_tensor(self.std, dtype=dtype, device=x.device))  # fmt: skip
+            return (
+                torch.as_tensor(self.mean, dtype=dtype, device=x.device),
+                torch.as_tensor(self.std, dtype=dtype, device=x.device),
+            )
         return self.mean, self.std
 
     def normalize(self, directions: Any) -> Any:

@@ -154,8 +154,11 @@ class _NpyWriter:
         self.path, self.n_rows, self.row_shape, self.dtype = path, n_rows, row_shape, dtype
         self.written = 0
         self._f = open(path, "wb")  # noqa: SIM115 - closed in close()
-        header = {"descr": np.lib.format.dtype_to_descr(dtype), "fortran_order": False,
-                  "shape": (n_rows, *row_shape)}  # fmt: skip
+        header = {
+            "descr": np.lib.format.dtype_to_descr(dtype),
+            "fortran_order": False,
+            "shape": (n_rows, *row_shape),
+        }
         np.lib.format.write_array_header_1_0(self._f, header)
 
     def append(self, rows: np.ndarray) -> None:
@@ -185,8 +188,10 @@ def _check_out(out: Path) -> None:
     if out.is_file() or out.is_symlink():
         raise UserError(f"{out}: exists and is not a directory")
     if out.is_dir() and any(out.iterdir()) and not _is_dataset(out):
-        raise UserError(f"{out}: exists and is not a prepared dataset (no gesturegen "
-                        "manifest.json); refusing to overwrite it")  # fmt: skip
+        raise UserError(
+            f"{out}: exists and is not a prepared dataset (no gesturegen "
+            "manifest.json); refusing to overwrite it"
+        )
 
 
 def _corpus_hash(root: Path, clip_ids: Sequence[str]) -> str:
@@ -206,14 +211,18 @@ def _open_corpus(spec: CorpusSpec) -> tuple[dict[str, str], list[str]]:
     try:
         splits = read_splits(spec.path)
     except FileNotFoundError:
-        raise UserError(f"{spec.path / 'splits.json'}: missing (every corpus needs its "
-                        "clip -> train/val/test split)") from None  # fmt: skip
+        raise UserError(
+            f"{spec.path / 'splits.json'}: missing (every corpus needs its "
+            "clip -> train/val/test split)"
+        ) from None
     except (ValueError, AttributeError) as exc:
         raise UserError(f"{spec.path / 'splits.json'}: not a valid splits file ({exc})") from None
     bad = sorted({v for v in splits.values() if v not in SPLITS})
     if bad:
-        raise UserError(f"{spec.path / 'splits.json'}: unknown split values {bad} "
-                        f"(expected {', '.join(SPLITS)})")  # fmt: skip
+        raise UserError(
+            f"{spec.path / 'splits.json'}: unknown split values {bad} "
+            f"(expected {', '.join(SPLITS)})"
+        )
     return splits, list_clips(spec.path)
 
 
@@ -305,8 +314,9 @@ class _Scan:
         log.warning("skipping clip %s/%s: %s", corpus, clip_id, reason)
         self.skipped.append({"corpus": corpus, "clip": clip_id, "reason": reason})
 
-    def scan_clip(self, ci: int, spec: CorpusSpec, cid: str, split: str | None,
-                  data: DataConfig) -> None:  # fmt: skip
+    def scan_clip(
+        self, ci: int, spec: CorpusSpec, cid: str, split: str | None, data: DataConfig
+    ) -> None:
         """Validate one clip, count its windows, add train statistics."""
         self.n_seen += 1
         if split is None:
@@ -320,20 +330,41 @@ class _Scan:
         pos = _motion_15(clip, data)
         nw = n_windows(len(pos), data.window_frames, data.stride)
         if nw == 0:
-            log.warning("clip %s/%s: %d frames at %d fps, shorter than one window (%d); not used",
-                        spec.name, cid, len(pos), data.fps, data.window_frames)  # fmt: skip
+            log.warning(
+                "clip %s/%s: %d frames at %d fps, shorter than one window (%d); not used",
+                spec.name,
+                cid,
+                len(pos),
+                data.fps,
+                data.window_frames,
+            )
             self.too_short.append({"corpus": spec.name, "clip": cid, "n_frames": len(pos)})
             return
-        self.records.append(_ClipRecord(ci, cid, spec.path / cid, split, len(pos), nw,
-                                        clip.speaker, clip.annotated, clip.duration))  # fmt: skip
+        self.records.append(
+            _ClipRecord(
+                ci,
+                cid,
+                spec.path / cid,
+                split,
+                len(pos),
+                nw,
+                clip.speaker,
+                clip.annotated,
+                clip.duration,
+            )
+        )
         if split == "train":
             self.normalizer.update(clip_directions(pos))
             count_words(clip.words, self.words)
             self.speakers[clip.speaker] += 1
 
 
-def _scan(specs: list[CorpusSpec], opened: list[tuple[dict[str, str], list[str]]],
-          data: DataConfig, progress: bool) -> _Scan:  # fmt: skip
+def _scan(
+    specs: list[CorpusSpec],
+    opened: list[tuple[dict[str, str], list[str]]],
+    data: DataConfig,
+    progress: bool,
+) -> _Scan:
     """Pass 1 over every clip of every corpus."""
     scan = _Scan()
     total = sum(len(ids) for _, ids in opened)
@@ -368,8 +399,10 @@ def _prepare_into(
     hashes = scan.hashes
     counts = {s: sum(r.n_windows for r in records if r.split == s) for s in SPLITS}
     if counts["train"] == 0:
-        raise UserError(f"no training windows: none of the {n_seen} clips is a valid train-split "
-                        f"clip of at least {t_win} frames at {data.fps} fps")  # fmt: skip
+        raise UserError(
+            f"no training windows: none of the {n_seen} clips is a valid train-split "
+            f"clip of at least {t_win} frames at {data.fps} fps"
+        )
     normalizer = scan.normalizer.finalize()
     vocab = Vocabulary.build(scan.words, data.max_vocab)
     speakers = [UNKNOWN_SPEAKER] + sorted(s for s in scan.speakers if s != UNKNOWN_SPEAKER)
@@ -384,12 +417,24 @@ def _prepare_into(
     try:
         for s in SPLITS:
             (tmp / s).mkdir()
-            writers[s] = {name: _NpyWriter(tmp / s / f"{name}.npy", counts[s], shape, dtype)
-                          for name, (shape, dtype) in specs_by_field.items()}  # fmt: skip
+            writers[s] = {
+                name: _NpyWriter(tmp / s / f"{name}.npy", counts[s], shape, dtype)
+                for name, (shape, dtype) in specs_by_field.items()
+            }
         with _progress(len(records), "prepare 2/2 write", progress) as bar:
             for rec in records:
-                _write_clip(rec, writers[rec.split], clip_lists[rec.split], specs[rec.corpus],
-                            speaker_ids, vocab, normalizer, data, schema, features)  # fmt: skip
+                _write_clip(
+                    rec,
+                    writers[rec.split],
+                    clip_lists[rec.split],
+                    specs[rec.corpus],
+                    speaker_ids,
+                    vocab,
+                    normalizer,
+                    data,
+                    schema,
+                    features,
+                )
                 bar.update(1)
     finally:
         for ws in writers.values():
@@ -401,25 +446,30 @@ def _prepare_into(
 
     # -- metadata (manifest last: it marks the dataset complete) -----------------------------
     normalizer.save(tmp / "normalizer.npz")
-    _write_json(tmp / "vocab.json", {**vocab.to_json(), "speakers": speakers,
-                                     "corpora": [s.name for s in specs]})  # fmt: skip
+    _write_json(
+        tmp / "vocab.json",
+        {**vocab.to_json(), "speakers": speakers, "corpora": [s.name for s in specs]},
+    )
     _write_json(tmp / "labels.json", schema.to_json())
     _write_json(tmp / "clips.json", clip_lists)
     save_config(cfg, tmp / "config.yaml")
     corpora_meta = []
     for ci, spec in enumerate(specs):
         recs = [r for r in records if r.corpus == ci]
-        corpora_meta.append({
-            "name": spec.name,
-            "dir": os.path.abspath(spec.path),
-            "annotated": any(r.annotated for r in recs),
-            "n_clips": len(recs),
-            "n_windows": sum(r.n_windows for r in recs),
-            "n_windows_per_split": {s: sum(r.n_windows for r in recs if r.split == s)
-                                    for s in SPLITS},
-            "source_sha1": hashes[ci],
-            "n_skipped": sum(1 for k in skipped if k["corpus"] == spec.name),
-        })  # fmt: skip
+        corpora_meta.append(
+            {
+                "name": spec.name,
+                "dir": os.path.abspath(spec.path),
+                "annotated": any(r.annotated for r in recs),
+                "n_clips": len(recs),
+                "n_windows": sum(r.n_windows for r in recs),
+                "n_windows_per_split": {
+                    s: sum(r.n_windows for r in recs if r.split == s) for s in SPLITS
+                },
+                "source_sha1": hashes[ci],
+                "n_skipped": sum(1 for k in skipped if k["corpus"] == spec.name),
+            }
+        )
     manifest = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
@@ -443,7 +493,7 @@ def _prepare_into(
         "fields": {
             name: {"shape": list(shape), "dtype": dtype.str}
             for name, (shape, dtype) in specs_by_field.items()
-        },  # fmt: skip
+        },
         "splits": {s: {"n_windows": counts[s], "n_clips": len(clip_lists[s])} for s in SPLITS},
         "corpora": corpora_meta,
         "corpus_seconds": round(sum(r.duration_s for r in records), 3),
@@ -453,11 +503,21 @@ def _prepare_into(
     if features is not None:  # absent keys without encoders: unchanged manifests
         manifest.update(features.manifest_entries())
     _write_json(tmp / "manifest.json", manifest)
-    log.info("prepared %s: %s windows from %d clips", out,
-             ", ".join(f"{s} {counts[s]}" for s in SPLITS), len(records))  # fmt: skip
-    return PrepareResult(out=out, windows=counts, n_clips=len(records), n_seen=n_seen,
-                         skipped=skipped, too_short=too_short,
-                         corpus_seconds=manifest["corpus_seconds"])  # fmt: skip
+    log.info(
+        "prepared %s: %s windows from %d clips",
+        out,
+        ", ".join(f"{s} {counts[s]}" for s in SPLITS),
+        len(records),
+    )
+    return PrepareResult(
+        out=out,
+        windows=counts,
+        n_clips=len(records),
+        n_seen=n_seen,
+        skipped=skipped,
+        too_short=too_short,
+        corpus_seconds=manifest["corpus_seconds"],
+    )
 
 
 def _write_clip(
@@ -488,13 +548,18 @@ def _write_clip(
     onsets = detect_onsets(feats, data)  # (K * A,)
     words = words_to_frames(clip.words, rec.n_frames, data.fps, vocab)  # (K,)
     try:
-        labels = schema.intervals_to_frames(clip.labels or [], rec.n_frames, data.fps,
-                                            annotated=clip.annotated)  # (G, K)  # fmt: skip
+        labels = schema.intervals_to_frames(
+            clip.labels or [], rec.n_frames, data.fps, annotated=clip.annotated
+        )  # (G, K)
     except LabelError as exc:
         raise UserError(f"{rec.path / 'labels.tsv'}: {exc}") from None
-    extra = ({} if features is None else
-             features.clip_features(clip.words, clip.audio, clip.sample_rate, rec.n_frames,
-                                    data.fps))  # {field: (K, D)}  # fmt: skip
+    extra = (
+        {}
+        if features is None
+        else features.clip_features(
+            clip.words, clip.audio, clip.sample_rate, rec.n_frames, data.fps
+        )
+    )  # {field: (K, D)}
     all_starts = window_starts(rec.n_frames, t_win, data.stride)
     w = len(all_starts)
     first = writers["motion"].written
@@ -516,11 +581,18 @@ def _write_clip(
         writers["start_frame"].append(starts)
         for name, arr in extra.items():
             writers[name].append(gather_windows(arr, starts, t_win))
-    clip_list.append({
-        "clip_id": rec.clip_id, "corpus": spec.name, "dir": os.path.abspath(rec.path),
-        "n_frames": rec.n_frames, "first_window": first, "n_windows": w,
-        "speaker": clip.speaker, "annotated": clip.annotated,
-    })  # fmt: skip
+    clip_list.append(
+        {
+            "clip_id": rec.clip_id,
+            "corpus": spec.name,
+            "dir": os.path.abspath(rec.path),
+            "n_frames": rec.n_frames,
+            "first_window": first,
+            "n_windows": w,
+            "speaker": clip.speaker,
+            "annotated": clip.annotated,
+        }
+    )
 
 
 def _write_json(path: Path, obj) -> None:

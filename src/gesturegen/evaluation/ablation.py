@@ -123,8 +123,10 @@ def run_ablation(
     base = load_config(config, overrides)
     data = TrainingData.open(data_dir, base)
     if not data.has_annotated("train"):
-        raise UserError(f"{data_dir}: the ablation needs an annotated corpus in the training "
-                        "split (the variants differ in how they use its labels)")  # fmt: skip
+        raise UserError(
+            f"{data_dir}: the ablation needs an annotated corpus in the training "
+            "split (the variants differ in how they use its labels)"
+        )
     out.mkdir(parents=True, exist_ok=True)
     shared = RunDir(out / SHARED_DIR)
     for stage in SHARED_STAGES:
@@ -138,9 +140,16 @@ def run_ablation(
         run = RunDir(out / name)
         _seed_variant(shared, run)
         train(run.root, data_dir, cfg, "generator", resume=True)
-        report = evaluate(run.root, data_dir, split=split, seed=seed, max_clips=max_clips,
-                          device=device, diversity_repeats=diversity_repeats,
-                          progress=progress)  # fmt: skip
+        report = evaluate(
+            run.root,
+            data_dir,
+            split=split,
+            seed=seed,
+            max_clips=max_clips,
+            device=device,
+            diversity_repeats=diversity_repeats,
+            progress=progress,
+        )
         write_report(run.root / "report.json", report)
         reports[name] = report
         rows += csv_rows(name, report)
@@ -148,15 +157,16 @@ def run_ablation(
     gt = reports.get("full") or next(iter(reports.values()), None)
     table = comparison_table([(TITLES[n], reports[n]) for n in reports], corpora, gt_report=gt)
     card = (gt or {}).get("config_card", {})
-    md = (f"# Ablation\n\nsplit {split}, evaluation seed {seed}, training seed "
-          f"{base.train.seed}, generator budget: {base.train.generator.epochs} epochs"
-          f"{_budget_note(base)}; codec, aPN and embedder shared ({out / SHARED_DIR}); "
-          f"embedder sha1 {card.get('embedder_sha1')}\n\n{table}\n")  # fmt: skip
+    md = (
+        f"# Ablation\n\nsplit {split}, evaluation seed {seed}, training seed "
+        f"{base.train.seed}, generator budget: {base.train.generator.epochs} epochs"
+        f"{_budget_note(base)}; codec, aPN and embedder shared ({out / SHARED_DIR}); "
+        f"embedder sha1 {card.get('embedder_sha1')}\n\n{table}\n"
+    )
     csv_path, md_path = out / "ablation.csv", out / "ablation.md"
     atomic_write_text(csv_path, to_csv(rows))
     atomic_write_text(md_path, md)
-    return {"rows": rows, "reports": reports, "csv": csv_path, "markdown": md_path,
-            "table": table}  # fmt: skip
+    return {"rows": rows, "reports": reports, "csv": csv_path, "markdown": md_path, "table": table}
 
 
 def _budget_note(cfg) -> str:

@@ -71,8 +71,9 @@ def model_space(positions: np.ndarray, normalizer: Normalizer) -> tuple[np.ndarr
     return pos, np.asarray(normalizer.normalize(raw), np.float32)
 
 
-def load_eval_clip(entry: dict, cfg: ExperimentConfig, normalizer: Normalizer,
-                   schema: LabelSchema) -> EvalClip:  # fmt: skip
+def load_eval_clip(
+    entry: dict, cfg: ExperimentConfig, normalizer: Normalizer, schema: LabelSchema
+) -> EvalClip:
     """Read the clip folder of one ``clips.json`` entry.
 
     Raises:
@@ -81,8 +82,10 @@ def load_eval_clip(entry: dict, cfg: ExperimentConfig, normalizer: Normalizer,
     d = cfg.data
     folder = Path(entry["dir"])
     if not folder.is_dir():
-        raise UserError(f"{folder}: clip folder of {entry['clip_id']} not found (clips.json "
-                        "points to the corpus the dataset was prepared from)")  # fmt: skip
+        raise UserError(
+            f"{folder}: clip folder of {entry['clip_id']} not found (clips.json "
+            "points to the corpus the dataset was prepared from)"
+        )
     try:
         clip = read_clip(folder)
     except (ClipError, OSError) as exc:
@@ -97,10 +100,19 @@ def load_eval_clip(entry: dict, cfg: ExperimentConfig, normalizer: Normalizer,
             raise UserError(f"{folder / 'labels.tsv'}: {exc}") from None
     gt15 = resample(np.asarray(clip.positions, np.float32), clip.fps, d.fps)
     pos, dirs = model_space(gt15, normalizer)
-    return EvalClip(clip_id=str(entry["clip_id"]), corpus=str(entry["corpus"]),
-                    annotated=bool(clip.annotated), speaker=clip.speaker, audio=audio,
-                    sample_rate=d.sample_rate, words=list(clip.words), n_frames=n_frames,
-                    labels=labels, gt_positions=pos, gt_directions=dirs)  # fmt: skip
+    return EvalClip(
+        clip_id=str(entry["clip_id"]),
+        corpus=str(entry["corpus"]),
+        annotated=bool(clip.annotated),
+        speaker=clip.speaker,
+        audio=audio,
+        sample_rate=d.sample_rate,
+        words=list(clip.words),
+        n_frames=n_frames,
+        labels=labels,
+        gt_positions=pos,
+        gt_directions=dirs,
+    )
 
 
 def clip_windows(n_frames: int, cfg: ExperimentConfig) -> np.ndarray:
@@ -109,8 +121,9 @@ def clip_windows(n_frames: int, cfg: ExperimentConfig) -> np.ndarray:
 
 
 @torch.no_grad()
-def embed_windows(embedder, directions: np.ndarray, starts: np.ndarray, seed_frames: int,
-                  batch_size: int = 256) -> np.ndarray:  # fmt: skip
+def embed_windows(
+    embedder, directions: np.ndarray, starts: np.ndarray, seed_frames: int, batch_size: int = 256
+) -> np.ndarray:
     """FGD features ``(W, latent)`` float64: the embedder's ``mu`` of frames ``M..M+N`` of each
     window of ``directions (T, J, 3)`` starting at ``starts (W,)``."""
     n = embedder.gen_frames

@@ -138,12 +138,13 @@ def select_clips(clips: list[dict], max_clips: int | None) -> list[dict]:
 def check_compatible(run_cfg, manifest: dict, data_dir: Path) -> None:
     """Refuse a dataset whose frame rate or window layout differs from the run's config."""
     d = run_cfg.data
-    for key, want in (("fps", d.fps), ("seed_frames", d.seed_frames),
-                      ("gen_frames", d.gen_frames)):  # fmt: skip
+    for key, want in (("fps", d.fps), ("seed_frames", d.seed_frames), ("gen_frames", d.gen_frames)):
         have = manifest.get(key)
         if have is not None and int(have) != int(want):
-            raise UserError(f"{data_dir / 'manifest.json'}: {key}={have} but the checkpoint "
-                            f"was trained with data.{key}={want}")  # fmt: skip
+            raise UserError(
+                f"{data_dir / 'manifest.json'}: {key}={have} but the checkpoint "
+                f"was trained with data.{key}={want}"
+            )
 
 
 def _speaker(pipe, name: str):
@@ -151,8 +152,9 @@ def _speaker(pipe, name: str):
 
 
 def _generate(pipe, clip: EvalClip, seed: int):
-    return pipe.generate(clip.audio, clip.sample_rate, clip.words, clip.labels,
-                         _speaker(pipe, clip.speaker), seed)  # fmt: skip
+    return pipe.generate(
+        clip.audio, clip.sample_rate, clip.words, clip.labels, _speaker(pipe, clip.speaker), seed
+    )
 
 
 def evaluate(
@@ -212,17 +214,22 @@ def evaluate(
     annotated_corpora = {c["name"] for c in manifest["corpora"] if c.get("annotated")}
     notes: list[str] = []
     if any(e["corpus"] in annotated_corpora for e in selected) and recognizer is None:
-        raise UserError(f"{run.weights_path(RECOGNIZER)}: missing, needed for control accuracy "
-                        "on the annotated corpus (train the embedder stage on annotated "
-                        "data)")  # fmt: skip
+        raise UserError(
+            f"{run.weights_path(RECOGNIZER)}: missing, needed for control accuracy "
+            "on the annotated corpus (train the embedder stage on annotated "
+            "data)"
+        )
     if recognizer is not None:
         recognizer.to(device)
     normalizer = pipe.normalizer
     data_norm = ds.load_normalizer(data_dir)
-    if not (np.allclose(data_norm.mean, normalizer.mean) and
-            np.allclose(data_norm.std, normalizer.std)):  # fmt: skip
-        msg = ("the dataset's normaliser differs from the checkpoint's; the checkpoint's is "
-               "used for both generated and ground-truth motion")  # fmt: skip
+    if not (
+        np.allclose(data_norm.mean, normalizer.mean) and np.allclose(data_norm.std, normalizer.std)
+    ):
+        msg = (
+            "the dataset's normaliser differs from the checkpoint's; the checkpoint's is "
+            "used for both generated and ground-truth motion"
+        )
         log.warning(msg)
         notes.append(msg)
 
@@ -233,15 +240,17 @@ def evaluate(
         acc.setdefault(e["corpus"], _CorpusAcc(annotated=e["corpus"] in annotated_corpora))
 
     # pass 1: dataset normalisers of the beat detectors from ground truth
-    for e in tqdm(selected, desc="evaluate 1/2 ground truth", unit="clip",
-                  disable=None if progress else True):  # fmt: skip
+    for e in tqdm(
+        selected, desc="evaluate 1/2 ground truth", unit="clip", disable=None if progress else True
+    ):
         clip = load_eval_clip(e, cfg, normalizer, schema)
         acc[clip.corpus].add_normalisers(clip.gt_positions, fps)
 
     # pass 2: generate, cut into windows, score
     variants = [get_variant(v) for v in BEAT_VARIANT_NAMES]
-    for e in tqdm(selected, desc="evaluate 2/2 generate", unit="clip",
-                  disable=None if progress else True):  # fmt: skip
+    for e in tqdm(
+        selected, desc="evaluate 2/2 generate", unit="clip", disable=None if progress else True
+    ):
         clip = load_eval_clip(e, cfg, normalizer, schema)
         a = acc[clip.corpus]
         result = _generate(pipe, clip, seed)
@@ -268,21 +277,44 @@ def evaluate(
             for row, pos in (("model", gen_pos), ("ground_truth", gt_pos)):
                 if t < 3:
                     continue
-                per[row].append(clip_beat_consistency(
-                    pos, fps, onsets[key], spec, mean_speed=a.mean_speed,
-                    mean_angle_change=a.mean_angle_change,
-                ))  # fmt: skip
+                per[row].append(
+                    clip_beat_consistency(
+                        pos,
+                        fps,
+                        onsets[key],
+                        spec,
+                        mean_speed=a.mean_speed,
+                        mean_angle_change=a.mean_angle_change,
+                    )
+                )
         if clip.annotated and recognizer is not None and clip.labels is not None:
             a.requested.append(clip.labels[:, :t])
             a.recognised["model"].append(recognise(recognizer, gen_dirs, schema))
             a.recognised["ground_truth"].append(recognise(recognizer, gt_dirs, schema))
 
-    corpora = {name: _summarise(a, seed, diversity_pairs, diversity_repeats, schema, notes, name)
-               for name, a in acc.items()}  # fmt: skip
-    card = _config_card(run, data_dir, split, seed, max_clips, device, acc, diversity_pairs,
-                        diversity_repeats, recognizer is not None)  # fmt: skip
-    return {"format": REPORT_FORMAT, "format_version": REPORT_VERSION, "config_card": card,
-            "corpora": corpora, "notes": notes}  # fmt: skip
+    corpora = {
+        name: _summarise(a, seed, diversity_pairs, diversity_repeats, schema, notes, name)
+        for name, a in acc.items()
+    }
+    card = _config_card(
+        run,
+        data_dir,
+        split,
+        seed,
+        max_clips,
+        device,
+        acc,
+        diversity_pairs,
+        diversity_repeats,
+        recognizer is not None,
+    )
+    return {
+        "format": REPORT_FORMAT,
+        "format_version": REPORT_VERSION,
+        "config_card": card,
+        "corpora": corpora,
+        "notes": notes,
+    }
 
 
 def _finite(x: float | None) -> float | None:
@@ -305,8 +337,9 @@ def _control_summary(requested: np.ndarray, recognised: np.ndarray, schema) -> d
     return {**summary, "n_groups": len(per), "per_group": per}
 
 
-def _summarise(a: _CorpusAcc, seed: int, n_pairs: int, repeats: int, schema, notes: list[str],
-               name: str) -> dict:  # fmt: skip
+def _summarise(
+    a: _CorpusAcc, seed: int, n_pairs: int, repeats: int, schema, notes: list[str], name: str
+) -> dict:
     gen = np.concatenate(a.gen_feats) if a.gen_feats else np.zeros((0, 1))
     gt = np.concatenate(a.gt_feats) if a.gt_feats else np.zeros((0, 1))
     rows: dict[str, dict] = {r: {} for r in ROWS}
@@ -351,7 +384,7 @@ def _summarise(a: _CorpusAcc, seed: int, n_pairs: int, repeats: int, schema, not
             "mean_angle_change": None
             if a.mean_angle_change is None
             else a.mean_angle_change.tolist(),
-        },  # fmt: skip
+        },
         "rows": rows,
     }
 
@@ -360,9 +393,18 @@ def _sha1(path: Path) -> str | None:
     return file_sha1(path) if path.is_file() else None
 
 
-def _config_card(run: RunDir, data_dir: Path, split: str, seed: int, max_clips: int | None,
-                 device: str, acc: dict[str, _CorpusAcc], n_pairs: int, repeats: int,
-                 has_recognizer: bool) -> dict:  # fmt: skip
+def _config_card(
+    run: RunDir,
+    data_dir: Path,
+    split: str,
+    seed: int,
+    max_clips: int | None,
+    device: str,
+    acc: dict[str, _CorpusAcc],
+    n_pairs: int,
+    repeats: int,
+    has_recognizer: bool,
+) -> dict:
     cfg = run.config()
     return {
         "checkpoint": str(run.root.resolve()),

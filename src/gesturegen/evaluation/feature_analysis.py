@@ -50,10 +50,30 @@ from gesturegen.runtime import atomic_write_json, atomic_write_text, file_sha1
 
 log = logging.getLogger(__name__)
 
-DISTANCE_FIELDS = ("clip_id", "interval", "interval_id", "start_s", "end_s", "group", "value_id",
-                   "value", "distance")  # fmt: skip
-STATS_FIELDS = ("group", "title", "n", "mean", "std", "ci_low", "ci_high", "ratio", "z",
-                "p_value", "stars")  # fmt: skip
+DISTANCE_FIELDS = (
+    "clip_id",
+    "interval",
+    "interval_id",
+    "start_s",
+    "end_s",
+    "group",
+    "value_id",
+    "value",
+    "distance",
+)
+STATS_FIELDS = (
+    "group",
+    "title",
+    "n",
+    "mean",
+    "std",
+    "ci_low",
+    "ci_high",
+    "ratio",
+    "z",
+    "p_value",
+    "stars",
+)
 
 
 @dataclass
@@ -98,8 +118,7 @@ def cut_segments(pipe, clip: EvalClip, interval_s: float) -> list[Segment]:
     """The intervals of one annotated clip (see the module docstring, step 1)."""
     d = pipe.cfg.data
     fps, sr = d.fps, clip.sample_rate
-    bounds = interval_bounds(clip.n_frames, max(1, int(round(interval_s * fps))),
-                             d.window_frames)  # fmt: skip
+    bounds = interval_bounds(clip.n_frames, max(1, int(round(interval_s * fps))), d.window_frames)
     out = []
     for k, (a, b) in enumerate(bounds):
         t0, t1 = a / fps, b / fps
@@ -108,8 +127,11 @@ def cut_segments(pipe, clip: EvalClip, interval_s: float) -> list[Segment]:
         table = clip.labels[:, a : a + n]
         if table.shape[1] < n:
             table = np.concatenate([table, np.repeat(table[:, -1:], n - table.shape[1], 1)], 1)
-        words = [WordTiming(max(0.0, w.start - t0), min(t1, w.end) - t0, w.word)
-                 for w in clip.words if w.end > t0 and w.start < t1]  # fmt: skip
+        words = [
+            WordTiming(max(0.0, w.start - t0), min(t1, w.end) - t0, w.word)
+            for w in clip.words
+            if w.end > t0 and w.start < t1
+        ]
         out.append(Segment(clip.clip_id, k, a, audio, words, table.astype(np.float32)))
     return out
 
@@ -179,8 +201,9 @@ def analyze_features(
     entries = [e for e in ds.load_clips(data_dir).get(split, []) if e["corpus"] in annotated]
     entries = select_clips(entries, max_clips) if entries else []
     if not entries:
-        raise UserError(f"{data_dir / 'clips.json'}: no clip of an annotated corpus in split "
-                        f"{split!r}")  # fmt: skip
+        raise UserError(
+            f"{data_dir / 'clips.json'}: no clip of an annotated corpus in split {split!r}"
+        )
     pipe = GesturePipeline.from_checkpoint(run_dir, device=device)
     check_compatible(pipe.cfg, manifest, data_dir)
     schema = load_schema()
@@ -196,20 +219,26 @@ def analyze_features(
         speakers[clip.clip_id] = clip.speaker if clip.speaker in pipe.speakers else None
         segments += cut_segments(pipe, clip, interval_s)
     if not segments:
-        raise UserError(f"{data_dir}: the annotated clips of split {split!r} are all shorter "
-                        f"than one window ({pipe.cfg.data.window_frames} frames)")  # fmt: skip
-    plans = [[(g, v) for g in groups for v in variant_values(g, s.labels[g.index], max_values)]
-             for s in segments]  # fmt: skip
+        raise UserError(
+            f"{data_dir}: the annotated clips of split {split!r} are all shorter "
+            f"than one window ({pipe.cfg.data.window_frames} frames)"
+        )
+    plans = [
+        [(g, v) for g in groups for v in variant_values(g, s.labels[g.index], max_values)]
+        for s in segments
+    ]
     total = sum(len(p) + 1 for p in plans)
     fps = pipe.cfg.data.fps
     rows: list[dict] = []
-    with tqdm(total=total, desc="analyze-features", unit="gen",
-              disable=None if progress else True) as bar:  # fmt: skip
+    with tqdm(
+        total=total, desc="analyze-features", unit="gen", disable=None if progress else True
+    ) as bar:
         for seg, plan in zip(segments, plans):
             spk = speakers.get(seg.clip_id)
             sr = pipe.cfg.data.sample_rate
-            base = generate_label_variants(pipe, seg.audio, sr, seg.words, seg.labels[None],
-                                           spk, seed)[0]  # fmt: skip
+            base = generate_label_variants(
+                pipe, seg.audio, sr, seg.words, seg.labels[None], spk, seed
+            )[0]
             bar.update(1)
             for lo in range(0, len(plan), batch_size):
                 chunk = plan[lo : lo + batch_size]
@@ -218,15 +247,19 @@ def analyze_features(
                     tables[i, g.index, :] = v
                 pos = generate_label_variants(pipe, seg.audio, sr, seg.words, tables, spk, seed)
                 for (g, v), p in zip(chunk, pos):
-                    rows.append({
-                        "clip_id": seg.clip_id, "interval": seg.index,
-                        "interval_id": seg.interval_id,
-                        "start_s": round(seg.start_frame / fps, 4),
-                        "end_s": round((seg.start_frame + seg.labels.shape[1]) / fps, 4),
-                        "group": g.name, "value_id": v,
-                        "value": schema.decode(g.name, v) or "none",
-                        "distance": l1_distance(p, base),
-                    })  # fmt: skip
+                    rows.append(
+                        {
+                            "clip_id": seg.clip_id,
+                            "interval": seg.index,
+                            "interval_id": seg.interval_id,
+                            "start_s": round(seg.start_frame / fps, 4),
+                            "end_s": round((seg.start_frame + seg.labels.shape[1]) / fps, 4),
+                            "group": g.name,
+                            "value_id": v,
+                            "value": schema.decode(g.name, v) or "none",
+                            "distance": l1_distance(p, base),
+                        }
+                    )
                 bar.update(len(chunk))
     result = summarise(rows, groups)
     run = RunDir(run_dir)
@@ -235,14 +268,20 @@ def analyze_features(
         "checkpoint_sha1": file_sha1(run.weights_path("generator")),
         "data": str(data_dir.resolve()),
         "data_manifest_sha1": file_sha1(data_dir / "manifest.json"),
-        "split": split, "seed": seed, "interval_s": interval_s, "max_values": max_values,
-        "max_clips_per_corpus": max_clips, "n_clips": len({s.clip_id for s in segments}),
-        "n_intervals": len(segments), "n_variants": len(rows),
+        "split": split,
+        "seed": seed,
+        "interval_s": interval_s,
+        "max_values": max_values,
+        "max_clips_per_corpus": max_clips,
+        "n_clips": len({s.clip_id for s in segments}),
+        "n_intervals": len(segments),
+        "n_variants": len(rows),
         "distance": "mean absolute difference of joint positions to the baseline",
         "variant_rule": "group row set to the value on every frame of the interval; other "
-                        "rows unchanged",
-        "package_version": gesturegen.__version__, "device": device,
-    }  # fmt: skip
+        "rows unchanged",
+        "package_version": gesturegen.__version__,
+        "device": device,
+    }
     report = {"config_card": card, **result}
     files = write_outputs(out, rows, report, groups)
     return {**report, "files": files}
@@ -275,9 +314,18 @@ def summarise(rows: list[dict], groups) -> dict:
 def stats_markdown(report: dict) -> str:
     """The per-group table with the test description."""
     header = ["Group", "n", "mean L1", "95% CI", "ratio", "p", ""]
-    body = [[r["title"], r["n"], fmt(r["mean"], 4),
-             f"[{fmt(r['ci_low'], 4)}, {fmt(r['ci_high'], 4)}]", fmt(r["ratio"], 3),
-             fmt(r["p_value"], 4), r["stars"]] for r in report["groups"]]  # fmt: skip
+    body = [
+        [
+            r["title"],
+            r["n"],
+            fmt(r["mean"], 4),
+            f"[{fmt(r['ci_low'], 4)}, {fmt(r['ci_high'], 4)}]",
+            fmt(r["ratio"], 3),
+            fmt(r["p_value"], 4),
+            r["stars"],
+        ]
+        for r in report["groups"]
+    ]
     m = report["model"]
     notes = "".join(f"\n- {n}" for n in report.get("notes", []))
     return (
@@ -302,8 +350,15 @@ def plot(report: dict, png: Path, svg: Path) -> None:
     fig, ax = plt.subplots(figsize=(7.5, 0.38 * max(len(per), 4) + 1.2))
     y = np.arange(len(per))[::-1]
     ax.barh(y, means, color="#7aa6c2", edgecolor="#2f5d7c")
-    ax.errorbar(means, y, xerr=[np.maximum(lo, 0), np.maximum(hi, 0)], fmt="none",
-                ecolor="black", capsize=3, linewidth=1)  # fmt: skip
+    ax.errorbar(
+        means,
+        y,
+        xerr=[np.maximum(lo, 0), np.maximum(hi, 0)],
+        fmt="none",
+        ecolor="black",
+        capsize=3,
+        linewidth=1,
+    )
     span = float(np.nanmax(means + hi)) if len(per) else 1.0
     for yi, r, top in zip(y, per, means + hi):
         if r["stars"]:

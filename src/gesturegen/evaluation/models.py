@@ -39,8 +39,10 @@ def load_embedder(run: RunDir, cfg: ExperimentConfig, n_joints: int) -> MotionEm
         UserError: naming ``RUN/embedder.safetensors`` when it is missing or does not match.
     """
     if not run.has_weights(EMBEDDER):
-        raise UserError(f"{run.weights_path(EMBEDDER)}: missing (train the embedder stage: "
-                        f"gesturegen train {run.root} --data DATA --stage embedder)")  # fmt: skip
+        raise UserError(
+            f"{run.weights_path(EMBEDDER)}: missing (train the embedder stage: "
+            f"gesturegen train {run.root} --data DATA --stage embedder)"
+        )
     model = build_embedder(cfg, n_joints)
     run.load_weights(EMBEDDER, model)
     return model.eval()

@@ -17,11 +17,24 @@ METRIC_COLUMNS: tuple[tuple[str, tuple[str, ...], int], ...] = (
     ("Control acc. ↑", ("control", "accuracy"), 3),
 )
 CSV_FIELDS = (
-    "variant", "corpus", "annotated", "n_clips", "n_windows", "fgd", "diversity",
-    "diversity_std", "maje", "mpjpe", "bc_emage", "bc_ha2g", "bc_beat2022",
-    "control_accuracy", "control_macro_f1", "control_majority_rate",
+    "variant",
+    "corpus",
+    "annotated",
+    "n_clips",
+    "n_windows",
+    "fgd",
+    "diversity",
+    "diversity_std",
+    "maje",
+    "mpjpe",
+    "bc_emage",
+    "bc_ha2g",
+    "bc_beat2022",
+    "control_accuracy",
+    "control_macro_f1",
+    "control_majority_rate",
     "control_ceiling_accuracy",
-)  # fmt: skip
+)
 
 
 def lookup(row: dict | None, path: Sequence[str]):
@@ -66,8 +79,9 @@ def _cells(row: dict | None, ceiling: dict | None = None) -> list[str]:
     return out
 
 
-def comparison_table(methods: Sequence[tuple[str, dict]], corpora: Sequence[str],
-                     gt_report: dict | None = None) -> str:  # fmt: skip
+def comparison_table(
+    methods: Sequence[tuple[str, dict]], corpora: Sequence[str], gt_report: dict | None = None
+) -> str:
     """Rows ``GT`` (from ``gt_report``, if given) and one per ``(name, report)``.
 
     Args:
@@ -87,8 +101,10 @@ def comparison_table(methods: Sequence[tuple[str, dict]], corpora: Sequence[str]
     for name, rep in methods:
         line = [name]
         for c in corpora:
-            line += _cells(lookup(rep, ("corpora", c, "rows", "model")),
-                           lookup(rep, ("corpora", c, "rows", "ground_truth")))  # fmt: skip
+            line += _cells(
+                lookup(rep, ("corpora", c, "rows", "model")),
+                lookup(rep, ("corpora", c, "rows", "ground_truth")),
+            )
         rows.append(line)
     return markdown_table(header, rows)
 
@@ -112,20 +128,27 @@ def csv_rows(variant: str, report: dict) -> list[dict]:
     for corpus, sec in report.get("corpora", {}).items():
         model = sec["rows"]["model"]
         gt = sec["rows"]["ground_truth"]
-        out.append({
-            "variant": variant, "corpus": corpus, "annotated": sec.get("annotated"),
-            "n_clips": sec.get("n_clips"), "n_windows": sec.get("n_windows"),
-            "fgd": model.get("fgd"), "diversity": model.get("diversity"),
-            "diversity_std": lookup(model, ("diversity_repeats", "std")),
-            "maje": model.get("maje"), "mpjpe": model.get("mpjpe"),
-            "bc_emage": lookup(model, ("beat_consistency", "emage")),
-            "bc_ha2g": lookup(model, ("beat_consistency", "ha2g")),
-            "bc_beat2022": lookup(model, ("beat_consistency", "beat2022")),
-            "control_accuracy": lookup(model, ("control", "accuracy")),
-            "control_macro_f1": lookup(model, ("control", "macro_f1")),
-            "control_majority_rate": lookup(model, ("control", "majority_rate")),
-            "control_ceiling_accuracy": lookup(gt, ("control", "accuracy")),
-        })  # fmt: skip
+        out.append(
+            {
+                "variant": variant,
+                "corpus": corpus,
+                "annotated": sec.get("annotated"),
+                "n_clips": sec.get("n_clips"),
+                "n_windows": sec.get("n_windows"),
+                "fgd": model.get("fgd"),
+                "diversity": model.get("diversity"),
+                "diversity_std": lookup(model, ("diversity_repeats", "std")),
+                "maje": model.get("maje"),
+                "mpjpe": model.get("mpjpe"),
+                "bc_emage": lookup(model, ("beat_consistency", "emage")),
+                "bc_ha2g": lookup(model, ("beat_consistency", "ha2g")),
+                "bc_beat2022": lookup(model, ("beat_consistency", "beat2022")),
+                "control_accuracy": lookup(model, ("control", "accuracy")),
+                "control_macro_f1": lookup(model, ("control", "macro_f1")),
+                "control_majority_rate": lookup(model, ("control", "majority_rate")),
+                "control_ceiling_accuracy": lookup(gt, ("control", "accuracy")),
+            }
+        )
     return out
 
 

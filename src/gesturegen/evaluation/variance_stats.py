@@ -66,8 +66,13 @@ def mean_ci(values: np.ndarray, level: float = 0.95) -> dict[str, float]:
         return {"n": 1, "mean": mean, "std": 0.0, "ci_low": mean, "ci_high": mean}
     std = float(x.std(ddof=1))
     half = float(stats.t.ppf(0.5 + level / 2, x.size - 1) * std / np.sqrt(x.size))
-    return {"n": int(x.size), "mean": mean, "std": std, "ci_low": mean - half,
-            "ci_high": mean + half}  # fmt: skip
+    return {
+        "n": int(x.size),
+        "mean": mean,
+        "std": std,
+        "ci_low": mean - half,
+        "ci_high": mean + half,
+    }
 
 
 def fit_group_effects(
@@ -104,10 +109,17 @@ def fit_group_effects(
     _, cluster_codes = np.unique(clusters.astype(str), return_inverse=True)
     n_clusters = int(cluster_codes.max() + 1) if len(cluster_codes) else 0
     cov_type = "robust" if n_clusters >= MIN_CLUSTERS_ROBUST else "naive"
-    model_info = {"method": "GEE", "family": "Gaussian", "link": "log",
-                  "cov_struct": "exchangeable", "cov_type": cov_type,
-                  "n_clusters": n_clusters, "n_obs": int(len(y)), "test": TEST_DESCRIPTION,
-                  "converged": None}  # fmt: skip
+    model_info = {
+        "method": "GEE",
+        "family": "Gaussian",
+        "link": "log",
+        "cov_struct": "exchangeable",
+        "cov_type": cov_type,
+        "n_clusters": n_clusters,
+        "n_obs": int(len(y)),
+        "test": TEST_DESCRIPTION,
+        "converged": None,
+    }
     if len(usable) < 2:
         notes.append("fewer than 2 groups with non-zero distances: nothing to compare")
         return {"groups": out, "model": model_info, "notes": notes}
@@ -119,17 +131,19 @@ def fit_group_effects(
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            res = sm.GEE(yk, x, groups=ck, family=family,
-                         cov_struct=sm.cov_struct.Exchangeable()).fit(
-                start_params=start, cov_type=cov_type, maxiter=200)  # fmt: skip
+            res = sm.GEE(
+                yk, x, groups=ck, family=family, cov_struct=sm.cov_struct.Exchangeable()
+            ).fit(start_params=start, cov_type=cov_type, maxiter=200)
         params = np.asarray(res.params, np.float64)
         cov = np.asarray(res.cov_params(), np.float64)
         model_info["converged"] = bool(getattr(res, "converged", True))
         if not (np.isfinite(params).all() and np.isfinite(cov).all()):
             raise ValueError("non-finite GEE estimates")
     except (ValueError, np.linalg.LinAlgError) as exc:
-        notes.append(f"GEE failed ({exc}); fell back to a GLM (Gaussian, log link) with "
-                     "model-based standard errors")  # fmt: skip
+        notes.append(
+            f"GEE failed ({exc}); fell back to a GLM (Gaussian, log link) with "
+            "model-based standard errors"
+        )
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             res = sm.GLM(yk, x, family=family).fit(start_params=start, maxiter=200)
@@ -145,7 +159,12 @@ def fit_group_effects(
         se = float(np.sqrt(var)) if var > 0 else float("nan")
         z = est / se if se > 0 else float("nan")
         p = float(2 * stats.norm.sf(abs(z))) if np.isfinite(z) else None
-        out[name] = {"coef": float(params[i]), "se": se if np.isfinite(se) else None,
-                     "ratio": float(np.exp(est)), "z": z if np.isfinite(z) else None,
-                     "p_value": p, "stars": stars(p)}  # fmt: skip
+        out[name] = {
+            "coef": float(params[i]),
+            "se": se if np.isfinite(se) else None,
+            "ratio": float(np.exp(est)),
+            "z": z if np.isfinite(z) else None,
+            "p_value": p,
+            "stars": stars(p),
+        }
     return {"groups": out, "model": model_info, "notes": notes}

@@ -220,8 +220,9 @@ def write_bvh(
             emit(c, depth + 1)
         if not children:
             tip = offset * 0.5 if p >= 0 and np.linalg.norm(offset) > 0 else np.array([0, 0.01, 0])
-            lines.extend([f"{ind}  End Site", f"{ind}  {{", f"{ind}    OFFSET {_fmt(tip, 6)}",
-                          f"{ind}  }}"])  # fmt: skip
+            lines.extend(
+                [f"{ind}  End Site", f"{ind}  {{", f"{ind}    OFFSET {_fmt(tip, 6)}", f"{ind}  }}"]
+            )
         lines.append(f"{ind}}}")
 
     emit(root, 0)
@@ -390,8 +391,10 @@ def read_bvh(path: str | Path) -> tuple[np.ndarray, float, list[str], np.ndarray
     except ValueError:
         raise UserError(f"{path}: motion data contains a non-number") from None
     if data.size != n_frames * n_ch:
-        raise UserError(f"{path}: motion data has {data.size} values, expected "
-                        f"{n_frames} frames x {n_ch} channels = {n_frames * n_ch}")  # fmt: skip
+        raise UserError(
+            f"{path}: motion data has {data.size} values, expected "
+            f"{n_frames} frames x {n_ch} channels = {n_frames * n_ch}"
+        )
     data = data.reshape(n_frames, n_ch)
     positions = np.zeros((n_frames, len(joints), 3))
     world = np.zeros((n_frames, len(joints), 3, 3))

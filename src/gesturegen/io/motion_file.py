@@ -184,8 +184,9 @@ def load_motion_npz(path: str | Path, skeleton: Skeleton = UPPER_BODY) -> Motion
         labels = np.asarray(data["labels"], np.float32)
         groups = tuple(str(g) for g in data.get("label_groups", load_schema().names))
         if labels.ndim != 2 or labels.shape != (len(groups), positions.shape[0]):
-            raise UserError(f"{path}: labels must be ({len(groups)}, {positions.shape[0]}), "
-                            f"got {labels.shape}")  # fmt: skip
+            raise UserError(
+                f"{path}: labels must be ({len(groups)}, {positions.shape[0]}), got {labels.shape}"
+            )
     words = []
     if "word_text" in data:
         starts, ends, texts = data.get("word_start"), data.get("word_end"), data["word_text"]

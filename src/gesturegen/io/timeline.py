@@ -409,8 +409,13 @@ def _load_eaf(path: Path, schema: LabelSchema) -> Timeline:
             ignored.append(tier)  # SaGA semantic features without entity names
             continue
         if unknown:
-            log.warning("%s: tier %r: %d value(s) not in the schema set to none: %s", path, tier,
-                        sum(unknown.values()), ", ".join(sorted(unknown)[:8]))  # fmt: skip
+            log.warning(
+                "%s: tier %r: %d value(s) not in the schema set to none: %s",
+                path,
+                tier,
+                sum(unknown.values()),
+                ", ".join(sorted(unknown)[:8]),
+            )
         spans += tier_spans
         annotated.add(group)
     if ignored:

@@ -57,10 +57,20 @@ from gesturegen.skeleton import UPPER_BODY, Skeleton
 log = logging.getLogger(__name__)
 
 EMAGE_JOINTS: tuple[str, ...] = (
-    "pelvis", "spine", "neck", "nose", "head_top",
-    "left_shoulder", "right_shoulder", "left_elbow", "right_elbow",
-    "left_wrist", "right_wrist", "left_middle_1", "right_middle_1",
-)  # fmt: skip
+    "pelvis",
+    "spine",
+    "neck",
+    "nose",
+    "head_top",
+    "left_shoulder",
+    "right_shoulder",
+    "left_elbow",
+    "right_elbow",
+    "left_wrist",
+    "right_wrist",
+    "left_middle_1",
+    "right_middle_1",
+)
 """The 13 joints of the EMAGE-style variant (mapping in the module docstring)."""
 
 HA2G_ANGLE_JOINTS: tuple[tuple[str, str], ...] = (
@@ -120,19 +130,41 @@ class BeatVariant:
 
 BEAT_VARIANTS: dict[str, BeatVariant] = {
     "emage": BeatVariant(
-        name="emage", sigma=0.3, detector="speed", joints=EMAGE_JOINTS, order=7, ref_fps=30.0,
-        difference="central", normalise=True, speed_threshold=0.3, trim_s=2.0,
+        name="emage",
+        sigma=0.3,
+        detector="speed",
+        joints=EMAGE_JOINTS,
+        order=7,
+        ref_fps=30.0,
+        difference="central",
+        normalise=True,
+        speed_threshold=0.3,
+        trim_s=2.0,
         pooling="frames",
     ),
     "ha2g": BeatVariant(
-        name="ha2g", sigma=0.1, detector="angle", angle_joints=HA2G_ANGLE_JOINTS, order=1,
-        ref_fps=15.0, dip_threshold=0.03, pooling="onsets", skip_without_beats=True,
+        name="ha2g",
+        sigma=0.1,
+        detector="angle",
+        angle_joints=HA2G_ANGLE_JOINTS,
+        order=1,
+        ref_fps=15.0,
+        dip_threshold=0.03,
+        pooling="onsets",
+        skip_without_beats=True,
     ),
     "beat2022": BeatVariant(
-        name="beat2022", sigma=0.3, detector="speed", joints=("right_wrist",), order=2,
-        ref_fps=15.0, difference="forward", onset_backtrack_rms=True, pooling="clips",
+        name="beat2022",
+        sigma=0.3,
+        detector="speed",
+        joints=("right_wrist",),
+        order=2,
+        ref_fps=15.0,
+        difference="forward",
+        onset_backtrack_rms=True,
+        pooling="clips",
     ),
-}  # fmt: skip
+}
 """Named variants; the default everywhere is ``"emage"``."""
 
 
@@ -464,9 +496,13 @@ def clip_beat_consistency(
     if hi <= lo or onsets.size == 0:
         return BeatScore(float("nan"), 0.0, int(onsets.size), 0)
     trains = motion_beats(
-        positions, fps, variant=spec, mean_speed=mean_speed,
-        mean_angle_change=mean_angle_change, skeleton=skeleton,
-    )  # fmt: skip
+        positions,
+        fps,
+        variant=spec,
+        mean_speed=mean_speed,
+        mean_angle_change=mean_angle_change,
+        skeleton=skeleton,
+    )
     trains = [t[(t >= lo) & (t <= hi)] for t in trains]
     n_beats = int(sum(t.size for t in trains))
     if not trains or (spec.skip_without_beats and n_beats == 0):

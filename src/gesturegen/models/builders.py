@@ -190,9 +190,15 @@ def build_generator(
     if m.use_label_predictor:
         label_summary = LabelPredictorSummary(label_predictor.prob_dim, m.apn_dim, p)
     fused_dim, skip_dim = fusion_dims(
-        seed_encoder, onset_encoder, text_encoder, speaker_encoder,
-        label_encoder, label_summary, audio_projection, speech_encoder,
-    )  # fmt: skip
+        seed_encoder,
+        onset_encoder,
+        text_encoder,
+        speaker_encoder,
+        label_encoder,
+        label_summary,
+        audio_projection,
+        speech_encoder,
+    )
     backbone = GRUTransformer(
         in_dim=fused_dim,
         hidden=m.hidden,

@@ -273,9 +273,15 @@ class GestureGenerator(nn.Module):
         self.label_encoder = label_encoder
         self.label_summary = label_summary
         fused_dim, skip_dim = fusion_dims(
-            seed_encoder, onset_encoder, text_encoder, speaker_encoder,
-            label_encoder, label_summary, audio_projection, speech_encoder,
-        )  # fmt: skip
+            seed_encoder,
+            onset_encoder,
+            text_encoder,
+            speaker_encoder,
+            label_encoder,
+            label_summary,
+            audio_projection,
+            speech_encoder,
+        )
         if backbone.in_dim != fused_dim or backbone.skip_dim != skip_dim:
             raise ValueError(
                 f"backbone expects in_dim={backbone.in_dim}, skip_dim={backbone.skip_dim}; "

@@ -86,16 +86,20 @@ class _Panel:
         self.scale, self.pix_centre, self.world_centre = _fit(allpos, self.body_box)
         self.bones = [(j, int(p)) for j, p in enumerate(skeleton.parents) if p >= 0]
         self.finger = np.array(
-            ["_hand_" in n or any(f in n for f in ("thumb", "index", "middle", "ring", "pinky"))
-             for n in skeleton.names]
-        )  # fmt: skip
+            [
+                "_hand_" in n or any(f in n for f in ("thumb", "index", "middle", "ring", "pinky"))
+                for n in skeleton.names
+            ]
+        )
         self.insets = []
         if style.hand_insets:
             size = min(inset_w - 8, (self.bottom - self.top) // 2 - 8)
             x0 = w - inset_w + (inset_w - size) // 2
             for k, side in enumerate(("left", "right")):
-                frame_joints = [skeleton.index(f"{side}_{n}")
-                                for n in ("wrist", "middle_1", "index_1", "pinky_1")]  # fmt: skip
+                frame_joints = [
+                    skeleton.index(f"{side}_{n}")
+                    for n in ("wrist", "middle_1", "index_1", "pinky_1")
+                ]
                 part = skeleton.parts[f"{side}_hand"]
                 joints = [frame_joints[0], *range(part.start, part.stop)]
                 flat = palm_coordinates(allpos, joints, frame_joints, side)  # (N, K, 2)
@@ -109,8 +113,15 @@ class _Panel:
         out = (xy - self.world_centre) * self.scale
         return np.stack([self.pix_centre[0] + out[..., 0], self.pix_centre[1] - out[..., 1]], -1)
 
-    def draw(self, draw: ImageDraw.ImageDraw, pose: np.ndarray, dx: int, title: str,
-             caption: str, time_s: float | None) -> None:  # fmt: skip
+    def draw(
+        self,
+        draw: ImageDraw.ImageDraw,
+        pose: np.ndarray,
+        dx: int,
+        title: str,
+        caption: str,
+        time_s: float | None,
+    ) -> None:
         st = self.style
         px = self._to_px(pose[:, :2]) + np.array([dx, 0])
         colors = (TORSO_COLOR, LEFT_COLOR, RIGHT_COLOR)
@@ -157,8 +168,11 @@ class _Panel:
         nose, top = names.index("nose"), names.index("head_top")
         centre = 0.5 * (px[nose] + px[top])
         r = max(0.5 * float(np.linalg.norm(pose[nose] - pose[top])) * self.scale, 5.0)
-        draw.ellipse([centre[0] - r, centre[1] - r, centre[0] + r, centre[1] + r],
-                     outline=TORSO_COLOR, width=2)  # fmt: skip
+        draw.ellipse(
+            [centre[0] - r, centre[1] - r, centre[0] + r, centre[1] + r],
+            outline=TORSO_COLOR,
+            width=2,
+        )
 
     def _inset(self, draw: ImageDraw.ImageDraw, pose: np.ndarray, inset: tuple, dx: int) -> None:
         side, joints, frame_joints, (x0, y0, x1, y1), scale, centre = inset
@@ -251,8 +265,9 @@ def render_frames(
         for k, motion in enumerate(motions):
             caps = all_captions[k]
             cap = caps[min(t, len(caps) - 1)] if caps else ""
-            panel.draw(draw, motion[min(t, len(motion) - 1)], k * style.width, titles[k], cap,
-                       t / fps)  # fmt: skip
+            panel.draw(
+                draw, motion[min(t, len(motion) - 1)], k * style.width, titles[k], cap, t / fps
+            )
         if len(motions) > 1:
             draw.line([(style.width, 0), (style.width, style.height)], fill=(180, 180, 180))
         yield np.asarray(img)

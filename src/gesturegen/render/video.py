@@ -68,15 +68,27 @@ def write_video(
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix or '.mp4'}")
     writer = imageio_ffmpeg.write_frames(
-        str(tmp), size=(w + w % 2, h + h % 2), fps=fps, codec="libx264", pix_fmt_out="yuv420p",
-        quality=None, macro_block_size=2, ffmpeg_log_level="error", output_params=out_params,
+        str(tmp),
+        size=(w + w % 2, h + h % 2),
+        fps=fps,
+        codec="libx264",
+        pix_fmt_out="yuv420p",
+        quality=None,
+        macro_block_size=2,
+        ffmpeg_log_level="error",
+        output_params=out_params,
         audio_path=None if audio_path is None else str(audio_path),
         audio_codec=None if audio_path is None else "aac",
-    )  # fmt: skip
+    )
     try:
         writer.send(None)
-        for frame in tqdm(itertools.chain([first], it), total=n_frames, disable=not progress,
-                          desc=f"render {path.name}", unit="frame"):  # fmt: skip
+        for frame in tqdm(
+            itertools.chain([first], it),
+            total=n_frames,
+            disable=not progress,
+            desc=f"render {path.name}",
+            unit="frame",
+        ):
             frame = np.asarray(frame, np.uint8)
             if frame.shape[:2] != (h, w):
                 raise ValueError(f"frame size changed from {(h, w)} to {frame.shape[:2]}")
@@ -100,8 +112,19 @@ def _check_audio(path: Path) -> None:
     """Raise :class:`UserError` unless ffmpeg can decode the start of ``path``."""
     if not path.is_file():
         raise UserError(f"{path}: audio file not found")
-    cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-v", "error", "-i", str(path), "-t", "0.1",
-           "-vn", "-f", "null", "-"]  # fmt: skip
+    cmd = [
+        imageio_ffmpeg.get_ffmpeg_exe(),
+        "-v",
+        "error",
+        "-i",
+        str(path),
+        "-t",
+        "0.1",
+        "-vn",
+        "-f",
+        "null",
+        "-",
+    ]
     result = subprocess.run(cmd, capture_output=True, text=True)
     if result.returncode != 0:
         reason = (result.stderr.strip().splitlines() or ["unknown error"])[-1]
@@ -111,6 +134,9 @@ def _check_audio(path: Path) -> None:
 def probe_video(path: str | Path) -> dict:
     """Frame count, duration and whether an audio stream exists: ``{frames, seconds, audio}``."""
     n, secs = imageio_ffmpeg.count_frames_and_secs(str(path))
-    info = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i", str(path)],
-                          capture_output=True, text=True).stderr  # fmt: skip
+    info = subprocess.run(
+        [imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i", str(path)],
+        capture_output=True,
+        text=True,
+    ).stderr
     return {"frames": int(n), "seconds": float(secs), "audio": "Audio:" in info}

@@ -16,11 +16,14 @@ from gesturegen.training.data import TrainingData, per_corpus_mean
 from gesturegen.training.loop import StageLoop
 
 
-def run_apn_stage(fabric, run: RunDir, data: TrainingData, cfg: ExperimentConfig,
-                  resume: bool) -> dict:  # fmt: skip
+def run_apn_stage(
+    fabric, run: RunDir, data: TrainingData, cfg: ExperimentConfig, resume: bool
+) -> dict:
     if not data.has_annotated("train"):
-        raise UserError(f"{data.root}: the apn stage needs an annotated corpus in the training "
-                        "split (or set model.use_label_predictor=false)")  # fmt: skip
+        raise UserError(
+            f"{data.root}: the apn stage needs an annotated corpus in the training "
+            "split (or set model.use_label_predictor=false)"
+        )
     dims = data.dims()
     st, lw = cfg.train.apn, cfg.loss
     data.reset_consumed()
@@ -42,8 +45,9 @@ def run_apn_stage(fabric, run: RunDir, data: TrainingData, cfg: ExperimentConfig
         with torch.no_grad():
             top, bottom = codec.encode(batch.motion[:, :m])
         out = wrapped(top, bottom)
-        return label_prediction_loss(out, batch.labels[:, :, :m], cat_index, occ_index,
-                                     lw.label_occurrence)  # fmt: skip
+        return label_prediction_loss(
+            out, batch.labels[:, :, :m], cat_index, occ_index, lw.label_occurrence
+        )
 
     def train_step(batch, state):
         batch = batch.to(fabric.device)
@@ -65,14 +69,19 @@ def run_apn_stage(fabric, run: RunDir, data: TrainingData, cfg: ExperimentConfig
                 mask = target >= 0
                 if mask.any():
                     acc.append((logits.argmax(-1)[mask] == target[mask].long()).float().mean())
-            loss = label_prediction_loss(out, batch.labels[:, :, :m], cat_index, occ_index,
-                                         lw.label_occurrence)  # fmt: skip
+            loss = label_prediction_loss(
+                out, batch.labels[:, :, :m], cat_index, occ_index, lw.label_occurrence
+            )
             return {"loss": loss, "accuracy": torch.stack(acc).mean() if acc else loss * 0}
 
         return per_corpus_mean(fn, val_loaders, st.val_batches, fabric.device)
 
-    loop.fit(lambda e, s: data.train_loader(st, e, s, annotated_only=True),
-             data.steps_per_epoch(st, annotated_only=True), train_step, validate)  # fmt: skip
+    loop.fit(
+        lambda e, s: data.train_loader(st, e, s, annotated_only=True),
+        data.steps_per_epoch(st, annotated_only=True),
+        train_step,
+        validate,
+    )
     loop.restore_best()
     loop.write_rank_record(data.consumed)
     if fabric.global_rank == 0:

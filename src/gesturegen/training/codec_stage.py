@@ -41,8 +41,9 @@ def audio_crop(audio: torch.Tensor, cfg: ExperimentConfig, chunk: int) -> torch.
     return audio[:, : k * chunk]
 
 
-def run_codec_stage(fabric, run: RunDir, data: TrainingData, cfg: ExperimentConfig,
-                    resume: bool) -> dict:  # fmt: skip
+def run_codec_stage(
+    fabric, run: RunDir, data: TrainingData, cfg: ExperimentConfig, resume: bool
+) -> dict:
     dims = data.dims()
     st, lw = cfg.train.codec, cfg.loss
     data.reset_consumed()
@@ -62,8 +63,9 @@ def run_codec_stage(fabric, run: RunDir, data: TrainingData, cfg: ExperimentConf
     def losses(batch) -> dict[str, torch.Tensor]:
         motion = _crop(batch.motion, codec.window)
         out = wrapped["codec"](motion)
-        rec = codec_loss(out.recon, motion, out.commit_loss, 0.0, parts, lw.hand_weight,
-                         lw.huber_delta)  # fmt: skip
+        rec = codec_loss(
+            out.recon, motion, out.commit_loss, 0.0, parts, lw.hand_weight, lw.huber_delta
+        )
         vel = velocity_loss(out.recon, motion, lw.huber_delta)
         terms = {"motion_recon": rec, "motion_velocity": vel, "motion_commit": out.commit_loss}
         total = (
@@ -74,8 +76,12 @@ def run_codec_stage(fabric, run: RunDir, data: TrainingData, cfg: ExperimentConf
             a_rec = huber(a.recon, a.target, lw.huber_delta)
             a_spec = spectral_loss(a.recon, a.target)
             terms.update(audio_recon=a_rec, audio_spectral=a_spec, audio_commit=a.commit_loss)
-            total = (total + lw.audio_recon * a_rec + lw.audio_spectral * a_spec
-                     + lw.audio_commitment * a.commit_loss)  # fmt: skip
+            total = (
+                total
+                + lw.audio_recon * a_rec
+                + lw.audio_spectral * a_spec
+                + lw.audio_commitment * a.commit_loss
+            )
         terms["loss"] = total
         return terms
 
@@ -97,8 +103,9 @@ def run_codec_stage(fabric, run: RunDir, data: TrainingData, cfg: ExperimentConf
 
         return per_corpus_mean(fn, val_loaders, st.val_batches, fabric.device)
 
-    loop.fit(lambda e, s: data.train_loader(st, e, s), data.steps_per_epoch(st), train_step,
-             validate)  # fmt: skip
+    loop.fit(
+        lambda e, s: data.train_loader(st, e, s), data.steps_per_epoch(st), train_step, validate
+    )
     loop.restore_best()
     loop.write_rank_record(data.consumed)
     if fabric.global_rank == 0:
@@ -111,6 +118,11 @@ def run_codec_stage(fabric, run: RunDir, data: TrainingData, cfg: ExperimentConf
 
 def _summary(loop: StageLoop) -> dict:
     s = loop.state
-    return {"step": s.step, "epochs": s.epoch, "best_epoch": s.best_epoch + 1,
-            "best_val_loss": s.best_val, "bad_epochs": s.bad_epochs,
-            "history": s.history}  # fmt: skip
+    return {
+        "step": s.step,
+        "epochs": s.epoch,
+        "best_epoch": s.best_epoch + 1,
+        "best_val_loss": s.best_val,
+        "bad_epochs": s.bad_epochs,
+        "history": s.history,
+    }

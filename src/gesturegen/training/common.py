@@ -71,9 +71,12 @@ def load_frozen(run: RunDir, cfg: ExperimentConfig, dims: ModelDims, stage: str)
         module.freeze()
         return module
 
-    codec = frozen("codec", lambda: builders.build_codec(cfg, dims),
-                   f"stage '{stage}' needs the codec stage first "
-                   "(gesturegen train RUN --data DATA --stage codec)")  # fmt: skip
+    codec = frozen(
+        "codec",
+        lambda: builders.build_codec(cfg, dims),
+        f"stage '{stage}' needs the codec stage first "
+        "(gesturegen train RUN --data DATA --stage codec)",
+    )
     audio_codec = predictor = None
     if stage == "generator" and cfg.model.use_audio_codec:
         audio_codec = frozen(

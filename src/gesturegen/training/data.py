@@ -53,13 +53,18 @@ class TrainingData:
     consumed: list[int] = field(default_factory=list)
 
     @classmethod
-    def open(cls, root: str | Path, cfg: ExperimentConfig, rank: int = 0, world_size: int = 1,
-             record: bool = False):  # fmt: skip
+    def open(
+        cls,
+        root: str | Path,
+        cfg: ExperimentConfig,
+        rank: int = 0,
+        world_size: int = 1,
+        record: bool = False,
+    ):
         root = Path(root)
         if not (root / "manifest.json").is_file():
             raise UserError(f"{root / 'manifest.json'}: missing (run `gesturegen prepare` first)")
-        return cls(root, cfg, ds.load_manifest(root), ds.load_vocab(root), rank, world_size,
-                   record)  # fmt: skip
+        return cls(root, cfg, ds.load_manifest(root), ds.load_vocab(root), rank, world_size, record)
 
     def reset_consumed(self) -> None:
         """Forget the recorded indices (a stage starts)."""
@@ -79,8 +84,11 @@ class TrainingData:
         )
 
     def split_size(self, split: str) -> int:
-        return int(self.manifest["splits"][split]["n_windows"]) if split in self.manifest.get(
-            "splits", {}) else 0  # fmt: skip
+        return (
+            int(self.manifest["splits"][split]["n_windows"])
+            if split in self.manifest.get("splits", {})
+            else 0
+        )
 
     def corpora(self) -> list[dict]:
         return list(self.manifest["corpora"])
@@ -93,8 +101,9 @@ class TrainingData:
         return ds.corpus_indices(self.root, split)
 
     # -- loaders --------------------------------------------------------------------------
-    def train_loader(self, stage: StageConfig, epoch: int, start_batch: int,
-                     annotated_only: bool = False):  # fmt: skip
+    def train_loader(
+        self, stage: StageConfig, epoch: int, start_batch: int, annotated_only: bool = False
+    ):
         """Batches of one training epoch, skipping ``start_batch`` (resume), rank-sharded."""
         dataset = ds.PreparedDataset(self.root, "train")
         annotated = np.asarray(dataset.annotated_mask(), bool)
@@ -102,9 +111,14 @@ class TrainingData:
         if annotated_only:
             ratio = 1.0
         n = len(dataset) if not annotated_only else int(annotated.sum())
-        sampler = ds.MixedCorpusSampler(annotated, ratio, num_samples=max(n, stage.batch_size),
-                                        seed=self.cfg.train.seed, rank=self.rank,
-                                        world_size=self.world_size)  # fmt: skip
+        sampler = ds.MixedCorpusSampler(
+            annotated,
+            ratio,
+            num_samples=max(n, stage.batch_size),
+            seed=self.cfg.train.seed,
+            rank=self.rank,
+            world_size=self.world_size,
+        )
         sampler.set_epoch(epoch)
         sampler.start_offset = start_batch * stage.batch_size
         if self.record:
@@ -112,10 +126,14 @@ class TrainingData:
                 log.warning("recording consumed indices needs train.num_workers=0")
             dataset = _RecordingDataset(dataset, self.consumed)
         return torch.utils.data.DataLoader(
-            dataset, batch_size=stage.batch_size, sampler=sampler, collate_fn=ds.collate,
-            num_workers=self.cfg.train.num_workers, drop_last=True,
+            dataset,
+            batch_size=stage.batch_size,
+            sampler=sampler,
+            collate_fn=ds.collate,
+            num_workers=self.cfg.train.num_workers,
+            drop_last=True,
             generator=torch.Generator().manual_seed(epoch),
-        )  # fmt: skip
+        )
 
     def steps_per_epoch(self, stage: StageConfig, annotated_only: bool = False) -> int:
         dataset = ds.PreparedDataset(self.root, "train")
@@ -131,8 +149,9 @@ class TrainingData:
             if len(idx) == 0:
                 continue
             sub = torch.utils.data.Subset(dataset, idx.tolist())
-            loader = torch.utils.data.DataLoader(sub, batch_size=stage.batch_size,
-                                                 shuffle=False, collate_fn=ds.collate)  # fmt: skip
+            loader = torch.utils.data.DataLoader(
+                sub, batch_size=stage.batch_size, shuffle=False, collate_fn=ds.collate
+            )
             out[name] = loader
         return out
 

@@ -42,8 +42,9 @@ from gesturegen.training.loop import StageLoop
 log = logging.getLogger(__name__)
 
 
-def run_embedder_stage(fabric, run: RunDir, data: TrainingData, cfg: ExperimentConfig,
-                       resume: bool) -> dict:  # fmt: skip
+def run_embedder_stage(
+    fabric, run: RunDir, data: TrainingData, cfg: ExperimentConfig, resume: bool
+) -> dict:
     """Train the embedder (all corpora) and the recogniser (annotated corpora) into ``run``.
 
     Returns:
@@ -55,8 +56,10 @@ def run_embedder_stage(fabric, run: RunDir, data: TrainingData, cfg: ExperimentC
     if data.has_annotated("train"):
         summary["recognizer"] = _train_recognizer(fabric, run, data, cfg, resume)
     else:
-        log.info("embedder stage: no annotated corpus in the training split; the label "
-                 "recogniser is skipped (control accuracy will not be reported)")  # fmt: skip
+        log.info(
+            "embedder stage: no annotated corpus in the training split; the label "
+            "recogniser is skipped (control accuracy will not be reported)"
+        )
         summary["recognizer"] = None
     if fabric.global_rank == 0:
         run.update_stage("embedder", summary)
@@ -64,8 +67,9 @@ def run_embedder_stage(fabric, run: RunDir, data: TrainingData, cfg: ExperimentC
     return summary
 
 
-def _train_embedder(fabric, run: RunDir, data: TrainingData, cfg: ExperimentConfig,
-                    resume: bool) -> dict:  # fmt: skip
+def _train_embedder(
+    fabric, run: RunDir, data: TrainingData, cfg: ExperimentConfig, resume: bool
+) -> dict:
     st = cfg.train.embedder
     ec = cfg.embedder
     m, n = cfg.data.seed_frames, cfg.data.gen_frames
@@ -99,8 +103,9 @@ def _train_embedder(fabric, run: RunDir, data: TrainingData, cfg: ExperimentConf
 
         return per_corpus_mean(fn, val_loaders, st.val_batches, fabric.device)
 
-    loop.fit(lambda e, s: data.train_loader(st, e, s), data.steps_per_epoch(st), train_step,
-             validate)  # fmt: skip
+    loop.fit(
+        lambda e, s: data.train_loader(st, e, s), data.steps_per_epoch(st), train_step, validate
+    )
     loop.restore_best()
     if fabric.global_rank == 0:
         run.save_weights(EMBEDDER, embedder)
@@ -108,8 +113,9 @@ def _train_embedder(fabric, run: RunDir, data: TrainingData, cfg: ExperimentConf
     return _summary(loop)
 
 
-def _train_recognizer(fabric, run: RunDir, data: TrainingData, cfg: ExperimentConfig,
-                      resume: bool) -> dict:  # fmt: skip
+def _train_recognizer(
+    fabric, run: RunDir, data: TrainingData, cfg: ExperimentConfig, resume: bool
+) -> dict:
     st = cfg.train.embedder
     schema = load_schema()
     cat_index = [g.index for g in schema.categorical_groups]
@@ -147,8 +153,12 @@ def _train_recognizer(fabric, run: RunDir, data: TrainingData, cfg: ExperimentCo
 
         return per_corpus_mean(fn, val_loaders, st.val_batches, fabric.device)
 
-    loop.fit(lambda e, s: data.train_loader(st, e, s, annotated_only=True),
-             data.steps_per_epoch(st, annotated_only=True), train_step, validate)  # fmt: skip
+    loop.fit(
+        lambda e, s: data.train_loader(st, e, s, annotated_only=True),
+        data.steps_per_epoch(st, annotated_only=True),
+        train_step,
+        validate,
+    )
     loop.restore_best()
     if fabric.global_rank == 0:
         run.save_weights(RECOGNIZER, recognizer)

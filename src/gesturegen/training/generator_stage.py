@@ -52,8 +52,9 @@ def generator_losses(out, batch, denorm, cfg: ExperimentConfig) -> dict[str, tor
     lw = cfg.loss
     target = batch.motion
     terms = {
-        "regression": joint_huber(out.motion, target, UPPER_BODY.parts, lw.hand_weight,
-                                  lw.huber_delta),
+        "regression": joint_huber(
+            out.motion, target, UPPER_BODY.parts, lw.hand_weight, lw.huber_delta
+        ),
         "velocity": velocity_loss(out.motion, target, lw.huber_delta),
         "acceleration": acceleration_loss(out.motion, target, lw.huber_delta),
         **position_losses(out.motion, target, denorm, UPPER_BODY, lw.huber_delta),
@@ -61,20 +62,29 @@ def generator_losses(out, batch, denorm, cfg: ExperimentConfig) -> dict[str, tor
         "speaker_kl": out.speaker_kl,
         "onset": F.binary_cross_entropy_with_logits(out.onset_logits, batch.onsets),
         "speaker_contrastive": supervised_contrastive_loss(
-            out.speaker_embedding, batch.speaker, lw.contrastive_temperature),
-    }  # fmt: skip
+            out.speaker_embedding, batch.speaker, lw.contrastive_temperature
+        ),
+    }
     weights = {
-        "regression": lw.regression, "velocity": lw.velocity, "acceleration": lw.acceleration,
-        "position": lw.position, "bone_length": lw.bone_length, "lr_distance": lw.lr_distance,
-        "hand_distance": lw.hand_distance, "label_kl": lw.label_kl, "speaker_kl": lw.speaker_kl,
-        "onset": lw.onset, "speaker_contrastive": lw.speaker_contrastive,
-    }  # fmt: skip
+        "regression": lw.regression,
+        "velocity": lw.velocity,
+        "acceleration": lw.acceleration,
+        "position": lw.position,
+        "bone_length": lw.bone_length,
+        "lr_distance": lw.lr_distance,
+        "hand_distance": lw.hand_distance,
+        "label_kl": lw.label_kl,
+        "speaker_kl": lw.speaker_kl,
+        "onset": lw.onset,
+        "speaker_contrastive": lw.speaker_contrastive,
+    }
     terms["total"] = sum(weights[k] * terms[k] for k in weights)
     return terms
 
 
-def run_generator_stage(fabric, run: RunDir, data: TrainingData, cfg: ExperimentConfig,
-                        resume: bool) -> dict:  # fmt: skip
+def run_generator_stage(
+    fabric, run: RunDir, data: TrainingData, cfg: ExperimentConfig, resume: bool
+) -> dict:
     dims = data.dims()
     st, lw, tc = cfg.train.generator, cfg.loss, cfg.train
     data.reset_consumed()
@@ -89,16 +99,25 @@ def run_generator_stage(fabric, run: RunDir, data: TrainingData, cfg: Experiment
     opt_g, opt_d = fabric.setup_optimizers(opt_g, opt_d)
     norm = load_normalizer(data.root)
     denorm = Denormalizer(norm.mean, norm.std).to(fabric.device)
-    loop = StageLoop(fabric, run, "generator", st, {"generator": generator, "critic": critic},
-                     {"generator": opt_g, "critic": opt_d})  # fmt: skip
+    loop = StageLoop(
+        fabric,
+        run,
+        "generator",
+        st,
+        {"generator": generator, "critic": critic},
+        {"generator": opt_g, "critic": opt_d},
+    )
     if resume:
         loop.try_resume()
     m = cfg.data.seed_frames
     step = GeneratorStep(fabric, generator, gen_w, critic, critic_w, opt_g, opt_d, denorm, cfg)
 
     def train_step(batch, state):
-        gan_on = (lw.gan > 0 and state.epoch >= tc.gan_warmup_epochs
-                  and state.step % max(1, tc.gan_every) == 0)  # fmt: skip
+        gan_on = (
+            lw.gan > 0
+            and state.epoch >= tc.gan_warmup_epochs
+            and state.step % max(1, tc.gan_every) == 0
+        )
         return step(batch, gan_on)
 
     val_loaders = data.val_batches(st)
@@ -108,18 +127,32 @@ def run_generator_stage(fabric, run: RunDir, data: TrainingData, cfg: Experiment
             out = gen_w(GeneratorInputs.from_batch(batch, m))
             terms = generator_losses(out, batch, denorm, cfg)
             gen_only = slice(m, None)
-            rec_gen = joint_huber(out.motion[:, gen_only], batch.motion[:, gen_only],
-                                  UPPER_BODY.parts, lw.hand_weight, lw.huber_delta)  # fmt: skip
-            return {"loss": terms["regression"], "regression_generated": rec_gen,
-                    "position": terms["position"], "total": terms["total"]}  # fmt: skip
+            rec_gen = joint_huber(
+                out.motion[:, gen_only],
+                batch.motion[:, gen_only],
+                UPPER_BODY.parts,
+                lw.hand_weight,
+                lw.huber_delta,
+            )
+            return {
+                "loss": terms["regression"],
+                "regression_generated": rec_gen,
+                "position": terms["position"],
+                "total": terms["total"],
+            }
 
         return per_corpus_mean(fn, val_loaders, st.val_batches, fabric.device)
 
     def on_epoch_start(epoch: int) -> None:
         generator.set_dropout(dropout_at(cfg, epoch))
 
-    loop.fit(lambda e, s: data.train_loader(st, e, s), data.steps_per_epoch(st), train_step,
-             validate, on_epoch_start)  # fmt: skip
+    loop.fit(
+        lambda e, s: data.train_loader(st, e, s),
+        data.steps_per_epoch(st),
+        train_step,
+        validate,
+        on_epoch_start,
+    )
     loop.restore_best()
     loop.write_rank_record(data.consumed)
     if fabric.global_rank == 0:
@@ -150,8 +183,18 @@ class GeneratorStep:
         cfg: experiment config (loss weights, seed frames, grad clip, critic steps).
     """
 
-    def __init__(self, fabric, generator, gen_w, critic, critic_w, opt_g, opt_d,
-                 denorm: Denormalizer, cfg: ExperimentConfig) -> None:  # fmt: skip
+    def __init__(
+        self,
+        fabric,
+        generator,
+        gen_w,
+        critic,
+        critic_w,
+        opt_g,
+        opt_d,
+        denorm: Denormalizer,
+        cfg: ExperimentConfig,
+    ) -> None:
         self.fabric, self.generator, self.gen_w = fabric, generator, gen_w
         self.critic, self.critic_w = critic, critic_w
         self.opt_g, self.opt_d = opt_g, opt_d
@@ -169,11 +212,13 @@ class GeneratorStep:
         scores = self.critic_w(both, rep(cond.audio), rep(cond.text), rep(cond.labels))
         real_s, fake_s = scores.chunk(2)
         loss = critic_loss(real_s, fake_s) + wgan_div_penalty(
-            real_s, real, fake_s, fake, lw.penalty_k, lw.penalty_p)  # fmt: skip
+            real_s, real, fake_s, fake, lw.penalty_k, lw.penalty_p
+        )
         self.opt_d.zero_grad(set_to_none=True)
         self.fabric.backward(loss)
-        self.critic_skipped += not clip_and_step(self.fabric, self.opt_d, [self.critic_w],
-                                                 st.grad_clip)  # fmt: skip
+        self.critic_skipped += not clip_and_step(
+            self.fabric, self.opt_d, [self.critic_w], st.grad_clip
+        )
         return float(loss.detach())
 
     def __call__(self, batch, gan_on: bool) -> dict[str, float]:
@@ -199,8 +244,9 @@ class GeneratorStep:
             metrics["adversarial"] = float(adv.detach())
         self.opt_g.zero_grad(set_to_none=True)
         self.fabric.backward(loss)
-        self.generator_skipped += not clip_and_step(self.fabric, self.opt_g, [self.gen_w],
-                                                    cfg.train.generator.grad_clip)  # fmt: skip
+        self.generator_skipped += not clip_and_step(
+            self.fabric, self.opt_g, [self.gen_w], cfg.train.generator.grad_clip
+        )
         metrics["loss"] = float(loss.detach())
         metrics["skipped_critic_updates"] = float(self.critic_skipped)
         metrics["skipped_generator_updates"] = float(self.generator_skipped)

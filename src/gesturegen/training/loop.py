@@ -103,9 +103,15 @@ class StageLoop:
         optimizers: optimisers by name.
     """
 
-    def __init__(self, fabric, run: RunDir, stage: str, cfg: StageConfig,
-                 modules: dict[str, torch.nn.Module],
-                 optimizers: dict[str, torch.optim.Optimizer]):  # fmt: skip
+    def __init__(
+        self,
+        fabric,
+        run: RunDir,
+        stage: str,
+        cfg: StageConfig,
+        modules: dict[str, torch.nn.Module],
+        optimizers: dict[str, torch.optim.Optimizer],
+    ):
         self.fabric = fabric
         self.run = run
         self.stage = stage
@@ -123,9 +129,14 @@ class StageLoop:
     def _snapshot(self, rng_per_rank: list[dict]) -> dict:
         s = self.state
         return {
-            "loop": {"epoch": s.epoch, "batch_in_epoch": s.batch_in_epoch, "step": s.step,
-                     "best_val": s.best_val, "best_epoch": s.best_epoch,
-                     "bad_epochs": s.bad_epochs},
+            "loop": {
+                "epoch": s.epoch,
+                "batch_in_epoch": s.batch_in_epoch,
+                "step": s.step,
+                "best_val": s.best_val,
+                "best_epoch": s.best_epoch,
+                "bad_epochs": s.bad_epochs,
+            },
             "history": [{k: float(v) for k, v in h.items()} for h in s.history],
             "modules": {k: self._raw(m).state_dict() for k, m in self.modules.items()},
             "optimizers": {k: o.state_dict() for k, o in self.optimizers.items()},
@@ -133,7 +144,7 @@ class StageLoop:
             "torch_rng": rng_per_rank[0]["torch"],
             "python_rng": rng_per_rank[0]["python"],
             "rng_per_rank": rng_per_rank,
-        }  # fmt: skip
+        }
 
     def _gather_rng(self) -> list[dict]:
         """The RNG states of every rank, in rank order (collective under DDP)."""
@@ -160,25 +171,39 @@ class StageLoop:
             return False
         loop = snap["loop"]
         self.state = LoopState(
-            epoch=int(loop["epoch"]), batch_in_epoch=int(loop["batch_in_epoch"]),
-            step=int(loop["step"]), best_val=float(loop["best_val"]),
-            best_epoch=int(loop["best_epoch"]), bad_epochs=int(loop["bad_epochs"]),
+            epoch=int(loop["epoch"]),
+            batch_in_epoch=int(loop["batch_in_epoch"]),
+            step=int(loop["step"]),
+            best_val=float(loop["best_val"]),
+            best_epoch=int(loop["best_epoch"]),
+            bad_epochs=int(loop["bad_epochs"]),
             history=list(snap.get("history", [])),
-        )  # fmt: skip
+        )
         for k, m in self.modules.items():
             self._raw(m).load_state_dict(snap["modules"][k])
         for k, o in self.optimizers.items():
             o.load_state_dict(snap["optimizers"][k])
         self._best_modules = snap.get("best_modules") or None
-        per_rank = snap.get("rng_per_rank") or [{"torch": snap["torch_rng"],
-                                                 "python": snap["python_rng"]}]  # fmt: skip
+        per_rank = snap.get("rng_per_rank") or [
+            {"torch": snap["torch_rng"], "python": snap["python_rng"]}
+        ]
         rank = self.fabric.global_rank
         if len(per_rank) != self.fabric.world_size:
-            log.warning("%s: checkpoint has RNG states of %d ranks, running %d; resume is not "
-                        "bitwise exact", self.stage, len(per_rank), self.fabric.world_size)  # fmt: skip
+            log.warning(
+                "%s: checkpoint has RNG states of %d ranks, running %d; resume is not "
+                "bitwise exact",
+                self.stage,
+                len(per_rank),
+                self.fabric.world_size,
+            )
         self._rng_to_restore = per_rank[rank % len(per_rank)]
-        log.info("%s: resumed at epoch %d, batch %d, step %d", self.stage, self.state.epoch,
-                 self.state.batch_in_epoch, self.state.step)  # fmt: skip
+        log.info(
+            "%s: resumed at epoch %d, batch %d, step %d",
+            self.stage,
+            self.state.epoch,
+            self.state.batch_in_epoch,
+            self.state.step,
+        )
         return True
 
     def _restore_rng(self) -> None:
@@ -201,18 +226,28 @@ class StageLoop:
         rank = self.fabric.global_rank
         idx = [int(i) for i in consumed]
         record = {
-            "stage": self.stage, "rank": rank, "world_size": self.fabric.world_size,
-            "step": self.state.step, "indices": idx,
+            "stage": self.stage,
+            "rank": rank,
+            "world_size": self.fabric.world_size,
+            "step": self.state.step,
+            "indices": idx,
             "indices_sha1": hashlib.sha1(np.asarray(idx, np.int64).tobytes()).hexdigest(),
             "trainable_sha1": _digest(
-                (f"{k}.{n}", p) for k, m in self.modules.items()
-                for n, p in self._raw(m).named_parameters() if p.requires_grad),
+                (f"{k}.{n}", p)
+                for k, m in self.modules.items()
+                for n, p in self._raw(m).named_parameters()
+                if p.requires_grad
+            ),
             "buffers_sha1": _digest(
-                (f"{k}.{n}", b) for k, m in self.modules.items()
-                for n, b in self._raw(m).named_buffers()),
-            "per_module": {k: _digest((n, p) for n, p in self._raw(m).named_parameters()
-                                      if p.requires_grad) for k, m in self.modules.items()},
-        }  # fmt: skip
+                (f"{k}.{n}", b)
+                for k, m in self.modules.items()
+                for n, b in self._raw(m).named_buffers()
+            ),
+            "per_module": {
+                k: _digest((n, p) for n, p in self._raw(m).named_parameters() if p.requires_grad)
+                for k, m in self.modules.items()
+            },
+        }
         path = self.run.root / "ranks" / f"{self.stage}.rank{rank}.json"
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.name}.tmp")
@@ -243,7 +278,8 @@ class StageLoop:
             steps_in_epoch = min(steps_in_epoch, cfg.steps_per_epoch)
         # a resumed stage that already reached max_steps or early stopping does nothing more
         stop = bool(cfg.max_steps and s.step >= cfg.max_steps) or bool(
-            cfg.patience and s.bad_epochs >= cfg.patience)  # fmt: skip
+            cfg.patience and s.bad_epochs >= cfg.patience
+        )
         while s.epoch < cfg.epochs and not stop:
             if on_epoch_start is not None:
                 on_epoch_start(s.epoch)
@@ -251,9 +287,14 @@ class StageLoop:
                 m.train()
             batches = iter(make_batches(s.epoch, s.batch_in_epoch))
             self._restore_rng()  # after the iterator exists, so resumed RNG streams match
-            bar = tqdm(total=steps_in_epoch, initial=s.batch_in_epoch, leave=False,
-                       desc=f"{self.stage} epoch {s.epoch + 1}/{cfg.epochs}",
-                       disable=not self.is_main, dynamic_ncols=True)  # fmt: skip
+            bar = tqdm(
+                total=steps_in_epoch,
+                initial=s.batch_in_epoch,
+                leave=False,
+                desc=f"{self.stage} epoch {s.epoch + 1}/{cfg.epochs}",
+                disable=not self.is_main,
+                dynamic_ncols=True,
+            )
             t0 = time.perf_counter()
             while s.batch_in_epoch < steps_in_epoch:
                 try:
@@ -283,24 +324,38 @@ class StageLoop:
             if self.fabric.world_size > 1:  # one decision for all ranks (rank 0's numbers)
                 val = self.fabric.broadcast(val, src=0)
             val_loss = float(val.get("val_loss", math.nan))
-            summary = {"epoch": s.epoch, "val_loss": val_loss,
-                       "seconds": time.perf_counter() - t0, **val}  # fmt: skip
+            summary = {
+                "epoch": s.epoch,
+                "val_loss": val_loss,
+                "seconds": time.perf_counter() - t0,
+                **val,
+            }
             s.history.append(summary)
             self.logger.log(s.step, s.epoch, {f"val/{k}": v for k, v in val.items()})
             if self.is_main:
-                log.info("%s epoch %d/%d: %s", self.stage, s.epoch + 1, cfg.epochs,
-                         ", ".join(f"{k} {v:.4g}" for k, v in val.items()))  # fmt: skip
+                log.info(
+                    "%s epoch %d/%d: %s",
+                    self.stage,
+                    s.epoch + 1,
+                    cfg.epochs,
+                    ", ".join(f"{k} {v:.4g}" for k, v in val.items()),
+                )
             if val_loss < s.best_val - 1e-9 or math.isnan(s.best_val):
                 s.best_val, s.best_epoch, s.bad_epochs = val_loss, s.epoch, 0
-                self._best_modules = {k: copy.deepcopy(self._raw(m).state_dict())
-                                      for k, m in self.modules.items()}  # fmt: skip
+                self._best_modules = {
+                    k: copy.deepcopy(self._raw(m).state_dict()) for k, m in self.modules.items()
+                }
             else:
                 s.bad_epochs += 1
             s.epoch += 1
             s.batch_in_epoch = 0
             if cfg.patience and s.bad_epochs >= cfg.patience:
-                log.info("%s: early stopping after %d epochs without improvement (best epoch %d)",
-                         self.stage, s.bad_epochs, s.best_epoch + 1)  # fmt: skip
+                log.info(
+                    "%s: early stopping after %d epochs without improvement (best epoch %d)",
+                    self.stage,
+                    s.bad_epochs,
+                    s.best_epoch + 1,
+                )
                 stop = True
             if cfg.max_steps and s.step >= cfg.max_steps:
                 stop = True
@@ -318,8 +373,11 @@ class StageLoop:
     @property
     def finished(self) -> bool:
         s, cfg = self.state, self.cfg
-        return (s.epoch >= cfg.epochs or (cfg.patience and s.bad_epochs >= cfg.patience)
-                or bool(cfg.max_steps and s.step >= cfg.max_steps))  # fmt: skip
+        return (
+            s.epoch >= cfg.epochs
+            or (cfg.patience and s.bad_epochs >= cfg.patience)
+            or bool(cfg.max_steps and s.step >= cfg.max_steps)
+        )
 
 
 def _digest(named_tensors: Iterable[tuple[str, torch.Tensor]]) -> str:
@@ -337,9 +395,13 @@ def _rng_state() -> dict:
     state = {
         "torch": torch.get_rng_state(),
         "python": list(_flatten_py_state(random.getstate())),
-        "numpy": {"keys": torch.from_numpy(np_state[1].astype(np.int64)), "pos": int(np_state[2]),
-                  "has_gauss": int(np_state[3]), "gauss": float(np_state[4])},
-    }  # fmt: skip
+        "numpy": {
+            "keys": torch.from_numpy(np_state[1].astype(np.int64)),
+            "pos": int(np_state[2]),
+            "has_gauss": int(np_state[3]),
+            "gauss": float(np_state[4]),
+        },
+    }
     if torch.cuda.is_available() and torch.cuda.is_initialized():
         state["cuda"] = torch.cuda.get_rng_state()
     return state

@@ -40,14 +40,20 @@ def stages_for(name: str, cfg: ExperimentConfig) -> list[str]:
     return [name]
 
 
-def train(run_dir: str | Path, data_dir: str | Path, cfg: ExperimentConfig, stage: str = "all",
-          resume: bool = False) -> dict:  # fmt: skip
+def train(
+    run_dir: str | Path,
+    data_dir: str | Path,
+    cfg: ExperimentConfig,
+    stage: str = "all",
+    resume: bool = False,
+) -> dict:
     """Train ``stage`` (or all stages) into ``run_dir``; returns per-stage summaries."""
     from gesturegen.runtime import seed_everything
 
     fabric = make_fabric(cfg.train)
-    data = TrainingData.open(data_dir, cfg, fabric.global_rank, fabric.world_size,
-                             record=recording_ranks())  # fmt: skip
+    data = TrainingData.open(
+        data_dir, cfg, fabric.global_rank, fabric.world_size, record=recording_ranks()
+    )
     run = RunDir(run_dir)
     if fabric.global_rank == 0:
         run.initialise(cfg, data_dir, data.dims())
@@ -74,6 +80,8 @@ def _finished(run: RunDir, stage: str, cfg: ExperimentConfig) -> bool:
     if not info or not run.state_path(stage).is_file():
         return False
     st = getattr(cfg.train, stage)
-    return (int(info.get("epochs", 0)) >= st.epochs
-            or bool(st.patience and int(info.get("bad_epochs", 0)) >= st.patience)
-            or bool(st.max_steps and int(info.get("step", 0)) >= st.max_steps))  # fmt: skip
+    return (
+        int(info.get("epochs", 0)) >= st.epochs
+        or bool(st.patience and int(info.get("bad_epochs", 0)) >= st.patience)
+        or bool(st.max_steps and int(info.get("step", 0)) >= st.max_steps)
+    )

@@ -45,24 +45,91 @@ class AlignmentError(UserError):
 # ----------------------------------------------------------------------------- pronunciations
 
 _LETTERS = {
-    "a": "EY", "b": "B IY", "c": "S IY", "d": "D IY", "e": "IY", "f": "EH F", "g": "JH IY",
-    "h": "EY CH", "i": "AY", "j": "JH EY", "k": "K EY", "l": "EH L", "m": "EH M", "n": "EH N",
-    "o": "OW", "p": "P IY", "q": "K Y UW", "r": "AA R", "s": "EH S", "t": "T IY", "u": "Y UW",
-    "v": "V IY", "w": "D AH B AH L Y UW", "x": "EH K S", "y": "W AY", "z": "Z IY",
-}  # fmt: skip
+    "a": "EY",
+    "b": "B IY",
+    "c": "S IY",
+    "d": "D IY",
+    "e": "IY",
+    "f": "EH F",
+    "g": "JH IY",
+    "h": "EY CH",
+    "i": "AY",
+    "j": "JH EY",
+    "k": "K EY",
+    "l": "EH L",
+    "m": "EH M",
+    "n": "EH N",
+    "o": "OW",
+    "p": "P IY",
+    "q": "K Y UW",
+    "r": "AA R",
+    "s": "EH S",
+    "t": "T IY",
+    "u": "Y UW",
+    "v": "V IY",
+    "w": "D AH B AH L Y UW",
+    "x": "EH K S",
+    "y": "W AY",
+    "z": "Z IY",
+}
 _GRAPHEMES = [
-    ("tch", "CH"), ("igh", "AY"), ("sch", "S K"), ("ch", "CH"), ("sh", "SH"), ("th", "TH"),
-    ("ph", "F"), ("ng", "NG"), ("ck", "K"), ("qu", "K W"), ("wh", "W"), ("kn", "N"),
-    ("ee", "IY"), ("ea", "IY"), ("oo", "UW"), ("ai", "EY"), ("ay", "EY"), ("ou", "AW"),
-    ("ow", "OW"), ("oi", "OY"), ("oy", "OY"), ("au", "AO"), ("aw", "AO"), ("ie", "IY"),
-    ("ei", "EY"), ("ey", "EY"), ("ue", "UW"), ("ew", "UW"),
-    ("a", "AE"), ("b", "B"), ("d", "D"), ("e", "EH"), ("f", "F"), ("g", "G"), ("h", "HH"),
-    ("i", "IH"), ("j", "JH"), ("k", "K"), ("l", "L"), ("m", "M"), ("n", "N"), ("o", "AA"),
-    ("p", "P"), ("q", "K"), ("r", "R"), ("s", "S"), ("t", "T"), ("u", "AH"), ("v", "V"),
-    ("w", "W"), ("x", "K S"), ("z", "Z"),
-]  # fmt: skip
-_ONES = ("zero one two three four five six seven eight nine ten eleven twelve thirteen "
-         "fourteen fifteen sixteen seventeen eighteen nineteen").split()  # fmt: skip
+    ("tch", "CH"),
+    ("igh", "AY"),
+    ("sch", "S K"),
+    ("ch", "CH"),
+    ("sh", "SH"),
+    ("th", "TH"),
+    ("ph", "F"),
+    ("ng", "NG"),
+    ("ck", "K"),
+    ("qu", "K W"),
+    ("wh", "W"),
+    ("kn", "N"),
+    ("ee", "IY"),
+    ("ea", "IY"),
+    ("oo", "UW"),
+    ("ai", "EY"),
+    ("ay", "EY"),
+    ("ou", "AW"),
+    ("ow", "OW"),
+    ("oi", "OY"),
+    ("oy", "OY"),
+    ("au", "AO"),
+    ("aw", "AO"),
+    ("ie", "IY"),
+    ("ei", "EY"),
+    ("ey", "EY"),
+    ("ue", "UW"),
+    ("ew", "UW"),
+    ("a", "AE"),
+    ("b", "B"),
+    ("d", "D"),
+    ("e", "EH"),
+    ("f", "F"),
+    ("g", "G"),
+    ("h", "HH"),
+    ("i", "IH"),
+    ("j", "JH"),
+    ("k", "K"),
+    ("l", "L"),
+    ("m", "M"),
+    ("n", "N"),
+    ("o", "AA"),
+    ("p", "P"),
+    ("q", "K"),
+    ("r", "R"),
+    ("s", "S"),
+    ("t", "T"),
+    ("u", "AH"),
+    ("v", "V"),
+    ("w", "W"),
+    ("x", "K S"),
+    ("z", "Z"),
+]
+_ONES = (
+    "zero one two three four five six seven eight nine ten eleven twelve thirteen "
+    "fourteen fifteen sixteen seventeen eighteen nineteen"
+).split()
 _TENS = "_ _ twenty thirty forty fifty sixty seventy eighty ninety".split()
 
 
@@ -226,8 +293,10 @@ def align_transcript(
     segs = [s for s in segs if not s[0].startswith(("<", "["))]
     if [s[0] for s in segs] != [k for k, _ in tokens]:
         raise AlignmentError(f"no alignment found ({len(segs)} of {len(tokens)} words placed)")
-    return [WordTiming(offset + a / frate, offset + (b + 1) / frate, normalize_word(raw) or key)
-            for (key, a, b), (_, raw) in zip(segs, tokens)]  # fmt: skip
+    return [
+        WordTiming(offset + a / frate, offset + (b + 1) / frate, normalize_word(raw) or key)
+        for (key, a, b), (_, raw) in zip(segs, tokens)
+    ]
 
 
 def align_sentences(

@@ -63,8 +63,7 @@ def load_smplx_motion(
         raise UserError(f"{path}: unreadable npz ({exc})") from None
     n_joints = len(SMPLX_JOINT_NAMES)
     if poses.ndim != 2 or poses.shape[1] % 3 or poses.shape[1] // 3 > n_joints:
-        raise UserError(f"{path}: poses must be (T, 3 * J) with J <= {n_joints}, "
-                        f"got {poses.shape}")  # fmt: skip
+        raise UserError(f"{path}: poses must be (T, 3 * J) with J <= {n_joints}, got {poses.shape}")
     if poses.shape[0] < 2:
         raise UserError(f"{path}: fewer than 2 frames")
     if trans is not None and trans.shape != (poses.shape[0], 3):
@@ -113,9 +112,18 @@ def import_beat2(
         )
 
     return import_motion_files(
-        src, out, suffix=".npz", desc="import beat", load=load,
-        side_folders=lambda p: [p.parent, p.parent.parent / "wave16k",
-                                p.parent.parent / "textgrid"],
+        src,
+        out,
+        suffix=".npz",
+        desc="import beat",
+        load=load,
+        side_folders=lambda p: [
+            p.parent,
+            p.parent.parent / "wave16k",
+            p.parent.parent / "textgrid",
+        ],
         speaker_of=lambda p: speaker or beat_speaker(p.stem),
-        corpus=corpus, split_seed=split_seed, progress=progress,
-    )  # fmt: skip
+        corpus=corpus,
+        split_seed=split_seed,
+        progress=progress,
+    )

@@ -99,8 +99,14 @@ def import_bvh(
         return positions, conf, fps, {"joint_map": jmap.name}
 
     return import_motion_files(
-        src, out, suffix=".bvh", desc="import bvh", load=load,
+        src,
+        out,
+        suffix=".bvh",
+        desc="import bvh",
+        load=load,
         side_folders=lambda p: [p.parent],
         speaker_of=lambda p: speaker or p.parent.name or "unknown",
-        corpus=corpus, split_seed=split_seed, progress=progress,
-    )  # fmt: skip
+        corpus=corpus,
+        split_seed=split_seed,
+        progress=progress,
+    )

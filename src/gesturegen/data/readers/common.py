@@ -103,8 +103,23 @@ def _ffmpeg_audio(path: Path, sample_rate: int) -> np.ndarray:
     fd, tmp = tempfile.mkstemp(suffix=".wav")
     os.close(fd)
     try:
-        cmd = [exe, "-nostdin", "-v", "error", "-y", "-i", str(path), "-vn", "-ac", "1",
-               "-ar", str(sample_rate), "-f", "wav", tmp]  # fmt: skip
+        cmd = [
+            exe,
+            "-nostdin",
+            "-v",
+            "error",
+            "-y",
+            "-i",
+            str(path),
+            "-vn",
+            "-ac",
+            "1",
+            "-ar",
+            str(sample_rate),
+            "-f",
+            "wav",
+            tmp,
+        ]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             msg = (proc.stderr.strip().splitlines() or ["ffmpeg failed"])[-1]
@@ -159,8 +174,10 @@ def fit_audio(
     motion_s = (n_frames - 1) / fps
     if len(audio) / sample_rate - motion_s > 0.5:
         if report is not None:
-            report.note(f"{what}: audio ({len(audio) / sample_rate:.2f} s) cut to the motion's "
-                        f"{n_frames / fps:.2f} s")  # fmt: skip
+            report.note(
+                f"{what}: audio ({len(audio) / sample_rate:.2f} s) cut to the motion's "
+                f"{n_frames / fps:.2f} s"
+            )
         audio = audio[:n_motion]
     return audio
 
@@ -272,8 +289,13 @@ def assign_splits(
         if cid in existing:
             by_rec.setdefault(rec, existing[cid])
     new = [c for c in clip_recordings if c not in splits]
-    undecided = sorted({clip_recordings[c] for c in new if clip_recordings[c] not in by_rec
-                        and not (given and c in given)})  # fmt: skip
+    undecided = sorted(
+        {
+            clip_recordings[c]
+            for c in new
+            if clip_recordings[c] not in by_rec and not (given and c in given)
+        }
+    )
     drawn = draw_splits(undecided, seed, ratios)
     for cid in new:
         rec = clip_recordings[cid]
@@ -336,16 +358,28 @@ def import_motion_files(
             audio = load_audio_file(audio_path) if audio_path else None
             audio = fit_audio(audio, n_frames, fps, SAMPLE_RATE, report, cid)
             words, words_path = read_side_words(path.stem, folders)
-            words = clip_words(words, max(len(audio) / SAMPLE_RATE, (n_frames - 1) / fps),
-                               report, cid)  # fmt: skip
+            words = clip_words(
+                words, max(len(audio) / SAMPLE_RATE, (n_frames - 1) / fps), report, cid
+            )
             clip = Clip(
-                clip_id=cid, positions=positions, fps=fps, audio=audio, sample_rate=SAMPLE_RATE,
-                words=words, labels=None, speaker=speaker_of(path), corpus=corpus,
-                language="en", confidence=conf,
-                extra_meta={"source": path.name,
-                            "audio": audio_path.name if audio_path else "silence",
-                            "words": words_path.name if words_path else None, **extra},
-            )  # fmt: skip
+                clip_id=cid,
+                positions=positions,
+                fps=fps,
+                audio=audio,
+                sample_rate=SAMPLE_RATE,
+                words=words,
+                labels=None,
+                speaker=speaker_of(path),
+                corpus=corpus,
+                language="en",
+                confidence=conf,
+                extra_meta={
+                    "source": path.name,
+                    "audio": audio_path.name if audio_path else "silence",
+                    "words": words_path.name if words_path else None,
+                    **extra,
+                },
+            )
             validate_clip(clip, out / cid)
         except (UserError, ValueError) as exc:
             report.skip(path.name, str(exc))

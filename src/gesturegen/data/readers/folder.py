@@ -63,8 +63,11 @@ def is_corpus_folder(path: Path) -> bool:
     """True for a corpus folder: ``splits.json`` or a clip folder with meta.json + motion.npz."""
     if (path / "splits.json").is_file():
         return True
-    return any((d / "meta.json").is_file() and (d / "motion.npz").is_file()
-               for d in path.iterdir() if d.is_dir())  # fmt: skip
+    return any(
+        (d / "meta.json").is_file() and (d / "motion.npz").is_file()
+        for d in path.iterdir()
+        if d.is_dir()
+    )
 
 
 def _resample_clip(clip: Clip, fps_out: float | None) -> Clip:
@@ -146,8 +149,9 @@ def _load_motion(path: Path, fps_out: float | None):
 
         return load_smplx_motion(path, fps_out)
     if positions.ndim != 3 or positions.shape[1:] != (UPPER_BODY.n_joints, 3):
-        raise UserError(f"{path}: positions must be (T, {UPPER_BODY.n_joints}, 3), "
-                        f"got {positions.shape}")  # fmt: skip
+        raise UserError(
+            f"{path}: positions must be (T, {UPPER_BODY.n_joints}, 3), got {positions.shape}"
+        )
     if fps_out and abs(fps - fps_out) > 1e-9:
         positions = resample(positions, fps, fps_out)
         conf = resample(conf, fps, fps_out) if conf is not None else None
@@ -160,8 +164,9 @@ def _import_generic(src, out, fps_out, speaker, split_seed, corpus, progress) ->
 
     report = ImportReport()
     recordings: dict[str, str] = {}
-    for name, files in tqdm(_generic_items(src), desc="import folder", unit="clip",
-                            disable=not progress):  # fmt: skip
+    for name, files in tqdm(
+        _generic_items(src), desc="import folder", unit="clip", disable=not progress
+    ):
         cid = sanitize_id(name)
         labels_file = _pick(files, ("labels.tsv",))
         meta_file = _pick(files, ("meta.json",))
@@ -180,20 +185,32 @@ def _import_generic(src, out, fps_out, speaker, split_seed, corpus, progress) ->
             audio = fit_audio(audio, len(positions), fps, SAMPLE_RATE, report, cid)
             words_file = _pick(words_files, _WORD_EXTS)
             words = read_word_timings(words_file) if words_file else []
-            words = clip_words(words, max(len(audio) / SAMPLE_RATE, (len(positions) - 1) / fps),
-                               report, cid)  # fmt: skip
+            words = clip_words(
+                words, max(len(audio) / SAMPLE_RATE, (len(positions) - 1) / fps), report, cid
+            )
             labels = read_label_intervals(labels_file) if labels_file else None
-            extra = {k: v for k, v in meta.items()
-                     if k not in ("speaker", "corpus", "language", "annotated")}  # fmt: skip
-            extra.update({"source": motion.name,
-                          "audio": audio_file.name if audio_file else "silence"})  # fmt: skip
+            extra = {
+                k: v
+                for k, v in meta.items()
+                if k not in ("speaker", "corpus", "language", "annotated")
+            }
+            extra.update(
+                {"source": motion.name, "audio": audio_file.name if audio_file else "silence"}
+            )
             clip = Clip(
-                clip_id=cid, positions=positions, fps=fps, audio=audio, sample_rate=SAMPLE_RATE,
-                words=words, labels=labels,
+                clip_id=cid,
+                positions=positions,
+                fps=fps,
+                audio=audio,
+                sample_rate=SAMPLE_RATE,
+                words=words,
+                labels=labels,
                 speaker=str(speaker or meta.get("speaker") or src.name or "unknown"),
-                corpus=str(meta.get("corpus", corpus)), language=str(meta.get("language", "en")),
-                confidence=conf, extra_meta=extra,
-            )  # fmt: skip
+                corpus=str(meta.get("corpus", corpus)),
+                language=str(meta.get("language", "en")),
+                confidence=conf,
+                extra_meta=extra,
+            )
             validate_clip(clip, out / cid)
         except (ClipError, UserError, ValueError, json.JSONDecodeError) as exc:
             report.skip(name, str(exc))

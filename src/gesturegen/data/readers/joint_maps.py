@@ -32,8 +32,16 @@ from gesturegen.errors import UserError
 from gesturegen.skeleton import NECK, UPPER_BODY, positions_to_directions, rebone, template_pose
 
 _EPS = 1e-8
-REQUIRED = ("pelvis", "neck", "left_shoulder", "right_shoulder", "left_elbow", "right_elbow",
-            "left_wrist", "right_wrist")  # fmt: skip
+REQUIRED = (
+    "pelvis",
+    "neck",
+    "left_shoulder",
+    "right_shoulder",
+    "left_elbow",
+    "right_elbow",
+    "left_wrist",
+    "right_wrist",
+)
 """Our joints every map must provide (the facing and the arms come from them)."""
 
 _FINGERS = ("thumb", "index", "middle", "ring", "pinky")
@@ -114,14 +122,14 @@ CMU = JointMap(
         ),
         "left_middle_1": ("LFingers",),
         "right_middle_1": ("RFingers",),
-    },  # fmt: skip
+    },
     head="Head",
     guides=(
         _head_guide("Neck", "Head"),
         *_hand_guides(
             {"left": ("LeftHand", "LFingers"), "right": ("RightHand", "RFingers")}, "middle_1"
         ),
-    ),  # fmt: skip
+    ),
 )
 """CMU mocap BVH (31 joints). Its hand is a wrist plus one finger segment (``LFingers``) and a
 thumb joint at the wrist (no direction): the template hand is turned with the wrist ->
@@ -138,7 +146,7 @@ BANDAI = JointMap(
             {"left": "L", "right": "R"},
             {"shoulder": "UpperArm", "elbow": "LowerArm", "wrist": "Hand"},
         ),
-    },  # fmt: skip
+    },
     head="Head",
     guides=(_head_guide("Neck", "Head"),),
 )
@@ -156,28 +164,55 @@ MIXAMO = JointMap(
             {"left": "Left", "right": "Right"},
             {"shoulder": "Arm", "elbow": "ForeArm", "wrist": "Hand", **_MIXAMO_FINGERS},
         ),
-    },  # fmt: skip
+    },
     head="Head",
     guides=(_head_guide("Neck", "Head"),),
 )
 """Mixamo-style BVH (``mixamorig:`` prefixes ignored), fingers included."""
 
 SMPLX_JOINT_NAMES = (
-    "pelvis", "left_hip", "right_hip", "spine1", "left_knee", "right_knee", "spine2",
-    "left_ankle", "right_ankle", "spine3", "left_foot", "right_foot", "neck", "left_collar",
-    "right_collar", "head", "left_shoulder", "right_shoulder", "left_elbow", "right_elbow",
-    "left_wrist", "right_wrist", "jaw", "left_eye_smplhf", "right_eye_smplhf",
-    *(f"{s}_{f}{k}" for s in ("left", "right")
-      for f in ("index", "middle", "pinky", "ring", "thumb") for k in (1, 2, 3)),
-)  # fmt: skip
+    "pelvis",
+    "left_hip",
+    "right_hip",
+    "spine1",
+    "left_knee",
+    "right_knee",
+    "spine2",
+    "left_ankle",
+    "right_ankle",
+    "spine3",
+    "left_foot",
+    "right_foot",
+    "neck",
+    "left_collar",
+    "right_collar",
+    "head",
+    "left_shoulder",
+    "right_shoulder",
+    "left_elbow",
+    "right_elbow",
+    "left_wrist",
+    "right_wrist",
+    "jaw",
+    "left_eye_smplhf",
+    "right_eye_smplhf",
+    *(
+        f"{s}_{f}{k}"
+        for s in ("left", "right")
+        for f in ("index", "middle", "pinky", "ring", "thumb")
+        for k in (1, 2, 3)
+    ),
+)
 """The 55 SMPL-X joints in model order (BEAT2 ``poses`` is ``(T, 55 * 3)`` in this order)."""
 
 
 def _smplx_joints() -> dict[str, tuple[str, ...]]:
     out: dict[str, tuple[str, ...]] = {
-        "pelvis": ("pelvis",), "spine": ("spine2",), "neck": ("neck",),
+        "pelvis": ("pelvis",),
+        "spine": ("spine2",),
+        "neck": ("neck",),
         "nose": ("left_eye_smplhf", "right_eye_smplhf"),
-    }  # fmt: skip
+    }
     for s in ("left", "right"):
         out[f"{s}_shoulder"] = (f"{s}_shoulder",)
         out[f"{s}_elbow"] = (f"{s}_elbow",)

@@ -100,8 +100,9 @@ def parse_lexicon(text: str, kind: str, language: str, where: str = "lexicon") -
     for cls, entries in (raw.get("groups") or {}).items():
         cls = str(cls)
         if cls != NONE_GROUP and cls not in names:
-            raise ValueError(f"{where}: group {cls!r} is not a {vocab} class "
-                             f"({', '.join(sorted(names))})")  # fmt: skip
+            raise ValueError(
+                f"{where}: group {cls!r} is not a {vocab} class ({', '.join(sorted(names))})"
+            )
         for entry in entries or []:
             entry = str(entry)
             if entry.startswith("*"):
@@ -127,8 +128,9 @@ def load_lexicon(kind: str, language: str = "de") -> Lexicon:
         raise ValueError(f"lexicon kind must be one of {KINDS}, got {kind!r}")
     if language not in LANGUAGES:
         raise ValueError(f"lexicon language must be one of {LANGUAGES}, got {language!r}")
-    return parse_lexicon(_lexicon_text(kind, language), kind, language,
-                         f"lexicon_{kind}_{language}.yaml")  # fmt: skip
+    return parse_lexicon(
+        _lexicon_text(kind, language), kind, language, f"lexicon_{kind}_{language}.yaml"
+    )
 
 
 def vote(found: Sequence[str]) -> str | None:

@@ -116,8 +116,10 @@ class TextFeatureExtractor:
         except (OSError, ValueError) as exc:
             raise UserError(f"{self.model_dir}: cannot load the text model ({exc})") from None
         if not getattr(self.tokenizer, "is_fast", False):
-            raise UserError(f"{self.model_dir}: word alignment needs a fast tokenizer "
-                            "(tokenizer.json or a vocab the fast tokenizer can read)")  # fmt: skip
+            raise UserError(
+                f"{self.model_dir}: word alignment needs a fast tokenizer "
+                "(tokenizer.json or a vocab the fast tokenizer can read)"
+            )
         self.model.eval().to(device)
         self.device = device
         self._torch = torch
@@ -266,6 +268,12 @@ class SpeechFeatureExtractor:
         t = np.arange(n_frames) / float(fps)
         if len(times) == 1:
             return np.repeat(states, n_frames, axis=0).astype(np.float32)
-        f = interp1d(times, states, axis=0, assume_sorted=True, bounds_error=False,
-                     fill_value=(states[0], states[-1]))  # fmt: skip
+        f = interp1d(
+            times,
+            states,
+            axis=0,
+            assume_sorted=True,
+            bounds_error=False,
+            fill_value=(states[0], states[-1]),
+        )
         return np.asarray(f(t), np.float32)

@@ -147,9 +147,12 @@ def resolve_tiers(names: Sequence[str]) -> SagaTiers:
     words = keys.get("rsform")
     english = next((n for n in names if n != words and _ENGLISH.search(n)), None)
     spoken = tuple(n for k, n in keys.items() if _SPOKEN_SEMANTIC.match(k))
-    gesture = {h: tuple(n for k, n in keys.items()
-                        if (m := _GESTURE_SEMANTIC.match(k)) and m.group(1) == h)
-               for h in ("left", "right")}  # fmt: skip
+    gesture = {
+        h: tuple(
+            n for k, n in keys.items() if (m := _GESTURE_SEMANTIC.match(k)) and m.group(1) == h
+        )
+        for h in ("left", "right")
+    }
     return SagaTiers(labels, words, english, spoken, gesture)
 
 
@@ -229,9 +232,11 @@ def group_sentences(
     for it in items:
         if not it[2].strip():
             continue
-        if cur and (it[0] - cur[-1][1] > max_gap_s
-                    or sum(len(c[2]) + 1 for c in cur) + len(it[2]) > max_chars
-                    or cur[-1][2].rstrip().endswith((".", "?", "!"))):  # fmt: skip
+        if cur and (
+            it[0] - cur[-1][1] > max_gap_s
+            or sum(len(c[2]) + 1 for c in cur) + len(it[2]) > max_chars
+            or cur[-1][2].rstrip().endswith((".", "?", "!"))
+        ):
             out.append((cur[0][0], cur[-1][1], " ".join(c[2].strip() for c in cur)))
             cur = []
         cur.append(it)
@@ -337,20 +342,26 @@ def _load_motion(rec: Path, stem: str, tracking_fps: float | None):
             raise UserError(f"{npy}: unreadable tracking array ({exc})") from None
         fps, where = float(tracking_fps), npy
     else:
-        raise UserError(f"{rec.parent / (stem + '.motion.npz')}: no keypoints for {rec.name} "
-                        f"(expected {stem}.motion.npz or {stem}.npy)")  # fmt: skip
+        raise UserError(
+            f"{rec.parent / (stem + '.motion.npz')}: no keypoints for {rec.name} "
+            f"(expected {stem}.motion.npz or {stem}.npy)"
+        )
     if positions.ndim != 3 or positions.shape[1:] != (UPPER_BODY.n_joints, 3):
-        raise UserError(f"{where}: positions must be (T, {UPPER_BODY.n_joints}, 3), "
-                        f"got {positions.shape}")  # fmt: skip
+        raise UserError(
+            f"{where}: positions must be (T, {UPPER_BODY.n_joints}, 3), got {positions.shape}"
+        )
     if conf is not None and conf.shape != positions.shape[:2]:
         raise UserError(f"{where}: confidence must be (T, {UPPER_BODY.n_joints})")
     return positions, conf, fps
 
 
 def _sentence_file(src_dir: Path, stem: str) -> Path | None:
-    for p in (src_dir / f"{stem}.en.txt", src_dir / f"{stem}.english.txt",
-              src_dir / "english" / f"{stem}.eaf.txt_converted.txt",
-              src_dir / "english" / f"{stem}.txt"):  # fmt: skip
+    for p in (
+        src_dir / f"{stem}.en.txt",
+        src_dir / f"{stem}.english.txt",
+        src_dir / "english" / f"{stem}.eaf.txt_converted.txt",
+        src_dir / "english" / f"{stem}.txt",
+    ):
         if p.is_file():
             return p
     return None
@@ -396,8 +407,9 @@ def read_saga_recording(
         raise UserError(f"{eaf_path}: unreadable ELAN file ({exc})") from None
     tiers = resolve_tiers(list(eaf.get_tier_names()))
     if not tiers.labels and not tiers.spoken_semantic and not any(tiers.gesture_semantic.values()):
-        raise UserError(f"{eaf_path}: no SaGA tiers found (tiers: "
-                        f"{', '.join(eaf.get_tier_names())})")  # fmt: skip
+        raise UserError(
+            f"{eaf_path}: no SaGA tiers found (tiers: {', '.join(eaf.get_tier_names())})"
+        )
 
     positions, conf, fps = _load_motion(eaf_path, stem, tracking_fps)
     if fps_out and abs(fps - fps_out) > 1e-9:
@@ -435,8 +447,10 @@ def read_saga_recording(
     elif transcript in ("de", "en"):
         language = transcript
         if language not in transcripts:
-            raise UserError(f"{eaf_path}: no {language!r} transcript (R.S.Form tier, an English "
-                            f"tier, {stem}.en.txt or a translator)")  # fmt: skip
+            raise UserError(
+                f"{eaf_path}: no {language!r} transcript (R.S.Form tier, an English "
+                f"tier, {stem}.en.txt or a translator)"
+            )
     else:
         raise UserError(f"transcript must be auto, de or en, got {transcript!r}")
 
@@ -445,13 +459,19 @@ def read_saga_recording(
     labels = encode_tier_labels(eaf, tiers, stats)
     lex_lang = "de" if "de" in transcripts else "en"
     spoken = [iv for t in tiers.spoken_semantic for iv in _intervals(eaf, t)]
-    gesture = {h: [iv for t in names for iv in _intervals(eaf, t)]
-               for h, names in tiers.gesture_semantic.items()}  # fmt: skip
-    derived, sem = derive_semantic_labels(transcripts.get(lex_lang, []), spoken, gesture,
-                                          lex_lang, window_s)  # fmt: skip
+    gesture = {
+        h: [iv for t in names for iv in _intervals(eaf, t)]
+        for h, names in tiers.gesture_semantic.items()
+    }
+    derived, sem = derive_semantic_labels(
+        transcripts.get(lex_lang, []), spoken, gesture, lex_lang, window_s
+    )
     stats.add(sem)
-    labels = [LabelInterval(iv.group, iv.start, min(iv.end, limit), iv.value)
-              for iv in labels + derived if iv.start < limit]  # fmt: skip
+    labels = [
+        LabelInterval(iv.group, iv.start, min(iv.end, limit), iv.value)
+        for iv in labels + derived
+        if iv.start < limit
+    ]
     labels.sort(key=lambda iv: (iv.group, iv.start))
 
     meta = {
@@ -463,11 +483,19 @@ def read_saga_recording(
         "semantic_classified": stats.classified,
     }
     clip = Clip(
-        clip_id=sanitize_id(stem), positions=positions, fps=fps, audio=audio,
-        sample_rate=SAMPLE_RATE, words=transcripts.get(language, []), labels=labels,
-        speaker=speaker or stem, corpus=corpus, language=language, confidence=conf,
+        clip_id=sanitize_id(stem),
+        positions=positions,
+        fps=fps,
+        audio=audio,
+        sample_rate=SAMPLE_RATE,
+        words=transcripts.get(language, []),
+        labels=labels,
+        speaker=speaker or stem,
+        corpus=corpus,
+        language=language,
+        confidence=conf,
         extra_meta=meta,
-    )  # fmt: skip
+    )
     others = {k: v for k, v in transcripts.items() if k != language}
     return clip, others, stats
 
@@ -514,10 +542,17 @@ def import_saga(
     for path in tqdm(files, desc="import saga", unit="recording", disable=not progress):
         try:
             clip, others, stats = read_saga_recording(
-                path, fps_out=fps_out, speaker=speaker, tracking_fps=tracking_fps,
-                transcript=transcript, window_s=window_s, translator=translator,
-                sentence_units=sentence_units, corpus=corpus, report=report,
-            )  # fmt: skip
+                path,
+                fps_out=fps_out,
+                speaker=speaker,
+                tracking_fps=tracking_fps,
+                transcript=transcript,
+                window_s=window_s,
+                translator=translator,
+                sentence_units=sentence_units,
+                corpus=corpus,
+                report=report,
+            )
             validate_clip(clip, out / clip.clip_id)
         except (UserError, ValueError) as exc:
             report.skip(path.name, str(exc))
@@ -529,19 +564,23 @@ def import_saga(
         report.written.append(clip.clip_id)
         recordings[clip.clip_id] = clip.clip_id
     if total.semantic:
-        report.note(f"semantic features classified by the lexicons: {total.classified} of "
-                    f"{total.semantic} ({100 * total.share:.1f}%; the paper: "
-                    f"{100 * PAPER_CLASSIFIED_SHARE:.0f}%); {total.ties} tie(s); the rest "
-                    f"dropped")  # fmt: skip
+        report.note(
+            f"semantic features classified by the lexicons: {total.classified} of "
+            f"{total.semantic} ({100 * total.share:.1f}%; the paper: "
+            f"{100 * PAPER_CLASSIFIED_SHARE:.0f}%); {total.ties} tie(s); the rest "
+            f"dropped"
+        )
     if total.unknown:
         items = ", ".join(f"{g}={v!r} x{n}" for (g, v), n in total.unknown.most_common())
         report.note(f"unknown label values dropped: {items}")
-    report.stats.update({
-        "semantic_intervals": float(total.semantic),
-        "semantic_classified": float(total.classified),
-        "semantic_ties": float(total.ties),
-        "unknown_values": float(sum(total.unknown.values())),
-    })  # fmt: skip
+    report.stats.update(
+        {
+            "semantic_intervals": float(total.semantic),
+            "semantic_classified": float(total.classified),
+            "semantic_ties": float(total.ties),
+            "unknown_values": float(sum(total.unknown.values())),
+        }
+    )
     if recordings:
         assign_splits(out, recordings, split_seed, report=report)
     return report

@@ -178,8 +178,9 @@ def synthesize_clip(
     words_rng, plan_rng, motion_rng, audio_rng, noise_rng = _streams(seed, spec, 5)
     topic, tempo = _recording_setup(seed, spec)
     utterance = generate_utterance(spec.seconds, style.speaking_rate * tempo, words_rng, topic)
-    words = [WordTiming(round(w.start, 3), round(w.end, 3), w.word)
-             for w in utterance.word_timings()]  # fmt: skip
+    words = [
+        WordTiming(round(w.start, 3), round(w.end, 3), w.word) for w in utterance.word_timings()
+    ]
     labels = _rounded(plan_labels(utterance, style, plan_rng))
     positions = motion_from_labels(labels, words, spec.seconds, SOURCE_FPS, style, motion_rng)
     audio = synthesize_speech(utterance, style, audio_rng, SAMPLE_RATE)
@@ -190,10 +191,18 @@ def synthesize_clip(
     if spec.annotated:
         meta["label_noise"] = label_noise
     return Clip(
-        clip_id=spec.clip_id, positions=positions, fps=SOURCE_FPS, audio=audio,
-        sample_rate=SAMPLE_RATE, words=words, labels=written, speaker=style.speaker,
-        corpus=spec.corpus, language="en", extra_meta=meta,
-    )  # fmt: skip
+        clip_id=spec.clip_id,
+        positions=positions,
+        fps=SOURCE_FPS,
+        audio=audio,
+        sample_rate=SAMPLE_RATE,
+        words=words,
+        labels=written,
+        speaker=style.speaker,
+        corpus=spec.corpus,
+        language="en",
+        extra_meta=meta,
+    )
 
 
 def synthesize_corpus(
@@ -241,10 +250,13 @@ def synthesize_corpus(
             shutil.rmtree(tmp, ignore_errors=True)
     counts = {name: sum(v == name for v in splits.values()) for name in ("train", "val", "test")}
     return {
-        "path": str(final), "corpus": specs[0].corpus if specs else "", "clips": len(specs),
-        "seconds": round(seconds, 3), "speakers": sorted({styles[s.speaker].speaker for s in specs}),
+        "path": str(final),
+        "corpus": specs[0].corpus if specs else "",
+        "clips": len(specs),
+        "seconds": round(seconds, 3),
+        "speakers": sorted({styles[s.speaker].speaker for s in specs}),
         "splits": counts,
-    }  # fmt: skip
+    }
 
 
 def synthesize_corpora(
@@ -285,16 +297,28 @@ def synthesize_corpora(
     styles = {i: speaker_style(i, seed) for i in range(1, speakers + 1)}
     annotated_spk, all_spk = corpus_speakers(speakers)
     jobs = [
-        (ANNOTATED_DIR, plan_corpus(ANNOTATED_CORPUS, annotated_clips, annotated_spk, seconds, True)),
-        (UNANNOTATED_DIR, plan_corpus(UNANNOTATED_CORPUS, unannotated_clips, all_spk, seconds, False)),
-    ]  # fmt: skip
+        (
+            ANNOTATED_DIR,
+            plan_corpus(ANNOTATED_CORPUS, annotated_clips, annotated_spk, seconds, True),
+        ),
+        (
+            UNANNOTATED_DIR,
+            plan_corpus(UNANNOTATED_CORPUS, unannotated_clips, all_spk, seconds, False),
+        ),
+    ]
     corpora = {}
-    with tqdm(total=annotated_clips + unannotated_clips, disable=not progress, unit="clip",
-              desc="synth", dynamic_ncols=True) as bar:  # fmt: skip
+    with tqdm(
+        total=annotated_clips + unannotated_clips,
+        disable=not progress,
+        unit="clip",
+        desc="synth",
+        dynamic_ncols=True,
+    ) as bar:
         for folder, specs in jobs:
             if specs:
-                corpora[folder] = synthesize_corpus(out / folder, specs, styles, seed,
-                                                    label_noise, bar)  # fmt: skip
+                corpora[folder] = synthesize_corpus(
+                    out / folder, specs, styles, seed, label_noise, bar
+                )
                 logger.debug("synth: wrote %s", corpora[folder])
     return {
         "out_dir": str(out),

@@ -27,8 +27,14 @@ UNSTRESSED, STRESSED, ACCENTED = 0, 1, 2
 # that may carry beats, action, hedging or discourse gestures.
 ENTITY, POSITION = "entity", "position"
 VERB, ADJECTIVE, NUMBER, HEDGE, CONNECTOR, CONTENT, FUNCTION = (
-    "verb", "adjective", "number", "hedge", "connector", "content", "function",
-)  # fmt: skip
+    "verb",
+    "adjective",
+    "number",
+    "hedge",
+    "connector",
+    "content",
+    "function",
+)
 ACCENTED_KINDS = (ENTITY, POSITION)
 
 CONNECTORS = ("then", "and then", "so", "now", "after that", "okay")
@@ -43,9 +49,16 @@ CONTAINERS = ("building", "town hall", "church", "tower")
 
 # Which syllable of a word carries the stress (default: the first).
 STRESS_SYLLABLE = {
-    "behind": 1, "below": 1, "around": 1, "between": 1, "towards": 1, "together": 1,
-    "inside": 1, "okay": 1, "across": 1,
-}  # fmt: skip
+    "behind": 1,
+    "below": 1,
+    "around": 1,
+    "between": 1,
+    "towards": 1,
+    "together": 1,
+    "inside": 1,
+    "okay": 1,
+    "across": 1,
+}
 # Which word of a multi-word unit carries the accent (default: the first).
 ACCENT_WORD = {"in front": 1, "on top": 1, "and then": 1, "I think": 1, "more or less": 2}
 
@@ -326,9 +339,15 @@ def _time_sentence(
                         factor *= 1.35  # phrase-final lengthening
                     dur = base * factor + min(0.05, 0.015 * len(onset))
                     sylls.append(
-                        Syllable(t, t + dur, _VOWEL_CLASS[vowel[0]], _onset_class(onset), level,
-                                 phrase0 + k)
-                    )  # fmt: skip
+                        Syllable(
+                            t,
+                            t + dur,
+                            _VOWEL_CLASS[vowel[0]],
+                            _onset_class(onset),
+                            level,
+                            phrase0 + k,
+                        )
+                    )
                     t += dur
                 words.append((word, sylls))
                 t += float(rng.uniform(0.0, 0.03))  # tiny gap between words
@@ -375,11 +394,17 @@ def generate_utterance(
                         accent = 0.5 * (s.start + s.end)
             items.append(
                 SpokenItem(
-                    kind=slot.kind, gloss=slot.gloss, words=tuple(range(first, len(words))),
-                    start=words[first].start, end=words[-1].end, accent=accent,
-                    phrase=len(phrases) + phrase_of[id(slot)], count=slot.count, size=slot.size,
+                    kind=slot.kind,
+                    gloss=slot.gloss,
+                    words=tuple(range(first, len(words))),
+                    start=words[first].start,
+                    end=words[-1].end,
+                    accent=accent,
+                    phrase=len(phrases) + phrase_of[id(slot)],
+                    count=slot.count,
+                    size=slot.size,
                 )
-            )  # fmt: skip
+            )
         phrases.extend(spans)
         t = end + float(rng.uniform(0.45, 0.9))
     return Utterance(tuple(words), tuple(items), tuple(sylls), tuple(phrases), float(duration))

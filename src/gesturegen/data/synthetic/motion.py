@@ -169,9 +169,16 @@ def parse_gestures(
                 count=_count_near(words, s, e),
             )
             timings.append(
-                GestureTiming(s, e, hold_end, prep[0][0] if prep else None, pre_start,
-                              retr[0][1] if retr else None, form)
-            )  # fmt: skip
+                GestureTiming(
+                    s,
+                    e,
+                    hold_end,
+                    prep[0][0] if prep else None,
+                    pre_start,
+                    retr[0][1] if retr else None,
+                    form,
+                )
+            )
         out[side] = timings
     # mirror the strokes that both hands make together with the same practice
     for i, g in enumerate(out["left"]):
@@ -306,8 +313,14 @@ def _hand_track(
 
 def _rotation(pitch: np.ndarray, yaw: np.ndarray, roll: np.ndarray) -> np.ndarray:
     """Rotation matrices ``(T, 3, 3)`` = Ry(yaw) @ Rx(pitch) @ Rz(roll)."""
-    cp, sp, cy, sy, cr, sr = (np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw),
-                              np.cos(roll), np.sin(roll))  # fmt: skip
+    cp, sp, cy, sy, cr, sr = (
+        np.cos(pitch),
+        np.sin(pitch),
+        np.cos(yaw),
+        np.sin(yaw),
+        np.cos(roll),
+        np.sin(roll),
+    )
     z, o = np.zeros_like(pitch), np.ones_like(pitch)
     rx = np.stack([o, z, z, z, cp, -sp, z, sp, cp], -1).reshape(-1, 3, 3)
     ry = np.stack([cy, z, sy, z, o, z, -sy, z, cy], -1).reshape(-1, 3, 3)

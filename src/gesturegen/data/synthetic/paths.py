@@ -115,37 +115,65 @@ def _lamp(u: np.ndarray) -> np.ndarray:
 # Outline of each entity, local frame (x toward the hand's side, y up, z forward), span ~1.
 # Shapes traced in the frontal plane have palms facing in, flat ones palms down.
 ENTITY_SHAPES: dict[str, tuple[Callable[[np.ndarray], np.ndarray], str]] = {
-    "horseshoe": (lambda u: np.stack([0.5 * np.cos(np.pi * u), 0 * u,
-                                      0.25 - 0.5 * np.sin(np.pi * u)], 1), "down"),
+    "horseshoe": (
+        lambda u: np.stack([0.5 * np.cos(np.pi * u), 0 * u, 0.25 - 0.5 * np.sin(np.pi * u)], 1),
+        "down",
+    ),
     "floor": (lambda u: np.stack([u - 0.5, 0 * u, 0 * u], 1), "down"),
-    "stairs": (lambda u: np.stack([u - 0.5, (3 * u - np.sin(6 * np.pi * u) / (2 * np.pi)) / 3
-                                   - 0.5, 0 * u], 1), "down"),
-    "window": (lambda u: _polyline([(-0.3, -0.3), (-0.3, 0.3), (0.3, 0.3), (0.3, -0.3),
-                                    (-0.3, -0.3)], u), "forward"),
-    "church": (lambda u: _polyline([(-0.3, -0.5), (-0.3, 0.1), (0.0, 0.5), (0.3, 0.1),
-                                    (0.3, -0.5)], u), "in"),
+    "stairs": (
+        lambda u: np.stack(
+            [u - 0.5, (3 * u - np.sin(6 * np.pi * u) / (2 * np.pi)) / 3 - 0.5, 0 * u], 1
+        ),
+        "down",
+    ),
+    "window": (
+        lambda u: _polyline([(-0.3, -0.3), (-0.3, 0.3), (0.3, 0.3), (0.3, -0.3), (-0.3, -0.3)], u),
+        "forward",
+    ),
+    "church": (
+        lambda u: _polyline([(-0.3, -0.5), (-0.3, 0.1), (0.0, 0.5), (0.3, 0.1), (0.3, -0.5)], u),
+        "in",
+    ),
     "door": (lambda u: _polyline([(-0.2, -0.5), (-0.2, 0.5), (0.2, 0.5), (0.2, -0.5)], u), "in"),
-    "sculpture": (lambda u: np.stack([0.25 * np.cos(4 * np.pi * u), u - 0.5,
-                                      0.25 * np.sin(4 * np.pi * u)], 1), "in"),
+    "sculpture": (
+        lambda u: np.stack(
+            [0.25 * np.cos(4 * np.pi * u), u - 0.5, 0.25 * np.sin(4 * np.pi * u)], 1
+        ),
+        "in",
+    ),
     "lamp": (_lamp, "in"),
     "tower": (lambda u: np.stack([0 * u, 1.3 * (u - 0.5), 0 * u], 1), "in"),
-    "bowl": (lambda u: np.stack([-0.5 * np.cos(np.pi * u), 0.25 - 0.5 * np.sin(np.pi * u),
-                                 0 * u], 1), "up"),
+    "bowl": (
+        lambda u: np.stack([-0.5 * np.cos(np.pi * u), 0.25 - 0.5 * np.sin(np.pi * u), 0 * u], 1),
+        "up",
+    ),
     "street": (lambda u: np.stack([0.1 * np.sin(np.pi * u), 0 * u, u - 0.3], 1), "in"),
-    "town hall": (lambda u: _polyline([(-0.5, -0.3), (-0.5, 0.3), (0.5, 0.3), (0.5, -0.3)], u),
-                  "in"),
-    "square": (lambda u: _polyline([(-0.4, 0, -0.4), (0.4, 0, -0.4), (0.4, 0, 0.4),
-                                    (-0.4, 0, 0.4), (-0.4, 0, -0.4)], u), "down"),
-    "building": (lambda u: _polyline([(-0.3, -0.4), (-0.3, 0.4), (0.3, 0.4), (0.3, -0.4)], u),
-                 "in"),
-    "artwork": (lambda u: np.stack([0.5 * np.sin(2 * np.pi * u), 0.25 * np.sin(4 * np.pi * u),
-                                    0 * u], 1), "forward"),
+    "town hall": (
+        lambda u: _polyline([(-0.5, -0.3), (-0.5, 0.3), (0.5, 0.3), (0.5, -0.3)], u),
+        "in",
+    ),
+    "square": (
+        lambda u: _polyline(
+            [(-0.4, 0, -0.4), (0.4, 0, -0.4), (0.4, 0, 0.4), (-0.4, 0, 0.4), (-0.4, 0, -0.4)], u
+        ),
+        "down",
+    ),
+    "building": (
+        lambda u: _polyline([(-0.3, -0.4), (-0.3, 0.4), (0.3, 0.4), (0.3, -0.4)], u),
+        "in",
+    ),
+    "artwork": (
+        lambda u: np.stack([0.5 * np.sin(2 * np.pi * u), 0.25 * np.sin(4 * np.pi * u), 0 * u], 1),
+        "forward",
+    ),
     "roof": (lambda u: _polyline([(-0.5, -0.25), (0.0, 0.25), (0.5, -0.25)], u), "down"),
     "fountain": (lambda u: _circle(u, 0.4) + np.stack([0 * u, 0.1 * u, 0 * u], 1), "down"),
     "hedge": (lambda u: np.stack([u - 0.5, 0.12 * np.sin(6 * np.pi * u), 0 * u], 1), "down"),
-}  # fmt: skip
-_GENERIC_SHAPE = (lambda u: np.stack([0.4 * np.sin(2 * np.pi * u),
-                                      0.25 * (1 - np.cos(2 * np.pi * u)), 0 * u], 1), "in")  # fmt: skip
+}
+_GENERIC_SHAPE = (
+    lambda u: np.stack([0.4 * np.sin(2 * np.pi * u), 0.25 * (1 - np.cos(2 * np.pi * u)), 0 * u], 1),
+    "in",
+)
 
 
 def _palm_hint(kind: str, sx: float) -> np.ndarray:

@@ -76,8 +76,16 @@ HAND_SHAPES: dict[str, dict[str, float]] = {
     "indexing": {"G": 6, "G_loose": 2.5, "G_bent": 1, "D": 0.5},
     "grasping-indexing": {"C_small": 1, "O": 1},
     "drawing": {"G": 4, "G_loose": 2, "D": 1, "H_loose": 1},
-    "shaping": {"B": 2, "B_spread": 1, "B_loose": 2, "C": 1.5, "C_large": 1, "C_loose": 1,
-                "C_large_loose": 0.5, "5_bent": 0.5},
+    "shaping": {
+        "B": 2,
+        "B_spread": 1,
+        "B_loose": 2,
+        "C": 1.5,
+        "C_large": 1,
+        "C_loose": 1,
+        "C_large_loose": 0.5,
+        "5_bent": 0.5,
+    },
     "sizing": {"B": 2, "B_loose": 1.5, "C_large": 1, "5": 0.5},
     "grasping": {"O": 1.5, "C_small": 1.5, "C": 1, "5_bent": 0.5},
     "modelling": {"C": 2, "C_large": 1, "5_bent": 1, "C_loose": 1},
@@ -90,7 +98,7 @@ HAND_SHAPES: dict[str, dict[str, float]] = {
     "beat": {"B_loose": 2, "5_loose": 2, "B_loose_spread": 1, "C_loose": 1},
     "discourse": {"5_loose": 1, "B_loose_spread": 1, "B_spread": 1},
     "move": {"5_loose": 1, "C_loose": 1},
-}  # fmt: skip
+}
 ZONES: dict[str, dict[str, float]] = {
     "pointing": {"D-EK": 3, "D-O": 3, "D-C": 1},
     "beat": {"D-C": 3, "D-CE": 2, "D-KO": 1, "0": 1},
@@ -100,16 +108,32 @@ ZONES: dict[str, dict[str, float]] = {
 }
 _ZONE_RANK = {"D-KO": -2, "D-CE": -1, "D-C": 0, "0": 0, "D-EK": 1, "D-O": 2}
 TWO_HANDED_PROB = {
-    "sizing": 0.85, "shaping-sizing": 0.85, "modelling": 0.85, "shaping-modelling": 0.85,
-    "shaping": 0.5, "hedging": 0.3, "discourse": 0.4,
-}  # fmt: skip
+    "sizing": 0.85,
+    "shaping-sizing": 0.85,
+    "modelling": 0.85,
+    "shaping-modelling": 0.85,
+    "shaping": 0.5,
+    "hedging": 0.3,
+    "discourse": 0.4,
+}
 STROKE_S = {
-    "indexing": (0.25, 0.4), "grasping-indexing": (0.3, 0.45), "drawing": (0.5, 0.8),
-    "shaping": (0.45, 0.7), "sizing": (0.3, 0.45), "grasping": (0.3, 0.45),
-    "modelling": (0.45, 0.7), "shaping-modelling": (0.5, 0.7), "shaping-sizing": (0.4, 0.6),
-    "modelling-indexing": (0.4, 0.6), "action": (0.45, 0.7), "hedging": (0.45, 0.7),
-    "beat": (0.1, 0.16), "discourse": (0.3, 0.45), "move": (0.6, 0.9), "counting": (0.5, 0.85),
-}  # fmt: skip
+    "indexing": (0.25, 0.4),
+    "grasping-indexing": (0.3, 0.45),
+    "drawing": (0.5, 0.8),
+    "shaping": (0.45, 0.7),
+    "sizing": (0.3, 0.45),
+    "grasping": (0.3, 0.45),
+    "modelling": (0.45, 0.7),
+    "shaping-modelling": (0.5, 0.7),
+    "shaping-sizing": (0.4, 0.6),
+    "modelling-indexing": (0.4, 0.6),
+    "action": (0.45, 0.7),
+    "hedging": (0.45, 0.7),
+    "beat": (0.1, 0.16),
+    "discourse": (0.3, 0.45),
+    "move": (0.6, 0.9),
+    "counting": (0.5, 0.85),
+}
 
 
 @dataclass
@@ -156,8 +180,10 @@ def _weighted(rng: np.random.Generator, table: dict[str, float]) -> str:
 
 
 def _hand_shape(practice: str, style: SpeakerStyle, rng: np.random.Generator) -> str:
-    table = {k: v * ((0.5 + 2.0 * style.looseness) if "loose" in k else 1.0)
-             for k, v in HAND_SHAPES[practice].items()}  # fmt: skip
+    table = {
+        k: v * ((0.5 + 2.0 * style.looseness) if "loose" in k else 1.0)
+        for k, v in HAND_SHAPES[practice].items()
+    }
     return _weighted(rng, table)
 
 
@@ -225,10 +251,15 @@ def _mention_form(
             phrase += "-beat"  # iconic-beat / iconic-deictic-beat: beat rebounds in the stroke
     kind = "pointing" if practice in ("indexing", "grasping-indexing") else "iconic"
     form = StrokeForm(
-        practice=practice, phrase=phrase, hand_shape=_hand_shape(practice, style, rng),
-        wrist_distance=_zone(kind, style, rng), extent=_extent(kind, item.size, style, rng),
-        position=position, entity=entity, count=item.count or 2,
-    )  # fmt: skip
+        practice=practice,
+        phrase=phrase,
+        hand_shape=_hand_shape(practice, style, rng),
+        wrist_distance=_zone(kind, style, rng),
+        extent=_extent(kind, item.size, style, rng),
+        position=position,
+        entity=entity,
+        count=item.count or 2,
+    )
     return form, _choose_hands(practice, position, style, rng)
 
 
@@ -246,9 +277,12 @@ def _item_form(
     }[item.kind]
     table = "discourse" if practice == "0" else practice
     form = StrokeForm(
-        practice=practice, phrase=phrase, hand_shape=_hand_shape(table, style, rng),
-        wrist_distance=_zone(kind, style, rng), extent=_extent(kind, "", style, rng),
-    )  # fmt: skip
+        practice=practice,
+        phrase=phrase,
+        hand_shape=_hand_shape(table, style, rng),
+        wrist_distance=_zone(kind, style, rng),
+        extent=_extent(kind, "", style, rng),
+    )
     return form, _choose_hands(table, "", style, rng)
 
 
@@ -295,8 +329,9 @@ def plan_gestures(
         if rng.random() >= (style.gesture_rate * rate if item.kind != HEDGE else rate):
             continue
         form, hands = _item_form(item, utterance, style, rng)
-        st = _timing(item.accent, form.practice if form.practice != "0" else form.phrase,
-                     style, rng)  # fmt: skip
+        st = _timing(
+            item.accent, form.practice if form.practice != "0" else form.phrase, style, rng
+        )
         st.form = form
         retr = float(rng.uniform(0.4, 0.7))
         if st.prep_start < 0.05 or st.hold_end > limit:
@@ -324,9 +359,12 @@ def plan_gestures(
             continue
         st = _timing(item.accent, "beat", style, rng)
         st.form = StrokeForm(
-            practice="0", phrase="beat", hand_shape=_hand_shape("beat", style, rng),
-            wrist_distance=_zone("beat", style, rng), extent=_extent("beat", "", style, rng),
-        )  # fmt: skip
+            practice="0",
+            phrase="beat",
+            hand_shape=_hand_shape("beat", style, rng),
+            wrist_distance=_zone("beat", style, rng),
+            extent=_extent("beat", "", style, rng),
+        )
         st.hands = BOTH if rng.random() < 0.15 * style.two_handed else (_dominant(style, rng),)
         unit = PlannedUnit(st.hands, [st], float(rng.uniform(0.25, 0.4)), "beat")
         if st.prep_start < 0.05 or unit.end > limit:
@@ -353,9 +391,12 @@ def plan_gestures(
         mid = 0.5 * (a + b)
         st = _timing(mid, "move", style, rng)
         st.form = StrokeForm(
-            practice="0", phrase="move", hand_shape=_hand_shape("move", style, rng),
-            wrist_distance="D-KO", extent=_extent("move", "", style, rng),
-        )  # fmt: skip
+            practice="0",
+            phrase="move",
+            hand_shape=_hand_shape("move", style, rng),
+            wrist_distance="D-KO",
+            extent=_extent("move", "", style, rng),
+        )
         st.hands = (RIGHT if _dominant(style, rng) == LEFT else LEFT,)
         unit = PlannedUnit(st.hands, [st], float(rng.uniform(0.4, 0.6)), "other")
         if st.prep_start >= a + MARGIN_S and unit.end <= min(b - MARGIN_S, limit):
@@ -388,13 +429,22 @@ def gesture_labels(units: list[PlannedUnit], duration: float) -> list[LabelInter
                 if hold_end > st.end + 1e-3:
                     out.append(LabelInterval(f"phase_{hand}", st.end, hold_end, "post.hold"))
                 out.append(LabelInterval(f"phrase_{hand}", st.prep_start, hold_end, f.phrase))
-                for group, value in (("practice", f.practice), ("hand_shape", f.hand_shape),
-                                     ("wrist_distance", f.wrist_distance),
-                                     ("extent", f.extent)):  # fmt: skip
+                for group, value in (
+                    ("practice", f.practice),
+                    ("hand_shape", f.hand_shape),
+                    ("wrist_distance", f.wrist_distance),
+                    ("extent", f.extent),
+                ):
                     out.append(LabelInterval(f"{group}_{hand}", st.start, hold_end, value))
                 if f.position:
-                    out.append(LabelInterval(f"gesture_position_{hand}", st.start, hold_end,
-                                             gloss_to_name(POSITION, f.position)))  # fmt: skip
+                    out.append(
+                        LabelInterval(
+                            f"gesture_position_{hand}",
+                            st.start,
+                            hold_end,
+                            gloss_to_name(POSITION, f.position),
+                        )
+                    )
             retr_end = min(unit.end, duration)
             if retr_end > unit_hold_end + 1e-3:
                 out.append(LabelInterval(f"phase_{hand}", unit_hold_end, retr_end, "retr"))
@@ -441,8 +491,10 @@ def add_label_noise(
                 LabelInterval(iv.group, iv.start, iv.end, names[int(rng.integers(len(names)))])
             )
         else:
-            s, e = sorted(float(x) for x in (iv.start + rng.uniform(-0.3, 0.3),
-                                             iv.end + rng.uniform(-0.3, 0.3)))  # fmt: skip
+            s, e = sorted(
+                float(x)
+                for x in (iv.start + rng.uniform(-0.3, 0.3), iv.end + rng.uniform(-0.3, 0.3))
+            )
             s = min(max(s, 0.0), max(duration - 0.02, 0.0))
             e = min(max(e, s + 0.02), duration)
             out.append(LabelInterval(iv.group, s, e, iv.value))

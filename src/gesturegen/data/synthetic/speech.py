@@ -137,8 +137,9 @@ def synthesize_speech(
 
     # sample-rate synthesis; harmonics only where the voicing envelope is open
     samples = np.arange(n)
-    phase = np.mod(np.cumsum(_upsample(f0, samples, hop)) * (2.0 * np.pi / sample_rate),
-                   2.0 * np.pi)  # fmt: skip
+    phase = np.mod(
+        np.cumsum(_upsample(f0, samples, hop)) * (2.0 * np.pi / sample_rate), 2.0 * np.pi
+    )
     env = _upsample(voiced_env, samples, hop)
     on = np.flatnonzero(env > 0.0)
     audio = np.diff(noise, prepend=0.0) * _upsample(noise_env, samples, hop)

@@ -52,8 +52,11 @@ def load_mediapipe() -> ModuleType:
         mp = importlib.import_module("mediapipe")
         holistic = importlib.import_module("mediapipe.python.solutions.holistic")
     except Exception as exc:  # ImportError, or numpy-ABI errors of a broken install
-        reason = "not installed" if isinstance(exc, ImportError) and "mediapipe" in str(
-            exc) else f"not importable ({exc.__class__.__name__}: {exc})"  # fmt: skip
+        reason = (
+            "not installed"
+            if isinstance(exc, ImportError) and "mediapipe" in str(exc)
+            else f"not importable ({exc.__class__.__name__}: {exc})"
+        )
         raise UserError(
             f"tracking needs MediaPipe {MEDIAPIPE_VERSION}, which is {reason}: "
             f"install the tracking extra with {INSTALL_HINT} (see docs/tracking.md)"
@@ -64,9 +67,11 @@ def load_mediapipe() -> ModuleType:
     root = Path(mp.__file__).parent
     missing = [m for m in SHIPPED_MODELS if not (root / m).is_file()]
     if missing:
-        raise UserError(f"mediapipe {version} at {root} lacks {', '.join(missing)}; only "
-                        f"mediapipe=={MEDIAPIPE_VERSION} ships them and nothing is downloaded: "
-                        f"{INSTALL_HINT}")  # fmt: skip
+        raise UserError(
+            f"mediapipe {version} at {root} lacks {', '.join(missing)}; only "
+            f"mediapipe=={MEDIAPIPE_VERSION} ships them and nothing is downloaded: "
+            f"{INSTALL_HINT}"
+        )
     return holistic
 
 
@@ -132,8 +137,9 @@ class HolisticTracker:
         image, _ = _landmarks(result.pose_landmarks, N_POSE_LANDMARKS, pixels)
         left, _ = _landmarks(result.left_hand_landmarks, N_HAND_LANDMARKS, pixels)
         right, _ = _landmarks(result.right_hand_landmarks, N_HAND_LANDMARKS, pixels)
-        return FrameLandmarks(pose_world=world, pose_image=image, visibility=vis,
-                              left_hand=left, right_hand=right)  # fmt: skip
+        return FrameLandmarks(
+            pose_world=world, pose_image=image, visibility=vis, left_hand=left, right_hand=right
+        )
 
     def reset(self) -> None:
         """Forget the tracking state (next frame is detected afresh), e.g. after a scene cut."""

@@ -35,11 +35,22 @@ N_HAND_LANDMARKS = 21
 """Landmarks of the MediaPipe hand model (same order as our hand keypoints)."""
 
 POSE_INDEX = {
-    "nose": 0, "left_eye": 2, "right_eye": 5, "left_ear": 7, "right_ear": 8,
-    "mouth_left": 9, "mouth_right": 10, "left_shoulder": 11, "right_shoulder": 12,
-    "left_elbow": 13, "right_elbow": 14, "left_wrist": 15, "right_wrist": 16,
-    "left_hip": 23, "right_hip": 24,
-}  # fmt: skip
+    "nose": 0,
+    "left_eye": 2,
+    "right_eye": 5,
+    "left_ear": 7,
+    "right_ear": 8,
+    "mouth_left": 9,
+    "mouth_right": 10,
+    "left_shoulder": 11,
+    "right_shoulder": 12,
+    "left_elbow": 13,
+    "right_elbow": 14,
+    "left_wrist": 15,
+    "right_wrist": 16,
+    "left_hip": 23,
+    "right_hip": 24,
+}
 """MediaPipe pose landmark indices used by the mapping (subject's left/right)."""
 
 HEAD_TOP_FACE_RATIO = 1.8
@@ -89,8 +100,13 @@ class FrameLandmarks:
         """A frame where nothing was found."""
         nan_pose = np.full((N_POSE_LANDMARKS, 3), np.nan, np.float32)
         nan_hand = np.full((N_HAND_LANDMARKS, 3), np.nan, np.float32)
-        return cls(nan_pose, nan_pose.copy(), np.zeros(N_POSE_LANDMARKS, np.float32),
-                   nan_hand, nan_hand.copy())  # fmt: skip
+        return cls(
+            nan_pose,
+            nan_pose.copy(),
+            np.zeros(N_POSE_LANDMARKS, np.float32),
+            nan_hand,
+            nan_hand.copy(),
+        )
 
 
 @dataclass(frozen=True)
@@ -114,10 +130,12 @@ class LandmarkSequence:
     def __post_init__(self) -> None:
         t = self.visibility.shape[0]
         want = {
-            "pose_world": (t, N_POSE_LANDMARKS, 3), "pose_image": (t, N_POSE_LANDMARKS, 3),
-            "visibility": (t, N_POSE_LANDMARKS), "left_hand": (t, N_HAND_LANDMARKS, 3),
+            "pose_world": (t, N_POSE_LANDMARKS, 3),
+            "pose_image": (t, N_POSE_LANDMARKS, 3),
+            "visibility": (t, N_POSE_LANDMARKS),
+            "left_hand": (t, N_HAND_LANDMARKS, 3),
             "right_hand": (t, N_HAND_LANDMARKS, 3),
-        }  # fmt: skip
+        }
         for name, shape in want.items():
             got = getattr(self, name).shape
             if got != shape:
@@ -131,15 +149,22 @@ class LandmarkSequence:
         """Stack per-frame results into ``(T, ...)`` arrays."""
         if not frames:
             raise ValueError("LandmarkSequence.stack: no frames")
-        return cls(*(np.stack([getattr(f, n) for f in frames]).astype(np.float32)
-                     for n in ("pose_world", "pose_image", "visibility", "left_hand",
-                               "right_hand")))  # fmt: skip
+        return cls(
+            *(
+                np.stack([getattr(f, n) for f in frames]).astype(np.float32)
+                for n in ("pose_world", "pose_image", "visibility", "left_hand", "right_hand")
+            )
+        )
 
     def slice(self, start: int, stop: int) -> LandmarkSequence:
         """Frames ``start:stop``."""
-        return LandmarkSequence(self.pose_world[start:stop], self.pose_image[start:stop],
-                                self.visibility[start:stop], self.left_hand[start:stop],
-                                self.right_hand[start:stop])  # fmt: skip
+        return LandmarkSequence(
+            self.pose_world[start:stop],
+            self.pose_image[start:stop],
+            self.visibility[start:stop],
+            self.left_hand[start:stop],
+            self.right_hand[start:stop],
+        )
 
     @property
     def pose_present(self) -> np.ndarray:
@@ -248,8 +273,10 @@ def _template_parts(skeleton: Skeleton) -> tuple[np.ndarray, dict[str, np.ndarra
     head-neck units."""
     tmpl = template_pose(skeleton).astype(np.float64)
     scale = float(head_neck_length(tmpl[skeleton.parts["body"]], skeleton))
-    hands = {s: (tmpl[skeleton.parts[f"{s}_hand"]] - tmpl[skeleton.index(f"{s}_wrist")]) / scale
-             for s in SIDES}  # fmt: skip
+    hands = {
+        s: (tmpl[skeleton.parts[f"{s}_hand"]] - tmpl[skeleton.index(f"{s}_wrist")]) / scale
+        for s in SIDES
+    }
     return tmpl[skeleton.parts["body"]] / scale, hands
 
 
@@ -278,8 +305,9 @@ def map_landmarks(
     else:
         body = np.broadcast_to(tmpl_body, body.shape).copy()
     # hands are image landmarks: scale them by the head-neck length in the image plane (x, y)
-    image_body, _ = body_from_pose(pose_image * np.array([1.0, 1.0, 0.0]), landmarks.visibility,
-                                   skeleton)  # fmt: skip
+    image_body, _ = body_from_pose(
+        pose_image * np.array([1.0, 1.0, 0.0]), landmarks.visibility, skeleton
+    )
     image_scale = np.where(pose_ok, head_neck_length(image_body, skeleton), 0.0)
 
     positions = np.zeros((n, skeleton.n_joints, 3), np.float64)
@@ -309,6 +337,9 @@ def map_landmarks(
         positions = smooth(positions, smooth_window)
     positions = rebone(positions, skeleton)
     positions = positions - positions[:, skeleton.index("neck"), None, :]
-    return MappedMotion(positions=positions.astype(np.float32),
-                        confidence=confidence.astype(np.float32),
-                        pose_present=pose_ok, hand_present=present)  # fmt: skip
+    return MappedMotion(
+        positions=positions.astype(np.float32),
+        confidence=confidence.astype(np.float32),
+        pose_present=pose_ok,
+        hand_present=present,
+    )

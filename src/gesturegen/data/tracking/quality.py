@@ -48,10 +48,12 @@ class QualityReport:
     def summary(self) -> str:
         """One line: the shares in percent and the verdict."""
         verdict = "passed" if self.passed else "FAILED: " + "; ".join(self.reasons)
-        return (f"{self.n_frames} frames; missing body {self.missing_body:.0%}, hands "
-                f"{self.missing_hands:.0%} (left {self.missing_left_hand:.0%}, right "
-                f"{self.missing_right_hand:.0%}), low confidence {self.low_confidence:.0%}, "
-                f"static {self.static:.0%}: {verdict}")  # fmt: skip
+        return (
+            f"{self.n_frames} frames; missing body {self.missing_body:.0%}, hands "
+            f"{self.missing_hands:.0%} (left {self.missing_left_hand:.0%}, right "
+            f"{self.missing_right_hand:.0%}), low confidence {self.low_confidence:.0%}, "
+            f"static {self.static:.0%}: {verdict}"
+        )
 
     def to_dict(self) -> dict:
         """JSON-ready dict (shares rounded to 4 digits)."""
@@ -64,8 +66,10 @@ def required_joint_indices(cfg: TrackingConfig, skeleton: Skeleton = UPPER_BODY)
     """Indices of ``cfg.required_joints``; unknown names raise :class:`ConfigError`."""
     unknown = [n for n in cfg.required_joints if n not in skeleton.names]
     if unknown:
-        raise ConfigError(f"tracking.required_joints: unknown joint(s) {unknown}; body joints are "
-                          f"{list(skeleton.names[skeleton.parts['body']])}")  # fmt: skip
+        raise ConfigError(
+            f"tracking.required_joints: unknown joint(s) {unknown}; body joints are "
+            f"{list(skeleton.names[skeleton.parts['body']])}"
+        )
     return np.asarray([skeleton.index(n) for n in cfg.required_joints], np.int64)
 
 
@@ -151,8 +155,10 @@ def quality_report(
     """
     positions, confidence = np.asarray(positions), np.asarray(confidence)
     if positions.ndim != 3 or confidence.shape != positions.shape[:2]:
-        raise ValueError(f"positions (T, J, 3) and confidence (T, J) expected, got "
-                         f"{positions.shape} and {confidence.shape}")  # fmt: skip
+        raise ValueError(
+            f"positions (T, J, 3) and confidence (T, J) expected, got "
+            f"{positions.shape} and {confidence.shape}"
+        )
     n = len(positions)
 
     def share(mask: np.ndarray) -> float:
@@ -165,13 +171,24 @@ def quality_report(
         "low_confidence": share(confidence.mean(axis=1) < cfg.low_confidence),
         "static": share(static_frames(positions, confidence, fps, cfg, skeleton)),
     }
-    limits = {"missing_body": cfg.max_missing_body, "missing_hands": cfg.max_missing_hands,
-              "low_confidence": cfg.max_low_confidence, "static": cfg.max_static}  # fmt: skip
-    reasons = tuple(f"{k.replace('_', ' ')} {shares[k]:.2f} > {limits[k]:.2f}"
-                    for k in limits if shares[k] > limits[k])  # fmt: skip
+    limits = {
+        "missing_body": cfg.max_missing_body,
+        "missing_hands": cfg.max_missing_hands,
+        "low_confidence": cfg.max_low_confidence,
+        "static": cfg.max_static,
+    }
+    reasons = tuple(
+        f"{k.replace('_', ' ')} {shares[k]:.2f} > {limits[k]:.2f}"
+        for k in limits
+        if shares[k] > limits[k]
+    )
     if n < 2:
         reasons += ("fewer than 2 frames",)
     return QualityReport(
-        n_frames=n, missing_left_hand=share(hands["left"]),
-        missing_right_hand=share(hands["right"]), passed=not reasons, reasons=reasons, **shares,
-    )  # fmt: skip
+        n_frames=n,
+        missing_left_hand=share(hands["left"]),
+        missing_right_hand=share(hands["right"]),
+        passed=not reasons,
+        reasons=reasons,
+        **shares,
+    )

@@ -24,8 +24,11 @@ def grey_thumbnail(frame: np.ndarray, grid: int = 32) -> np.ndarray:
         ``(grid, grid)`` float32 in [0, 1].
     """
     frame = np.asarray(frame)
-    grey = frame.astype(np.float32) @ GREY_WEIGHTS.astype(np.float32) if frame.ndim == 3 else (
-        frame.astype(np.float32))  # fmt: skip
+    grey = (
+        frame.astype(np.float32) @ GREY_WEIGHTS.astype(np.float32)
+        if frame.ndim == 3
+        else (frame.astype(np.float32))
+    )
     h, w = grey.shape
     if h < grid or w < grid:
         raise ValueError(f"frame {h}x{w} is smaller than the {grid}x{grid} scene grid")
@@ -92,8 +95,11 @@ class CutDetector:
         diff = 0.0 if self._prev is None else thumbnail_difference(thumb, self._prev)
         self._prev = thumb
         self.differences.append(diff)
-        if (self._index >= 1 and diff > self.threshold
-                and self._index - self._last_cut >= self.min_gap):  # fmt: skip
+        if (
+            self._index >= 1
+            and diff > self.threshold
+            and self._index - self._last_cut >= self.min_gap
+        ):
             self._last_cut = self._index
             return True
         return False

@@ -113,13 +113,15 @@ class TrackReport:
             span = f"{c.start_s:.2f}-{c.end_s:.2f} s"
             qc = f" [{c.quality.summary()}]" if c.quality is not None else ""
             what = "wrote" if c.written else "skipped"
-            out.append(f"{what} {c.clip_id} ({c.video} {span}){qc}"
-                       + (f": {c.reason}" if c.reason else ""))  # fmt: skip
+            out.append(
+                f"{what} {c.clip_id} ({c.video} {span}){qc}" + (f": {c.reason}" if c.reason else "")
+            )
         out += [f"failed {v}: {reason}" for v, reason in self.failed_videos]
         fps = f", {self.tracking_fps:.1f} frames/s tracking" if self.frames else ""
-        out.append(f"{len(self.written)} clip(s) written of {len(self.clips)} scene(s), "
-                   f"{self.frames} frames{fps}"
-                   + ("" if self.quality_filter else ", quality filter OFF"))  # fmt: skip
+        out.append(
+            f"{len(self.written)} clip(s) written of {len(self.clips)} scene(s), "
+            f"{self.frames} frames{fps}" + ("" if self.quality_filter else ", quality filter OFF")
+        )
         return out
 
 
@@ -152,8 +154,14 @@ def track_video(
     out: list[FrameLandmarks] = []
     cuts: list[int] = []
     spent = 0.0
-    bar = tqdm(frames, total=info.expected_frames or None, desc=Path(path).name, unit="frame",
-               disable=not progress, leave=False)  # fmt: skip
+    bar = tqdm(
+        frames,
+        total=info.expected_frames or None,
+        desc=Path(path).name,
+        unit="frame",
+        disable=not progress,
+        leave=False,
+    )
     for frame in bar:
         if detector.update(frame):
             cuts.append(len(out))
@@ -165,17 +173,31 @@ def track_video(
     if not out:
         raise UserError(f"{path}: no video frames decoded")
     scenes = scene_ranges(len(out), cuts)
-    log.info("%s: %d frames at %.3g fps, %d scene(s), tracking %.1f frames/s", path, len(out),
-             info.fps, len(scenes), len(out) / spent if spent > 0 else 0.0)  # fmt: skip
-    return TrackedVideo(info, LandmarkSequence.stack(out), scenes, spent,
-                        time.perf_counter() - start,
-                        str(getattr(tracker, "description", type(tracker).__name__)))  # fmt: skip
+    log.info(
+        "%s: %d frames at %.3g fps, %d scene(s), tracking %.1f frames/s",
+        path,
+        len(out),
+        info.fps,
+        len(scenes),
+        len(out) / spent if spent > 0 else 0.0,
+    )
+    return TrackedVideo(
+        info,
+        LandmarkSequence.stack(out),
+        scenes,
+        spent,
+        time.perf_counter() - start,
+        str(getattr(tracker, "description", type(tracker).__name__)),
+    )
 
 
 def scene_words(words: Sequence[WordTiming], start_s: float, end_s: float) -> list[WordTiming]:
     """Words overlapping ``[start_s, end_s)``, shifted to the scene start and cut to it."""
-    inside = [WordTiming(w.start - start_s, w.end - start_s, w.word)
-              for w in words if w.end > start_s and w.start < end_s]  # fmt: skip
+    inside = [
+        WordTiming(w.start - start_s, w.end - start_s, w.word)
+        for w in words
+        if w.end > start_s and w.start < end_s
+    ]
     return clip_words(inside, end_s - start_s)
 
 
@@ -221,8 +243,10 @@ def track_videos(
         tracker_factory = default_tracker
     report = TrackReport(quality_filter=quality_filter)
     if not quality_filter:
-        log.warning("quality filter OFF (--no-quality-filter): clips failing quality control "
-                    "are written anyway, with quality.passed = false in meta.json")  # fmt: skip
+        log.warning(
+            "quality filter OFF (--no-quality-filter): clips failing quality control "
+            "are written anyway, with quality.passed = false in meta.json"
+        )
     recordings: dict[str, str] = {}
     for video in map(Path, videos):
         try:
@@ -243,16 +267,34 @@ def track_videos(
         report.tracking_seconds += tracked.tracking_seconds
         report.wall_seconds += tracked.wall_seconds
         for k, (a, b) in enumerate(tracked.scenes):
-            fields = {"speaker": speaker or sanitize_id(video.stem),
-                      "corpus": corpus or out_dir.name, "language": language}  # fmt: skip
-            outcome = _make_clip(video, k, a, b, tracked, audio, words, cfg, quality_filter,
-                                 out_dir, sample_rate, fields)  # fmt: skip
+            fields = {
+                "speaker": speaker or sanitize_id(video.stem),
+                "corpus": corpus or out_dir.name,
+                "language": language,
+            }
+            outcome = _make_clip(
+                video,
+                k,
+                a,
+                b,
+                tracked,
+                audio,
+                words,
+                cfg,
+                quality_filter,
+                out_dir,
+                sample_rate,
+                fields,
+            )
             report.clips.append(outcome)
             if outcome.written:
                 recordings[outcome.clip_id] = sanitize_id(video.stem)
             elif outcome.quality is not None and not outcome.quality.passed:
-                log.warning("skipped %s: quality control failed (%s)", outcome.clip_id,
-                            "; ".join(outcome.quality.reasons))  # fmt: skip
+                log.warning(
+                    "skipped %s: quality control failed (%s)",
+                    outcome.clip_id,
+                    "; ".join(outcome.quality.reasons),
+                )
     if recordings:
         assign_splits(out_dir, recordings, seed=split_seed)
     return report
@@ -276,8 +318,10 @@ def _make_clip(
     start_s, end_s = start / fps, stop / fps
     outcome = ClipOutcome(_clip_id(video, scene), video.name, start_s, end_s, None, False)
     if end_s - start_s < cfg.min_clip_seconds:
-        outcome.reason = (f"scene of {end_s - start_s:.2f} s is shorter than "
-                          f"tracking.min_clip_seconds = {cfg.min_clip_seconds:g}")  # fmt: skip
+        outcome.reason = (
+            f"scene of {end_s - start_s:.2f} s is shorter than "
+            f"tracking.min_clip_seconds = {cfg.min_clip_seconds:g}"
+        )
         return outcome
     motion = map_landmarks(tracked.landmarks.slice(start, stop), cfg.smooth_window)
     qc = quality_report(motion.positions, motion.confidence, fps, cfg)
@@ -290,17 +334,25 @@ def _make_clip(
         outcome.reason = "the audio track ends before this scene"
         return outcome
     clip = Clip(
-        clip_id=outcome.clip_id, positions=motion.positions, fps=fps, audio=clip_audio,
-        sample_rate=sample_rate, words=scene_words(words, start_s, end_s), labels=None,
+        clip_id=outcome.clip_id,
+        positions=motion.positions,
+        fps=fps,
+        audio=clip_audio,
+        sample_rate=sample_rate,
+        words=scene_words(words, start_s, end_s),
+        labels=None,
         confidence=motion.confidence,
         extra_meta={
-            "source_video": video.name, "start_s": round(start_s, 4), "end_s": round(end_s, 4),
+            "source_video": video.name,
+            "start_s": round(start_s, 4),
+            "end_s": round(end_s, 4),
             "tracker": tracked.tracker,
-            "frame_size": list(tracked.info.size), "quality": qc.to_dict(),
+            "frame_size": list(tracked.info.size),
+            "quality": qc.to_dict(),
             "quality_filter": quality_filter,
         },
         **fields,
-    )  # fmt: skip
+    )
     try:
         validate_clip(clip, out_dir / clip.clip_id)
     except ClipError as exc:

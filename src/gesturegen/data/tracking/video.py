@@ -93,8 +93,9 @@ def read_frames(path: str | Path, max_side: int = 0) -> tuple[VideoInfo, Iterato
     src = tuple(int(v) for v in meta["size"])
     size = scaled_size(src[0], src[1], max_side)
     params = ["-vf", f"scale={size[0]}:{size[1]}"] if size != src else None
-    info = VideoInfo(path=path, fps=fps, size=size, source_size=src,
-                     duration=float(meta.get("duration") or 0.0))  # fmt: skip
+    info = VideoInfo(
+        path=path, fps=fps, size=size, source_size=src, duration=float(meta.get("duration") or 0.0)
+    )
     if size != src:
         log.debug("%s: frames downscaled from %dx%d to %dx%d", path, *src, *size)
 
@@ -121,9 +122,24 @@ def extract_audio(path: str | Path, sample_rate: int = SAMPLE_RATE) -> np.ndarra
     """
     import imageio_ffmpeg
 
-    cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-nostdin", "-v", "error", "-i", str(path),
-           "-vn", "-ac", "1", "-ar", str(sample_rate), "-f", "s16le", "-acodec", "pcm_s16le",
-           "-"]  # fmt: skip
+    cmd = [
+        imageio_ffmpeg.get_ffmpeg_exe(),
+        "-nostdin",
+        "-v",
+        "error",
+        "-i",
+        str(path),
+        "-vn",
+        "-ac",
+        "1",
+        "-ar",
+        str(sample_rate),
+        "-f",
+        "s16le",
+        "-acodec",
+        "pcm_s16le",
+        "-",
+    ]
     proc = subprocess.run(cmd, capture_output=True)
     if proc.returncode != 0:
         lines = proc.stderr.decode("utf-8", "replace").strip().splitlines() or ["ffmpeg failed"]
