@@ -48,10 +48,8 @@ def build(name: str) -> GesturePipeline:
     )
     torch.manual_seed(0)
     codec = builders.build_codec(cfg, dims)
-    audio_codec = builders.build_audio_codec(cfg, dims) if cfg.model.use_audio_codec else None
-    predictor = (
-        builders.build_label_predictor(cfg, dims, codec) if cfg.model.use_label_predictor else None
-    )
+    audio_codec = builders.build_audio_codec(cfg, dims) if cfg.generator.use_audio_codec else None
+    predictor = builders.build_apn(cfg, dims, codec) if cfg.generator.use_apn else None
     gen = builders.build_generator(cfg, dims, codec, predictor, audio_codec)
     j = dims.n_joints
     norm = Normalizer(np.zeros((j, 3), np.float32), np.full((j, 3), 0.05, np.float32))

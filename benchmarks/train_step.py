@@ -88,15 +88,15 @@ def build_all(cfg: ExperimentConfig, dims: ModelDims) -> dict[str, torch.nn.Modu
     """Frozen codec, audio codec and aPN, then generator and critic (as the stage builds them)."""
     codec = builders.build_codec(cfg, dims).freeze()
     audio_codec = (
-        builders.build_audio_codec(cfg, dims).freeze() if cfg.model.use_audio_codec else None
+        builders.build_audio_codec(cfg, dims).freeze() if cfg.generator.use_audio_codec else None
     )
     predictor = None
-    if cfg.model.use_label_predictor:
-        predictor = builders.build_label_predictor(cfg, dims, codec).freeze()
+    if cfg.generator.use_apn:
+        predictor = builders.build_apn(cfg, dims, codec).freeze()
     out = {
         "codec": codec,
         "audio_codec": audio_codec,
-        "label_predictor": predictor,
+        "apn": predictor,
         "generator": builders.build_generator(cfg, dims, codec, predictor, audio_codec),
         "critic": builders.build_critic(cfg, dims),
     }

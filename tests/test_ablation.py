@@ -130,7 +130,7 @@ def test_variants_share_stages_and_differ_in_flags(ablated):
     for name, (labels, apn) in flags.items():
         run = RunDir(out / name)
         cfg = run.config()
-        assert (cfg.model.use_labels, cfg.model.use_label_predictor) == (labels, apn)
+        assert (cfg.generator.use_labels, cfg.generator.use_apn) == (labels, apn)
         assert cfg.train.seed == shared.config().train.seed  # same seed and budget
         assert cfg.train.generator == shared.config().train.generator
         for w in ("codec", "embedder", "recognizer"):  # one FGD space for every variant

@@ -6,11 +6,13 @@ from gesturegen.config import ConfigError, config_to_dict, load_config
 
 
 def test_defaults_and_overrides(tmp_path):
-    cfg = load_config(None, ["train.generator.lr=3e-4", "data.stride=4", "model.use_labels=false"])
+    cfg = load_config(
+        None, ["train.generator.lr=3e-4", "data.stride=4", "generator.use_labels=false"]
+    )
     assert cfg.train.generator.lr == pytest.approx(3e-4) and isinstance(
         cfg.train.generator.lr, float
     )
-    assert cfg.data.stride == 4 and cfg.model.use_labels is False
+    assert cfg.data.stride == 4 and cfg.generator.use_labels is False
     assert cfg.data.window_frames == cfg.data.seed_frames + cfg.data.gen_frames
 
 
@@ -24,8 +26,8 @@ def test_unknown_key_names_dotted_path(tmp_path):
 def test_wrong_type_names_dotted_path():
     with pytest.raises(ConfigError, match="data.stride"):
         load_config(None, ["data.stride=fast"])
-    with pytest.raises(ConfigError, match="model.use_labels"):
-        load_config(None, ["model.use_labels=3"])
+    with pytest.raises(ConfigError, match="generator.use_labels"):
+        load_config(None, ["generator.use_labels=3"])
 
 
 def test_yaml_round_trip(tmp_path):
@@ -61,7 +63,7 @@ def test_paper_config_holds_the_paper_values():
     cfg = load_config(Path(__file__).resolve().parents[1] / "configs" / "paper.yaml")
     g = cfg.train.generator
     assert (g.batch_size, g.lr, cfg.loss.regression, cfg.loss.gan) == (190, 2e-5, 20.0, 2.0)
-    assert (cfg.data.fps, cfg.data.gen_frames, cfg.data.seed_frames, cfg.model.hidden) == (
+    assert (cfg.data.fps, cfg.data.gen_frames, cfg.data.seed_frames, cfg.generator.hidden) == (
         15,
         30,
         4,
@@ -72,4 +74,4 @@ def test_paper_config_holds_the_paper_values():
         25,
         0.3,
     )
-    assert cfg.data.annotated_ratio == 0.2 and cfg.model.label_drop_prob == 0.25
+    assert cfg.data.annotated_ratio == 0.2 and cfg.generator.label_drop_prob == 0.25

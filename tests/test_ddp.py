@@ -142,7 +142,7 @@ def test_ranks_see_their_own_shard_and_end_with_identical_weights(ddp_run, stage
 
 def test_only_rank_zero_writes_checkpoints_and_logs(ddp_run):
     run, _, proc = ddp_run
-    for name in ("codec", "audio_codec", "label_predictor", "generator", "critic"):
+    for name in ("codec", "audio_codec", "apn", "generator", "critic"):
         assert (run / f"{name}.safetensors").is_file(), name
     meta = json.loads((run / "meta.json").read_text())
     assert meta["stages"]["generator"]["step"] == STEPS["generator"]

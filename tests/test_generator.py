@@ -10,28 +10,28 @@ import torch.nn.functional as F
 from torch import nn
 
 from gesturegen.config import (
+    APNConfig,
     AudioCodecConfig,
     CodecConfig,
     CriticConfig,
     ExperimentConfig,
-    LabelPredictorConfig,
-    ModelConfig,
+    GeneratorConfig,
 )
 from gesturegen.data.batch import GestureBatch
 from gesturegen.labels import load_schema
 from gesturegen.losses.contrastive import supervised_contrastive_loss
 from gesturegen.models.aligner import TemporalAligner, overlap_average, window_offset
+from gesturegen.models.apn import LabelPredictor
 from gesturegen.models.builders import (
     ModelDims,
+    build_apn,
     build_audio_codec,
     build_codec,
     build_critic,
     build_generator,
-    build_label_predictor,
     count_parameters,
 )
 from gesturegen.models.generator import FROZEN_MODULES, GeneratorInputs, GestureGenerator
-from gesturegen.models.label_predictor import LabelPredictor
 
 SCHEMA = load_schema()
 F_AUDIO = 6
@@ -46,9 +46,9 @@ TINY = ExperimentConfig(
         bottom_tokens=4,
     ),
     audio_codec=AudioCodecConfig(channels=8, res_channels=4, codebook_size=16, code_dim=2),
-    label_predictor=LabelPredictorConfig(embed_dim=8, hidden=8, head_hidden=16),
+    apn=APNConfig(embed_dim=8, hidden=8, head_hidden=16),
     critic=CriticConfig(channels=16, res_channels=8, n_blocks=2, label_hidden=8, head_hidden=16),
-    model=ModelConfig(
+    generator=GeneratorConfig(
         hidden=16,
         heads=2,
         first_transformer_layers=1,
@@ -72,13 +72,13 @@ DIMS = ModelDims.from_config(TINY, audio_feature_dim=F_AUDIO, vocab_size=20, n_s
 
 
 def _model_cfg(**changes) -> ExperimentConfig:
-    return dataclasses.replace(TINY, model=dataclasses.replace(TINY.model, **changes))
+    return dataclasses.replace(TINY, generator=dataclasses.replace(TINY.generator, **changes))
 
 
 def _build(cfg: ExperimentConfig = TINY, seed: int = 0) -> GestureGenerator:
     torch.manual_seed(seed)
     codec = build_codec(cfg, DIMS)
-    predictor = build_label_predictor(cfg, DIMS, codec)
+    predictor = build_apn(cfg, DIMS, codec)
     audio_codec = build_audio_codec(cfg, DIMS)
     return build_generator(cfg, DIMS, codec, predictor, audio_codec)
 
@@ -116,10 +116,10 @@ def test_output_shapes(generator: GestureGenerator, t: int) -> None:
     j, w = DIMS.n_joints, generator.codec.window
     assert out.motion.shape == (2, t, j, 3)
     assert out.onset_logits.shape == (2, t * DIMS.audio_frames_per_frame)
-    assert out.speaker_embedding.shape == (2, TINY.model.speaker_proj_dim)
+    assert out.speaker_embedding.shape == (2, TINY.generator.speaker_proj_dim)
     assert out.latents.shape == (2, t, generator.codec.latent_dim)
     assert out.windows.shape == (2, t, w, j, 3)
-    assert out.features.shape == (2, t, TINY.model.hidden)
+    assert out.features.shape == (2, t, TINY.generator.hidden)
     assert out.label_kl.shape == () and out.speaker_kl.shape == ()
     assert torch.isfinite(out.motion).all()
 
@@ -205,7 +205,7 @@ def test_frozen_modules_unchanged_and_gradients_flow_through_decoder() -> None:
     assert before.keys() == after.keys()
     for k in before:
         assert torch.equal(before[k], after[k]), f"frozen tensor {k} changed"
-    assert not g.codec.training and not g.label_predictor.training
+    assert not g.codec.training and not g.apn.training
 
 
 def _naive_overlap_average(windows: torch.Tensor) -> torch.Tensor:
@@ -249,8 +249,8 @@ def test_aligner_decodes_all_frames_in_one_call(generator: GestureGenerator) -> 
         calls.append(top.shape[0])
         return codec.decode_latents(top, bottom)
 
-    features = torch.randn(3, 13, TINY.model.hidden)
-    speaker = torch.randn(3, TINY.model.speaker_dim)
+    features = torch.randn(3, 13, TINY.generator.hidden)
+    speaker = torch.randn(3, TINY.generator.speaker_dim)
     out = aligner(features, decode, speaker)
     assert calls == [3 * 13]
     assert torch.allclose(out.motion, _naive_overlap_average(out.windows) + out.residual, atol=1e-6)
@@ -259,7 +259,7 @@ def test_aligner_decodes_all_frames_in_one_call(generator: GestureGenerator) -> 
 
 def test_set_dropout_updates_every_dropout() -> None:
     g = _build()
-    frozen_p = [m.p for m in g.label_predictor.modules() if isinstance(m, nn.Dropout)]
+    frozen_p = [m.p for m in g.apn.modules() if isinstance(m, nn.Dropout)]
     g.set_dropout(0.3)
     own = [m for name, m in g.named_modules() if name and name.split(".")[0] not in FROZEN_MODULES]
     dropouts = [m for m in own if isinstance(m, nn.Dropout)]
@@ -267,21 +267,21 @@ def test_set_dropout_updates_every_dropout() -> None:
     assert all(m.p == 0.3 for m in dropouts)
     assert all(m.dropout == 0.3 for m in own if isinstance(m, nn.GRU) and m.num_layers > 1)
     assert all(m.dropout == 0.3 for m in own if isinstance(m, nn.MultiheadAttention))
-    assert [m.p for m in g.label_predictor.modules() if isinstance(m, nn.Dropout)] == frozen_p
+    assert [m.p for m in g.apn.modules() if isinstance(m, nn.Dropout)] == frozen_p
     with pytest.raises(ValueError):
         g.set_dropout(1.0)
 
 
 def test_ablation_without_label_predictor_removes_the_path() -> None:
-    g = _build(_model_cfg(use_label_predictor=False)).eval()
-    assert g.label_predictor is None and g.label_summary is None
+    g = _build(_model_cfg(use_apn=False)).eval()
+    assert g.apn is None and g.label_summary is None
     assert not any(isinstance(m, LabelPredictor) for m in g.modules())
-    assert not any(k.startswith("label_predictor.") for k in g.state_dict())
+    assert not any(k.startswith("apn.") for k in g.state_dict())
     seed_changed = _inputs()
     out = g(seed_changed)
     assert out.motion.shape == (2, DIMS.window_frames, DIMS.n_joints, 3)
-    both_off = _build(_model_cfg(use_label_predictor=False, use_labels=False)).eval()
-    assert both_off.label_encoder is None and both_off.label_predictor is None
+    both_off = _build(_model_cfg(use_apn=False, use_labels=False)).eval()
+    assert both_off.label_encoder is None and both_off.apn is None
     assert both_off(_inputs()).motion.shape == out.motion.shape
 
 
@@ -356,7 +356,7 @@ def test_paper_size_forward_backward() -> None:
     torch.manual_seed(0)
     codec = build_codec(cfg, dims)
     g = build_generator(
-        cfg, dims, codec, build_label_predictor(cfg, dims, codec), build_audio_codec(cfg, dims)
+        cfg, dims, codec, build_apn(cfg, dims, codec), build_audio_codec(cfg, dims)
     ).train()
     b, t, r = 2, dims.window_frames, dims.audio_frames_per_frame
     inputs = GeneratorInputs(

@@ -12,7 +12,7 @@ from torch import nn
 from gesturegen.config import ConfigError, RecognizerConfig, load_config
 from gesturegen.labels import load_schema
 from gesturegen.losses.recognizer import recognizer_loss
-from gesturegen.models.label_predictor import categorical_class_counts
+from gesturegen.models.apn import categorical_class_counts
 from gesturegen.models.label_recognizer import LabelRecognizer, frame_velocity
 from gesturegen.skeleton import RIGHT_WRIST, UPPER_BODY
 

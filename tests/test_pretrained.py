@@ -105,7 +105,7 @@ def test_text_features_per_word_and_frame(tiny_bert):
 
     ids = ex.tokenizer([w.word for w in words], is_split_into_words=True, return_tensors="pt")
     with torch.no_grad():
-        hidden = ex.model(**ids).last_hidden_state[0].numpy()
+        hidden = ex.generator(**ids).last_hidden_state[0].numpy()
     rows = [i for i, w in enumerate(ids.word_ids()) if w == 4]
     assert len(rows) == 2 and np.allclose(vec[4], hidden[rows].mean(0), atol=1e-5)
     # contextual: the same word in two places differs

@@ -89,7 +89,7 @@ def setup(tmp_path_factory):
     bert, w2v = _tiny_bert(root / "bert"), _tiny_wav2vec(root / "w2v")
     corpora = make_two_corpora(root / "corpus", seconds=4.0, n_annotated=6, n_unannotated=6)
     overrides = [f"train.{s}.{k}" for s in ("codec", "generator") for k in STAGE_KEYS]
-    overrides.append("model.use_label_predictor=false")
+    overrides.append("generator.use_apn=false")
     plain_cfg = load_config(ROOT / "configs" / "tiny.yaml", overrides)
     cfg = load_config(
         ROOT / "configs" / "tiny.yaml",
@@ -201,7 +201,7 @@ def test_train_and_generate_with_features(setup, tmp_path):
         ROOT / "configs" / "tiny.yaml",
         [f"train.{s}.{k}" for s in ("codec", "generator") for k in STAGE_KEYS]
         + [
-            "model.use_label_predictor=false",
+            "generator.use_apn=false",
             f"data.text_encoder_path={bert}",
             f"data.speech_encoder_path={w2v}",
         ],

@@ -51,7 +51,7 @@ LEARN = [
     "train.gan_warmup_epochs=6",
     "train.dropout_every=4",
 ]
-STAGE_FILES = ("codec", "audio_codec", "label_predictor", "generator", "critic")
+STAGE_FILES = ("codec", "audio_codec", "apn", "generator", "critic")
 
 
 def _train(run: Path, data: Path, stage: str, *sets: str, resume: bool = False) -> int:
@@ -154,10 +154,10 @@ def test_generator_validation_loss_drops(full_run):
 
 def test_frozen_modules_bitwise_unchanged_by_generator_steps(full_run):
     gen = _tensors(full_run, "generator")
-    for name in ("codec", "label_predictor", "audio_codec"):
+    for name in ("codec", "apn", "audio_codec"):
         saved = _tensors(full_run, name)
         assert saved, name
-        assert any("codebook" in k for k in saved) or name == "label_predictor"
+        assert any("codebook" in k for k in saved) or name == "apn"
         for key, value in saved.items():  # parameters and buffers (EMA codebooks, usage, ...)
             inside = gen[f"{name}.{key}"]
             assert inside.dtype == value.dtype and torch.equal(inside, value), f"{name}.{key}"
@@ -190,7 +190,7 @@ def _outputs_for_labels(run: Path, data: Path) -> tuple[torch.Tensor, torch.Tens
 
 
 def test_label_path_changes_the_output(full_run, dataset):
-    assert load_config(full_run / "config.yaml").model.use_labels
+    assert load_config(full_run / "config.yaml").generator.use_labels
     a, b = _outputs_for_labels(full_run, dataset)
     m = load_config(full_run / "config.yaml").data.seed_frames
     diff = (a - b).abs()[:, m:]  # generated frames
@@ -201,7 +201,7 @@ def test_label_path_changes_the_output(full_run, dataset):
 
 @pytest.fixture(scope="session")
 def ablation_run(dataset, tmp_path_factory) -> Path:
-    """``--stage all`` with use_labels=false and use_label_predictor=false."""
+    """``--stage all`` with use_labels=false and use_apn=false."""
     run = tmp_path_factory.mktemp("runs") / "ablation"
     rc = _train(
         run,
@@ -209,8 +209,8 @@ def ablation_run(dataset, tmp_path_factory) -> Path:
         "all",
         "train.generator.epochs=2",
         "train.generator.steps_per_epoch=3",
-        "model.use_labels=false",
-        "model.use_label_predictor=false",
+        "generator.use_labels=false",
+        "generator.use_apn=false",
     )
     assert rc == 0
     return run
@@ -224,13 +224,11 @@ def test_without_labels_the_label_input_is_ignored(ablation_run, dataset):
 
 def test_ablation_without_label_predictor_skips_apn(ablation_run):
     stages = _meta(ablation_run)["stages"]
-    assert "apn" not in stages and not (ablation_run / "label_predictor.safetensors").exists()
+    assert "apn" not in stages and not (ablation_run / "apn.safetensors").exists()
     assert stages["generator"]["step"] == 6
     assert all(math.isfinite(h["val_loss"]) for h in stages["generator"]["history"])
     gen = _tensors(ablation_run, "generator")
-    assert not any(
-        k.startswith(("label_predictor.", "label_encoder.", "label_summary.")) for k in gen
-    )
+    assert not any(k.startswith(("apn.", "label_encoder.", "label_summary.")) for k in gen)
     assert any(k.startswith("codec.") for k in gen)
 
 
@@ -273,7 +271,7 @@ def test_stage_with_missing_inputs_is_refused(dataset, tmp_path, capsys):
 def test_dropout_schedule_closed_form():
     cfg = load_config(ROOT / "configs" / "paper.yaml")
     t = cfg.train
-    assert (cfg.model.dropout, t.dropout_step, t.dropout_every, t.dropout_max) == (
+    assert (cfg.generator.dropout, t.dropout_step, t.dropout_every, t.dropout_max) == (
         0.1,
         0.05,
         25,
@@ -285,7 +283,7 @@ def test_dropout_schedule_closed_form():
     assert dropout_at(cfg, 24) == pytest.approx(0.1) and dropout_at(cfg, 25) == pytest.approx(0.15)
     assert dropout_at(cfg, 10_000) == pytest.approx(0.3)
     steady = load_config(None, ["train.dropout_every=0"])
-    assert dropout_at(steady, 500) == pytest.approx(steady.model.dropout)
+    assert dropout_at(steady, 500) == pytest.approx(steady.generator.dropout)
 
 
 @pytest.mark.slow
@@ -299,7 +297,7 @@ def test_paper_config_builds_full_size_and_trains_one_step_on_cpu():
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
     cfg = load_config(ROOT / "configs" / "paper.yaml")
-    assert cfg.model.hidden == 500 and cfg.train.generator.batch_size == 190
+    assert cfg.generator.hidden == 500 and cfg.train.generator.batch_size == 190
     torch.manual_seed(0)
     dims = bench.bench_dims(cfg)
     modules = bench.build_all(cfg, dims)

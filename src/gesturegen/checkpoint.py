@@ -9,7 +9,7 @@ Layout::
       vocab.json             copied from the prepared dataset
       labels.json            label schema used for training
       manifest.json          the dataset manifest (for provenance)
-      <module>.safetensors   weights: codec, audio_codec, label_predictor, generator, critic, ...
+      <module>.safetensors   weights: codec, audio_codec, apn, generator, critic, ...
       state/<stage>.pt       resumable training state (torch.save, loadable with weights_only)
       logs/<stage>.csv       metrics per step/epoch; tb/<stage>/ TensorBoard events
 

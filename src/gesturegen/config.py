@@ -112,7 +112,7 @@ class AudioCodecConfig:
 
 
 @dataclass(frozen=True)
-class LabelPredictorConfig:
+class APNConfig:
     """LabelPredictor (aPN): GRU over VQ_G code ids of the seed frames."""
 
     embed_dim: int = 32  # per-id embedding (separate tables for top and bottom codes)
@@ -227,7 +227,7 @@ class LossConfig:
 
 
 @dataclass(frozen=True)
-class ModelConfig:
+class GeneratorConfig:
     """Generator (GRU-Transformer + encoders + temporal aligner).
 
     Widths of the per-frame encoder outputs are fused in the order documented in
@@ -237,7 +237,7 @@ class ModelConfig:
     hidden: int = 500  # GRU-Transformer width (paper)
     dropout: float = 0.1  # starting dropout (trainer raises it every few epochs)
     use_labels: bool = True  # ablation: form-and-meaning label input
-    use_label_predictor: bool = True  # ablation: frozen aPN over the seed frames
+    use_apn: bool = True  # ablation: frozen aPN over the seed frames
     use_audio_codec: bool = True  # frozen VQ_A frame latents as an input
     label_drop_prob: float = 0.25  # training: chance that a sample loses all its labels
     heads: int = 5  # attention heads (must divide hidden)
@@ -263,16 +263,16 @@ class ModelConfig:
     def __post_init__(self) -> None:
         if self.hidden < 1 or self.heads < 1 or self.hidden % self.heads:
             raise ConfigError(
-                f"model.heads ({self.heads}) must divide model.hidden ({self.hidden})"
+                f"generator.heads ({self.heads}) must divide generator.hidden ({self.hidden})"
             )
         if not 0.0 <= self.dropout < 1.0:
-            raise ConfigError("model.dropout must be in [0, 1)")
+            raise ConfigError("generator.dropout must be in [0, 1)")
         if not 0.0 <= self.label_drop_prob <= 1.0:
-            raise ConfigError("model.label_drop_prob must be in [0, 1]")
+            raise ConfigError("generator.label_drop_prob must be in [0, 1]")
         if min(self.first_transformer_layers, self.transformer_layers) < 0:
-            raise ConfigError("model transformer layer counts must be >= 0")
+            raise ConfigError("generator transformer layer counts must be >= 0")
         if min(self.first_gru_layers, self.gru_layers) < 1:
-            raise ConfigError("model GRU layer counts must be >= 1")
+            raise ConfigError("generator GRU layer counts must be >= 1")
 
 
 @dataclass(frozen=True)
@@ -389,12 +389,12 @@ class ExperimentConfig:
     data: DataConfig = field(default_factory=DataConfig)
     codec: CodecConfig = field(default_factory=CodecConfig)
     audio_codec: AudioCodecConfig = field(default_factory=AudioCodecConfig)
-    label_predictor: LabelPredictorConfig = field(default_factory=LabelPredictorConfig)
+    apn: APNConfig = field(default_factory=APNConfig)
     critic: CriticConfig = field(default_factory=CriticConfig)
     embedder: EmbedderConfig = field(default_factory=EmbedderConfig)
     recognizer: RecognizerConfig = field(default_factory=RecognizerConfig)
     loss: LossConfig = field(default_factory=LossConfig)
-    model: ModelConfig = field(default_factory=ModelConfig)
+    generator: GeneratorConfig = field(default_factory=GeneratorConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
 

@@ -168,12 +168,10 @@ class GesturePipeline:
         dims_raw.pop("label_groups", None)
         dims = ModelDims(**dims_raw)
         codec = builders.build_codec(cfg, dims)
-        audio_codec = builders.build_audio_codec(cfg, dims) if cfg.model.use_audio_codec else None
-        predictor = (
-            builders.build_label_predictor(cfg, dims, codec)
-            if cfg.model.use_label_predictor
-            else None
+        audio_codec = (
+            builders.build_audio_codec(cfg, dims) if cfg.generator.use_audio_codec else None
         )
+        predictor = builders.build_apn(cfg, dims, codec) if cfg.generator.use_apn else None
         generator = builders.build_generator(cfg, dims, codec, predictor, audio_codec)
         run.load_weights("generator", generator)
         import json

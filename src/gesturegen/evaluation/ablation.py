@@ -1,7 +1,7 @@
 """The ``ablate`` job: the paper's ablation (§6) with one seed and one budget for all variants.
 
-Variants (:data:`VARIANTS`): ``full``; ``without_features`` (``model.use_labels=false``: the
-generator gets no form-and-meaning labels); ``without_apn`` (``model.use_label_predictor=false``:
+Variants (:data:`VARIANTS`): ``full``; ``without_features`` (``generator.use_labels=false``: the
+generator gets no form-and-meaning labels); ``without_apn`` (``generator.use_apn=false``:
 no aPN over the seed frames); ``without_both``.
 
 Sharing: the codec (VQ_G + VQ_A), the aPN and the evaluation networks (embedder + recogniser)
@@ -37,9 +37,9 @@ log = logging.getLogger(__name__)
 
 VARIANTS: dict[str, tuple[str, ...]] = {
     "full": (),
-    "without_features": ("model.use_labels=false",),
-    "without_apn": ("model.use_label_predictor=false",),
-    "without_both": ("model.use_labels=false", "model.use_label_predictor=false"),
+    "without_features": ("generator.use_labels=false",),
+    "without_apn": ("generator.use_apn=false",),
+    "without_both": ("generator.use_labels=false", "generator.use_apn=false"),
 }
 """Variant name -> config overrides applied after the user's ``--set`` values."""
 
@@ -51,8 +51,8 @@ TITLES = {
 }
 SHARED_DIR = "shared"
 SHARED_STAGES = ("codec", "apn", "embedder")
-SHARED_WEIGHTS = ("codec", "audio_codec", "label_predictor", EMBEDDER, RECOGNIZER)
-_FLAGS = ("model.use_labels", "model.use_label_predictor")
+SHARED_WEIGHTS = ("codec", "audio_codec", "apn", EMBEDDER, RECOGNIZER)
+_FLAGS = ("generator.use_labels", "generator.use_apn")
 
 
 def _seed_variant(shared: RunDir, run: RunDir) -> None:

@@ -12,7 +12,7 @@ from gesturegen.checkpoint import RunDir
 from gesturegen.config import ExperimentConfig
 from gesturegen.errors import UserError
 from gesturegen.labels import LabelSchema, load_schema
-from gesturegen.models.label_predictor import categorical_class_counts
+from gesturegen.models.apn import categorical_class_counts
 from gesturegen.models.label_recognizer import LabelRecognizer
 from gesturegen.models.motion_embedder import MotionEmbedder
 

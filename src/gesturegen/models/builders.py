@@ -13,6 +13,7 @@ from torch import nn
 from gesturegen.config import ExperimentConfig
 from gesturegen.labels import LabelGroup, load_schema
 from gesturegen.models.aligner import TemporalAligner
+from gesturegen.models.apn import LabelPredictor
 from gesturegen.models.audio_codec import AudioCodec
 from gesturegen.models.backbone import GRUTransformer
 from gesturegen.models.critic import MotionCritic
@@ -23,7 +24,6 @@ from gesturegen.models.generator import (
     fusion_dims,
 )
 from gesturegen.models.label_encoder import LabelEncoder
-from gesturegen.models.label_predictor import LabelPredictor
 from gesturegen.models.motion_codec import MotionCodec
 from gesturegen.models.onset_encoder import OnsetEncoder
 from gesturegen.models.speaker import SpeakerDecision, SpeakerEncoder
@@ -113,9 +113,7 @@ def build_audio_codec(cfg: ExperimentConfig, dims: ModelDims) -> AudioCodec:
     return AudioCodec(cfg.audio_codec, dims.sample_rate, dims.fps)
 
 
-def build_label_predictor(
-    cfg: ExperimentConfig, dims: ModelDims, codec: MotionCodec
-) -> LabelPredictor:
+def build_apn(cfg: ExperimentConfig, dims: ModelDims, codec: MotionCodec) -> LabelPredictor:
     """The aPN over the codec ids of the seed frames.
 
     Raises:
@@ -127,7 +125,7 @@ def build_label_predictor(
             f"({codec.window}) for the label predictor"
         )
     return LabelPredictor(
-        cfg.label_predictor,
+        cfg.apn,
         codec_vocab=codec.codebook_size,
         tokens_per_window=codec.tokens_per_window,
         seed_windows=dims.seed_frames // codec.window,
@@ -140,24 +138,24 @@ def build_generator(
     cfg: ExperimentConfig,
     dims: ModelDims,
     codec: MotionCodec,
-    label_predictor: LabelPredictor | None = None,
+    apn: LabelPredictor | None = None,
     audio_codec: AudioCodec | None = None,
 ) -> GestureGenerator:
     """The AQ-GT-A generator, with the frozen modules injected (and frozen).
 
-    ``label_predictor`` is used iff ``model.use_label_predictor`` and ``audio_codec`` iff
-    ``model.use_audio_codec``; a module passed for a switched-off path is not referenced.
+    ``apn`` is used iff ``generator.use_apn`` and ``audio_codec`` iff
+    ``generator.use_audio_codec``; a module passed for a switched-off path is not referenced.
 
     Raises:
         ValueError: a switched-on path lacks its frozen module, or inconsistent sizes.
     """
-    m = cfg.model
+    m = cfg.generator
     p = m.dropout
-    if m.use_label_predictor and label_predictor is None:
-        raise ValueError("model.use_label_predictor is on but no label predictor was given")
+    if m.use_apn and apn is None:
+        raise ValueError("generator.use_apn is on but no label predictor was given")
     if m.use_audio_codec and audio_codec is None:
-        raise ValueError("model.use_audio_codec is on but no audio codec was given")
-    if m.use_label_predictor and dims.seed_frames % codec.window:
+        raise ValueError("generator.use_audio_codec is on but no audio codec was given")
+    if m.use_apn and dims.seed_frames % codec.window:
         raise ValueError(
             f"seed_frames ({dims.seed_frames}) must be a multiple of the codec window "
             f"({codec.window}) for the label predictor path"
@@ -187,8 +185,8 @@ def build_generator(
             dims.label_groups, m.label_group_dim, m.label_dim, p, m.label_drop_prob
         )
     label_summary = None
-    if m.use_label_predictor:
-        label_summary = LabelPredictorSummary(label_predictor.prob_dim, m.apn_dim, p)
+    if m.use_apn:
+        label_summary = LabelPredictorSummary(apn.prob_dim, m.apn_dim, p)
     fused_dim, skip_dim = fusion_dims(
         seed_encoder,
         onset_encoder,
@@ -232,7 +230,7 @@ def build_generator(
         speaker_decision=speaker_decision,
         codec=codec,
         label_encoder=label_encoder,
-        label_predictor=label_predictor if m.use_label_predictor else None,
+        apn=apn if m.use_apn else None,
         label_summary=label_summary,
         audio_codec=audio_codec if m.use_audio_codec else None,
         audio_projection=audio_projection,
@@ -245,8 +243,8 @@ def build_critic(cfg: ExperimentConfig, dims: ModelDims) -> MotionCritic:
 
     Conditions (see ``GestureGenerator.critic_conditions``): audio = folded audio features
     ``(B, T, r * F)``; text = the generator's per-frame text features ``(B, T,
-    model.text_dim)``, detached; labels = the ``(B, G, T)`` rows the generator saw, only when
-    ``model.use_labels`` (else the critic has no label input). Windows are
+    generator.text_dim)``, detached; labels = the ``(B, G, T)`` rows the generator saw, only when
+    ``generator.use_labels`` (else the critic has no label input). Windows are
     ``dims.window_frames`` long.
     """
     return MotionCritic(
@@ -254,8 +252,8 @@ def build_critic(cfg: ExperimentConfig, dims: ModelDims) -> MotionCritic:
         n_joints=dims.n_joints,
         window_frames=dims.window_frames,
         audio_dim=dims.audio_feature_dim * dims.audio_frames_per_frame,
-        text_dim=cfg.model.text_dim,
-        label_dim=len(dims.label_groups) if cfg.model.use_labels else 0,
+        text_dim=cfg.generator.text_dim,
+        label_dim=len(dims.label_groups) if cfg.generator.use_labels else 0,
     )
 
 

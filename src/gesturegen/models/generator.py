@@ -12,9 +12,9 @@ Per-frame features are concatenated in this order (absent ones are skipped):
 4. pretrained speech features (``SpeechEncoder``), if the data carries them;
 5. text (``TextEncoder``);
 6. speaker code ``z`` (``SpeakerEncoder``), repeated over frames;
-7. labels (``LabelEncoder``), if ``model.use_labels``;
+7. labels (``LabelEncoder``), if ``generator.use_labels``;
 8. aPN summary (frozen codec ids of the seed -> frozen ``LabelPredictor`` probabilities ->
-   ``LabelPredictorSummary``), repeated over frames, if ``model.use_label_predictor``.
+   ``LabelPredictorSummary``), repeated over frames, if ``generator.use_apn``.
 
 The concatenation goes through LayerNorm into :class:`GRUTransformer`; items 2-5 are also
 joined at the backbone output (``skip``). The :class:`TemporalAligner` decodes per-frame
@@ -24,7 +24,7 @@ motion for the contrastive speaker loss.
 The frozen modules (codec, label predictor, audio codec) are injected, frozen by the
 constructor (``freeze()``: eval mode for good, no gradients, no EMA) and registered as
 submodules (so ``.to(device)`` moves them; their weights appear in ``state_dict`` under
-``codec.``, ``label_predictor.``, ``audio_codec.``). Optimise :meth:`trainable_parameters`.
+``codec.``, ``apn.``, ``audio_codec.``). Optimise :meth:`trainable_parameters`.
 """
 
 from __future__ import annotations
@@ -46,11 +46,11 @@ from gesturegen.models.text_encoder import TextEncoder
 
 if TYPE_CHECKING:
     from gesturegen.data.batch import GestureBatch
+    from gesturegen.models.apn import LabelPredictor
     from gesturegen.models.audio_codec import AudioCodec
-    from gesturegen.models.label_predictor import LabelPredictor
     from gesturegen.models.motion_codec import MotionCodec
 
-FROZEN_MODULES = ("codec", "label_predictor", "audio_codec")
+FROZEN_MODULES = ("codec", "apn", "audio_codec")
 
 
 @dataclass
@@ -234,8 +234,8 @@ class GestureGenerator(nn.Module):
         speaker_decision: embedding of generated motion for the contrastive loss.
         codec: frozen motion codec (VQ_G); its decoder is used by the aligner.
         label_encoder: label encoder, or None to remove the label input.
-        label_predictor: frozen aPN, or None to remove the aPN path.
-        label_summary: summary of the aPN probabilities (required iff ``label_predictor``).
+        apn: frozen aPN, or None to remove the aPN path.
+        label_summary: summary of the aPN probabilities (required iff ``apn``).
         audio_codec: frozen VQ_A, or None.
         audio_projection: projection of the VQ_A frame latents (required iff ``audio_codec``).
         speech_encoder: projection of pretrained speech features, or None.
@@ -253,15 +253,15 @@ class GestureGenerator(nn.Module):
         speaker_decision: SpeakerDecision,
         codec: MotionCodec,
         label_encoder: LabelEncoder | None = None,
-        label_predictor: LabelPredictor | None = None,
+        apn: LabelPredictor | None = None,
         label_summary: LabelPredictorSummary | None = None,
         audio_codec: AudioCodec | None = None,
         audio_projection: FrameProjection | None = None,
         speech_encoder: SpeechEncoder | None = None,
     ) -> None:
         super().__init__()
-        if (label_predictor is None) != (label_summary is None):
-            raise ValueError("label_predictor and label_summary go together")
+        if (apn is None) != (label_summary is None):
+            raise ValueError("apn and label_summary go together")
         if (audio_codec is None) != (audio_projection is None):
             raise ValueError("audio_codec and audio_projection go together")
         self.seed_encoder = seed_encoder
@@ -289,18 +289,18 @@ class GestureGenerator(nn.Module):
             )
         if aligner.latent_dim != codec.latent_dim:
             raise ValueError(f"aligner latent {aligner.latent_dim} != codec {codec.latent_dim}")
-        if label_summary is not None and label_summary.prob_dim != label_predictor.prob_dim:
+        if label_summary is not None and label_summary.prob_dim != apn.prob_dim:
             raise ValueError("label_summary.prob_dim does not match the label predictor")
         self.fused_dim = fused_dim
         self.fusion_norm = nn.LayerNorm(fused_dim)
         self.backbone = backbone
         self.aligner = aligner
         self.speaker_decision = speaker_decision
-        for frozen in (codec, label_predictor, audio_codec):
+        for frozen in (codec, apn, audio_codec):
             if frozen is not None:
                 frozen.freeze()
         self.codec = codec
-        self.label_predictor = label_predictor
+        self.apn = apn
         self.audio_codec = audio_codec
         self.frames_per_frame = onset_encoder.frames_per_frame
 
@@ -393,10 +393,10 @@ class GestureGenerator(nn.Module):
             labels = self.label_encoder(inputs.labels, generator=label_generator)
             parts.append(labels.embedding)
             label_kl, used_labels = labels.kl, labels.labels
-        if self.label_predictor is not None:
+        if self.apn is not None:
             with torch.no_grad():
                 top_ids, bottom_ids = self.codec.encode(inputs.seed)
-                probabilities = self.label_predictor.probabilities(top_ids, bottom_ids)
+                probabilities = self.apn.probabilities(top_ids, bottom_ids)
             parts.append(self.label_summary(probabilities)[:, None].expand(b, t, -1))
         fused = self.fusion_norm(torch.cat(parts, dim=-1))
         features = self.backbone(fused, torch.cat(skip, dim=-1))
@@ -426,7 +426,7 @@ class GestureGenerator(nn.Module):
             raise ValueError(f"seed must be (B={b}, M, {n_joints}, 3), got {tuple(seed.shape)}")
         if not 0 < seed.shape[1] <= t:
             raise ValueError(f"seed has {seed.shape[1]} frames; expected 1..{t}")
-        if self.label_predictor is not None and seed.shape[1] % window:
+        if self.apn is not None and seed.shape[1] % window:
             raise ValueError(f"seed frames M={seed.shape[1]} must be a multiple of {window}")
         expected = (b, t * self.frames_per_frame)
         if inputs.audio_features.dim() != 3 or inputs.audio_features.shape[:2] != expected:

@@ -47,7 +47,7 @@ class LabelRecognizer(nn.Module):
         cfg: layer sizes.
         n_joints: ``J`` joints per frame.
         class_counts: ``C_g + 1`` for every categorical group, schema order (see
-            :func:`gesturegen.models.label_predictor.categorical_class_counts`).
+            :func:`gesturegen.models.apn.categorical_class_counts`).
     """
 
     def __init__(self, cfg: RecognizerConfig, n_joints: int, class_counts: Sequence[int]) -> None:

@@ -22,18 +22,18 @@ def run_apn_stage(
     if not data.has_annotated("train"):
         raise UserError(
             f"{data.root}: the apn stage needs an annotated corpus in the training "
-            "split (or set model.use_label_predictor=false)"
+            "split (or set generator.use_apn=false)"
         )
     dims = data.dims()
     st, lw = cfg.train.apn, cfg.loss
     data.reset_consumed()
     codec, _, _ = load_frozen(run, cfg, dims, "apn")
     codec.to(fabric.device)
-    predictor = builders.build_label_predictor(cfg, dims, codec)
+    predictor = builders.build_apn(cfg, dims, codec)
     opt = make_optimizer(predictor.parameters(), st)
     wrapped = fabric.setup_module(predictor)
     opt = fabric.setup_optimizers(opt)
-    loop = StageLoop(fabric, run, "apn", st, {"label_predictor": predictor}, {"apn": opt})
+    loop = StageLoop(fabric, run, "apn", st, {"apn": predictor}, {"apn": opt})
     if resume:
         loop.try_resume()
     schema = load_schema()
@@ -85,7 +85,7 @@ def run_apn_stage(
     loop.restore_best()
     loop.write_rank_record(data.consumed)
     if fabric.global_rank == 0:
-        run.save_weights("label_predictor", predictor)
+        run.save_weights("apn", predictor)
         run.update_stage("apn", _summary(loop))
     fabric.barrier()
     return _summary(loop)

@@ -49,7 +49,7 @@ def run_codec_stage(
     data.reset_consumed()
     codec = builders.build_codec(cfg, dims)
     modules = {"codec": codec}
-    if cfg.model.use_audio_codec:
+    if cfg.generator.use_audio_codec:
         modules["audio_codec"] = builders.build_audio_codec(cfg, dims)
     params = [p for m in modules.values() for p in m.parameters()]
     opt = make_optimizer(params, st)

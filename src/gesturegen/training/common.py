@@ -59,7 +59,7 @@ _SKIPPED = [0]  # updates skipped for non-finite gradients in this process
 def load_frozen(run: RunDir, cfg: ExperimentConfig, dims: ModelDims, stage: str):
     """Codec, audio codec and label predictor from earlier stages, frozen.
 
-    Returns ``(codec, audio_codec | None, label_predictor | None)`` as needed by ``stage``.
+    Returns ``(codec, audio_codec | None, apn | None)`` as needed by ``stage``.
     Raises UserError naming the missing stage output.
     """
 
@@ -78,17 +78,17 @@ def load_frozen(run: RunDir, cfg: ExperimentConfig, dims: ModelDims, stage: str)
         "(gesturegen train RUN --data DATA --stage codec)",
     )
     audio_codec = predictor = None
-    if stage == "generator" and cfg.model.use_audio_codec:
+    if stage == "generator" and cfg.generator.use_audio_codec:
         audio_codec = frozen(
             "audio_codec",
             lambda: builders.build_audio_codec(cfg, dims),
-            "run the codec stage (or set model.use_audio_codec=false)",
+            "run the codec stage (or set generator.use_audio_codec=false)",
         )
-    if stage == "generator" and cfg.model.use_label_predictor:
+    if stage == "generator" and cfg.generator.use_apn:
         predictor = frozen(
-            "label_predictor",
-            lambda: builders.build_label_predictor(cfg, dims, codec),
-            "run the apn stage (or set model.use_label_predictor=false)",
+            "apn",
+            lambda: builders.build_apn(cfg, dims, codec),
+            "run the apn stage (or set generator.use_apn=false)",
         )
     return codec, audio_codec, predictor
 

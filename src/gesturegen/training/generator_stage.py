@@ -44,7 +44,7 @@ def dropout_at(cfg: ExperimentConfig, epoch: int) -> float:
     """The paper's schedule: start value + ``dropout_step`` every ``dropout_every`` epochs."""
     t = cfg.train
     steps = epoch // t.dropout_every if t.dropout_every > 0 else 0
-    return min(t.dropout_max, cfg.model.dropout + t.dropout_step * steps)
+    return min(t.dropout_max, cfg.generator.dropout + t.dropout_step * steps)
 
 
 def generator_losses(out, batch, denorm, cfg: ExperimentConfig) -> dict[str, torch.Tensor]:

@@ -31,7 +31,7 @@ def stages_for(name: str, cfg: ExperimentConfig) -> list[str]:
     """The stages ``--stage name`` runs (``all``: every available one in dependency order)."""
     if name == "all":
         out = [s for s in ORDER if s in STAGES]
-        if not cfg.model.use_label_predictor:
+        if not cfg.generator.use_apn:
             out.remove("apn")
         return out
     if name not in STAGES:

@@ -8,7 +8,7 @@ data:
   gen_frames: 30
   stride: 8
   annotated_ratio: 0.2
-model:
+generator:
   hidden: 500
   dropout: 0.1
   heads: 5

@@ -8,12 +8,12 @@ codec: {channels: 32, res_channels: 16, n_res_blocks: 1, codebook_size: 64, code
         top_tokens: 4, bottom_tokens: 8}
 audio_codec: {channels: 16, res_channels: 8, n_res_blocks: 1, codebook_size: 32, code_dim: 4,
               strides: [10, 10, 5]}
-label_predictor: {embed_dim: 8, hidden: 16, head_hidden: 32, dropout: 0.1}
+apn: {embed_dim: 8, hidden: 16, head_hidden: 32, dropout: 0.1}
 critic: {channels: 32, res_channels: 16, n_blocks: 2, label_hidden: 16, head_hidden: 32}
 embedder: {latent: 16, channels: [16, 32, 32], norm_groups: 4, fc_hidden: 64, decoder_hidden: 32,
            decoder_layers: 1}
 recognizer: {channels: 32, res_channels: 32, n_blocks: 3}
-model:
+generator:
   hidden: 64
   heads: 4
   first_transformer_layers: 1

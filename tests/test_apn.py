@@ -7,10 +7,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from gesturegen.config import LabelPredictorConfig
+from gesturegen.config import APNConfig
 from gesturegen.labels import OCCURRENCE, load_schema
 from gesturegen.losses import label_prediction_loss
-from gesturegen.models.label_predictor import LabelPredictor, categorical_class_counts
+from gesturegen.models.apn import LabelPredictor, categorical_class_counts
 
 SCHEMA = load_schema()
 COUNTS = categorical_class_counts(SCHEMA)
@@ -18,7 +18,7 @@ CAT_INDEX = [g.index for g in SCHEMA.categorical_groups]
 OCC_INDEX = SCHEMA.group(OCCURRENCE).index
 G = SCHEMA.n_groups
 VOCAB, TOP, BOTTOM, M = 64, 4, 8, 4
-TINY = LabelPredictorConfig(embed_dim=8, hidden=16, head_hidden=32, dropout=0.1)
+TINY = APNConfig(embed_dim=8, hidden=16, head_hidden=32, dropout=0.1)
 
 
 def make(seed: int = 0) -> LabelPredictor:

@@ -18,7 +18,7 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
-from gesturegen.config import LabelPredictorConfig
+from gesturegen.config import APNConfig
 from gesturegen.labels import LabelSchema, load_schema
 from gesturegen.models.outputs import LabelPredictorOutput
 
@@ -40,7 +40,7 @@ class LabelPredictor(nn.Module):
 
     def __init__(
         self,
-        cfg: LabelPredictorConfig,
+        cfg: APNConfig,
         codec_vocab: int,
         tokens_per_window: int,
         seed_windows: int,
