@@ -19,13 +19,13 @@ import numpy as np
 import torch
 
 from gesturegen.config import load_config
-from gesturegen.data.audio_features import feature_dim
-from gesturegen.data.corpus import WordTiming
+from gesturegen.data.features.audio import feature_dim
+from gesturegen.data.features.text import Vocabulary
 from gesturegen.data.normalization import Normalizer
-from gesturegen.data.text import Vocabulary
 from gesturegen.models import builders
 from gesturegen.models.builders import ModelDims, count_parameters
 from gesturegen.pipeline import GesturePipeline
+from gesturegen.records import WordTiming
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -30,9 +30,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _with_synthetic(out: Path, annotated: int, unannotated: int, seconds: float) -> bool:
-    """Try ``gesturegen.data.synthetic.synthesize_corpora``; False when it is unavailable."""
+    """Try ``gesturegen.corpora.synthetic.synthesize_corpora``; False when it is unavailable."""
     try:
-        from gesturegen.data.synthetic import synthesize_corpora
+        from gesturegen.corpora.synthetic import synthesize_corpora
     except ImportError:
         return False
     wanted = {

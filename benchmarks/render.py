@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gesturegen.data.corpus import WordTiming
 from gesturegen.labels import load_schema
+from gesturegen.records import WordTiming
 from gesturegen.render import RenderStyle, frame_captions, render_frames, write_video
 from gesturegen.skeleton import UPPER_BODY, template_pose
 

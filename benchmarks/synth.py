@@ -11,7 +11,7 @@ import argparse
 import tempfile
 import time
 
-from gesturegen.data.synthetic import synthesize_corpora
+from gesturegen.corpora.synthetic import synthesize_corpora
 
 TARGET = 20.0  # seconds of corpus per CPU second (issue 2)
 

@@ -73,10 +73,10 @@ def main() -> int:
     n_cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
 
     from gesturegen.config import TrackingConfig
-    from gesturegen.data.tracking.holistic import HolisticTracker
-    from gesturegen.data.tracking.mapping import map_landmarks
-    from gesturegen.data.tracking.quality import quality_report
-    from gesturegen.data.tracking.track import track_video
+    from gesturegen.corpora.tracking.holistic import HolisticTracker
+    from gesturegen.corpora.tracking.mapping import map_landmarks
+    from gesturegen.corpora.tracking.quality import quality_report
+    from gesturegen.corpora.tracking.track import track_video
     from gesturegen.errors import UserError
 
     cfg = TrackingConfig()

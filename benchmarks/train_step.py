@@ -23,8 +23,8 @@ import numpy as np
 import torch
 
 from gesturegen.config import ExperimentConfig, load_config
-from gesturegen.data.audio_features import feature_dim
 from gesturegen.data.batch import GestureBatch
+from gesturegen.data.features.audio import feature_dim
 from gesturegen.data.windows import window_audio_samples
 from gesturegen.labels import load_schema
 from gesturegen.models import builders

@@ -3,7 +3,7 @@
 Protocol (written down in ``docs/uci_phase.md``):
 
 * data: the recordings in ``--data`` (the fixture holds A1, A2, B1, C1), read with
-  :func:`gesturegen.data.readers.uci_phase.read_recording`; ground truth is the va3 phase label
+  :func:`gesturegen.corpora.readers.uci_phase.read_recording`; ground truth is the va3 phase label
   (D rest, P preparation, S stroke, H hold, R retraction) of every frame;
 * input per frame: the 18 raw coordinates made relative to the spine and divided by the
   recording's median head-spine distance, plus their frame-to-frame velocity (36 channels),
@@ -32,7 +32,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from gesturegen.data.readers.uci_phase import (
+from gesturegen.corpora.readers.uci_phase import (
     COORDINATES,
     PHASE_NAMES,
     PHASES,

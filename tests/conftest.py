@@ -38,8 +38,8 @@ def tiny_run(tmp_path_factory):
     Returns ``(corpus_dir, data_dir, run_dir)``.
     """
     from gesturegen.config import load_config
+    from gesturegen.corpora.synthetic import synthesize_corpora
     from gesturegen.data.prepare import prepare_dataset
-    from gesturegen.data.synthetic import synthesize_corpora
     from gesturegen.training.run import train
 
     root = tmp_path_factory.mktemp("tiny_run")

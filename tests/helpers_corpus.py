@@ -11,8 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
-from gesturegen.data.corpus import Clip, WordTiming, write_clip, write_splits
-from gesturegen.labels import LabelInterval, load_schema
+from gesturegen.io.corpus_folder import write_clip, write_splits
+from gesturegen.labels import load_schema
+from gesturegen.records import Clip, LabelInterval, WordTiming
 from gesturegen.skeleton import template_pose
 
 WORDS = ("go", "left", "at", "the", "church", "then", "right", "tower", "behind", "fountain")

@@ -13,7 +13,7 @@ import pytest
 from gesturegen.checkpoint import RunDir
 from gesturegen.cli import main
 from gesturegen.errors import UserError
-from gesturegen.evaluation.ablation import SHARED_DIR, VARIANTS, run_ablation
+from gesturegen.experiments.ablation import SHARED_DIR, VARIANTS, run_ablation
 from gesturegen.runtime import file_sha1
 
 STAGES = ("codec", "apn", "embedder", "generator")
@@ -37,8 +37,8 @@ def _budget() -> list[str]:
 @pytest.fixture(scope="module")
 def corpus_and_data(tmp_path_factory):
     from gesturegen.config import load_config
+    from gesturegen.corpora.synthetic import synthesize_corpora
     from gesturegen.data.prepare import prepare_dataset
-    from gesturegen.data.synthetic import synthesize_corpora
 
     root = tmp_path_factory.mktemp("ablation")
     synthesize_corpora(

@@ -11,8 +11,8 @@ import pytest
 import soundfile as sf
 
 from conftest import fixture_path
-from gesturegen.data.readers import align
-from gesturegen.data.readers.align import (
+from gesturegen.data import alignment as align
+from gesturegen.data.alignment import (
     INSTALL_HINT,
     AlignerUnavailable,
     align_or_spread,

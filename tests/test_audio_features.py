@@ -7,7 +7,7 @@ import pytest
 import soundfile as sf
 
 from gesturegen.config import DataConfig
-from gesturegen.data.audio_features import (
+from gesturegen.data.features.audio import (
     channel,
     compute_audio_features,
     detect_onsets,

@@ -49,7 +49,7 @@ def test_packaged_configs_match_repository_configs():
     """`gesturegen demo` reads the packaged copies; they must not drift from configs/."""
     from pathlib import Path
 
-    from gesturegen.demo import packaged_config
+    from gesturegen.experiments.demo import packaged_config
 
     root = Path(__file__).resolve().parents[1] / "configs"
     for name in ("tiny", "paper"):

@@ -22,8 +22,8 @@ from gesturegen.data.dataset import (
     load_vocab,
     make_loader,
 )
+from gesturegen.data.features.text import Vocabulary
 from gesturegen.data.prepare import prepare_dataset
-from gesturegen.data.text import Vocabulary
 from gesturegen.errors import UserError
 from gesturegen.labels import load_schema
 from gesturegen.skeleton import UPPER_BODY

@@ -49,7 +49,7 @@ pytestmark = pytest.mark.skipif(not dist.is_gloo_available(), reason="gloo backe
 
 @pytest.fixture(scope="module")
 def ddp_run(tmp_path_factory) -> tuple[Path, Path, subprocess.CompletedProcess]:
-    from gesturegen.data.synthetic import synthesize_corpora
+    from gesturegen.corpora.synthetic import synthesize_corpora
 
     root = tmp_path_factory.mktemp("ddp")
     # 88 training windows (44 annotated): 5 batches of 8 per rank and epoch (apn: of 4)

@@ -14,10 +14,10 @@ from scipy import stats
 
 from gesturegen.cli import main
 from gesturegen.data import dataset as ds
-from gesturegen.data.corpus import read_clip
 from gesturegen.evaluation.batched import generate_label_variants, segment_frames
 from gesturegen.evaluation.feature_analysis import interval_bounds, l1_distance, variant_values
 from gesturegen.evaluation.variance_stats import fit_group_effects, mean_ci, stars
+from gesturegen.io.corpus_folder import read_clip
 from gesturegen.labels import load_schema
 
 pytestmark = pytest.mark.xdist_group("tiny_run")

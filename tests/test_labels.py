@@ -5,7 +5,8 @@ import sys
 import numpy as np
 import pytest
 
-from gesturegen.labels import LabelError, LabelInterval, load_schema, occurrence_ramp
+from gesturegen.labels import LabelError, load_schema, occurrence_ramp
+from gesturegen.records import LabelInterval
 
 GROUPS = [
     "spoken_entity",

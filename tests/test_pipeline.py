@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gesturegen.cli import main
-from gesturegen.data.corpus import read_clip, read_splits
+from gesturegen.io.corpus_folder import read_clip, read_splits
 from gesturegen.pipeline import GesturePipeline
 
 pytestmark = pytest.mark.xdist_group("tiny_run")

@@ -17,12 +17,13 @@ import torch
 from gesturegen.cli import main
 from gesturegen.config import DataConfig, load_config
 from gesturegen.data import prepare as prep
-from gesturegen.data.corpus import SPLITS, WordTiming, read_clip, read_splits, write_clip
+from gesturegen.data.features.text import Vocabulary, words_to_frames
 from gesturegen.data.normalization import Normalizer, NormalizerAccumulator, clip_directions
-from gesturegen.data.text import Vocabulary, normalize_word, words_to_frames
 from gesturegen.data.windows import gather_windows, n_windows, window_starts
 from gesturegen.errors import UserError
+from gesturegen.io.corpus_folder import SPLITS, read_clip, read_splits, write_clip
 from gesturegen.labels import load_schema
+from gesturegen.records import WordTiming, normalize_word
 from gesturegen.skeleton import UPPER_BODY, bone_lengths
 from helpers_corpus import make_corpus, smooth_motion
 

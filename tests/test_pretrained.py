@@ -8,15 +8,15 @@ import sys
 import numpy as np
 import pytest
 
-from gesturegen.data.corpus import WordTiming
-from gesturegen.data.readers import pretrained
-from gesturegen.data.readers.pretrained import (
+from gesturegen.data.features import pretrained
+from gesturegen.data.features.pretrained import (
     SpeechFeatureExtractor,
     TextFeatureExtractor,
     default_text_model_dir,
     words_to_frame_index,
 )
 from gesturegen.errors import UserError
+from gesturegen.records import WordTiming
 
 transformers = pytest.importorskip("transformers", reason="the 'text' extra is not installed")
 
@@ -105,7 +105,7 @@ def test_text_features_per_word_and_frame(tiny_bert):
 
     ids = ex.tokenizer([w.word for w in words], is_split_into_words=True, return_tensors="pt")
     with torch.no_grad():
-        hidden = ex.generator(**ids).last_hidden_state[0].numpy()
+        hidden = ex.model(**ids).last_hidden_state[0].numpy()
     rows = [i for i, w in enumerate(ids.word_ids()) if w == 4]
     assert len(rows) == 2 and np.allclose(vec[4], hidden[rows].mean(0), atol=1e-5)
     # contextual: the same word in two places differs

@@ -12,10 +12,10 @@ import pytest
 
 from gesturegen.config import DataConfig, load_config
 from gesturegen.data import prepare as prep
-from gesturegen.data.corpus import read_clip
 from gesturegen.data.dataset import PreparedDataset, collate, load_clips
-from gesturegen.data.pretrained_cache import configured_dims, resolve_model_dir
+from gesturegen.data.features.pretrained_cache import configured_dims, resolve_model_dir
 from gesturegen.errors import UserError
+from gesturegen.io.corpus_folder import read_clip
 from helpers_corpus import make_two_corpora
 
 transformers = pytest.importorskip("transformers", reason="the 'text' extra is not installed")
@@ -118,13 +118,13 @@ def test_prepare_caches_features_per_window(setup):
         assert speech.shape == (info["n_windows"], t, DS) and speech.dtype == np.float16
         assert np.isfinite(speech).all() and np.abs(speech).sum() > 0
     # window k of a clip holds the clip-level features from its start frame on
-    from gesturegen.data.readers.pretrained import SpeechFeatureExtractor, TextFeatureExtractor
+    from gesturegen.data.features.pretrained import SpeechFeatureExtractor, TextFeatureExtractor
 
     entry = load_clips(data)["train"][1]
     clip = read_clip(entry["dir"])
     n = entry["n_frames"]
     want_t = TextFeatureExtractor(setup["bert"]).frame_features(clip.words, n, 15)
-    from gesturegen.data.audio_features import resample_audio
+    from gesturegen.data.features.audio import resample_audio
 
     a16 = resample_audio(clip.audio, clip.sample_rate, 16000)
     want_s = SpeechFeatureExtractor(setup["w2v"]).frame_features(a16, n, 15)
@@ -182,7 +182,7 @@ def test_bad_model_folders_are_user_errors(setup, tmp_path):
     assert not (tmp_path / "o").exists()
     with pytest.raises(UserError, match="no default speech model"):
         resolve_model_dir("speech_features", "default")
-    from gesturegen.data.readers.pretrained import default_text_model_dir
+    from gesturegen.data.features.pretrained import default_text_model_dir
 
     if default_text_model_dir() is not None:  # the MiniLM bundle, when installed
         assert resolve_model_dir("text_features", "default") == default_text_model_dir()

@@ -12,22 +12,22 @@ import soundfile as sf
 
 from conftest import fixture_path
 from gesturegen.cli import main
-from gesturegen.data.corpus import iter_corpus, read_clip, read_splits, read_words
-from gesturegen.data.readers import READERS, get_reader
-from gesturegen.data.readers.beat2 import beat_speaker, load_smplx_motion
-from gesturegen.data.readers.bvh_mocap import load_bvh_motion
-from gesturegen.data.readers.common import draw_splits
-from gesturegen.data.readers.folder import import_folder
-from gesturegen.data.readers.joint_maps import (
+from gesturegen.corpora.readers import READERS, get_reader
+from gesturegen.corpora.readers.beat2 import beat_speaker, load_smplx_motion
+from gesturegen.corpora.readers.bvh_mocap import load_bvh_motion
+from gesturegen.corpora.readers.common import draw_splits
+from gesturegen.corpora.readers.folder import import_folder
+from gesturegen.corpora.readers.joint_maps import (
     JointMap,
     choose_map,
     map_to_upper_body,
     shortest_arc,
 )
-from gesturegen.data.readers.lexicons import load_lexicon, vote
-from gesturegen.data.readers.saga import import_saga, read_sentence_file, resolve_tiers
-from gesturegen.data.readers.smplx_template import load_smplx_template, smplx_forward_kinematics
+from gesturegen.corpora.readers.lexicons import load_lexicon, vote
+from gesturegen.corpora.readers.saga import import_saga, read_sentence_file, resolve_tiers
+from gesturegen.corpora.readers.smplx_template import load_smplx_template, smplx_forward_kinematics
 from gesturegen.errors import UserError
+from gesturegen.io.corpus_folder import iter_corpus, read_clip, read_splits, read_words
 from gesturegen.labels import load_schema
 from gesturegen.skeleton import UPPER_BODY, bone_lengths, template_pose
 

@@ -9,10 +9,10 @@ import pytest
 import soundfile as sf
 
 from gesturegen.cli import main
-from gesturegen.data.corpus import WordTiming
 from gesturegen.errors import UserError
 from gesturegen.io.motion_file import load_motion_npz, save_motion_json, save_motion_npz
 from gesturegen.labels import load_schema
+from gesturegen.records import WordTiming
 from gesturegen.render import RenderStyle, frame_captions, probe_video, render_frames, write_video
 from gesturegen.render.stick_figure import LEFT_COLOR, RIGHT_COLOR
 from gesturegen.skeleton import UPPER_BODY as S

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from gesturegen.data.corpus import read_clip, read_splits
+from gesturegen.io.corpus_folder import read_clip, read_splits
 from gesturegen.labels import load_schema
 from gesturegen.pipeline import GesturePipeline
 from gesturegen.skeleton import LEFT_WRIST, RIGHT_WRIST

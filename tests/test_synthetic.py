@@ -11,8 +11,7 @@ import numpy as np
 import pytest
 
 from gesturegen.cli import main
-from gesturegen.data.corpus import SPLITS, list_clips, read_clip, read_splits
-from gesturegen.data.synthetic import (
+from gesturegen.corpora.synthetic import (
     ANNOTATED_CORPUS,
     SOURCE_FPS,
     UNANNOTATED_CORPUS,
@@ -28,11 +27,13 @@ from gesturegen.data.synthetic import (
     synthesize_corpora,
     synthesize_speech,
 )
-from gesturegen.data.synthetic.grammar import ACCENTED, UNSTRESSED, lexicon
-from gesturegen.data.synthetic.hands import hand_shape_names
-from gesturegen.data.synthetic.paths import ENTITY_SHAPES
-from gesturegen.data.synthetic.planner import ENTITY_PRACTICES
-from gesturegen.labels import OCCURRENCE, LabelInterval, load_schema
+from gesturegen.corpora.synthetic.grammar import ACCENTED, UNSTRESSED, lexicon
+from gesturegen.corpora.synthetic.hands import hand_shape_names
+from gesturegen.corpora.synthetic.paths import ENTITY_SHAPES
+from gesturegen.corpora.synthetic.planner import ENTITY_PRACTICES
+from gesturegen.io.corpus_folder import SPLITS, list_clips, read_clip, read_splits
+from gesturegen.labels import OCCURRENCE, load_schema
+from gesturegen.records import LabelInterval
 from gesturegen.skeleton import LEFT_WRIST, RIGHT_WRIST, UPPER_BODY, bone_lengths
 
 SECONDS = 10.0

@@ -9,10 +9,10 @@ import pytest
 import yaml
 
 from conftest import fixture_path
-from gesturegen.data.corpus import WordTiming
 from gesturegen.errors import UserError
 from gesturegen.io.timeline import explain_table, load_timeline
 from gesturegen.labels import load_schema, occurrence_ramp
+from gesturegen.records import WordTiming
 
 FPS = 15.0
 T = 60  # 4 s

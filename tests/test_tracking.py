@@ -17,9 +17,8 @@ import soundfile as sf
 
 from gesturegen.cli import main
 from gesturegen.config import ConfigError, TrackingConfig, load_config
-from gesturegen.data.corpus import read_clip, read_splits
-from gesturegen.data.tracking.holistic import mediapipe_available
-from gesturegen.data.tracking.mapping import (
+from gesturegen.corpora.tracking.holistic import mediapipe_available
+from gesturegen.corpora.tracking.mapping import (
     N_HAND_LANDMARKS,
     N_POSE_LANDMARKS,
     POSE_INDEX,
@@ -28,9 +27,15 @@ from gesturegen.data.tracking.mapping import (
     map_landmarks,
     to_skeleton_axes,
 )
-from gesturegen.data.tracking.quality import quality_report, static_frames
-from gesturegen.data.tracking.scenes import CutDetector, detect_cuts, grey_thumbnail, scene_ranges
-from gesturegen.data.tracking.track import track_videos
+from gesturegen.corpora.tracking.quality import quality_report, static_frames
+from gesturegen.corpora.tracking.scenes import (
+    CutDetector,
+    detect_cuts,
+    grey_thumbnail,
+    scene_ranges,
+)
+from gesturegen.corpora.tracking.track import track_videos
+from gesturegen.io.corpus_folder import read_clip, read_splits
 from gesturegen.skeleton import UPPER_BODY, bone_lengths, template_pose
 
 S = UPPER_BODY

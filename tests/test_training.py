@@ -95,7 +95,7 @@ def _copy_pretrained(src: Path, dst: Path) -> Path:
 @pytest.fixture(scope="session")
 def dataset(tmp_path_factory) -> Path:
     """A prepared dataset: 12 annotated + 12 unannotated synthetic clips of 10 s, 2 speakers."""
-    from gesturegen.data.synthetic import synthesize_corpora
+    from gesturegen.corpora.synthetic import synthesize_corpora
 
     root = tmp_path_factory.mktemp("training_data")
     synthesize_corpora(

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import fixture_path
-from gesturegen.data.readers.uci_phase import (
+from gesturegen.corpora.readers.uci_phase import (
     COORDINATES,
     N_VA3_FEATURES,
     PHASES,

@@ -17,6 +17,8 @@ from importlib import resources
 import numpy as np
 import yaml
 
+from gesturegen.records import LabelInterval
+
 UNANNOTATED = -1
 NONE = 0
 OCCURRENCE = "entity_occurrence"
@@ -51,16 +53,6 @@ class LabelGroup:
     @property
     def categorical(self) -> bool:
         return self.kind == "categorical"
-
-
-@dataclass(frozen=True)
-class LabelInterval:
-    """One labelled time span: ``value`` is a class name, gloss or variant (or a float)."""
-
-    group: str
-    start: float  # seconds from clip start
-    end: float
-    value: str
 
 
 def canonical_string(text: str) -> str:

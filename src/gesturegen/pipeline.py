@@ -21,22 +21,22 @@ import torch
 
 from gesturegen.checkpoint import RunDir
 from gesturegen.config import ExperimentConfig
-from gesturegen.data.audio_features import compute_audio_features, resample_audio
-from gesturegen.data.corpus import WordTiming
-from gesturegen.data.normalization import Normalizer
-from gesturegen.data.pretrained_cache import (
+from gesturegen.data.features.audio import compute_audio_features, resample_audio
+from gesturegen.data.features.pretrained_cache import (
     SPEECH_FIELD,
     TEXT_FIELD,
     PretrainedFeatures,
     features_for_checkpoint,
 )
-from gesturegen.data.text import Vocabulary, words_to_frames
+from gesturegen.data.features.text import Vocabulary, words_to_frames
+from gesturegen.data.normalization import Normalizer
 from gesturegen.data.windows import gather_windows, sample_offsets, window_audio_samples
 from gesturegen.errors import UserError
 from gesturegen.labels import load_schema
 from gesturegen.models import builders
 from gesturegen.models.builders import ModelDims
 from gesturegen.models.generator import GeneratorInputs, GestureGenerator
+from gesturegen.records import WordTiming
 from gesturegen.skeleton import UPPER_BODY, directions_to_positions
 
 log = logging.getLogger(__name__)

@@ -36,7 +36,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gesturegen.evaluation.ablation import run_ablation
+    from gesturegen.experiments.ablation import run_ablation
 
     result = run_ablation(
         args.data,

@@ -21,7 +21,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gesturegen.demo import run_demo
+    from gesturegen.experiments.demo import run_demo
 
     t = time.perf_counter()
     rep = run_demo(args.out, args.config, tuple(args.set), quick=args.quick)

@@ -46,7 +46,7 @@ def load_words(args, audio, sr):
         return read_word_timings(args.words)
     if args.text:
         try:
-            from gesturegen.data.readers.align import align_transcript
+            from gesturegen.data.alignment import align_transcript
 
             return align_transcript(audio, sr, args.text)
         except (ImportError, UserError) as exc:
@@ -59,7 +59,7 @@ def load_words(args, audio, sr):
 
 
 def run(args: argparse.Namespace) -> int:
-    from gesturegen.data.audio_features import load_audio
+    from gesturegen.data.features.audio import load_audio
     from gesturegen.io.motion_file import save_motion_json, save_motion_npz
     from gesturegen.io.timeline import explain_table, load_timeline
     from gesturegen.pipeline import GesturePipeline

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 
-from gesturegen.data.corpus import iter_corpus
-from gesturegen.data.readers import READERS, get_reader
+from gesturegen.corpora.readers import READERS, get_reader
 from gesturegen.errors import UserError
+from gesturegen.io.corpus_folder import iter_corpus
 
 NAME = "import"
 HELP = "import a SaGA-style ELAN corpus, BVH or BEAT2/SMPL-X mocap, or clip folders"

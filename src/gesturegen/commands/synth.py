@@ -66,7 +66,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Write both corpora, print one summary line; returns the exit code."""
-    from gesturegen.data.synthetic import synthesize_corpora
+    from gesturegen.corpora.synthetic import synthesize_corpora
 
     t0 = time.perf_counter()
     summary = synthesize_corpora(

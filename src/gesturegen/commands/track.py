@@ -40,10 +40,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gesturegen.data.tracking.holistic import load_mediapipe
+    from gesturegen.corpora.tracking.holistic import load_mediapipe
 
     load_mediapipe()  # without the extra: one line with the install command, exit 2
-    from gesturegen.data.tracking.track import track_videos
+    from gesturegen.corpora.tracking.track import track_videos
 
     cfg = load_config(args.config, args.set)
     report = track_videos(

@@ -18,11 +18,11 @@ from torch.utils.data import DataLoader, Dataset, Sampler
 
 from gesturegen.config import DataConfig
 from gesturegen.data.batch import ARRAY_FIELDS, OPTIONAL_FIELDS, GestureBatch
-from gesturegen.data.corpus import SPLITS
+from gesturegen.data.features.pretrained_cache import DIM_KEYS as PRETRAINED_DIM_KEYS
 from gesturegen.data.normalization import Normalizer
 from gesturegen.data.prepare import FORMAT, FORMAT_VERSION
-from gesturegen.data.pretrained_cache import DIM_KEYS as PRETRAINED_DIM_KEYS
 from gesturegen.errors import UserError
+from gesturegen.io.corpus_folder import SPLITS
 
 log = logging.getLogger(__name__)
 
@@ -61,7 +61,7 @@ def load_manifest(root: str | Path) -> dict:
 def load_vocab(root: str | Path) -> dict:
     """``vocab.json``: ``{"words": [...], "speakers": [...], "corpora": [...]}``.
 
-    ``gesturegen.data.text.Vocabulary.from_json(load_vocab(root))`` gives the word encoder;
+    ``gesturegen.data.features.text.Vocabulary.from_json(load_vocab(root))`` gives the word encoder;
     speaker id ``i`` is ``speakers[i]`` (0 = ``"unknown"``), corpus id ``i`` is ``corpora[i]``.
     """
     return _read_json(Path(root) / "vocab.json")

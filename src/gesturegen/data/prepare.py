@@ -16,7 +16,7 @@ Layout of ``OUT`` (one ``.npy`` per field, first axis = window)::
 The optional pretrained fields exist only when ``data.text_encoder_path`` (a local BERT-family
 folder, or ``default`` for the MiniLM bundle) / ``data.speech_encoder_path`` (a local wav2vec
 2.0 folder) is set: per-frame features at ``data.fps`` computed once per clip
-(:mod:`gesturegen.data.pretrained_cache`); the manifest then records ``text_feature_dim`` /
+(:mod:`gesturegen.data.features.pretrained_cache`); the manifest then records ``text_feature_dim`` /
 ``speech_feature_dim`` and, under ``pretrained``, each model's folder and file fingerprint.
 
 It streams: pass 1 validates every clip, counts its windows and accumulates the normaliser
@@ -42,7 +42,7 @@ from tqdm import tqdm
 
 import gesturegen
 from gesturegen.config import DataConfig, ExperimentConfig, save_config
-from gesturegen.data.audio_features import (
+from gesturegen.data.features.audio import (
     compute_audio_features,
     detect_onsets,
     feature_dim,
@@ -50,10 +50,9 @@ from gesturegen.data.audio_features import (
     n_audio_frames,
     resample_audio,
 )
-from gesturegen.data.corpus import SPLITS, Clip, list_clips, read_clip, read_splits
+from gesturegen.data.features.pretrained_cache import PretrainedFeatures, configured_dims
+from gesturegen.data.features.text import Vocabulary, count_words, words_to_frames
 from gesturegen.data.normalization import Normalizer, NormalizerAccumulator, clip_directions
-from gesturegen.data.pretrained_cache import PretrainedFeatures, configured_dims
-from gesturegen.data.text import Vocabulary, count_words, words_to_frames
 from gesturegen.data.windows import (
     gather_windows,
     n_windows,
@@ -62,7 +61,9 @@ from gesturegen.data.windows import (
     window_starts,
 )
 from gesturegen.errors import UserError
+from gesturegen.io.corpus_folder import SPLITS, list_clips, read_clip, read_splits
 from gesturegen.labels import LabelError, load_schema
+from gesturegen.records import Clip
 from gesturegen.skeleton import UPPER_BODY, resample
 
 log = logging.getLogger(__name__)

@@ -16,13 +16,13 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-from gesturegen.data.audio_features import compute_audio_features, resample_audio
-from gesturegen.data.corpus import WordTiming
-from gesturegen.data.text import words_to_frames
+from gesturegen.data.features.audio import compute_audio_features, resample_audio
+from gesturegen.data.features.text import words_to_frames
 from gesturegen.data.windows import gather_windows, sample_offsets, window_audio_samples
 from gesturegen.errors import UserError
 from gesturegen.models.generator import GeneratorInputs
 from gesturegen.pipeline import continue_chunk
+from gesturegen.records import WordTiming
 from gesturegen.skeleton import UPPER_BODY, directions_to_positions
 
 

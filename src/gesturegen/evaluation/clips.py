@@ -17,12 +17,13 @@ import numpy as np
 import torch
 
 from gesturegen.config import ExperimentConfig
-from gesturegen.data.audio_features import resample_audio
-from gesturegen.data.corpus import ClipError, WordTiming, read_clip
+from gesturegen.data.features.audio import resample_audio
 from gesturegen.data.normalization import Normalizer, clip_directions
 from gesturegen.data.windows import window_starts
 from gesturegen.errors import UserError
+from gesturegen.io.corpus_folder import ClipError, read_clip
 from gesturegen.labels import UNANNOTATED, LabelError, LabelSchema
+from gesturegen.records import WordTiming
 from gesturegen.skeleton import UPPER_BODY, directions_to_positions, resample
 
 

@@ -38,7 +38,6 @@ from tqdm import tqdm
 import gesturegen
 from gesturegen.checkpoint import RunDir
 from gesturegen.data import dataset as ds
-from gesturegen.data.corpus import WordTiming
 from gesturegen.errors import UserError
 from gesturegen.evaluation.batched import generate_label_variants, segment_frames
 from gesturegen.evaluation.clips import EvalClip, load_eval_clip
@@ -46,6 +45,7 @@ from gesturegen.evaluation.evaluate import check_compatible, select_clips
 from gesturegen.evaluation.report import fmt, markdown_table, to_csv
 from gesturegen.evaluation.variance_stats import TEST_DESCRIPTION, fit_group_effects, mean_ci
 from gesturegen.labels import LabelGroup, load_schema
+from gesturegen.records import WordTiming
 from gesturegen.runtime import atomic_write_json, atomic_write_text, file_sha1
 
 log = logging.getLogger(__name__)

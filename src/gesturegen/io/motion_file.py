@@ -27,9 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
-from gesturegen.data.corpus import WordTiming
 from gesturegen.errors import UserError
 from gesturegen.labels import UNANNOTATED, LabelSchema, load_schema
+from gesturegen.records import WordTiming
 from gesturegen.skeleton import UPPER_BODY, Skeleton
 
 __all__ = ["MotionFile", "save_motion_npz", "load_motion_npz", "save_motion_json"]

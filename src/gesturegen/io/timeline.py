@@ -47,7 +47,6 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from gesturegen.data.corpus import WordTiming
 from gesturegen.errors import UserError
 from gesturegen.io.word_timings import normalize
 from gesturegen.labels import (
@@ -59,6 +58,7 @@ from gesturegen.labels import (
     load_schema,
     occurrence_ramp,
 )
+from gesturegen.records import WordTiming
 
 log = logging.getLogger(__name__)
 

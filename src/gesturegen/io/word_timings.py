@@ -2,7 +2,7 @@
 
 Every reader returns ``list[WordTiming]`` (seconds from the start of the audio, sorted by start)
 and sends each word through one normalisation function (:func:`normalize`; it uses
-``gesturegen.data.text.normalize_word`` when that module exists, otherwise it only trims
+``gesturegen.data.features.text.normalize_word`` when that module exists, otherwise it only trims
 whitespace). Words that normalise to the empty string (silence marks, pure punctuation) are
 dropped. Bad files raise :class:`~gesturegen.errors.UserError` naming the file and line.
 
@@ -14,18 +14,16 @@ proportion to letter counts (the fallback of ``generate --text`` when no aligner
 from __future__ import annotations
 
 import html
-import importlib
 import json
 import logging
 import re
-from collections.abc import Callable, Sequence
-from functools import lru_cache
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-from gesturegen.data.corpus import WordTiming
 from gesturegen.errors import UserError
+from gesturegen.records import WordTiming, normalize_word
 
 log = logging.getLogger(__name__)
 
@@ -41,20 +39,9 @@ __all__ = [
 ]
 
 
-@lru_cache(maxsize=1)
-def _normalizer() -> Callable[[str], str]:
-    try:
-        mod = importlib.import_module("gesturegen.data.text")
-        fn = mod.normalize_word
-    except (ImportError, AttributeError):
-        log.debug("gesturegen.data.text.normalize_word not available: keeping raw words")
-        return lambda w: w.strip()
-    return fn
-
-
 def normalize(word: str) -> str:
-    """The project's word normalisation (``gesturegen.data.text.normalize_word`` if present)."""
-    return str(_normalizer()(str(word))).strip()
+    """The project's word normalisation (:func:`gesturegen.records.normalize_word`)."""
+    return normalize_word(str(word)).strip()
 
 
 def _finish(words: list[WordTiming]) -> list[WordTiming]:

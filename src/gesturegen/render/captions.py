@@ -6,8 +6,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from gesturegen.data.corpus import WordTiming
 from gesturegen.labels import OCCURRENCE, UNANNOTATED, LabelSchema, load_schema
+from gesturegen.records import WordTiming
 
 __all__ = ["frame_captions"]
 

@@ -1,7 +1,7 @@
 # German entity lexicon for SaGA-style route descriptions (AQ-GT-A paper, section 3: "we first
 # manually classified all nouns relevant to entities ... into 18 distinct groups").
 # Keys are class names of the label schema's `entity` vocabulary (gesturegen labels); values are
-# words. Entries are compared after gesturegen.data.text.normalize_word (lowercase, accents
+# words. Entries are compared after gesturegen.data.features.text.normalize_word (lowercase, accents
 # stripped: "Tür" and "tur" are the same entry). A leading "*" matches word endings (German
 # compounds: "*kirche" matches "Dorfkirche"); several words in one entry match consecutive
 # words ("town hall"). The key `_none` lists words that are recognised but give no class:

@@ -10,7 +10,7 @@ Per hand, the phases become keyframes of a wrist target, finger parameters, a fi
 direction and a palm normal: rest -> (prep) -> stroke path -> (post-stroke hold) -> (retr)
 -> rest. A stroke without a labelled preparation or retraction gets a default one; strokes
 closer than 0.8 s are chained without going back to rest. Two-bone inverse kinematics places
-the elbow, :mod:`~gesturegen.data.synthetic.hands` the fingers; the torso sways and breathes,
+the elbow, :mod:`~gesturegen.corpora.synthetic.hands` the fingers; the torso sways and breathes,
 the head nods on words and strokes. Bones keep the template lengths (``rebone=True``).
 """
 
@@ -23,17 +23,17 @@ from functools import lru_cache
 
 import numpy as np
 
-from gesturegen.data.corpus import WordTiming
-from gesturegen.data.synthetic.grammar import NUMBERS
-from gesturegen.data.synthetic.hands import (
+from gesturegen.corpora.synthetic.grammar import NUMBERS
+from gesturegen.corpora.synthetic.hands import (
     finger_directions,
     hand_joint_indices,
     rest_params,
 )
-from gesturegen.data.synthetic.paths import StrokeForm, stroke_samples
-from gesturegen.data.synthetic.style import SpeakerStyle
-from gesturegen.data.synthetic.timeseries import gaussian_bumps, minimum_jerk, smooth_noise
-from gesturegen.labels import LabelInterval, load_schema
+from gesturegen.corpora.synthetic.paths import StrokeForm, stroke_samples
+from gesturegen.corpora.synthetic.style import SpeakerStyle
+from gesturegen.corpora.synthetic.timeseries import gaussian_bumps, minimum_jerk, smooth_noise
+from gesturegen.labels import load_schema
+from gesturegen.records import LabelInterval, WordTiming
 from gesturegen.skeleton import UPPER_BODY, directions_to_positions, template_pose
 
 SIDES = ("left", "right")

@@ -1,7 +1,7 @@
-"""Corpus readers: raw corpora in, the corpus folder format of :mod:`gesturegen.data.corpus` out.
+"""Corpus readers: raw corpora in, the corpus folder format of :mod:`gesturegen.io.corpus_folder` out.
 
 Every reader is ``reader(src, out, *, fps_out=15.0, speaker=None, split_seed=0, ...) ->
-ImportReport`` and writes clips with :func:`~gesturegen.data.corpus.write_clip` plus one
+ImportReport`` and writes clips with :func:`~gesturegen.io.corpus_folder.write_clip` plus one
 ``splits.json`` (by recording, kept when it exists), so ``prepare`` has a single input path.
 
 ==========  =================================================================
@@ -17,13 +17,13 @@ from __future__ import annotations
 import importlib
 from collections.abc import Callable
 
-from gesturegen.data.readers.common import ImportReport
+from gesturegen.corpora.readers.common import ImportReport
 
 READERS: dict[str, str] = {
-    "saga": "gesturegen.data.readers.saga:import_saga",
-    "bvh": "gesturegen.data.readers.bvh_mocap:import_bvh",
-    "beat": "gesturegen.data.readers.beat2:import_beat2",
-    "folder": "gesturegen.data.readers.folder:import_folder",
+    "saga": "gesturegen.corpora.readers.saga:import_saga",
+    "bvh": "gesturegen.corpora.readers.bvh_mocap:import_bvh",
+    "beat": "gesturegen.corpora.readers.beat2:import_beat2",
+    "folder": "gesturegen.corpora.readers.folder:import_folder",
 }
 """Reader name -> ``module:function`` (imported on first use)."""
 

@@ -10,7 +10,7 @@ folder and in BEAT2's sibling folders ``../wave16k`` and ``../textgrid``:
 * words ``<stem>.TextGrid`` (tier ``words``) / Gentle ``.json`` / ``.tsv`` / ``.vtt``, else none.
 
 Positions come from forward kinematics on the shipped *approximate* SMPL-X skeleton
-(:mod:`~gesturegen.data.readers.smplx_template`; the licensed body model is not available, so
+(:mod:`~gesturegen.corpora.readers.smplx_template`; the licensed body model is not available, so
 bone lengths and body shape are approximate, directions follow the data), mapped to our 53
 joints (finger tips filled from the template, confidence 0) and resampled to 15 fps.
 The speaker is the second ``_`` field of BEAT2 names (``2_scott_0_2_2`` -> ``scott``).
@@ -23,13 +23,13 @@ from pathlib import Path
 
 import numpy as np
 
-from gesturegen.data.readers.common import (
+from gesturegen.corpora.readers.common import (
     DEFAULT_FPS_OUT,
     ImportReport,
     import_motion_files,
 )
-from gesturegen.data.readers.joint_maps import SMPLX, SMPLX_JOINT_NAMES, map_to_upper_body
-from gesturegen.data.readers.smplx_template import smplx_forward_kinematics
+from gesturegen.corpora.readers.joint_maps import SMPLX, SMPLX_JOINT_NAMES, map_to_upper_body
+from gesturegen.corpora.readers.smplx_template import smplx_forward_kinematics
 from gesturegen.errors import UserError
 from gesturegen.skeleton import resample
 

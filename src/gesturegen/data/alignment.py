@@ -23,10 +23,9 @@ from functools import lru_cache
 
 import numpy as np
 
-from gesturegen.data.audio_features import resample_audio
-from gesturegen.data.corpus import WordTiming
-from gesturegen.data.text import normalize_word
+from gesturegen.data.features.audio import resample_audio
 from gesturegen.errors import UserError
+from gesturegen.records import WordTiming, normalize_word
 
 log = logging.getLogger(__name__)
 

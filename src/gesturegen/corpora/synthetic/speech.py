@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from gesturegen.data.synthetic.grammar import ACCENTED, STRESSED, Utterance
-from gesturegen.data.synthetic.style import SpeakerStyle
-from gesturegen.data.synthetic.timeseries import gaussian_bumps
+from gesturegen.corpora.synthetic.grammar import ACCENTED, STRESSED, Utterance
+from gesturegen.corpora.synthetic.style import SpeakerStyle
+from gesturegen.corpora.synthetic.timeseries import gaussian_bumps
 
 SAMPLE_RATE = 16000
 CONTROL_HZ = 200  # rate of the f0, envelope and formant tracks before upsampling

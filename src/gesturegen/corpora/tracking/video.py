@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gesturegen.data.readers.common import SAMPLE_RATE
+from gesturegen.corpora.readers.common import SAMPLE_RATE
 from gesturegen.errors import UserError
 
 log = logging.getLogger(__name__)

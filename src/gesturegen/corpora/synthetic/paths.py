@@ -15,9 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gesturegen.data.synthetic.hands import hand_shape_params, open_params
-from gesturegen.data.synthetic.style import SpeakerStyle
-from gesturegen.data.synthetic.timeseries import minimum_jerk
+from gesturegen.corpora.synthetic.hands import hand_shape_params, open_params
+from gesturegen.corpora.synthetic.style import SpeakerStyle
+from gesturegen.corpora.synthetic.timeseries import minimum_jerk
 
 BODY_CENTRE = np.array([0.0, -0.05, 0.0])  # between neck and spine: the wrist-distance origin
 # distance of the stroke centre from the body centre per wrist-distance class (close -> far)

@@ -17,8 +17,8 @@ from functools import cache, lru_cache
 
 import numpy as np
 
-from gesturegen.data.corpus import WordTiming
 from gesturegen.labels import load_schema
+from gesturegen.records import WordTiming
 
 # Accent levels of a syllable.
 UNSTRESSED, STRESSED, ACCENTED = 0, 1, 2

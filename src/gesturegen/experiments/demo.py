@@ -17,7 +17,7 @@ import numpy as np
 
 from gesturegen import __version__
 from gesturegen.config import ExperimentConfig, load_config
-from gesturegen.data.corpus import read_clip, read_splits
+from gesturegen.io.corpus_folder import read_clip, read_splits
 from gesturegen.labels import load_schema
 from gesturegen.runtime import atomic_write_text
 from gesturegen.skeleton import LEFT_WRIST, RIGHT_WRIST
@@ -74,8 +74,8 @@ def run_demo(
     quick: bool = False,
 ) -> DemoReport:
     """Run the whole demo into ``out_dir`` and return what was measured."""
+    from gesturegen.corpora.synthetic import synthesize_corpora
     from gesturegen.data.prepare import prepare_dataset
-    from gesturegen.data.synthetic import synthesize_corpora
     from gesturegen.io.motion_file import save_motion_npz
     from gesturegen.io.timeline import load_timeline
     from gesturegen.pipeline import GesturePipeline

@@ -17,7 +17,7 @@ from types import ModuleType
 import numpy as np
 
 from gesturegen.config import TrackingConfig
-from gesturegen.data.tracking.mapping import N_HAND_LANDMARKS, N_POSE_LANDMARKS, FrameLandmarks
+from gesturegen.corpora.tracking.mapping import N_HAND_LANDMARKS, N_POSE_LANDMARKS, FrameLandmarks
 from gesturegen.errors import UserError
 
 log = logging.getLogger(__name__)

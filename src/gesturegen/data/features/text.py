@@ -6,38 +6,18 @@ the vocabulary built from the training split (most frequent first).
 
 from __future__ import annotations
 
-import unicodedata
 from collections import Counter
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from gesturegen.data.corpus import WordTiming
+from gesturegen.records import WordTiming, normalize_word
 
 PAD = 0
 UNKNOWN = 1
 PAD_TOKEN = "<pad>"
 UNKNOWN_TOKEN = "<unk>"
-_APOSTROPHES = str.maketrans({"\u2019": "'", "\u2018": "'", "\u02bc": "'", "`": "'"})
-
-
-def normalize_word(word: str) -> str:
-    """The project's one word normalisation.
-
-    Lowercase, strip accents (NFKD, combining marks dropped), keep letters, digits and
-    apostrophes (typographic apostrophes become ``'``); apostrophes at either end are dropped
-    (quotes). ``"Kirche,"`` -> ``"kirche"``, ``"Don’t"`` -> ``"don't"``, ``"Café"`` -> ``"cafe"``.
-
-    Args:
-        word: a raw transcript token.
-
-    Returns:
-        The normalised word; ``""`` when nothing is left (punctuation only).
-    """
-    text = unicodedata.normalize("NFKD", str(word).translate(_APOSTROPHES)).lower()
-    kept = "".join(c for c in text if c == "'" or c.isalpha() or c.isdigit())
-    return kept.strip("'")
 
 
 @dataclass(frozen=True)

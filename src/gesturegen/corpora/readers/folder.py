@@ -31,17 +31,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from gesturegen.data.corpus import (
-    Clip,
-    ClipError,
-    list_clips,
-    read_clip,
-    read_label_intervals,
-    read_splits,
-    validate_clip,
-    write_clip,
-)
-from gesturegen.data.readers.common import (
+from gesturegen.corpora.readers.common import (
     AUDIO_EXTS,
     DEFAULT_FPS_OUT,
     SAMPLE_RATE,
@@ -54,6 +44,16 @@ from gesturegen.data.readers.common import (
     sanitize_id,
 )
 from gesturegen.errors import UserError
+from gesturegen.io.corpus_folder import (
+    ClipError,
+    list_clips,
+    read_clip,
+    read_label_intervals,
+    read_splits,
+    validate_clip,
+    write_clip,
+)
+from gesturegen.records import Clip
 from gesturegen.skeleton import UPPER_BODY, resample
 
 _WORD_EXTS = (".textgrid", ".json", ".tsv", ".vtt")
@@ -128,7 +128,7 @@ def _generic_items(src: Path) -> list[tuple[str, list[Path]]]:
 
 def _load_motion(path: Path, fps_out: float | None):
     if path.suffix.lower() == ".bvh":
-        from gesturegen.data.readers.bvh_mocap import load_bvh_motion
+        from gesturegen.corpora.readers.bvh_mocap import load_bvh_motion
 
         positions, conf, fps, _ = load_bvh_motion(path, fps_out)
         return positions, conf, fps
@@ -145,7 +145,7 @@ def _load_motion(path: Path, fps_out: float | None):
     except (KeyError, OSError, ValueError) as exc:
         raise UserError(f"{path}: unreadable motion ({exc})") from None
     if smplx:
-        from gesturegen.data.readers.beat2 import load_smplx_motion
+        from gesturegen.corpora.readers.beat2 import load_smplx_motion
 
         return load_smplx_motion(path, fps_out)
     if positions.ndim != 3 or positions.shape[1:] != (UPPER_BODY.n_joints, 3):

@@ -10,7 +10,7 @@ each ``<stem>.bvh`` the reader looks for
   ``<stem>.vtt``; without one the word list is empty.
 
 Any hierarchy is read (:func:`gesturegen.io.bvh.read_bvh`); the joint map is picked by joint
-names (CMU, Bandai-Namco, Mixamo; :mod:`~gesturegen.data.readers.joint_maps`). Joints the
+names (CMU, Bandai-Namco, Mixamo; :mod:`~gesturegen.corpora.readers.joint_maps`). Joints the
 source lacks (e.g. all fingers in Bandai files) get confidence 0 and the template hand turned
 with the forearm. Motion is **resampled to 15 fps** at import (``fps_out``; ``None`` keeps the
 source rate, and ``prepare`` resamples later): the stored clips are then small and every
@@ -23,12 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
-from gesturegen.data.readers.common import (
+from gesturegen.corpora.readers.common import (
     DEFAULT_FPS_OUT,
     ImportReport,
     import_motion_files,
 )
-from gesturegen.data.readers.joint_maps import BVH_MAPS, JointMap, choose_map, map_to_upper_body
+from gesturegen.corpora.readers.joint_maps import BVH_MAPS, JointMap, choose_map, map_to_upper_body
 from gesturegen.errors import UserError
 from gesturegen.skeleton import resample
 
@@ -45,7 +45,7 @@ def load_bvh_motion(
         path: the ``.bvh`` file.
         fps_out: output frame rate (``None``: the file's rate).
         jmap: joint map (default: chosen from the joint names).
-        facing: see :func:`~gesturegen.data.readers.joint_maps.map_to_upper_body`.
+        facing: see :func:`~gesturegen.corpora.readers.joint_maps.map_to_upper_body`.
 
     Returns:
         ``(positions (T, 53, 3) float32, confidence (T, 53) float32, fps, joint map)``.

@@ -5,15 +5,20 @@ a tracker is built (the ``tracking`` extra); ``video`` reads frames and audio wi
 imageio-ffmpeg; ``track`` puts them together (``gesturegen track``).
 """
 
-from gesturegen.data.tracking.mapping import (
+from gesturegen.corpora.tracking.mapping import (
     FrameLandmarks,
     LandmarkSequence,
     MappedMotion,
     map_landmarks,
 )
-from gesturegen.data.tracking.quality import QualityReport, quality_report
-from gesturegen.data.tracking.scenes import CutDetector, detect_cuts, grey_thumbnail, scene_ranges
-from gesturegen.data.tracking.track import TrackReport, track_video, track_videos
+from gesturegen.corpora.tracking.quality import QualityReport, quality_report
+from gesturegen.corpora.tracking.scenes import (
+    CutDetector,
+    detect_cuts,
+    grey_thumbnail,
+    scene_ranges,
+)
+from gesturegen.corpora.tracking.track import TrackReport, track_video, track_videos
 
 __all__ = [
     "CutDetector",

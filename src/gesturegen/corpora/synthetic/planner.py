@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gesturegen.data.synthetic.grammar import (
+from gesturegen.corpora.synthetic.grammar import (
     CONNECTOR,
     ENTITY,
     HEDGE,
@@ -33,9 +33,10 @@ from gesturegen.data.synthetic.grammar import (
     Utterance,
     gloss_to_name,
 )
-from gesturegen.data.synthetic.paths import StrokeForm
-from gesturegen.data.synthetic.style import SpeakerStyle
-from gesturegen.labels import LabelInterval, load_schema
+from gesturegen.corpora.synthetic.paths import StrokeForm
+from gesturegen.corpora.synthetic.style import SpeakerStyle
+from gesturegen.labels import load_schema
+from gesturegen.records import LabelInterval
 
 LEFT, RIGHT = "left", "right"
 BOTH = (LEFT, RIGHT)

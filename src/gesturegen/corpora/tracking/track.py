@@ -22,19 +22,20 @@ import numpy as np
 from tqdm import tqdm
 
 from gesturegen.config import TrackingConfig
-from gesturegen.data.corpus import Clip, ClipError, WordTiming, validate_clip, write_clip
-from gesturegen.data.readers.common import (
+from gesturegen.corpora.readers.common import (
     SAMPLE_RATE,
     assign_splits,
     clip_words,
     read_side_words,
     sanitize_id,
 )
-from gesturegen.data.tracking.mapping import FrameLandmarks, LandmarkSequence, map_landmarks
-from gesturegen.data.tracking.quality import QualityReport, quality_report
-from gesturegen.data.tracking.scenes import CutDetector, scene_ranges
-from gesturegen.data.tracking.video import VideoInfo, extract_audio, read_frames
+from gesturegen.corpora.tracking.mapping import FrameLandmarks, LandmarkSequence, map_landmarks
+from gesturegen.corpora.tracking.quality import QualityReport, quality_report
+from gesturegen.corpora.tracking.scenes import CutDetector, scene_ranges
+from gesturegen.corpora.tracking.video import VideoInfo, extract_audio, read_frames
 from gesturegen.errors import UserError
+from gesturegen.io.corpus_folder import ClipError, validate_clip, write_clip
+from gesturegen.records import Clip, WordTiming
 
 log = logging.getLogger(__name__)
 
@@ -127,7 +128,7 @@ class TrackReport:
 
 def default_tracker(cfg: TrackingConfig) -> FrameTracker:
     """MediaPipe Holistic (imported here, lazily)."""
-    from gesturegen.data.tracking.holistic import HolisticTracker
+    from gesturegen.corpora.tracking.holistic import HolisticTracker
 
     return HolisticTracker(cfg)
 
@@ -237,7 +238,7 @@ def track_videos(
     """
     out_dir = Path(out_dir)
     if tracker_factory is None:
-        from gesturegen.data.tracking.holistic import load_mediapipe
+        from gesturegen.corpora.tracking.holistic import load_mediapipe
 
         load_mediapipe()  # fails early, with the install hint, before any video is read
         tracker_factory = default_tracker

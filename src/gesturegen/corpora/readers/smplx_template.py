@@ -18,7 +18,7 @@ import numpy as np
 import yaml
 from scipy.spatial.transform import Rotation
 
-from gesturegen.data.readers.joint_maps import SMPLX_JOINT_NAMES
+from gesturegen.corpora.readers.joint_maps import SMPLX_JOINT_NAMES
 
 
 @dataclass(frozen=True)

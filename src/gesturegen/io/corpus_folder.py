@@ -20,50 +20,17 @@ import json
 import os
 import shutil
 from collections.abc import Iterator
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import soundfile as sf
 
-from gesturegen.labels import LabelError, LabelInterval, load_schema
+from gesturegen.labels import LabelError, load_schema
+from gesturegen.records import Clip, LabelInterval, WordTiming
 from gesturegen.skeleton import UPPER_BODY
 
 SPLITS = ("train", "val", "test")
 MAX_AUDIO_EXCESS_S = 0.5  # motion may be shorter than audio by at most this
-
-
-@dataclass(frozen=True)
-class WordTiming:
-    start: float  # seconds from clip start
-    end: float
-    word: str
-
-
-@dataclass
-class Clip:
-    """One clip in memory (positions at their own fps, audio at its own rate)."""
-
-    clip_id: str
-    positions: np.ndarray  # (T, 53, 3) float32, y up
-    fps: float
-    audio: np.ndarray  # (S,) float32 mono
-    sample_rate: int
-    words: list[WordTiming]
-    labels: list[LabelInterval] | None  # None: not annotated
-    speaker: str = "unknown"
-    corpus: str = "corpus"
-    language: str = "en"
-    confidence: np.ndarray | None = None  # (T, 53) in [0, 1]
-    extra_meta: dict = field(default_factory=dict)
-
-    @property
-    def annotated(self) -> bool:
-        return self.labels is not None
-
-    @property
-    def duration(self) -> float:
-        return len(self.audio) / self.sample_rate
 
 
 def write_clip(corpus_dir: str | Path, clip: Clip) -> Path:

@@ -31,7 +31,7 @@ Tiers (names compared case-insensitively without spaces/dots, so ``R.G.Right.Pha
 
 Derived labels (the paper, section 3): for every semantic interval, the words of R.S.Form
 within one second before and after it (``window_s``) are looked up in the lexicons
-(:mod:`~gesturegen.data.readers.lexicons`): spoken semantic intervals give ``spoken_entity``
+(:mod:`~gesturegen.corpora.readers.lexicons`): spoken semantic intervals give ``spoken_entity``
 (entity lexicon) and ``spoken_position`` (position lexicon); left/right gesture semantic
 intervals give ``gesture_position_left/right``. The majority class labels the interval; a tie
 gives no label. Intervals that get no label are dropped; the share classified is logged (the
@@ -60,8 +60,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from gesturegen.data.corpus import Clip, WordTiming, validate_clip, write_clip
-from gesturegen.data.readers.common import (
+from gesturegen.corpora.readers.common import (
     DEFAULT_FPS_OUT,
     SAMPLE_RATE,
     ImportReport,
@@ -72,10 +71,12 @@ from gesturegen.data.readers.common import (
     load_audio_file,
     sanitize_id,
 )
-from gesturegen.data.readers.lexicons import load_lexicon, vote
+from gesturegen.corpora.readers.lexicons import load_lexicon, vote
 from gesturegen.errors import UserError
+from gesturegen.io.corpus_folder import validate_clip, write_clip
 from gesturegen.io.word_timings import spread_text
-from gesturegen.labels import LabelError, LabelInterval, load_schema
+from gesturegen.labels import LabelError, load_schema
+from gesturegen.records import Clip, LabelInterval, WordTiming
 from gesturegen.skeleton import UPPER_BODY, resample
 
 Translator = Callable[[str], str]

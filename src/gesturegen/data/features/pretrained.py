@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 from scipy.interpolate import interp1d
 
-from gesturegen.data.corpus import WordTiming
 from gesturegen.errors import UserError
+from gesturegen.records import WordTiming
 
 log = logging.getLogger(__name__)
 
@@ -68,7 +68,7 @@ def _check_dir(model_dir: str | Path | None, what: str) -> Path:
 def words_to_frame_index(words: Sequence[WordTiming], n_frames: int, fps: float) -> np.ndarray:
     """Per frame the index of the word sounding at ``k / fps`` (``[start, end)``), else -1.
 
-    Later words win where words overlap (as :func:`gesturegen.data.text.words_to_frames`).
+    Later words win where words overlap (as :func:`gesturegen.data.features.text.words_to_frames`).
     """
     out = np.full(n_frames, -1, np.int64)
     times = np.arange(n_frames) / float(fps)

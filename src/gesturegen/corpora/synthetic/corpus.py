@@ -27,14 +27,14 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from gesturegen.data.corpus import Clip, WordTiming, validate_clip, write_clip, write_splits
-from gesturegen.data.synthetic.grammar import generate_utterance, lexicon
-from gesturegen.data.synthetic.motion import motion_from_labels
-from gesturegen.data.synthetic.planner import add_label_noise, plan_labels
-from gesturegen.data.synthetic.speech import SAMPLE_RATE, synthesize_speech
-from gesturegen.data.synthetic.style import SpeakerStyle, speaker_style
+from gesturegen.corpora.synthetic.grammar import generate_utterance, lexicon
+from gesturegen.corpora.synthetic.motion import motion_from_labels
+from gesturegen.corpora.synthetic.planner import add_label_noise, plan_labels
+from gesturegen.corpora.synthetic.speech import SAMPLE_RATE, synthesize_speech
+from gesturegen.corpora.synthetic.style import SpeakerStyle, speaker_style
 from gesturegen.errors import UserError
-from gesturegen.labels import LabelInterval
+from gesturegen.io.corpus_folder import validate_clip, write_clip, write_splits
+from gesturegen.records import Clip, LabelInterval, WordTiming
 
 logger = logging.getLogger(__name__)
 

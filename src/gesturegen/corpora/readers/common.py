@@ -1,14 +1,14 @@
 """Shared pieces of the corpus readers: the import report, audio and word side files, splits.
 
 Every reader turns some raw layout into the corpus folder format of
-:mod:`gesturegen.data.corpus` (one folder per clip + ``splits.json``) through
-:func:`~gesturegen.data.corpus.write_clip` and :func:`assign_splits`, so ``prepare`` has one
+:mod:`gesturegen.io.corpus_folder` (one folder per clip + ``splits.json``) through
+:func:`~gesturegen.io.corpus_folder.write_clip` and :func:`assign_splits`, so ``prepare`` has one
 input path.
 
 Audio conventions (all readers): audio is stored as 16 kHz mono. A ``.wav`` (or any file
 soundfile reads) is resampled; a video (``.mp4``/``.mov``/``.mkv``/``.avi``) has its audio
 extracted with the ffmpeg binary that ships with ``imageio_ffmpeg``. Audio longer than the
-motion by more than :data:`~gesturegen.data.corpus.MAX_AUDIO_EXCESS_S` is cut to the motion's
+motion by more than :data:`~gesturegen.io.corpus_folder.MAX_AUDIO_EXCESS_S` is cut to the motion's
 duration; a clip without any audio file gets silence of the motion's duration (``T / fps``).
 """
 
@@ -28,17 +28,10 @@ import numpy as np
 import soundfile as sf
 from tqdm import tqdm
 
-from gesturegen.data.audio_features import resample_audio
-from gesturegen.data.corpus import (
-    SPLITS,
-    Clip,
-    WordTiming,
-    read_splits,
-    validate_clip,
-    write_clip,
-    write_splits,
-)
+from gesturegen.data.features.audio import resample_audio
 from gesturegen.errors import UserError
+from gesturegen.io.corpus_folder import SPLITS, read_splits, validate_clip, write_clip, write_splits
+from gesturegen.records import Clip, WordTiming
 
 log = logging.getLogger(__name__)
 

@@ -6,7 +6,7 @@ adverb/adjective groups for relative positions. They ship as data
 (``resources/lexicon_{entities,positions}_{de,en}.yaml``); this module loads them and looks
 words up:
 
-* words and entries are compared after :func:`gesturegen.data.text.normalize_word`;
+* words and entries are compared after :func:`gesturegen.data.features.text.normalize_word`;
 * an entry of several words matches consecutive words (longest match first);
 * an entry ``*suffix`` matches any word ending in ``suffix`` (German compounds);
 * the group ``_none`` holds words that are recognised but have no class ("weg" / "away").
@@ -25,8 +25,8 @@ from importlib import resources
 
 import yaml
 
-from gesturegen.data.text import normalize_word
 from gesturegen.labels import load_schema
+from gesturegen.records import normalize_word
 
 NONE_GROUP = "_none"
 KINDS = ("entities", "positions")

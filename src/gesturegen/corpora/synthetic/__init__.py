@@ -7,7 +7,7 @@ intervals, e.g. to make test data with a known gesture), ``generate_utterance`` 
 syllables), ``synthesize_speech`` (audio) and ``speaker_style`` (speaker styles).
 """
 
-from gesturegen.data.synthetic.corpus import (
+from gesturegen.corpora.synthetic.corpus import (
     ANNOTATED_CORPUS,
     SOURCE_FPS,
     UNANNOTATED_CORPUS,
@@ -19,12 +19,12 @@ from gesturegen.data.synthetic.corpus import (
     synthesize_corpora,
     synthesize_corpus,
 )
-from gesturegen.data.synthetic.grammar import Utterance, count_syllables, generate_utterance
-from gesturegen.data.synthetic.hands import hand_shape_params
-from gesturegen.data.synthetic.motion import frame_count, motion_from_labels, parse_gestures
-from gesturegen.data.synthetic.planner import add_label_noise, plan_gestures, plan_labels
-from gesturegen.data.synthetic.speech import synthesize_speech
-from gesturegen.data.synthetic.style import SpeakerStyle, default_style, speaker_style
+from gesturegen.corpora.synthetic.grammar import Utterance, count_syllables, generate_utterance
+from gesturegen.corpora.synthetic.hands import hand_shape_params
+from gesturegen.corpora.synthetic.motion import frame_count, motion_from_labels, parse_gestures
+from gesturegen.corpora.synthetic.planner import add_label_noise, plan_gestures, plan_labels
+from gesturegen.corpora.synthetic.speech import synthesize_speech
+from gesturegen.corpora.synthetic.style import SpeakerStyle, default_style, speaker_style
 
 __all__ = [
     "ANNOTATED_CORPUS",
