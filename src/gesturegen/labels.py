@@ -257,3 +257,28 @@ def load_schema() -> LabelSchema:
         fall_s=float(occ["fall_s"]),
         occurrence_sources=tuple(occ["sources"]),
     )
+
+
+def rasterise(
+    source,
+    words: Sequence,
+    n_frames: int,
+    fps: float,
+    schema: LabelSchema,
+) -> np.ndarray:
+    """The one rasteriser: label intervals or a timeline -> the per-frame table ``(G, T)``.
+
+    ``source`` is ``None`` (all unannotated), a ``(G, T)`` array (checked and returned), a
+    sequence of :class:`~gesturegen.records.LabelInterval` or a timeline record.
+    """
+    if source is None:
+        return np.full((schema.n_groups, n_frames), UNANNOTATED, np.float32)
+    if isinstance(source, np.ndarray):
+        if source.shape != (schema.n_groups, n_frames):
+            raise LabelError(
+                f"label table must be ({schema.n_groups}, {n_frames}), got {source.shape}"
+            )
+        return source.astype(np.float32)
+    if hasattr(source, "to_frames"):
+        return source.to_frames(list(words), n_frames, fps, schema)
+    return schema.intervals_to_frames(list(source), n_frames, fps)
