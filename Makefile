@@ -31,6 +31,7 @@ demo: $(STAMP)
 
 test: $(DEVSTAMP)
 	$(VENV)/bin/ruff check src tests benchmarks
+	$(VENV)/bin/ruff format --check src tests benchmarks
 	$(PY) -m pytest -q -n 2 --dist loadgroup tests
 
 clean:

@@ -1,8 +1,9 @@
 """Inference speed: real-time factor and first-chunk latency on 60 s of audio.
 
 For the tiny and the paper config (random weights: speed does not depend on training), it
-prints the generator alone (features precomputed) and the whole ``generate`` path (audio
-feature extraction, word and label tables, chunked generation, blending, rebone), plus the
+prints the pipeline's chunk loop alone (``GesturePipeline.stream_prepared`` on inputs already
+computed by ``prepare``: generator, joins, decoding to positions) and the whole ``generate``
+path (audio feature extraction, word and label tables, the same chunk loop), plus the
 first-chunk latency of the streaming API and the peak memory of the process.
 
     .venv/bin/python benchmarks/inference.py [--seconds 60] [--threads 2]
@@ -13,7 +14,6 @@ from __future__ import annotations
 import argparse
 import resource
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -21,13 +21,13 @@ import torch
 from gesturegen.config import load_config
 from gesturegen.data.features.audio import feature_dim
 from gesturegen.data.features.text import Vocabulary
+from gesturegen.data.motion_space import MotionSpace
 from gesturegen.data.normalization import Normalizer
+from gesturegen.dims import ModelDims
 from gesturegen.models import builders
-from gesturegen.models.builders import ModelDims, count_parameters
-from gesturegen.pipeline import GesturePipeline
+from gesturegen.models.builders import count_parameters
+from gesturegen.pipeline import GenerationRequest, GesturePipeline
 from gesturegen.records import WordTiming
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def speech_like(seconds: float, sr: int = 16000) -> np.ndarray:
@@ -40,7 +40,7 @@ def speech_like(seconds: float, sr: int = 16000) -> np.ndarray:
 
 
 def build(name: str) -> GesturePipeline:
-    cfg = load_config(ROOT / "configs" / f"{name}.yaml")
+    cfg = load_config(name)  # a packaged config: "tiny" or "paper"
     words = ("go", "left", "at", "the", "church", "then", "right")
     vocab = Vocabulary(("<pad>", "<unk>", *words))
     dims = ModelDims.from_config(
@@ -52,13 +52,13 @@ def build(name: str) -> GesturePipeline:
     predictor = builders.build_apn(cfg, dims, codec) if cfg.generator.use_apn else None
     gen = builders.build_generator(cfg, dims, codec, predictor, audio_codec)
     j = dims.n_joints
-    norm = Normalizer(np.zeros((j, 3), np.float32), np.full((j, 3), 0.05, np.float32))
+    space = MotionSpace(Normalizer(np.zeros((j, 3)), np.full((j, 3), 0.05)))
     params = count_parameters(gen)
     print(
         f"{name} generator: {params['trainable'] / 1e6:.1f} M trainable parameters "
         f"({params['total'] / 1e6:.1f} M with the frozen codec, aPN and audio codec)"
     )
-    return GesturePipeline(cfg, gen, norm, vocab, ["unknown", "spk01", "spk02", "spk03"])
+    return GesturePipeline(cfg, gen, space, vocab, ["unknown", "spk01", "spk02", "spk03"])
 
 
 def words_for(seconds: float) -> list[WordTiming]:
@@ -72,19 +72,24 @@ def bench(name: str, seconds: float) -> None:
     pipe = build(name)
     audio = speech_like(seconds)
     words = words_for(seconds)
-    pipe.generate(audio[:32000], 16000, words[:5])  # warm-up
+    request = GenerationRequest(audio, 16000, words)
+    pipe.generate(GenerationRequest(audio[:32000], 16000, words[:5]))  # warm-up
     # whole generate path
     t = time.perf_counter()
-    res = pipe.generate(audio, 16000, words)
+    res = pipe.generate(request)
     whole = time.perf_counter() - t
-    # generator alone: rerun the chunk loop on precomputed inputs
-    gen_time = _generator_only(pipe, res.chunk_starts, seconds)
+    # the chunk loop alone, on inputs prepared beforehand
+    prepared = pipe.prepare(request)
     t = time.perf_counter()
-    first = next(iter(pipe.stream(audio, 16000, words)))
+    chunks = list(pipe.stream_prepared(prepared))
+    loop_time = time.perf_counter() - t
+    assert sum(len(c.positions) for c in chunks) == len(res.positions)
+    t = time.perf_counter()
+    first = next(iter(pipe.stream(request)))
     latency = time.perf_counter() - t
     print(
-        f"{name} generator: {seconds / gen_time:.1f}x real time "
-        f"({1000 * gen_time / len(res.chunk_starts):.0f} ms per {pipe.seed_frames}+"
+        f"{name} chunk loop: {seconds / loop_time:.1f}x real time "
+        f"({1000 * loop_time / len(res.chunk_starts):.0f} ms per {pipe.seed_frames}+"
         f"{pipe.gen_frames}-frame chunk, batch 1)"
     )
     print(
@@ -92,30 +97,6 @@ def bench(name: str, seconds: float) -> None:
         f"in {whole:.2f} s, features included)"
     )
     print(f"{name} first chunk: {latency:.3f} s ({len(first.positions)} frames)")
-
-
-@torch.no_grad()
-def _generator_only(pipe: GesturePipeline, starts, seconds: float) -> float:
-    from gesturegen.models.generator import GeneratorInputs
-
-    d = pipe.cfg.data
-    m, n = pipe.seed_frames, pipe.gen_frames
-    window, r = m + n, d.audio_frames_per_motion_frame
-    j = 53
-    s = int(round(window / d.fps * d.sample_rate))
-    inputs = GeneratorInputs(
-        seed=torch.zeros(1, m, j, 3),
-        audio_features=torch.randn(1, window * r, feature_dim(d)),
-        words=torch.ones(1, window, dtype=torch.long),
-        labels=torch.full((1, 17, window), -1.0),
-        speaker=torch.tensor([1]),
-        audio=torch.randn(1, s) * 0.1,
-    )
-    t = time.perf_counter()
-    for _ in starts:
-        out = pipe.generator(inputs).motion
-        inputs.seed = out[:, n : n + m]
-    return time.perf_counter() - t
 
 
 def main() -> None:

@@ -2,12 +2,12 @@
 
 Usage::
 
-    python benchmarks/train_step.py [--configs configs/tiny.yaml configs/paper.yaml]
+    python benchmarks/train_step.py [--configs tiny paper]
         [--batch N] [--warmup 2] [--steps 3] [--threads 0] [--device cpu]
 
 For every config: builds the frozen codecs and aPN, the generator and the critic exactly as the
 generator stage does (``gesturegen.models.builders``), prints the parameter count of every
-sub-network, then times full generator-stage steps (``training.generator_stage.GeneratorStep``
+sub-network, then times full generator-stage steps (``training.generator_stage.GeneratorStage.step``
 with the critic update and the adversarial term on) on a batch of real-shaped random tensors:
 a few warm-up steps, then timed steps. One line per figure. For the paper config this also
 shows that the full-size model builds and runs forward/backward on CPU.
@@ -25,15 +25,17 @@ import torch
 from gesturegen.config import ExperimentConfig, load_config
 from gesturegen.data.batch import GestureBatch
 from gesturegen.data.features.audio import feature_dim
+from gesturegen.data.motion_space import MotionSpace
+from gesturegen.data.normalization import Normalizer
 from gesturegen.data.windows import window_audio_samples
+from gesturegen.dims import ModelDims
 from gesturegen.labels import load_schema
 from gesturegen.models import builders
-from gesturegen.models.builders import ModelDims
-from gesturegen.models.generator import FROZEN_MODULES
 from gesturegen.skeleton import UPPER_BODY, positions_to_directions, template_pose
-from gesturegen.training.common import Denormalizer, make_optimizer, with_safe_mish
 from gesturegen.training.fabric_setup import cpu_threads
-from gesturegen.training.generator_stage import GeneratorStep
+from gesturegen.training.generator_stage import GeneratorStage
+from gesturegen.training.loop import setup_stage
+from gesturegen.training.state import LoopState
 
 ROOT = Path(__file__).resolve().parents[1]
 # the reference generator's trainable size: ~75 M in its README, 70-80 M estimated from its
@@ -100,7 +102,6 @@ def build_all(cfg: ExperimentConfig, dims: ModelDims) -> dict[str, torch.nn.Modu
         "generator": builders.build_generator(cfg, dims, codec, predictor, audio_codec),
         "critic": builders.build_critic(cfg, dims),
     }
-    with_safe_mish(out["critic"])  # as the generator stage does
     return {k: v for k, v in out.items() if v is not None}
 
 
@@ -110,12 +111,13 @@ def print_counts(name: str, modules: dict[str, torch.nn.Module]) -> int:
     The generator's own children get a line each; its frozen injected modules (codec, aPN,
     audio codec) are reported once under their own names.
     """
+    frozen = set(modules["generator"].frozen_modules())  # its direct frozen children
     for mod_name, module in modules.items():
         counts = builders.count_parameters(module)
         for part, n in counts.items():
             if part in ("total", "trainable"):
                 label = f"{mod_name} ({part})"
-            elif mod_name == "generator" and part not in FROZEN_MODULES:
+            elif mod_name == "generator" and part not in frozen:
                 label = f"{mod_name}.{part}"
             else:
                 continue
@@ -146,20 +148,16 @@ def time_steps(
 
     fabric = Fabric(accelerator=device, devices=1, precision=cfg.train.precision)
     generator, critic = modules["generator"], modules["critic"]
-    st = cfg.train.generator
-    opt_g = make_optimizer(generator.trainable_parameters(), st)
-    opt_d = make_optimizer(critic.parameters(), st)
-    gen_w, critic_w = fabric.setup_module(generator), fabric.setup_module(critic)
-    opt_g, opt_d = fabric.setup_optimizers(opt_g, opt_d)
     mean = positions_to_directions(template_pose()).astype(np.float32)
-    denorm = Denormalizer(mean, np.full_like(mean, 0.1)).to(fabric.device)
-    step = GeneratorStep(fabric, generator, gen_w, critic, critic_w, opt_g, opt_d, denorm, cfg)
+    space = MotionSpace(Normalizer(mean, np.full_like(mean, 0.1))).as_module()
+    stage = GeneratorStage(fabric, cfg, generator, critic, space)
+    setup_stage(fabric, stage, LoopState())  # as the training loop sets a stage up
     batch = random_batch(cfg, dims, batch_size)
-    gen_w.train()
-    critic_w.train()
+    generator.train()
+    critic.train()
     t0 = time.perf_counter()
     for _ in range(warmup):
-        metrics = step(batch, gan_on=True)
+        metrics = stage.step(batch.to(fabric.device), adversarial=True)
     first = time.perf_counter() - t0
     if not all(np.isfinite(v) for v in metrics.values()):
         raise RuntimeError(f"{name}: non-finite training metrics {metrics}")
@@ -167,7 +165,7 @@ def time_steps(
         torch.cuda.synchronize()
     t0 = time.perf_counter()
     for _ in range(steps):
-        step(batch, gan_on=True)
+        stage.step(batch.to(fabric.device), adversarial=True)
     if device == "cuda":
         torch.cuda.synchronize()
     elapsed = time.perf_counter() - t0
@@ -186,7 +184,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--configs",
         nargs="+",
-        default=[str(ROOT / "configs" / "tiny.yaml"), str(ROOT / "configs" / "paper.yaml")],
+        default=["tiny", "paper"],
+        help="packaged config names or YAML paths",
     )
     p.add_argument("--batch", type=int, default=0, help="batch size (0: the config's)")
     p.add_argument("--warmup", type=int, default=2)

@@ -37,7 +37,7 @@ def tiny_run(tmp_path_factory):
     minutes on one core.
     Returns ``(corpus_dir, data_dir, run_dir)``.
     """
-    from gesturegen.config import load_config
+    from gesturegen.config import load_config, packaged_config_path
     from gesturegen.corpora.synthetic import synthesize_corpora
     from gesturegen.data.prepare import prepare_dataset
     from gesturegen.training.run import train
@@ -52,7 +52,7 @@ def tiny_run(tmp_path_factory):
         seed=0,
         progress=False,
     )
-    cfg = load_config(ROOT / "configs" / "tiny.yaml", ["train.embedder.epochs=3"])
+    cfg = load_config(packaged_config_path("tiny"), ["train.embedder.epochs=3"])
     corpora = [("saga", root / "corpus" / "saga"), ("bige", root / "corpus" / "bige")]
     prepare_dataset(root / "data", corpora, cfg, progress=False)
     train(root / "run", root / "data", cfg, "all")

@@ -6,18 +6,18 @@ import contextlib
 import csv
 import io
 import math
-from pathlib import Path
 
 import pytest
 
 from gesturegen.checkpoint import RunDir
 from gesturegen.cli import main
+from gesturegen.config import packaged_config_path
 from gesturegen.errors import UserError
 from gesturegen.experiments.ablation import SHARED_DIR, VARIANTS, run_ablation
 from gesturegen.runtime import file_sha1
 
 STAGES = ("codec", "apn", "embedder", "generator")
-TINY = Path(__file__).resolve().parents[1] / "configs" / "tiny.yaml"
+TINY = packaged_config_path("tiny")
 
 
 def _budget() -> list[str]:

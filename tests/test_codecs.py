@@ -12,6 +12,8 @@ from gesturegen.config import AudioCodecConfig, CodecConfig
 from gesturegen.losses import codec_loss, huber, spectral_loss
 from gesturegen.models.audio_codec import AudioCodec
 from gesturegen.models.motion_codec import MotionCodec
+from gesturegen.modules.activations import StableMish
+from gesturegen.modules.conv import ResBlock1d
 from gesturegen.skeleton import UPPER_BODY
 
 J = UPPER_BODY.n_joints
@@ -40,6 +42,16 @@ def smooth_motion(batch: int, frames: int, seed: int = 0) -> torch.Tensor:
 
 def snapshot(m: nn.Module) -> dict[str, torch.Tensor]:
     return {k: v.detach().clone() for k, v in m.state_dict().items()}
+
+
+def test_codecs_keep_the_fused_mish():
+    """The conv blocks are shared with the critic; only the critic swaps their activation."""
+    for codec in (MotionCodec(TINY, J), AudioCodec(TINY_AUDIO, 16000, 15)):
+        blocks = [m for m in codec.modules() if isinstance(m, ResBlock1d)]
+        assert blocks and all(isinstance(b.net[0], nn.Mish) for b in blocks)
+        assert not any(isinstance(m, StableMish) for m in codec.modules())
+    block = ResBlock1d(4, 8, activation=StableMish)
+    assert isinstance(block.net[0], StableMish) and isinstance(block.net[2], StableMish)
 
 
 # --------------------------------------------------------------------------- motion codec

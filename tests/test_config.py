@@ -2,7 +2,14 @@ import dataclasses
 
 import pytest
 
-from gesturegen.config import ConfigError, config_to_dict, load_config
+from gesturegen.config import (
+    PACKAGED_CONFIGS,
+    ConfigError,
+    config_to_dict,
+    load_config,
+    packaged_config_path,
+    packaged_config_text,
+)
 
 
 def test_defaults_and_overrides(tmp_path):
@@ -45,22 +52,66 @@ def test_frozen():
         cfg.train.lr = 1.0  # type: ignore[misc]
 
 
-def test_packaged_configs_match_repository_configs():
-    """`gesturegen demo` reads the packaged copies; they must not drift from configs/."""
-    from pathlib import Path
+def test_packaged_configs_load_by_path_and_by_bare_name():
+    """One copy of each config, shipped as package data; `--config tiny` names it."""
+    for name in PACKAGED_CONFIGS:
+        path = packaged_config_path(name)
+        assert path.is_file() and path.read_text() == packaged_config_text(name)
+        assert load_config(name) == load_config(path)
+        assert load_config(name).name == name
+    with pytest.raises(ConfigError, match="no packaged config"):
+        packaged_config_path("huge")
+    with pytest.raises(ConfigError, match="config file not found"):
+        load_config("huge")
 
-    from gesturegen.experiments.demo import packaged_config
 
-    root = Path(__file__).resolve().parents[1] / "configs"
-    for name in ("tiny", "paper"):
-        assert packaged_config(name).read_text() == (root / f"{name}.yaml").read_text()
-        load_config(packaged_config(name))
+def test_config_show_prints_the_packaged_yaml(capsys):
+    from gesturegen.cli import main
+
+    for name in PACKAGED_CONFIGS:
+        assert main(["config", "show", name]) == 0
+        assert capsys.readouterr().out == packaged_config_text(name)
+
+
+def test_config_write_refuses_to_overwrite_without_force(tmp_path, capsys):
+    from gesturegen.cli import main
+
+    out = tmp_path / "mine.yaml"
+    assert main(["config", "write", "tiny", str(out)]) == 0
+    assert out.read_text() == packaged_config_text("tiny")
+    assert load_config(out) == load_config("tiny")
+    capsys.readouterr()
+    out.write_text("edited\n")
+    assert main(["config", "write", "paper", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("gesturegen config: error: ")
+    assert str(out) in err[0] and "--force" in err[0]
+    assert out.read_text() == "edited\n"  # untouched
+    assert main(["config", "write", "paper", str(out), "--force"]) == 0
+    assert out.read_text() == packaged_config_text("paper")
+    assert [p.name for p in tmp_path.iterdir()] == ["mine.yaml"]  # no temporary file left
+
+
+def test_editing_a_written_config_changes_the_loaded_config(tmp_path):
+    from gesturegen.cli import main
+
+    out = tmp_path / "edit.yaml"
+    assert main(["config", "write", "tiny", str(out)]) == 0
+    base = load_config(out)
+    line = f"  gan_warmup_epochs: {base.train.gan_warmup_epochs}\n"
+    text = out.read_text()
+    assert text.count(line) == 1
+    out.write_text(text.replace(line, "  gan_warmup_epochs: 3\n"))
+    edited = load_config(out)
+    assert base.train.gan_warmup_epochs != 3 and edited.train.gan_warmup_epochs == 3
+    assert edited == dataclasses.replace(
+        base, train=dataclasses.replace(base.train, gan_warmup_epochs=3)
+    )
+    assert load_config("tiny") == base  # the packaged copy is untouched
 
 
 def test_paper_config_holds_the_paper_values():
-    from pathlib import Path
-
-    cfg = load_config(Path(__file__).resolve().parents[1] / "configs" / "paper.yaml")
+    cfg = load_config(packaged_config_path("paper"))
     g = cfg.train.generator
     assert (g.batch_size, g.lr, cfg.loss.regression, cfg.loss.gan) == (190, 2e-5, 20.0, 2.0)
     assert (cfg.data.fps, cfg.data.gen_frames, cfg.data.seed_frames, cfg.generator.hidden) == (

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import pickle
 from pathlib import Path
 
@@ -25,6 +26,14 @@ from gesturegen.data.dataset import (
 from gesturegen.data.features.text import Vocabulary
 from gesturegen.data.prepare import prepare_dataset
 from gesturegen.errors import UserError
+from gesturegen.io.prepared import (
+    FORMAT,
+    FORMAT_VERSION,
+    DatasetManifest,
+    is_prepared_dataset,
+    read_manifest,
+    write_manifest,
+)
 from gesturegen.labels import load_schema
 from gesturegen.skeleton import UPPER_BODY
 from helpers_corpus import make_two_corpora
@@ -131,6 +140,59 @@ def test_metadata_helpers(root, tmp_path):
     assert sum(c["n_windows"] for c in clips["train"]) == len(PreparedDataset(root, "train"))
     with pytest.raises(UserError, match="manifest.json: missing"):
         load_manifest(tmp_path)
+
+
+def test_typed_manifest_round_trips_the_json_on_disk(root, tmp_path):
+    on_disk = json.loads((root / "manifest.json").read_text("utf-8"))
+    m = read_manifest(root)
+    assert m == read_manifest(root / "manifest.json")  # the folder or the file
+    assert m.to_json() == on_disk and list(m.to_json()) == list(on_disk)  # same keys, order
+    assert m == DatasetManifest.from_json(on_disk)
+    assert load_manifest(root) == on_disk  # the dict view of the same record
+    assert m.format == FORMAT and m.format_version == FORMAT_VERSION and m.complete
+    assert m.window_frames == CFG.data.window_frames and m.n_label_groups == 17
+    assert m.fields["labels"].shape == (17, CFG.data.window_frames)
+    assert [c.name for c in m.corpora] == ["saga", "bige"] and m.corpora[0].annotated
+    assert m.n_windows("train") == len(PreparedDataset(root, "train")) and m.pretrained is None
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    assert write_manifest(copy, m) == copy / "manifest.json"
+    assert (copy / "manifest.json").read_bytes() == (root / "manifest.json").read_bytes()
+    assert [p.name for p in copy.iterdir()] == ["manifest.json"]  # no temporary left
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda m: m.update(format_version=FORMAT_VERSION + 1), "format version 2, but this"),
+        (lambda m: m.update(format_version=0), "format version 0, but this gesturegen reads"),
+        (lambda m: m.pop("format_version"), "format version None"),
+        (lambda m: m.update(complete=False), "not a complete prepared dataset"),
+        (lambda m: m.update(format="something-else"), "not a gesturegen prepared dataset"),
+        (lambda m: m.pop("fps"), "manifest.json: fps: missing"),
+        (lambda m: m.update(stride="8"), "manifest.json: stride: must be an integer"),
+        (lambda m: m.update(extra=1), "manifest.json: extra: unknown key"),
+        (lambda m: m["corpora"][1].pop("dir"), r"manifest.json: corpora\[1\].dir: missing"),
+        (lambda m: m["splits"]["val"].update(n_windows=1.5), "splits.val.n_windows: must be an"),
+    ],
+)
+def test_manifest_errors_name_the_file_and_key(root, tmp_path, edit, message):
+    data = json.loads((root / "manifest.json").read_text("utf-8"))
+    edit(data)
+    (tmp_path / "manifest.json").write_text(json.dumps(data), "utf-8")
+    with pytest.raises(UserError, match=message):
+        read_manifest(tmp_path)
+    with pytest.raises(UserError, match=message):
+        PreparedDataset(tmp_path, "train")
+
+
+def test_manifest_missing_or_not_json(tmp_path):
+    with pytest.raises(UserError, match=r"manifest.json: missing \(run `gesturegen prepare`"):
+        read_manifest(tmp_path)
+    (tmp_path / "manifest.json").write_text("{not json", "utf-8")
+    with pytest.raises(UserError, match="manifest.json: not valid JSON"):
+        read_manifest(tmp_path)
+    assert not is_prepared_dataset(tmp_path)
 
 
 # -- sampler -----------------------------------------------------------------------------------

@@ -24,7 +24,7 @@ from gesturegen.config import load_config
 from gesturegen.data.dataset import MixedCorpusSampler, PreparedDataset
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY = str(ROOT / "configs" / "tiny.yaml")
+TINY = "tiny"
 STEPS = {"codec": 3, "apn": 2, "generator": 3}
 # codec and generator: one short epoch (validation, broadcast decision, restore of the best
 # epoch); apn: stopped mid-epoch by max_steps

@@ -9,16 +9,12 @@ import torch
 
 from gesturegen.labels import load_schema
 from gesturegen.models.backbone import GRUTransformer
-from gesturegen.models.label_encoder import (
-    LabelEncoder,
-    drop_all_labels,
-    gaussian_kl,
-    reparameterise,
-)
+from gesturegen.models.label_encoder import LabelEncoder, drop_all_labels
 from gesturegen.models.onset_encoder import OnsetEncoder, fold_audio_features
 from gesturegen.models.speaker import SpeakerDecision, SpeakerEncoder
 from gesturegen.models.speech_encoder import SpeechEncoder
 from gesturegen.models.text_encoder import TextEncoder
+from gesturegen.modules.gaussian import gaussian_kl, reparameterise
 from gesturegen.modules.transformer import TransformerStack, sinusoidal_positions
 from gesturegen.skeleton import UPPER_BODY
 
@@ -107,6 +103,15 @@ def test_gaussian_helpers_closed_form() -> None:
     torch.manual_seed(0)
     draws = reparameterise(torch.zeros(20000, 1), torch.full((20000, 1), math.log(4.0)), True)
     assert draws.std().item() == pytest.approx(2.0, rel=0.05)
+
+
+def test_reparameterise_clamps_only_the_sample_spread() -> None:
+    mu, logvar = torch.zeros(20000, 1), torch.full((20000, 1), 100.0)
+    assert torch.equal(reparameterise(mu, logvar, sample=False, logvar_clamp=10.0), mu)
+    torch.manual_seed(0)
+    draws = reparameterise(mu, logvar, sample=True, logvar_clamp=10.0)
+    assert torch.isfinite(draws).all()
+    assert draws.std().item() == pytest.approx(math.exp(5.0), rel=0.05)
 
 
 def test_unannotated_labels_give_exact_zero_vectors() -> None:

@@ -7,6 +7,7 @@ import io
 import json
 import math
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,11 +17,12 @@ from gesturegen.checkpoint import RunDir
 from gesturegen.cli import main
 from gesturegen.config import load_config
 from gesturegen.data import dataset as ds
+from gesturegen.data.motion_space import MotionSpace
 from gesturegen.evaluation.clips import clip_windows, load_eval_clip
-from gesturegen.evaluation.evaluate import BEAT_VARIANT_NAMES, evaluate, select_clips
-from gesturegen.evaluation.models import load_embedder, load_recognizer
+from gesturegen.evaluation.evaluate import BEAT_VARIANT_NAMES, evaluate, select_clips, write_report
 from gesturegen.evaluation.report import fmt, markdown_table
 from gesturegen.labels import load_schema
+from gesturegen.models.loaders import load_embedder, load_recognizer
 from gesturegen.runtime import file_sha1
 from gesturegen.training.run import stages_for
 
@@ -165,18 +167,29 @@ def test_markdown_table_is_printed(evaluated):
 
 
 def test_evaluate_twice_gives_identical_numbers(evaluated, tiny_run):
-    report, _, _ = evaluated
+    report, _, path = evaluated
     _, data, run = tiny_run
     again = evaluate(run, data, seed=3, diversity_repeats=5, progress=False)
     assert again["corpora"] == report["corpora"]
-    assert again["config_card"] == report["config_card"]
+    second = path.with_name("again.json")  # same folder: the same relative provenance paths
+    write_report(second, again)
+    assert json.loads(second.read_text())["config_card"] == report["config_card"]
+
+
+def test_report_records_no_absolute_paths(evaluated, tiny_run):
+    report, _, path = evaluated
+    _, data, run = tiny_run
+    card = report["config_card"]
+    for key, target in (("checkpoint", run), ("data", data)):
+        assert not Path(card[key]).is_absolute()
+        assert (path.parent / card[key]).resolve() == Path(target).resolve()
 
 
 def test_ground_truth_windows_equal_the_prepared_windows(tiny_run):
     _, data, run = tiny_run
     cfg = RunDir(run).config()
     entry = ds.load_clips(data)["test"][0]
-    clip = load_eval_clip(entry, cfg, ds.load_normalizer(data), load_schema())
+    clip = load_eval_clip(entry, cfg, MotionSpace(ds.load_normalizer(data)), load_schema())
     starts = clip_windows(len(clip.gt_directions), cfg)
     assert len(starts) == entry["n_windows"]
     prepared = ds.PreparedDataset(data, "test")

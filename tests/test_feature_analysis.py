@@ -7,6 +7,7 @@ import csv
 import io
 import json
 from collections import Counter
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -14,7 +15,6 @@ from scipy import stats
 
 from gesturegen.cli import main
 from gesturegen.data import dataset as ds
-from gesturegen.evaluation.batched import generate_label_variants, segment_frames
 from gesturegen.evaluation.feature_analysis import interval_bounds, l1_distance, variant_values
 from gesturegen.evaluation.variance_stats import fit_group_effects, mean_ci, stars
 from gesturegen.io.corpus_folder import read_clip
@@ -55,23 +55,24 @@ def _read_csv(path):
 
 
 def test_batched_generation_equals_separate_generate_calls(tiny_run):
-    from gesturegen.pipeline import GesturePipeline
+    from gesturegen.pipeline import GenerationRequest, GesturePipeline
 
     _, data, run = tiny_run
     pipe = GesturePipeline.from_checkpoint(run)
     entry = next(e for e in ds.load_clips(data)["test"] if e["corpus"] == "saga")
     clip = read_clip(entry["dir"])
     audio = clip.audio[: int(4.5 * clip.sample_rate)]
-    t = segment_frames(pipe, len(audio), clip.sample_rate)
+    t = pipe.frames_for_samples(len(audio), clip.sample_rate)
     schema = load_schema()
     base = schema.intervals_to_frames(clip.labels, t, pipe.fps)
     other = base.copy()
     other[schema.group("phase_right").index] = 2
     tables = np.stack([base, other])
-    got = generate_label_variants(pipe, audio, clip.sample_rate, clip.words, tables, None, 0)
+    request = GenerationRequest(audio, clip.sample_rate, clip.words, None, None, 0)
+    got = pipe.generate_variants(request, tables)
     assert got.shape == (2, t, 53, 3)
     for row, table in zip(got, tables):
-        ref = pipe.generate(audio, clip.sample_rate, clip.words, table, None, 0).positions
+        ref = pipe.generate(replace(request, timeline=table)).positions
         np.testing.assert_allclose(row, ref, atol=1e-5)
 
 

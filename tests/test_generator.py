@@ -22,6 +22,7 @@ from gesturegen.labels import load_schema
 from gesturegen.losses.contrastive import supervised_contrastive_loss
 from gesturegen.models.aligner import TemporalAligner, overlap_average, window_offset
 from gesturegen.models.apn import LabelPredictor
+from gesturegen.models.audio_codec import AudioCodec
 from gesturegen.models.builders import (
     ModelDims,
     build_apn,
@@ -31,7 +32,8 @@ from gesturegen.models.builders import (
     build_generator,
     count_parameters,
 )
-from gesturegen.models.generator import FROZEN_MODULES, GeneratorInputs, GestureGenerator
+from gesturegen.models.conditioning import APN, AUDIO_CODEC, LABELS
+from gesturegen.models.generator import GeneratorInputs, GestureGenerator
 
 SCHEMA = load_schema()
 F_AUDIO = 6
@@ -99,10 +101,14 @@ def _inputs(b: int = 2, t: int = DIMS.window_frames, seed: int = 1) -> Generator
 
 def _frozen_state(g: GestureGenerator) -> dict[str, torch.Tensor]:
     return {
-        k: v.detach().clone()
-        for k, v in g.state_dict().items()
-        if k.split(".")[0] in FROZEN_MODULES
+        f"{name}.{k}": v.detach().clone()
+        for name, module in g.frozen_modules().items()
+        for k, v in module.state_dict().items()
     }
+
+
+def _inside_frozen(g: GestureGenerator, name: str) -> bool:
+    return any(name.startswith(f"{f}.") for f in g.frozen_modules())
 
 
 @pytest.fixture(scope="module")
@@ -144,7 +150,7 @@ def test_label_path_matters_when_on(generator: GestureGenerator) -> None:
 
 def test_label_path_absent_when_off() -> None:
     g = _build(_model_cfg(use_labels=False)).eval()
-    assert g.label_encoder is None
+    assert LABELS not in g.conditions
     inputs = _inputs()
     base = g(inputs)
     gen = torch.Generator().manual_seed(9)
@@ -161,20 +167,25 @@ def test_label_path_absent_when_off() -> None:
 
 def test_unannotated_input_gives_zero_label_embedding(generator: GestureGenerator) -> None:
     inputs = _inputs()
-    out = generator.label_encoder(torch.full_like(inputs.labels, -1.0))
+    out = generator.conditions[LABELS].encoder(torch.full_like(inputs.labels, -1.0))
     assert torch.count_nonzero(out.group_vectors) == 0
     assert torch.count_nonzero(out.embedding) == 0
 
 
 def test_frozen_modules_unchanged_and_gradients_flow_through_decoder() -> None:
     g = _build()
-    g.label_encoder.drop_prob = 0.0  # every label branch gets a gradient in this test
+    g.conditions[LABELS].encoder.drop_prob = 0.0  # every label branch gets a gradient here
     before = _frozen_state(g)
     assert before, "no frozen state found"
+    assert set(g.frozen_modules()) == {
+        "codec",
+        "conditions.audio_codec.codec",
+        "conditions.apn.predictor",
+    }
+    assert g.conditions[APN].codec is g.codec  # the aPN path encodes with the same codec
     optimiser = torch.optim.AdamW(g.parameters(), lr=1e-2, weight_decay=0.1)
     g.train()
-    for name in FROZEN_MODULES:
-        module = getattr(g, name)
+    for module in g.frozen_modules().values():
         assert not module.training and not any(p.requires_grad for p in module.parameters())
     inputs = _inputs(b=4)
     target = torch.randn(4, DIMS.window_frames, DIMS.n_joints, 3)
@@ -194,7 +205,7 @@ def test_frozen_modules_unchanged_and_gradients_flow_through_decoder() -> None:
         loss.backward()
         if step == 0:
             for name, p in g.named_parameters():
-                if name.split(".")[0] in FROZEN_MODULES:
+                if _inside_frozen(g, name):
                     assert p.grad is None, name
                 else:
                     assert p.grad is not None, f"{name} got no gradient"
@@ -205,7 +216,7 @@ def test_frozen_modules_unchanged_and_gradients_flow_through_decoder() -> None:
     assert before.keys() == after.keys()
     for k in before:
         assert torch.equal(before[k], after[k]), f"frozen tensor {k} changed"
-    assert not g.codec.training and not g.apn.training
+    assert not g.codec.training and not g.conditions[APN].predictor.training
 
 
 def _naive_overlap_average(windows: torch.Tensor) -> torch.Tensor:
@@ -259,35 +270,37 @@ def test_aligner_decodes_all_frames_in_one_call(generator: GestureGenerator) -> 
 
 def test_set_dropout_updates_every_dropout() -> None:
     g = _build()
-    frozen_p = [m.p for m in g.apn.modules() if isinstance(m, nn.Dropout)]
+    predictor = g.conditions[APN].predictor
+    frozen_p = [m.p for m in predictor.modules() if isinstance(m, nn.Dropout)]
     g.set_dropout(0.3)
-    own = [m for name, m in g.named_modules() if name and name.split(".")[0] not in FROZEN_MODULES]
+    own = [m for name, m in g.named_modules() if name and not _inside_frozen(g, name)]
     dropouts = [m for m in own if isinstance(m, nn.Dropout)]
     assert len(dropouts) > 10
     assert all(m.p == 0.3 for m in dropouts)
     assert all(m.dropout == 0.3 for m in own if isinstance(m, nn.GRU) and m.num_layers > 1)
     assert all(m.dropout == 0.3 for m in own if isinstance(m, nn.MultiheadAttention))
-    assert [m.p for m in g.apn.modules() if isinstance(m, nn.Dropout)] == frozen_p
+    assert [m.p for m in predictor.modules() if isinstance(m, nn.Dropout)] == frozen_p
     with pytest.raises(ValueError):
         g.set_dropout(1.0)
 
 
 def test_ablation_without_label_predictor_removes_the_path() -> None:
     g = _build(_model_cfg(use_apn=False)).eval()
-    assert g.apn is None and g.label_summary is None
+    assert APN not in g.conditions
     assert not any(isinstance(m, LabelPredictor) for m in g.modules())
-    assert not any(k.startswith("apn.") for k in g.state_dict())
+    assert not any(k.startswith(f"conditions.{APN}.") for k in g.state_dict())
     seed_changed = _inputs()
     out = g(seed_changed)
     assert out.motion.shape == (2, DIMS.window_frames, DIMS.n_joints, 3)
     both_off = _build(_model_cfg(use_apn=False, use_labels=False)).eval()
-    assert both_off.label_encoder is None and both_off.apn is None
+    assert LABELS not in both_off.conditions and APN not in both_off.conditions
     assert both_off(_inputs()).motion.shape == out.motion.shape
 
 
 def test_ablation_without_audio_codec_needs_no_audio() -> None:
     g = _build(_model_cfg(use_audio_codec=False)).eval()
-    assert g.audio_codec is None and g.audio_projection is None
+    assert AUDIO_CODEC not in g.conditions
+    assert not any(isinstance(m, AudioCodec) for m in g.modules())
     out = g(dataclasses.replace(_inputs(), audio=None))
     assert out.motion.shape == (2, DIMS.window_frames, DIMS.n_joints, 3)
 
@@ -341,11 +354,11 @@ def test_inputs_from_training_batch(generator: GestureGenerator) -> None:
 
 def test_count_parameters_per_subnetwork(generator: GestureGenerator) -> None:
     counts = count_parameters(generator)
-    for name in ("backbone", "aligner", "label_encoder", "codec", "speaker_decision"):
+    for name in ("backbone", "aligner", f"conditions.{LABELS}", "codec", "speaker_decision"):
         assert counts[name] > 0
     children = sum(v for k, v in counts.items() if k not in ("total", "trainable"))
     assert children == counts["total"]
-    frozen = sum(counts[n] for n in FROZEN_MODULES)
+    frozen = sum(p.numel() for m in generator.frozen_modules().values() for p in m.parameters())
     assert counts["trainable"] == counts["total"] - frozen
 
 
@@ -372,3 +385,55 @@ def test_paper_size_forward_backward() -> None:
     assert out.motion.shape == (b, t, dims.n_joints, 3)
     assert g.backbone.input[1].weight.grad is not None
     assert 20e6 < count_parameters(g)["trainable"] < 80e6
+
+
+def test_condition_fuser_sizes_the_backbone_and_an_ablation_drops_a_key(
+    generator: GestureGenerator,
+) -> None:
+    c = generator.conditions
+    assert list(c) == ["seed", "onsets", "audio_codec", "text", "speaker", "labels", "apn"]
+    assert c.fused_dim == sum(cond.out_dim for cond in c.values())
+    assert c.fused_dim == generator.backbone.in_dim == generator.fusion_norm.normalized_shape[0]
+    skip = [k for k, cond in c.items() if cond.skip]
+    assert skip == ["onsets", "audio_codec", "text"]
+    assert c.skip_dim == generator.backbone.skip_dim == sum(c[k].out_dim for k in skip)
+    fused = c(_inputs())
+    t = DIMS.window_frames
+    assert fused.fused.shape == (2, t, c.fused_dim) and fused.skip.shape == (2, t, c.skip_dim)
+    assert set(fused.kl) == {"speaker", "labels"}
+
+    no_labels = _build(_model_cfg(use_labels=False))
+    assert list(no_labels.conditions) == [k for k in c if k != LABELS]
+    assert no_labels.conditions.fused_dim == c.fused_dim - TINY.generator.label_dim
+    assert no_labels.backbone.in_dim == no_labels.conditions.fused_dim
+    assert no_labels.conditions.skip_dim == c.skip_dim
+    no_audio = _build(_model_cfg(use_audio_codec=False))
+    assert no_audio.conditions.skip_dim == c.skip_dim - TINY.generator.audio_codec_dim
+    assert no_audio.backbone.skip_dim == no_audio.conditions.skip_dim
+    with pytest.raises(ValueError, match="backbone expects"):
+        GestureGenerator(
+            no_labels.conditions,
+            generator.backbone,
+            generator.aligner,
+            generator.codec,
+            generator.speaker_decision,
+        )
+
+
+def test_pretrained_feature_dims_name_the_inputs_read(generator: GestureGenerator) -> None:
+    assert generator.pretrained_feature_dims() == {}
+    dims = dataclasses.replace(DIMS, text_feature_dim=5, speech_feature_dim=7)
+    torch.manual_seed(0)
+    codec = build_codec(TINY, dims)
+    g = build_generator(
+        TINY, dims, codec, build_apn(TINY, dims, codec), build_audio_codec(TINY, dims)
+    ).eval()
+    assert g.pretrained_feature_dims() == {"text_features": 5, "speech_features": 7}
+    assert list(g.conditions)[2:5] == ["audio_codec", "speech", "text"]
+    t = DIMS.window_frames
+    inputs = dataclasses.replace(
+        _inputs(), text_features=torch.randn(2, t, 5), speech_features=torch.randn(2, t, 7)
+    )
+    assert g(inputs).motion.shape == (2, t, DIMS.n_joints, 3)
+    with pytest.raises(ValueError, match="speech features"):
+        g(dataclasses.replace(inputs, speech_features=None))

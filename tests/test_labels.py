@@ -5,8 +5,8 @@ import sys
 import numpy as np
 import pytest
 
-from gesturegen.labels import LabelError, load_schema, occurrence_ramp
-from gesturegen.records import LabelInterval
+from gesturegen.labels import LabelError, load_schema, occurrence_ramp, rasterise
+from gesturegen.records import LabelInterval, Timeline, TimelineSpan
 
 GROUPS = [
     "spoken_entity",
@@ -120,3 +120,62 @@ def test_cli_labels_json():
     ent = data["groups"][0]
     assert ent["kind"] == "categorical" and len(ent["classes"]) == 18
     assert ent["classes"][4] == {"id": 5, "name": "Kirche", "gloss": "church"}
+
+
+# -- the one rasteriser ------------------------------------------------------------------------
+def _clip_and_timeline(schema, spans, words=()):
+    """The same labelled spans as a clip's intervals and as a timeline mentioning every group."""
+    intervals = [LabelInterval(g, s, e, v) for g, s, e, v in spans]
+    timeline = Timeline(
+        source="t.json",
+        intervals=tuple(
+            TimelineSpan(g, schema.encode(g, v), s, e, f"intervals[{i}]")
+            for i, (g, s, e, v) in enumerate(spans)
+        ),
+        groups=tuple(n for n in schema.names if n != "entity_occurrence"),
+    )
+    return intervals, timeline
+
+
+def test_rasterise_prepare_and_inference_rules_agree():
+    s = load_schema()
+    spans = [
+        ("phase_right", 1.0, 1.402, "stroke"),
+        ("phase_right", 1.402, 1.422, "post.hold"),  # between frames 21 and 22, both taken
+        ("phase_right", 1.422, 2.0, "retr"),
+        ("phase_right", 2.01, 2.03, "post.hold"),  # nearest frame 30 (t = 2.0) is free
+        ("spoken_entity", 3.01, 3.04, "church"),  # shorter than a frame, covers none
+        ("spoken_position", 2.0, 2.5, "links"),
+    ]
+    intervals, timeline = _clip_and_timeline(s, spans)
+    clip = rasterise(intervals, [], 75, 15.0, s)
+    np.testing.assert_array_equal(clip, rasterise(timeline, [], 75, 15.0, s))
+    np.testing.assert_array_equal(clip, s.intervals_to_frames(intervals, 75, 15.0))
+    pr = clip[s.group("phase_right").index]
+    hold, stroke = s.encode("phase_right", "post.hold"), s.encode("phase_right", "stroke")
+    assert (pr[15:22] == stroke).all()  # t = 1.4 lies in the stroke: the hold does not take it
+    assert (pr[22:30] == s.encode("phase_right", "retr")).all()
+    assert pr[30] == hold and (pr[31:] == 0).all()
+    ent = clip[s.group("spoken_entity").index]
+    assert np.flatnonzero(ent).tolist() == [45] and ent[45] == s.encode("spoken_entity", "church")
+    # occurrence: one ramp per source span at its exact times (the training rule)
+    occ = clip[s.group("entity_occurrence").index]
+    expected = occurrence_ramp([(3.01, 3.04), (2.0, 2.5)], 75, 15.0, s.rise_s, s.fall_s)
+    np.testing.assert_allclose(occ, expected)
+
+
+def test_rasterise_sources_none_and_tables():
+    s = load_schema()
+    assert (rasterise(None, [], 12, 15.0, s) == -1).all()
+    empty = rasterise([], [], 12, 15.0, s)  # an annotated clip without labels
+    assert (empty == 0).all() and empty.dtype == np.float32
+    table = np.zeros((s.n_groups, 12), np.float64)
+    out = rasterise(table, [], 12, 15.0, s)
+    assert out.dtype == np.float32 and out.shape == (s.n_groups, 12)
+    with pytest.raises(LabelError, match=r"label table must be \(17, 12\)"):
+        rasterise(table[:, :5], [], 12, 15.0, s)
+    with pytest.raises(LabelError, match="phase_right"):
+        rasterise([LabelInterval("phase_right", 0, 1, "wiggle")], [], 12, 15.0, s)
+    explicit = [LabelInterval("entity_occurrence", 0.0, 0.4, "0.5")]
+    occ = rasterise(explicit, [], 12, 15.0, s)[s.group("entity_occurrence").index]
+    assert (occ[:6] == 0.5).all() and (occ[6:] == 0).all()  # explicit values, no ramp

@@ -1,56 +1,107 @@
-"""The shared stage loop: exact resume, early stopping with restore of the best epoch."""
+"""The shared stage loop: exact resume, early stopping with restore of the best epoch,
+the one "finished" rule, skipped-update counts saved with the loop state."""
 
 import dataclasses
+import math
 
+import pytest
 import torch
 from lightning.fabric import Fabric
 
 from gesturegen.checkpoint import RunDir
 from gesturegen.config import StageConfig
+from gesturegen.training.common import OptimizerStep
 from gesturegen.training.loop import StageLoop
+from gesturegen.training.stage import Stage
+from gesturegen.training.state import LoopState, is_finished
 
 X = torch.randn(64, 5, generator=torch.Generator().manual_seed(0))
 Y = X @ torch.arange(5.0) + 0.1
 
 
-def _batches(epoch, start):
-    order = torch.randperm(64, generator=torch.Generator().manual_seed(epoch))
-    for b in range(start, 8):
-        idx = order[b * 8 : (b + 1) * 8]
-        yield X[idx], Y[idx]
+@dataclasses.dataclass
+class ToyBatch:
+    x: torch.Tensor
+    y: torch.Tensor
+
+    def to(self, device):
+        return ToyBatch(self.x.to(device), self.y.to(device))
+
+    def __len__(self) -> int:
+        return len(self.x)
 
 
-def _run(tmp, cfg, resume=False, val_losses=None):
-    torch.manual_seed(0)
-    fabric = Fabric(accelerator="cpu", devices=1)
-    model = torch.nn.Sequential(torch.nn.Dropout(0.2), torch.nn.Linear(5, 1))
-    opt = torch.optim.SGD(model.parameters(), lr=0.05)
-    loop = StageLoop(fabric, RunDir(tmp), "toy", cfg, {"toy": model}, {"opt": opt})
-    if resume:
-        assert loop.try_resume()
-    calls = iter(val_losses or [])
+class ToyData:
+    """What the loop reads from a TrainingData: 8 shuffled batches of 8 per epoch."""
 
-    def step(batch, state):
-        x, y = batch
-        loss = ((model(x).squeeze(-1) - y) ** 2).mean()
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
+    def __init__(self):
+        self.consumed: list[int] = []
+
+    def reset_consumed(self):
+        self.consumed.clear()
+
+    def steps_per_epoch(self, cfg, annotated_only=False):
+        return 8
+
+    def train_loader(self, cfg, epoch, start, annotated_only=False):
+        order = torch.randperm(64, generator=torch.Generator().manual_seed(epoch))
+        for b in range(start, 8):
+            idx = order[b * 8 : (b + 1) * 8]
+            self.consumed.extend(idx.tolist())
+            yield ToyBatch(X[idx], Y[idx])
+
+    def val_batches(self, cfg, annotated_only=False):
+        return {"toy": [ToyBatch(X, Y)]}
+
+
+class ToyStage(Stage):
+    name = "toy"
+
+    def __init__(self, fabric, cfg, val_losses=None, poison_steps=()):
+        super().__init__(fabric)
+        self.config = cfg
+        self.model = torch.nn.Sequential(torch.nn.Dropout(0.2), torch.nn.Linear(5, 1))
+        self.opt = torch.optim.SGD(self.model.parameters(), lr=0.05)
+        self.calls = iter(val_losses or [])
+        self.scripted = val_losses is not None
+        self.poison_steps = set(poison_steps)  # steps whose gradient is non-finite
+
+    def modules(self):
+        return {"toy": self.model}
+
+    def optimizers(self):
+        return {"opt": self.opt}
+
+    def bind(self, modules, updates):
+        self.wrapped, self.update = modules["toy"], updates["opt"]
+
+    def train_step(self, batch, state):
+        loss = ((self.wrapped(batch.x).squeeze(-1) - batch.y) ** 2).mean()
+        if state.step in self.poison_steps:
+            loss = loss * float("inf")
+        self.update(loss)
         return {"loss": loss.item()}
 
-    def validate():
-        if val_losses is not None:
-            return {"val_loss": next(calls)}
-        return {"val_loss": ((model(X).squeeze(-1) - Y) ** 2).mean().item()}
+    def val_step(self, batch):
+        if self.scripted:
+            return {"loss": torch.tensor(next(self.calls))}
+        return {"loss": ((self.wrapped(batch.x).squeeze(-1) - batch.y) ** 2).mean()}
 
-    loop.fit(_batches, 8, step, validate)
-    return model, loop
+
+def _run(tmp, cfg, resume=False, **stage_args):
+    torch.manual_seed(0)
+    fabric = Fabric(accelerator="cpu", devices=1)
+    stage = ToyStage(fabric, cfg, **stage_args)
+    loop = StageLoop(fabric, RunDir(tmp), ToyData())
+    loop.run(stage, resume=resume)
+    return stage.model, loop
 
 
 def test_resume_gives_identical_weights(tmp_path):
     cfg = StageConfig(epochs=3, checkpoint_every=3, patience=0)
     full, _ = _run(tmp_path / "a", cfg)
     _run(tmp_path / "b", dataclasses.replace(cfg, max_steps=11))  # "killed" mid-epoch 2
+    assert RunDir(tmp_path / "b").load_state("toy")["loop"]["step"] == 11
     resumed, loop = _run(tmp_path / "b", cfg, resume=True)
     assert loop.state.step == 24
     for p, q in zip(full.parameters(), resumed.parameters()):
@@ -62,6 +113,63 @@ def test_early_stopping_restores_best(tmp_path):
     cfg = StageConfig(epochs=10, checkpoint_every=0, patience=2)
     model, loop = _run(tmp_path, cfg, val_losses=[3.0, 1.0, 2.0, 2.5, 0.1])
     assert loop.state.epoch == 4 and loop.state.best_epoch == 1  # stopped after 2 bad epochs
-    best = loop._best_modules["toy"]
+    best = loop.best_modules["toy"]
     loop.restore_best()
     assert torch.equal(model[1].weight, best["1.weight"])
+    # the closing block saved the best epoch's weights and recorded the summary
+    run = RunDir(tmp_path)
+    saved = torch.nn.Linear(5, 1)
+    run.load_weights("toy", torch.nn.Sequential(torch.nn.Dropout(0.2), saved))
+    assert torch.equal(saved.weight, best["1.weight"])
+    assert run.meta()["stages"]["toy"]["best_epoch"] == 2
+
+
+@pytest.mark.parametrize(
+    ("epoch", "step", "bad", "done"),
+    [(2, 5, 0, False), (3, 5, 0, True), (1, 7, 0, True), (1, 5, 2, True), (1, 5, 1, False)],
+)
+def test_one_finished_rule(epoch, step, bad, done):
+    cfg = StageConfig(epochs=3, max_steps=7, patience=2)
+    assert is_finished(cfg, epoch, step, bad) is done
+    assert LoopState(epoch=epoch, step=step, bad_epochs=bad).finished(cfg) is done
+    assert not is_finished(dataclasses.replace(cfg, max_steps=0, patience=0), 2, 10**6, 10**6)
+
+
+def test_finished_stage_is_skipped_on_resume(tmp_path):
+    cfg = StageConfig(epochs=2, checkpoint_every=0, patience=0)
+    _run(tmp_path, cfg)
+    weights = tmp_path / "toy.safetensors"
+    before = weights.stat().st_mtime_ns
+    fabric = Fabric(accelerator="cpu", devices=1)
+    assert StageLoop(fabric, RunDir(tmp_path), ToyData()).run(ToyStage(fabric, cfg), True) is None
+    assert weights.stat().st_mtime_ns == before
+    # a larger epoch budget continues the stage from its checkpoint
+    _, loop = _run(tmp_path, dataclasses.replace(cfg, epochs=3), resume=True)
+    assert loop.state.epoch == 3 and loop.state.step == 24
+
+
+def test_skipped_updates_are_counted_on_the_loop_state_and_resumed(tmp_path):
+    cfg = StageConfig(epochs=2, checkpoint_every=0, patience=0, grad_clip=0.0)
+    poison = (2, 12)  # one skipped update in each epoch
+    _, loop = _run(tmp_path / "a", dataclasses.replace(cfg, max_steps=10), poison_steps=poison)
+    assert loop.state.skipped_updates == {"opt": 1}
+    assert RunDir(tmp_path / "a").load_state("toy")["loop"]["skipped_updates"] == {"opt": 1}
+    model, loop = _run(tmp_path / "a", cfg, resume=True, poison_steps=poison)
+    assert loop.state.skipped_updates == {"opt": 2}
+    assert all(torch.isfinite(p).all() for p in model.parameters())
+
+
+def test_optimizer_step_skips_non_finite_gradients():
+    fabric = Fabric(accelerator="cpu", devices=1)
+    lin = torch.nn.Linear(2, 1)
+    opt = torch.optim.AdamW(lin.parameters(), lr=0.1)
+    state = LoopState()
+    update = OptimizerStep(fabric, "lin", opt, [lin], 0.5, state)
+    before = [p.detach().clone() for p in lin.parameters()]
+    assert not update((lin(torch.tensor([[math.inf, 1.0]])) * 0.0).sum())
+    assert all(torch.equal(p, q) for p, q in zip(lin.parameters(), before))
+    assert all(p.grad is None for p in lin.parameters())
+    assert update.skipped == 1 and state.skipped_updates == {"lin": 1}
+    assert update(lin(torch.ones(1, 2)).sum())
+    assert not all(torch.equal(p, q) for p, q in zip(lin.parameters(), before))
+    assert update.skipped == 1

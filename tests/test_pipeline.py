@@ -9,7 +9,7 @@ import pytest
 
 from gesturegen.cli import main
 from gesturegen.io.corpus_folder import read_clip, read_splits
-from gesturegen.pipeline import GesturePipeline
+from gesturegen.pipeline import GenerationRequest, GesturePipeline
 
 pytestmark = pytest.mark.xdist_group("tiny_run")
 
@@ -26,11 +26,14 @@ def test_length_matches_audio_and_is_deterministic(pipe_and_clip):
     pipe, clip, _, _ = pipe_and_clip
     for seconds in (0.5, 2.3, 7.9):
         audio = clip.audio[: int(seconds * clip.sample_rate)]
-        res = pipe.generate(audio, clip.sample_rate, clip.words, None, clip.speaker, seed=3)
+        res = pipe.generate(
+            GenerationRequest(audio, clip.sample_rate, clip.words, None, clip.speaker, 3)
+        )
         assert abs(len(res.positions) - seconds * 15) <= 1
         assert res.positions.shape[1:] == (53, 3) and np.isfinite(res.positions).all()
-    a = pipe.generate(clip.audio, clip.sample_rate, clip.words, None, clip.speaker, seed=1)
-    b = pipe.generate(clip.audio, clip.sample_rate, clip.words, None, clip.speaker, seed=1)
+    request = GenerationRequest(clip.audio, clip.sample_rate, clip.words, None, clip.speaker, 1)
+    a = pipe.generate(request)
+    b = pipe.generate(request)
     np.testing.assert_array_equal(a.positions, b.positions)
 
 
@@ -39,7 +42,7 @@ def test_any_sample_rate_is_resampled(pipe_and_clip):
 
     pipe, clip, _, _ = pipe_and_clip
     audio44 = scipy.signal.resample_poly(clip.audio, 441, 160).astype(np.float32)
-    res = pipe.generate(audio44, 44100, clip.words, None, clip.speaker)
+    res = pipe.generate(GenerationRequest(audio44, 44100, clip.words, speaker=clip.speaker))
     assert abs(len(res.positions) - clip.duration * 15) <= 1
 
 
@@ -58,7 +61,10 @@ def test_joins_have_no_jump(pipe_and_clip, tiny_run):
             if split != "test":
                 continue
             clip = read_clip(corpus / name / cid)
-            res = pipe.generate(clip.audio, clip.sample_rate, clip.words, None, clip.speaker)
+            request = GenerationRequest(
+                clip.audio, clip.sample_rate, clip.words, None, clip.speaker
+            )
+            res = pipe.generate(request)
             speed = np.linalg.norm(np.diff(res.positions, axis=0), axis=-1).max(axis=1)
             joins = {i for s in res.chunk_starts[1:] for i in (s + m - 1, s + m)}
             assert len(res.chunk_starts) >= 3
@@ -69,8 +75,9 @@ def test_joins_have_no_jump(pipe_and_clip, tiny_run):
 
 def test_stream_equals_generate(pipe_and_clip):
     pipe, clip, _, _ = pipe_and_clip
-    full = pipe.generate(clip.audio, clip.sample_rate, clip.words, None, clip.speaker)
-    chunks = list(pipe.stream(clip.audio, clip.sample_rate, clip.words, None, clip.speaker))
+    request = GenerationRequest(clip.audio, clip.sample_rate, clip.words, speaker=clip.speaker)
+    full = pipe.generate(request)
+    chunks = list(pipe.stream(request))
     assert len(chunks) == len(full.chunk_starts)
     assert [c.start for c in chunks] == full.chunk_starts
     np.testing.assert_array_equal(np.concatenate([c.positions for c in chunks]), full.positions)

@@ -22,6 +22,7 @@ from gesturegen.data.normalization import Normalizer, NormalizerAccumulator, cli
 from gesturegen.data.windows import gather_windows, n_windows, window_starts
 from gesturegen.errors import UserError
 from gesturegen.io.corpus_folder import SPLITS, read_clip, read_splits, write_clip
+from gesturegen.io.prepared import FORMAT
 from gesturegen.labels import load_schema
 from gesturegen.records import WordTiming, normalize_word
 from gesturegen.skeleton import UPPER_BODY, bone_lengths
@@ -71,7 +72,7 @@ def copy_corpora(corpora, dst: Path) -> list[tuple[str, Path]]:
 # -- layout ------------------------------------------------------------------------------------
 def test_layout_shapes_and_dtypes(prepared):
     m = json.loads((prepared / "manifest.json").read_text())
-    assert m["format"] == prep.FORMAT and m["complete"] and m["version"]
+    assert m["format"] == FORMAT and m["complete"] and m["version"]
     assert (m["fps"], m["window_frames"], m["stride"], m["audio_fps"]) == (15, 34, 8, 60)
     assert m["audio_samples"] == round(34 / 15 * 16000)
     t, ta, f = m["window_frames"], 34 * 4, m["audio_feature_dim"]

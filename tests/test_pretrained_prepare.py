@@ -90,9 +90,9 @@ def setup(tmp_path_factory):
     corpora = make_two_corpora(root / "corpus", seconds=4.0, n_annotated=6, n_unannotated=6)
     overrides = [f"train.{s}.{k}" for s in ("codec", "generator") for k in STAGE_KEYS]
     overrides.append("generator.use_apn=false")
-    plain_cfg = load_config(ROOT / "configs" / "tiny.yaml", overrides)
+    plain_cfg = load_config("tiny", overrides)
     cfg = load_config(
-        ROOT / "configs" / "tiny.yaml",
+        "tiny",
         overrides + [f"data.text_encoder_path={bert}", f"data.speech_encoder_path={w2v}"],
     )
     prep.prepare_dataset(root / "data", corpora, cfg, progress=False)
@@ -190,7 +190,7 @@ def test_bad_model_folders_are_user_errors(setup, tmp_path):
 
 
 def test_train_and_generate_with_features(setup, tmp_path):
-    from gesturegen.pipeline import GesturePipeline
+    from gesturegen.pipeline import GenerationRequest, GesturePipeline
     from gesturegen.training.run import train
 
     # the run refers to copies of the models, so that removing them below is safe
@@ -198,7 +198,7 @@ def test_train_and_generate_with_features(setup, tmp_path):
     shutil.copytree(setup["bert"], bert)
     shutil.copytree(setup["w2v"], w2v)
     cfg = load_config(
-        ROOT / "configs" / "tiny.yaml",
+        "tiny",
         [f"train.{s}.{k}" for s in ("codec", "generator") for k in STAGE_KEYS]
         + [
             "generator.use_apn=false",
@@ -215,7 +215,8 @@ def test_train_and_generate_with_features(setup, tmp_path):
     pipe = GesturePipeline.from_checkpoint(run)
     assert pipe.required_features() == {"text_features": DT, "speech_features": DS}
     clip = read_clip(load_clips(setup["root"] / "data")["test"][0]["dir"])
-    res = pipe.generate(clip.audio, clip.sample_rate, clip.words, None, clip.speaker, seed=0)
+    request = GenerationRequest(clip.audio, clip.sample_rate, clip.words, None, clip.speaker, 0)
+    res = pipe.generate(request)
     assert abs(len(res.positions) - clip.duration * 15) <= 1 and len(res.chunk_starts) >= 2
     assert res.positions.shape[1:] == (53, 3) and np.isfinite(res.positions).all()
     # the features reach the model: zeroing either stream changes the motion
@@ -227,10 +228,10 @@ def test_train_and_generate_with_features(setup, tmp_path):
             return {**out, _f: np.zeros_like(out[_f])}
 
         pipe.pretrained.clip_features = zeroed
-        res2 = pipe.generate(clip.audio, clip.sample_rate, clip.words, None, clip.speaker, seed=0)
+        res2 = pipe.generate(request)
         assert not np.allclose(res.directions, res2.directions), field
     pipe.pretrained.clip_features = real
-    again = pipe.generate(clip.audio, clip.sample_rate, clip.words, None, clip.speaker, seed=0)
+    again = pipe.generate(request)
     np.testing.assert_array_equal(again.positions, res.positions)
 
     shutil.rmtree(w2v)

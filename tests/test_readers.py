@@ -28,7 +28,7 @@ from gesturegen.corpora.readers.saga import import_saga, read_sentence_file, res
 from gesturegen.corpora.readers.smplx_template import load_smplx_template, smplx_forward_kinematics
 from gesturegen.errors import UserError
 from gesturegen.io.corpus_folder import iter_corpus, read_clip, read_splits, read_words
-from gesturegen.labels import load_schema
+from gesturegen.labels import load_schema, rasterise
 from gesturegen.skeleton import UPPER_BODY, bone_lengths, template_pose
 
 S = UPPER_BODY
@@ -360,7 +360,7 @@ def test_saga_import_gives_hand_computed_frame_labels(tmp_path):
     assert german[1].start == pytest.approx(0.9) and german[1].end == pytest.approx(1.4)
 
     schema = load_schema()
-    frames = schema.intervals_to_frames(clip.labels, 151, 15.0)
+    frames = rasterise(clip.labels, clip.words, 151, 15.0, schema)
     g = {name: frames[schema.group(name).index] for name in schema.names}
     # frame k sits at k/15 s; an interval [a, b) covers frames ceil(15 a) .. ceil(15 b) - 1
     expect_phase_r = _frames(15, 21, 1) + _frames(21, 30, 2) + _frames(30, 39, 3)

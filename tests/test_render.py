@@ -180,3 +180,17 @@ def test_cli_render_bad_input_exits_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "bad.wav: not a readable audio file" in err and not out.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.npz", "bad.wav"]
+
+
+def test_render_motion_file_is_a_library_function(tmp_path):
+    from gesturegen.render import render_motion_file
+
+    a = save_motion_npz(tmp_path / "a.npz", _motion(), FPS, _labels(), WORDS)
+    b = save_motion_npz(tmp_path / "b.npz", _motion(T + 4, lift="right"), 2 * FPS)
+    video = render_motion_file(a, tmp_path / "v.mp4", compare=b, width=160, height=120)
+    assert video.n_frames == T and video.fps == FPS and not video.with_audio
+    assert abs(probe_video(video.path)["frames"] - T) <= 1
+    assert video.summary().startswith(f"wrote {video.path} ({T} frames")
+    with pytest.raises(UserError, match="at least 64 pixels"):
+        render_motion_file(a, tmp_path / "w.mp4", width=32)
+    assert not (tmp_path / "w.mp4").exists()

@@ -5,7 +5,7 @@ import pytest
 
 from gesturegen.io.corpus_folder import read_clip, read_splits
 from gesturegen.labels import load_schema
-from gesturegen.pipeline import GesturePipeline
+from gesturegen.pipeline import GenerationRequest, GesturePipeline
 from gesturegen.skeleton import LEFT_WRIST, RIGHT_WRIST
 
 pytestmark = pytest.mark.xdist_group("tiny_run")
@@ -41,9 +41,10 @@ def test_requested_wrist_moves_more(tiny_run):
         right, left = [], []
         for start, end in INTERVALS:
             table = _stroke_table(schema, n, hand, start, end)
-            pos = pipe.generate(
+            request = GenerationRequest(
                 clip.audio, clip.sample_rate, clip.words, table, clip.speaker
-            ).positions
+            )
+            pos = pipe.generate(request).positions
             right.append(_speed(pos, RIGHT_WRIST, start, end))
             left.append(_speed(pos, LEFT_WRIST, start, end))
         speeds[hand] = (float(np.mean(right)), float(np.mean(left)))

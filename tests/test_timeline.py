@@ -11,7 +11,7 @@ import yaml
 from conftest import fixture_path
 from gesturegen.errors import UserError
 from gesturegen.io.timeline import explain_table, load_timeline
-from gesturegen.labels import load_schema, occurrence_ramp
+from gesturegen.labels import load_schema, occurrence_ramp, rasterise
 from gesturegen.records import WordTiming
 
 FPS = 15.0
@@ -52,7 +52,7 @@ def test_intervals_words_defaults(tmp_path, schema):
     }
     tl = load_timeline(_write(tmp_path, data), schema)
     assert set(tl.groups) == {"phrase_right", "phase_right", "hand_shape_right"}
-    f = tl.to_frames(WORDS, T, FPS, schema)
+    f = rasterise(tl, WORDS, T, FPS, schema)
     assert f.shape == (schema.n_groups, T) and f.dtype == np.float32
     row = lambda g: f[schema.group(g).index]  # noqa: E731
     assert (row("phrase_right") == schema.encode("phrase_right", "iconic")).all()
@@ -76,7 +76,7 @@ def test_word_entries_phrase_pads_and_short_words(tmp_path, schema):
         ]
     }
     words = [*WORDS, WordTiming(3.51, 3.53, "blip")]  # shorter than a frame
-    f = load_timeline(_write(tmp_path, data), schema).to_frames(words, T, FPS, schema)
+    f = rasterise(load_timeline(_write(tmp_path, data), schema), words, T, FPS, schema)
     ext = f[schema.group("extent_right").index]
     assert np.flatnonzero(ext > 0).tolist() == list(range(30, 41))  # [2.0, 2.7)
     prep = f[schema.group("phase_left").index]
@@ -87,7 +87,7 @@ def test_word_entries_phrase_pads_and_short_words(tmp_path, schema):
 def test_occurrence_ramp_derived_explicit_and_unannotated(tmp_path, schema):
     occ = schema.group("entity_occurrence").index
     data = {"words": [{"word": "church", "labels": {"spoken_entity": "church"}}]}
-    f = load_timeline(_write(tmp_path, data), schema).to_frames(WORDS, T, FPS, schema)
+    f = rasterise(load_timeline(_write(tmp_path, data), schema), WORDS, T, FPS, schema)
     expected = occurrence_ramp([(15 / FPS, 21 / FPS)], T, FPS, schema.rise_s, schema.fall_s)
     np.testing.assert_allclose(f[occ], expected)
     assert f[occ].max() == 1.0 and f[occ, 0] > 0  # rises before the word
@@ -99,13 +99,17 @@ def test_occurrence_ramp_derived_explicit_and_unannotated(tmp_path, schema):
             {"start": 0, "end": 1, "labels": {"spoken_entity": "church", "entity_occurrence": 0.3}}
         ]
     }
-    f = load_timeline(_write(tmp_path, explicit, "e.json"), schema).to_frames(WORDS, T, FPS)
+    f = rasterise(
+        load_timeline(_write(tmp_path, explicit, "e.json"), schema), WORDS, T, FPS, schema
+    )
     assert np.allclose(f[occ, :15], 0.3) and (f[occ, 15:] == 0).all()
     empty_source = {"defaults": {"spoken_position": "none"}}
-    f = load_timeline(_write(tmp_path, empty_source, "s.json"), schema).to_frames(WORDS, T, FPS)
+    f = rasterise(
+        load_timeline(_write(tmp_path, empty_source, "s.json"), schema), WORDS, T, FPS, schema
+    )
     assert (f[occ] == 0).all()  # sources annotated but empty -> 0
     none = {"defaults": {"phase_right": "stroke"}}
-    f = load_timeline(_write(tmp_path, none, "n.json"), schema).to_frames(WORDS, T, FPS)
+    f = rasterise(load_timeline(_write(tmp_path, none, "n.json"), schema), WORDS, T, FPS, schema)
     assert (f[occ] == -1).all()  # no source group annotated -> unannotated
 
 
@@ -123,7 +127,7 @@ def test_yaml_with_glosses_and_titles(tmp_path, schema):
             }
         ]
     }
-    f = load_timeline(_write(tmp_path, data, "t.yaml"), schema).to_frames([], T, FPS)
+    f = rasterise(load_timeline(_write(tmp_path, data, "t.yaml"), schema), [], T, FPS, schema)
     assert f[schema.group("phase_right").index, 0] == schema.encode("phase_right", "prep")
     assert f[schema.group("practice_right").index, 0] == schema.encode("practice_right", "indexing")
     assert f[schema.group("hand_shape_left").index, 0] == schema.encode("hand_shape_left", "G")
@@ -184,21 +188,21 @@ def test_malformed_files(tmp_path, monkeypatch):
         load_timeline("missing.json")
 
 
-def test_word_not_in_transcript(tmp_path, monkeypatch):
+def test_word_not_in_transcript(tmp_path, monkeypatch, schema):
     monkeypatch.chdir(tmp_path)
     _write(tmp_path, {"words": [{"word": "tower", "labels": {"phase_right": "stroke"}}]})
     tl = load_timeline("timeline.json")
     with pytest.raises(UserError, match=r"timeline.json: words\[0\]: word 'tower' .*not found"):
-        tl.to_frames(WORDS, T, FPS)
+        rasterise(tl, WORDS, T, FPS, schema)
     _write(tmp_path, {"words": [{"word": "church", "occurrence": 3, "labels": {}}]})
     with pytest.raises(UserError, match="occurs 2 time"):
-        load_timeline("timeline.json").to_frames(WORDS, T, FPS)
+        rasterise(load_timeline("timeline.json"), WORDS, T, FPS, schema)
 
 
 def test_elan_fixture_without_saga_tiers(schema):
     tl = load_timeline(fixture_path("elan", "test_male.mp4.eaf"), schema)
     assert tl.groups == ()
-    assert (tl.to_frames([], 30, FPS, schema) == -1).all()
+    assert (rasterise(tl, [], 30, FPS, schema) == -1).all()
 
 
 def test_elan_with_saga_tiers(tmp_path, schema):
@@ -215,7 +219,7 @@ def test_elan_with_saga_tiers(tmp_path, schema):
     pympi.Elan.to_eaf(str(path), eaf)
     tl = load_timeline(path, schema)
     assert set(tl.groups) == {"phase_right", "practice_left"}
-    f = tl.to_frames([], T, FPS, schema)
+    f = rasterise(tl, [], T, FPS, schema)
     phase = f[schema.group("phase_right").index]
     assert np.flatnonzero(phase == schema.encode("phase_right", "stroke")).tolist() == list(
         range(15, 30)
@@ -231,7 +235,7 @@ def test_explain_table(tmp_path, schema):
         "intervals": [{"start": 1.0, "end": 2.0, "labels": {"phase_right": "stroke"}}],
         "words": [{"word": "church", "labels": {"spoken_entity": "church"}}],
     }
-    f = load_timeline(_write(tmp_path, data), schema).to_frames(WORDS, T, FPS, schema)
+    f = rasterise(load_timeline(_write(tmp_path, data), schema), WORDS, T, FPS, schema)
     table = explain_table(f, FPS, schema, WORDS)
     lines = table.splitlines()
     assert lines[0].startswith("annotated groups: spoken_entity, entity_occurrence, phase_right")

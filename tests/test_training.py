@@ -19,12 +19,13 @@ from gesturegen.cli import main
 from gesturegen.config import load_config
 from gesturegen.data.dataset import collate
 from gesturegen.labels import load_schema
+from gesturegen.models.conditioning import LABELS
 from gesturegen.models.generator import GeneratorInputs
 from gesturegen.pipeline import GesturePipeline
 from gesturegen.training.generator_stage import dropout_at
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY = str(ROOT / "configs" / "tiny.yaml")
+TINY = "tiny"
 
 # short stages: batch 16, a few steps per epoch; the GAN term starts in generator epoch 2
 FAST = [
@@ -152,15 +153,25 @@ def test_generator_validation_loss_drops(full_run):
     assert losses[-1] < 0.95 * losses[0], losses  # a clear drop, not noise
 
 
+def _places(module_keys: dict, inside: dict) -> list[str]:
+    """Every prefix under which all of ``module_keys`` appear in the ``inside`` state dict."""
+    first = next(iter(module_keys))
+    prefixes = {k[: -len(first)] for k in inside if k.endswith(f".{first}")}
+    return sorted(p for p in prefixes if all(f"{p}{k}" in inside for k in module_keys))
+
+
 def test_frozen_modules_bitwise_unchanged_by_generator_steps(full_run):
     gen = _tensors(full_run, "generator")
     for name in ("codec", "apn", "audio_codec"):
         saved = _tensors(full_run, name)
         assert saved, name
         assert any("codebook" in k for k in saved) or name == "apn"
-        for key, value in saved.items():  # parameters and buffers (EMA codebooks, usage, ...)
-            inside = gen[f"{name}.{key}"]
-            assert inside.dtype == value.dtype and torch.equal(inside, value), f"{name}.{key}"
+        places = _places(saved, gen)  # wherever the generator holds the module (codec: twice)
+        assert places, name
+        for prefix in places:
+            for key, value in saved.items():  # parameters and buffers (EMA codebooks, usage, ...)
+                inside = gen[f"{prefix}{key}"]
+                assert inside.dtype == value.dtype and torch.equal(inside, value), prefix + key
 
 
 def _val_inputs(data: Path, cfg, n: int = 4) -> GeneratorInputs:
@@ -218,7 +229,8 @@ def ablation_run(dataset, tmp_path_factory) -> Path:
 
 def test_without_labels_the_label_input_is_ignored(ablation_run, dataset):
     a, b = _outputs_for_labels(ablation_run, dataset)
-    assert GesturePipeline.from_checkpoint(ablation_run).generator.label_encoder is None
+    generator = GesturePipeline.from_checkpoint(ablation_run).generator
+    assert LABELS not in generator.conditions  # no label condition at all
     assert torch.equal(a, b)
 
 
@@ -228,7 +240,8 @@ def test_ablation_without_label_predictor_skips_apn(ablation_run):
     assert stages["generator"]["step"] == 6
     assert all(math.isfinite(h["val_loss"]) for h in stages["generator"]["history"])
     gen = _tensors(ablation_run, "generator")
-    assert not any(k.startswith(("apn.", "label_encoder.", "label_summary.")) for k in gen)
+    dropped = {"apn", "label_encoder", "label_summary", "labels"}  # old and new module names
+    assert not any(dropped & set(k.split(".")) for k in gen)
     assert any(k.startswith("codec.") for k in gen)
 
 
@@ -269,7 +282,7 @@ def test_stage_with_missing_inputs_is_refused(dataset, tmp_path, capsys):
 
 
 def test_dropout_schedule_closed_form():
-    cfg = load_config(ROOT / "configs" / "paper.yaml")
+    cfg = load_config("paper")
     t = cfg.train
     assert (cfg.generator.dropout, t.dropout_step, t.dropout_every, t.dropout_max) == (
         0.1,
@@ -296,7 +309,7 @@ def test_paper_config_builds_full_size_and_trains_one_step_on_cpu():
     )
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
-    cfg = load_config(ROOT / "configs" / "paper.yaml")
+    cfg = load_config("paper")
     assert cfg.generator.hidden == 500 and cfg.train.generator.batch_size == 190
     torch.manual_seed(0)
     dims = bench.bench_dims(cfg)
@@ -321,20 +334,23 @@ def test_critic_mish_has_finite_second_derivatives():
     """The generator stage's critic survives the WGAN-div double backward at large inputs."""
     from lightning.fabric import Fabric
 
+    from gesturegen.dims import ModelDims
     from gesturegen.models import builders
-    from gesturegen.training.common import SafeMish, clip_and_step, with_safe_mish
+    from gesturegen.modules.activations import StableMish
+    from gesturegen.training.common import clip_and_step
 
     x = torch.tensor([-300.0, -5.0, 0.0, 1.0, 90.0, 300.0], requires_grad=True)
-    safe = SafeMish()
+    cfg = load_config(TINY)
+    dims = ModelDims.from_config(cfg, audio_feature_dim=8, vocab_size=12, n_speakers=3)
+    critic = builders.build_critic(cfg, dims)  # as GeneratorStage.from_run builds it
+    activations = [m for m in critic.modules() if isinstance(m, StableMish)]
+    assert activations
+    assert not any(isinstance(m, torch.nn.Mish) for m in critic.modules())
+    safe = activations[0]
     assert torch.allclose(safe(x), torch.nn.functional.mish(x), atol=1e-6)
     (g,) = torch.autograd.grad(safe(x).sum(), x, create_graph=True)
     (g2,) = torch.autograd.grad(g.sum(), x)
     assert torch.isfinite(g2).all()
-    cfg = load_config(TINY)
-    dims = builders.ModelDims.from_config(cfg, audio_feature_dim=8, vocab_size=12, n_speakers=3)
-    critic = builders.build_critic(cfg, dims)
-    assert with_safe_mish(critic) > 0
-    assert not any(isinstance(m, torch.nn.Mish) for m in critic.modules())
     # a non-finite gradient skips the update and leaves the weights as they were
     fabric = Fabric(accelerator="cpu", devices=1)
     lin = torch.nn.Linear(2, 1)

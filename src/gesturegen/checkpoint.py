@@ -21,7 +21,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-from dataclasses import asdict
 from pathlib import Path
 
 import torch
@@ -29,8 +28,12 @@ from safetensors.torch import load_file, save_file
 
 from gesturegen import __version__
 from gesturegen.config import ExperimentConfig, load_config, save_config
+from gesturegen.data.features.text import Vocabulary
+from gesturegen.data.normalization import Normalizer
+from gesturegen.dims import ModelDims
 from gesturegen.errors import UserError
-from gesturegen.runtime import atomic_write_json
+from gesturegen.labels import LabelSchema, load_schema, schema_difference
+from gesturegen.runtime import atomic_write_json, portable_path
 
 DATASET_FILES = ("normalizer.npz", "vocab.json", "labels.json", "manifest.json")
 
@@ -54,7 +57,13 @@ class RunDir:
                 shutil.copyfile(src, self.root / f".{name}.tmp")
                 os.replace(self.root / f".{name}.tmp", self.root / name)
         meta = self.meta()
-        meta.update({"version": __version__, "dims": asdict(dims), "data": str(data_dir)})
+        meta.update(
+            {
+                "version": __version__,
+                "dims": dims.to_json(),
+                "data": portable_path(data_dir, self.root),
+            }
+        )
         meta.setdefault("stages", {})
         atomic_write_json(self.root / "meta.json", meta)
 
@@ -76,6 +85,65 @@ class RunDir:
         if not p.is_file():
             raise UserError(f"{p}: missing (not a gesturegen checkpoint directory)")
         return load_config(p)
+
+    def schema(self) -> LabelSchema:
+        """The label schema the run was trained under (its ``labels.json``), checked.
+
+        The package encodes labels with its own packaged schema, so a run made under another
+        schema would silently read every label table in the wrong rows or classes.
+
+        Raises:
+            UserError: ``labels.json`` is missing or differs from the packaged schema (the
+                message names the first difference).
+        """
+        p = self.root / "labels.json"
+        if not p.is_file():
+            raise UserError(f"{p}: missing (the run does not record its label schema)")
+        try:
+            recorded = json.loads(p.read_text("utf-8"))
+        except (OSError, ValueError) as exc:
+            raise UserError(f"{p}: unreadable label schema ({exc})") from None
+        schema = load_schema()
+        diff = schema_difference(recorded, schema.to_json())
+        if diff:
+            raise UserError(
+                f"{p}: the run was trained under another label schema ({diff}); "
+                "use the gesturegen version that made it or retrain"
+            )
+        return schema
+
+    def dims(self) -> ModelDims:
+        """The data-derived model sizes recorded in ``meta.json`` (label groups: the schema's)."""
+        raw = self.meta().get("dims")
+        if not isinstance(raw, dict):
+            raise UserError(f"{self.root / 'meta.json'}: no model dims recorded")
+        return ModelDims.from_json(raw, self.schema())
+
+    def vocab_json(self) -> dict:
+        p = self.root / "vocab.json"
+        if not p.is_file():
+            raise UserError(f"{p}: missing from checkpoint directory")
+        return json.loads(p.read_text("utf-8"))
+
+    def vocab(self) -> Vocabulary:
+        """The word vocabulary the run was trained with."""
+        return Vocabulary.from_json(self.vocab_json())
+
+    def speakers(self) -> list[str]:
+        """Speaker names by id (``vocab.json``'s ``speakers``)."""
+        return list(self.vocab_json().get("speakers", ["unknown"]))
+
+    def normalizer(self) -> Normalizer:
+        """The dataset's direction-vector normaliser copied into the run."""
+        p = self.root / "normalizer.npz"
+        if not p.is_file():
+            raise UserError(f"{p}: missing from checkpoint directory")
+        return Normalizer.load(p)
+
+    def manifest(self) -> dict:
+        """The dataset manifest copied into the run (empty when absent)."""
+        p = self.root / "manifest.json"
+        return json.loads(p.read_text("utf-8")) if p.is_file() else {}
 
     # -- weights --------------------------------------------------------------------------
     def weights_path(self, name: str) -> Path:

@@ -29,6 +29,7 @@ COMMANDS = (
     "demo",
     "import_data",
     "track",
+    "config",
 )
 
 
@@ -41,12 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
-        try:
-            mod = importlib.import_module(f"gesturegen.commands.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name and exc.name.startswith("gesturegen.commands"):
-                continue  # command not built yet
-            raise
+        mod = importlib.import_module(f"gesturegen.commands.{name}")
         p = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP)
         mod.add_arguments(p)
         p.set_defaults(_run=mod.run)

@@ -122,6 +122,10 @@ class APNConfig:
     dropout: float = 0.2
 
 
+CRITIC_ACTIVATIONS = ("stable_mish", "mish")
+"""Values of ``critic.activation`` (the builder maps each to its module class)."""
+
+
 @dataclass(frozen=True)
 class CriticConfig:
     """MotionCritic (WGAN-div): per-frame condition fusion + dilated temporal convolutions."""
@@ -133,6 +137,17 @@ class CriticConfig:
     label_hidden: int = 64  # per-frame label MLP width
     head_hidden: int = 256
     dropout: float = 0.0
+    # every activation of the critic: "stable_mish" = x * tanh(softplus(x)), finite second
+    # derivatives for the WGAN-div penalty; "mish" = the fused nn.Mish (its double backward
+    # gives NaN above about 88)
+    activation: str = "stable_mish"
+
+    def __post_init__(self) -> None:
+        if self.activation not in CRITIC_ACTIVATIONS:
+            raise ConfigError(
+                f"critic.activation must be one of {', '.join(CRITIC_ACTIVATIONS)}, "
+                f"got {self.activation!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -400,10 +415,16 @@ class ExperimentConfig:
 
 
 def load_config(path: str | Path | None = None, overrides: Sequence[str] = ()) -> ExperimentConfig:
-    """Read YAML (or defaults), apply ``section.key=value`` overrides, validate strictly."""
+    """Read YAML (or defaults), apply ``section.key=value`` overrides, validate strictly.
+
+    ``path`` may also be the bare name of a packaged config (``"tiny"``, ``"paper"``) when no
+    file of that name exists.
+    """
     raw: dict = {}
     if path is not None:
         p = Path(path)
+        if not p.exists() and str(path) in PACKAGED_CONFIGS:  # a bare packaged name: "tiny"
+            p = packaged_config_path(str(path))
         if not p.is_file():
             raise ConfigError(f"{p}: config file not found")
         try:
@@ -500,3 +521,27 @@ def _coerce(hint, value, where: str):
     if isinstance(hint, type) and not isinstance(value, hint):
         raise ConfigError(f"{where}: expected {hint.__name__}, got {value!r}")
     return value
+
+
+PACKAGED_CONFIGS = ("tiny", "paper")
+"""Configs shipped as package data (``gesturegen/resources/configs/<name>.yaml``)."""
+
+
+def packaged_config_path(name: str) -> Path:
+    """Path of the packaged config ``name`` (one of :data:`PACKAGED_CONFIGS`).
+
+    Raises:
+        ConfigError: ``name`` is not a packaged config.
+    """
+    if name not in PACKAGED_CONFIGS:
+        raise ConfigError(
+            f"{name!r}: no packaged config of that name (known: {', '.join(PACKAGED_CONFIGS)})"
+        )
+    from importlib import resources
+
+    return Path(str(resources.files("gesturegen").joinpath(f"resources/configs/{name}.yaml")))
+
+
+def packaged_config_text(name: str) -> str:
+    """The YAML text of the packaged config ``name``, exactly as shipped."""
+    return packaged_config_path(name).read_text("utf-8")

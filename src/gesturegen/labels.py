@@ -3,6 +3,11 @@
 The schema is data (``resources/label_schema.yaml``); this module is its typed API. Encoding
 per frame and group: ``-1`` unannotated, ``0`` annotated but nothing, ``1..C`` class id.
 ``entity_occurrence`` is a float ramp in ``[0, 1]`` (``-1`` when unannotated).
+
+:func:`rasterise` is the one rule that turns labels in time (a clip's intervals or a steering
+timeline) into the per-frame table ``(G, T)``: ``prepare`` uses it for training and the
+inference engine for ``generate --labels``, so the model is steered with the rasterisation
+it was trained on.
 """
 
 from __future__ import annotations
@@ -17,7 +22,15 @@ from importlib import resources
 import numpy as np
 import yaml
 
-from gesturegen.records import LabelInterval
+from gesturegen.errors import UserError
+from gesturegen.records import (
+    LabelInterval,
+    Timeline,
+    TimelineSpan,
+    WordEntry,
+    WordTiming,
+    normalize_word,
+)
 
 UNANNOTATED = -1
 NONE = 0
@@ -132,35 +145,13 @@ class LabelSchema:
         n_frames: int,
         fps: float,
         annotated: bool = True,
-        derive_occurrence: bool = True,
     ) -> np.ndarray:
-        """Intervals -> per-frame label array ``(G, T)`` float32 at ``fps``.
+        """A clip's intervals -> ``(G, T)`` float32: :func:`rasterise` of ``intervals``.
 
-        Frame ``k`` sits at time ``k / fps`` and belongs to ``[start, end)``. A later interval
-        of the same group overrides an earlier one. Unannotated clips give all ``-1``. The
-        occurrence row is derived from the source groups unless an explicit
-        ``entity_occurrence`` interval is given.
+        Kept for callers that hold a clip's ``labels`` and ``annotated`` flag;
+        ``annotated=False`` gives all ``-1``. New code calls :func:`rasterise` directly.
         """
-        out = np.full((self.n_groups, n_frames), UNANNOTATED if not annotated else NONE, np.float32)
-        if not annotated:
-            return out
-        times = np.arange(n_frames) / fps
-        explicit_occ = False
-        source_spans: list[tuple[float, float]] = []
-        for iv in intervals:
-            g = self.group(iv.group)
-            value = self.encode(g.name, iv.value)
-            mask = (times >= iv.start) & (times < iv.end)
-            out[g.index, mask] = value
-            if g.name == OCCURRENCE:
-                explicit_occ = True
-            elif g.name in self.occurrence_sources and value > 0:
-                source_spans.append((iv.start, iv.end))
-        if derive_occurrence and not explicit_occ:
-            out[self.group(OCCURRENCE).index] = occurrence_ramp(
-                source_spans, n_frames, fps, self.rise_s, self.fall_s
-            )
-        return out
+        return rasterise(list(intervals) if annotated else None, (), n_frames, fps, self)
 
     def to_json(self) -> dict:
         return {
@@ -259,17 +250,57 @@ def load_schema() -> LabelSchema:
     )
 
 
+LabelSource = Timeline | Sequence[LabelInterval] | np.ndarray | None
+"""What :func:`rasterise` accepts: a timeline, a clip's intervals, a ready table or nothing."""
+
+
 def rasterise(
-    source,
-    words: Sequence,
+    source: LabelSource,
+    words: Sequence[WordTiming],
     n_frames: int,
     fps: float,
     schema: LabelSchema,
 ) -> np.ndarray:
-    """The one rasteriser: label intervals or a timeline -> the per-frame table ``(G, T)``.
+    """The one rasteriser: labels in time -> the per-frame label table ``(G, T)`` float32.
 
-    ``source`` is ``None`` (all unannotated), a ``(G, T)`` array (checked and returned), a
-    sequence of :class:`~gesturegen.records.LabelInterval` or a timeline record.
+    ``prepare`` rasterises every clip with it and the inference engine every
+    ``generate --labels`` timeline, so the model is steered with the table it was trained on.
+
+    Args:
+        source: ``None`` (all ``-1``: unannotated); a ``(G, T)`` array (checked, returned as
+            float32); a clip's :class:`~gesturegen.records.LabelInterval` list (an annotated
+            clip: every group is annotated, ``0`` where no interval says otherwise; values
+            are encoded here); or a :class:`~gesturegen.records.Timeline` (only the groups it
+            mentions are annotated).
+        words: the transcript with times; a timeline's word entries are looked up in it.
+        n_frames: ``T``.
+        fps: frame rate; frame ``k`` sits at time ``k / fps``.
+        schema: the label schema that gives rows and class ids.
+
+    Rules, the same for training and inference:
+
+    * Order: annotated groups start at ``0``, then the defaults, the intervals in the order
+      given and the word entries in the order given; a later entry overrides an earlier one
+      where they overlap. A group never mentioned stays ``-1``.
+    * Spans are ``[start, end)``: frame ``k`` takes the value of a span holding its time. A
+      span that holds no frame time (shorter than a frame, between two frames) still labels
+      the frame nearest to its midpoint when it overlaps the clip, so no label is lost between
+      frames, but never a frame whose time lies inside a span of the same group (a 20 ms
+      SaGA hold between a stroke and a preparation leaves both intact).
+    * A word entry covers ``[start - pad_before, end + pad_after)`` of the ``occurrence``-th
+      occurrence of its word (several tokens match consecutive words; case and punctuation
+      are ignored).
+    * ``entity_occurrence``, when not given explicitly, is derived per *span*, as training
+      always did: :func:`occurrence_ramp` around every span (interval, word entry, or a
+      default over the whole clip) that gives a source group (``occurrence.sources``) a
+      class, at the span's exact times, overlapping ramps taking the maximum. It is ``0``
+      when source groups are annotated but hold no class, and ``-1`` when no source group
+      is annotated (the timeline then says nothing about entities). ``docs/decisions.md``
+      says why these two rules were chosen.
+
+    Raises:
+        LabelError: an unknown group or value, or a table of the wrong shape.
+        UserError: a word entry whose word (occurrence) is not in the transcript.
     """
     if source is None:
         return np.full((schema.n_groups, n_frames), UNANNOTATED, np.float32)
@@ -279,6 +310,136 @@ def rasterise(
                 f"label table must be ({schema.n_groups}, {n_frames}), got {source.shape}"
             )
         return source.astype(np.float32)
-    if hasattr(source, "to_frames"):
-        return source.to_frames(list(words), n_frames, fps, schema)
-    return schema.intervals_to_frames(list(source), n_frames, fps)
+    timeline = source if isinstance(source, Timeline) else _clip_timeline(source, schema)
+    return _rasterise_timeline(timeline, words, n_frames, fps, schema)
+
+
+def _clip_timeline(intervals: Iterable[LabelInterval], schema: LabelSchema) -> Timeline:
+    """A clip's intervals as a timeline: every group annotated, values encoded.
+
+    ``entity_occurrence`` counts as annotated only when an interval gives it explicitly;
+    otherwise :func:`rasterise` derives it.
+    """
+    spans, explicit_occurrence = [], False
+    for i, iv in enumerate(intervals):
+        g = schema.group(iv.group)
+        spans.append(
+            TimelineSpan(g.name, schema.encode(g.name, iv.value), iv.start, iv.end, f"labels[{i}]")
+        )
+        explicit_occurrence |= g.name == OCCURRENCE
+    groups = tuple(n for n in schema.names if n != OCCURRENCE or explicit_occurrence)
+    return Timeline(source="clip labels", intervals=tuple(spans), groups=groups)
+
+
+def _rasterise_timeline(
+    timeline: Timeline,
+    words: Sequence[WordTiming],
+    n_frames: int,
+    fps: float,
+    schema: LabelSchema,
+) -> np.ndarray:
+    out = np.full((schema.n_groups, n_frames), UNANNOTATED, np.float32)
+    covered = np.zeros(out.shape, bool)  # frame time inside a span of the group
+    times = np.arange(n_frames) / fps
+    sources = set(schema.occurrence_sources)
+    spans: list[tuple[float, float]] = []  # spans giving a source group a class
+
+    def note(group: str, value: float, start: float, end: float) -> None:
+        if group in sources and value > 0:
+            spans.append((start, end))
+
+    def put(group: str, value: float, start: float, end: float) -> None:
+        row = schema.group(group).index
+        inside = (times >= start) & (times < end)
+        if inside.any():
+            out[row, inside] = value
+            covered[row] |= inside
+        elif (k := _nearest_frame(times, start, end)) is not None and not covered[row, k]:
+            out[row, k] = value
+        note(group, value, start, end)
+
+    for name in timeline.groups:
+        out[schema.group(name).index] = NONE
+    for name, value in timeline.defaults:
+        out[schema.group(name).index] = value
+        note(name, value, 0.0, n_frames / fps)
+    for span in timeline.intervals:
+        put(span.group, span.value, span.start, span.end)
+    keys = [_match_key(w.word) for w in words]
+    for entry in timeline.words:
+        start, end = _find_word(timeline.source, entry, words, keys)
+        for name, value in entry.labels:
+            put(name, value, start - entry.pad_before, end + entry.pad_after)
+    annotated = set(timeline.groups)
+    if OCCURRENCE not in annotated and annotated & sources:
+        out[schema.group(OCCURRENCE).index] = occurrence_ramp(
+            spans, n_frames, fps, schema.rise_s, schema.fall_s
+        )
+    return out
+
+
+def _nearest_frame(times: np.ndarray, start: float, end: float) -> int | None:
+    """The frame nearest to the midpoint of ``[start, end)``; None when it misses the clip."""
+    if not len(times) or end <= start or start > times[-1] or end < 0:
+        return None
+    return int(np.argmin(np.abs(times - 0.5 * (start + end))))
+
+
+def _match_key(word: str) -> str:
+    return re.sub(r"[\W_]+", "", normalize_word(word).casefold())
+
+
+def _find_word(
+    source: str, entry: WordEntry, words: Sequence[WordTiming], keys: list[str]
+) -> tuple[float, float]:
+    """``(start, end)`` of the ``entry.occurrence``-th match of ``entry.word`` in ``words``."""
+    target = [_match_key(t) for t in entry.word.split()]
+    target = [t for t in target if t] or [_match_key(entry.word)]
+    n = len(target)
+    hits = [i for i in range(len(keys) - n + 1) if keys[i : i + n] == target]
+    if len(hits) < entry.occurrence:
+        found = f"it occurs {len(hits)} time(s)" if hits else "it does not occur"
+        raise UserError(
+            f"{source}: {entry.where}: word {entry.word!r} (occurrence "
+            f"{entry.occurrence}) not found in the transcript ({found})"
+        )
+    i = hits[entry.occurrence - 1]
+    return words[i].start, words[i + n - 1].end
+
+
+def schema_difference(recorded: dict, current: dict) -> str | None:
+    """The first difference between two schemas in :meth:`LabelSchema.to_json` form.
+
+    Returns:
+        ``None`` when a model trained under ``recorded`` reads labels encoded under ``current``
+        identically (same groups in the same rows, same classes with the same ids, same
+        occurrence rule); otherwise one phrase naming the difference.
+    """
+    if recorded.get("version") != current.get("version"):
+        return f"schema version {recorded.get('version')} vs {current.get('version')}"
+    if recorded.get("occurrence") != current.get("occurrence"):
+        return f"occurrence rule {recorded.get('occurrence')} vs {current.get('occurrence')}"
+    old, new = recorded.get("groups", []), current.get("groups", [])
+    if [g["name"] for g in old] != [g["name"] for g in new]:
+        return (
+            f"label groups [{', '.join(g['name'] for g in old)}] vs "
+            f"[{', '.join(g['name'] for g in new)}]"
+        )
+    for g_old, g_new in zip(old, new):
+        names_old = [c["name"] for c in g_old.get("classes", [])]
+        names_new = [c["name"] for c in g_new.get("classes", [])]
+        if names_old != names_new:
+            gone = [c for c in names_old if c not in names_new]
+            added = [c for c in names_new if c not in names_old]
+            what = "; ".join(
+                s
+                for s in (
+                    f"run has {', '.join(gone[:5])} that this schema lacks" if gone else "",
+                    f"this schema adds {', '.join(added[:5])}" if added else "",
+                )
+                if s
+            )
+            return f"group {g_old['name']}: classes differ ({what or 'order changed'})"
+        if g_old.get("kind") != g_new.get("kind"):
+            return f"group {g_old['name']}: kind {g_old.get('kind')} vs {g_new.get('kind')}"
+    return None

@@ -1,17 +1,24 @@
 """Inference: speech (+ words, + label timeline) -> motion, chunk by chunk.
 
 ``GesturePipeline.from_checkpoint(RUN)`` rebuilds the generator from a checkpoint directory.
-Long audio is generated in chunks of ``M + N`` frames at 15 fps; chunk ``k`` starts at frame
-``k * N`` and is seeded with the last ``M`` frames of the motion so far. Joins are seamless
-in position and velocity (:func:`continue_chunk`): the overlap keeps the previous chunk's
-frames, then the motion hands over smoothly to the new chunk. The output has
+A :class:`GenerationRequest` names the audio, its words, an optional label timeline, the
+speaker and the seed. Long audio is generated on the chunk grid of
+:class:`~gesturegen.data.windows.ChunkPlan`: chunks of ``M + N`` frames at 15 fps, chunk ``k``
+starting at frame ``k * N`` and seeded with the last ``M`` frames of the motion so far. Joins
+are seamless in position and velocity (:func:`continue_chunk`): the overlap keeps the previous
+chunk's frames, then the motion hands over smoothly to the new chunk. The output has
 ``round(duration * fps)`` frames.
+
+There is one chunk loop (:meth:`GesturePipeline._chunk_loop`) with a batch axis ``B``:
+:meth:`~GesturePipeline.generate` and :meth:`~GesturePipeline.stream` run it with ``B = 1``,
+:meth:`~GesturePipeline.generate_variants` with one row per label table (the feature
+analysis), so every path receives the same inputs, pretrained text and speech features
+included.
 """
 
 from __future__ import annotations
 
 import logging
-import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,15 +36,14 @@ from gesturegen.data.features.pretrained_cache import (
     features_for_checkpoint,
 )
 from gesturegen.data.features.text import Vocabulary, words_to_frames
+from gesturegen.data.motion_space import MotionSpace
 from gesturegen.data.normalization import Normalizer
-from gesturegen.data.windows import gather_windows, sample_offsets, window_audio_samples
+from gesturegen.data.windows import ChunkPlan, WindowLayout, gather_windows
 from gesturegen.errors import UserError
-from gesturegen.labels import load_schema
-from gesturegen.models import builders
-from gesturegen.models.builders import ModelDims
+from gesturegen.labels import LabelError, LabelSchema, load_schema, rasterise
 from gesturegen.models.generator import GeneratorInputs, GestureGenerator
-from gesturegen.records import WordTiming
-from gesturegen.skeleton import UPPER_BODY, directions_to_positions
+from gesturegen.models.loaders import load_generator
+from gesturegen.records import LabelInterval, Timeline, WordTiming
 
 log = logging.getLogger(__name__)
 
@@ -88,24 +94,97 @@ def continue_chunk(
     return torch.cat([pending, (1 - w) * continued + w * shifted], dim=-3)
 
 
+@dataclass(frozen=True, eq=False)  # eq=False: arrays have no truth value; identity compares
+class GenerationRequest:
+    """What to generate motion for.
+
+    Attributes:
+        audio: ``(S,)`` mono waveform at ``sample_rate`` (resampled to the model's rate).
+        sample_rate: rate of ``audio`` in Hz.
+        words: word timings in seconds from the start of ``audio``.
+        timeline: the labels to steer with: a parsed timeline, label intervals, a ``(G, T)``
+            table for the ``T`` frames generated, or None (all unannotated); rasterised by
+            :func:`gesturegen.labels.rasterise`.
+        speaker: speaker name or id (None: the first training speaker).
+        seed: torch seed set before generation (same seed, same output).
+    """
+
+    audio: np.ndarray
+    sample_rate: int = 16000
+    words: Sequence[WordTiming] = ()
+    timeline: Timeline | Sequence[LabelInterval] | np.ndarray | None = None
+    speaker: str | int | None = None
+    seed: int = 0
+
+
 @dataclass
 class MotionChunk:
-    """Frames ``[start, start + len(positions))`` of the output, final (already blended)."""
+    """Frames ``[start, start + len(positions))`` of the output, final (already blended).
+
+    Attributes:
+        start: first output frame of the chunk.
+        positions: ``(n, J, 3)`` joint positions, neck at the origin, y up.
+        directions: ``(n, J, 3)`` normalised direction vectors (model space).
+    """
 
     start: int
-    positions: np.ndarray  # (n, J, 3)
-    directions: np.ndarray  # (n, J, 3) model space (normalised)
+    positions: np.ndarray
+    directions: np.ndarray
 
 
 @dataclass
 class GenerationResult:
-    positions: np.ndarray  # (T, J, 3) joint positions, neck at the origin, y up
-    directions: np.ndarray  # (T, J, 3) normalised direction vectors (model space)
-    labels: np.ndarray  # (G, T) the label table the model received
+    """The whole motion of one request.
+
+    Attributes:
+        positions: ``(T, J, 3)`` joint positions, neck at the origin, y up.
+        directions: ``(T, J, 3)`` normalised direction vectors (model space).
+        labels: ``(G, T)`` the label table the model received.
+        words: the request's word timings.
+        fps: frame rate of the motion.
+        speaker: the resolved speaker name.
+        chunk_starts: first output frame of every chunk.
+    """
+
+    positions: np.ndarray
+    directions: np.ndarray
+    labels: np.ndarray
     words: list[WordTiming]
     fps: int
     speaker: str
-    chunk_starts: list[int]  # first output frame of every chunk
+    chunk_starts: list[int]
+
+
+@dataclass
+class PreparedRequest:
+    """A request's per-frame inputs on its chunk grid (everything but the label table rows).
+
+    Attributes:
+        request: the request.
+        plan: the chunk grid of its ``n_out`` frames.
+        audio_features: ``(total * A, F)`` frame-aligned audio features.
+        word_ids: ``(total,)`` int64 word id per frame.
+        chunk_audio: ``(K, S_w)`` float32 waveform of every chunk (zero past the end).
+        pretrained: ``{field: (total, D)}`` float32 pretrained features the generator takes.
+        labels: ``(G, n_out)`` the request's rasterised label table.
+        speaker_id: resolved speaker id.
+        speaker: resolved speaker name.
+    """
+
+    request: GenerationRequest
+    plan: ChunkPlan
+    audio_features: np.ndarray
+    word_ids: np.ndarray
+    chunk_audio: np.ndarray
+    pretrained: dict[str, np.ndarray]
+    labels: np.ndarray
+    speaker_id: int
+    speaker: str
+
+    @property
+    def n_frames(self) -> int:
+        """Output frames ``T``."""
+        return self.plan.n_out
 
 
 class GesturePipeline:
@@ -114,45 +193,78 @@ class GesturePipeline:
     Args:
         cfg: the checkpoint's experiment config.
         generator: the trained generator.
-        normalizer: the dataset's direction-vector normaliser.
+        motion_space: positions <-> model space (the dataset's normaliser); a bare
+            :class:`~gesturegen.data.normalization.Normalizer` is wrapped.
         vocab: the word vocabulary.
         speakers: speaker names by id.
         device: torch device string.
         pretrained: extractors of the pretrained features the generator takes (None: none).
+        schema: the label schema of the run (default: the package's).
     """
 
     def __init__(
         self,
         cfg: ExperimentConfig,
         generator: GestureGenerator,
-        normalizer: Normalizer,
+        motion_space: MotionSpace | Normalizer,
         vocab: Vocabulary,
         speakers: Sequence[str],
         device: str = "cpu",
         pretrained: PretrainedFeatures | None = None,
+        schema: LabelSchema | None = None,
     ):
         self.cfg = cfg
         self.generator = generator.to(device).eval()
-        self.normalizer = normalizer
+        if isinstance(motion_space, Normalizer):
+            motion_space = MotionSpace(motion_space)
+        self.motion_space = motion_space
         self.vocab = vocab
         self.speakers = list(speakers)
         self.device = device
-        self.schema = load_schema()
-        d = cfg.data
-        self.fps, self.seed_frames, self.gen_frames = d.fps, d.seed_frames, d.gen_frames
+        self.schema = schema if schema is not None else load_schema()
+        self.layout = WindowLayout.from_config(cfg.data)
         self.pretrained = pretrained
         if self.required_features():
             log.debug("generator uses pretrained features %s", self.required_features())
 
+    # -- geometry -------------------------------------------------------------------------
+    @property
+    def fps(self) -> int:
+        """Motion frame rate."""
+        return self.layout.fps
+
+    @property
+    def sample_rate(self) -> int:
+        """The model's audio rate (requests are resampled to it)."""
+        return self.layout.sample_rate
+
+    @property
+    def seed_frames(self) -> int:
+        """M, seed frames of every chunk."""
+        return self.layout.seed_frames
+
+    @property
+    def gen_frames(self) -> int:
+        """N, frames generated per chunk."""
+        return self.layout.gen_frames
+
+    @property
+    def normalizer(self) -> Normalizer:
+        """The dataset's direction-vector normaliser (of :attr:`motion_space`)."""
+        return self.motion_space.normalizer
+
+    def n_frames_for(self, duration_s: float) -> int:
+        """Output frames for ``duration_s`` seconds of audio: ``max(1, round(d * fps))``."""
+        return self.layout.frames_for_duration(duration_s)
+
+    def frames_for_samples(self, n_samples: int, sample_rate: int) -> int:
+        """Frames generated for ``n_samples`` of audio at ``sample_rate`` (after resampling)."""
+        n = len(resample_audio(np.zeros(n_samples, np.float32), sample_rate, self.sample_rate))
+        return self.n_frames_for(n / self.sample_rate)
+
     def required_features(self) -> dict[str, int]:
         """Pretrained fields the generator takes: field name -> width (empty: none)."""
-        out = {}
-        text_dim = int(getattr(self.generator.text_encoder, "feature_dim", 0) or 0)
-        if text_dim > 0:
-            out[TEXT_FIELD] = text_dim
-        if self.generator.speech_encoder is not None:
-            out[SPEECH_FIELD] = int(self.generator.speech_encoder.feature_dim)
-        return out
+        return dict(self.generator.pretrained_feature_dims())
 
     # -- construction ---------------------------------------------------------------------
     @classmethod
@@ -163,37 +275,22 @@ class GesturePipeline:
             raise UserError(f"{run.root}: checkpoint directory not found")
         run.check_files(REQUIRED_WEIGHTS)
         cfg = run.config()
-        meta = run.meta()
-        dims_raw = dict(meta["dims"])
-        dims_raw.pop("label_groups", None)
-        dims = ModelDims(**dims_raw)
-        codec = builders.build_codec(cfg, dims)
-        audio_codec = (
-            builders.build_audio_codec(cfg, dims) if cfg.generator.use_audio_codec else None
-        )
-        predictor = builders.build_apn(cfg, dims, codec) if cfg.generator.use_apn else None
-        generator = builders.build_generator(cfg, dims, codec, predictor, audio_codec)
-        run.load_weights("generator", generator)
-        import json
-
-        vocab_raw = json.loads((run.root / "vocab.json").read_text("utf-8"))
-        normalizer = Normalizer.load(run.root / "normalizer.npz")
+        schema = run.schema()  # refuses a run trained under another label schema
+        dims = run.dims()
+        generator = load_generator(run, cfg, dims)
         pretrained = None
         feature_dims = {TEXT_FIELD: dims.text_feature_dim, SPEECH_FIELD: dims.speech_feature_dim}
         if any(d > 0 for d in feature_dims.values()):
-            manifest_path = run.root / "manifest.json"
-            manifest = (
-                json.loads(manifest_path.read_text("utf-8")) if manifest_path.is_file() else {}
-            )
-            pretrained = features_for_checkpoint(cfg.data, manifest, feature_dims, device)
+            pretrained = features_for_checkpoint(cfg.data, run.manifest(), feature_dims, device)
         return cls(
             cfg,
             generator,
-            normalizer,
-            Vocabulary.from_json(vocab_raw),
-            vocab_raw.get("speakers", ["unknown"]),
+            MotionSpace(run.normalizer()),
+            run.vocab(),
+            run.speakers(),
             device,
             pretrained,
+            schema,
         )
 
     # -- inputs ---------------------------------------------------------------------------
@@ -212,93 +309,56 @@ class GesturePipeline:
             raise UserError(f"unknown speaker {speaker!r} (known: {known}, ...)")
         return self.speakers.index(speaker), str(speaker)
 
-    def n_frames_for(self, duration_s: float) -> int:
-        return max(1, int(round(duration_s * self.fps)))
+    def knows_speaker(self, name: str) -> bool:
+        """Whether ``name`` is one of the training speakers."""
+        return name in self.speakers
 
-    def label_table(self, labels, words: Sequence[WordTiming], n_frames: int) -> np.ndarray:
-        """``(G, T)``: from a Timeline, an array, or None (all unannotated)."""
-        g = self.schema.n_groups
-        if labels is None:
-            return np.full((g, n_frames), -1.0, np.float32)
-        if isinstance(labels, np.ndarray):
-            if labels.shape != (g, n_frames):
-                raise UserError(f"label table must be ({g}, {n_frames}), got {labels.shape}")
-            return labels.astype(np.float32)
-        return labels.to_frames(list(words), n_frames, self.fps, self.schema)
+    def label_table(self, request: GenerationRequest, n_frames: int) -> np.ndarray:
+        """The request's ``(G, n_frames)`` label table (:func:`gesturegen.labels.rasterise`)."""
+        try:
+            return rasterise(request.timeline, request.words, n_frames, self.fps, self.schema)
+        except LabelError as exc:
+            raise UserError(str(exc)) from None
 
-    # -- generation -----------------------------------------------------------------------
-    def stream(
-        self,
-        audio: np.ndarray,
-        sr: int = 16000,
-        words: Sequence[WordTiming] = (),
-        labels=None,
-        speaker: str | int | None = None,
-        seed: int = 0,
-    ) -> Iterator[MotionChunk]:
-        """Yield the motion chunk by chunk as soon as each is final."""
-        yield from self._run(audio, sr, words, labels, speaker, seed)[0]
+    def prepare(self, request: GenerationRequest) -> PreparedRequest:
+        """Check the audio and compute every per-frame input of ``request`` on its chunk grid.
 
-    def generate(
-        self,
-        audio: np.ndarray,
-        sr: int = 16000,
-        words: Sequence[WordTiming] = (),
-        labels=None,
-        speaker: str | int | None = None,
-        seed: int = 0,
-    ) -> GenerationResult:
-        """Generate the whole motion for ``audio`` (``(S,)`` mono at ``sr``)."""
-        chunks, info = self._run(audio, sr, words, labels, speaker, seed)
-        parts = list(chunks)
-        positions = np.concatenate([c.positions for c in parts])
-        directions = np.concatenate([c.directions for c in parts])
-        return GenerationResult(
-            positions=positions,
-            directions=directions,
-            labels=info["labels"],
-            words=list(words),
-            fps=self.fps,
-            speaker=info["speaker"],
-            chunk_starts=info["starts"],
-        )
-
-    def _run(self, audio, sr, words, labels, speaker, seed):
-        d = self.cfg.data
-        audio = np.asarray(audio, np.float32).reshape(-1)
+        Raises:
+            UserError: empty or non-finite audio, a bad label table or timeline, an unknown
+                speaker, a missing pretrained-feature extractor.
+        """
+        audio = np.asarray(request.audio, np.float32).reshape(-1)
         if audio.size == 0:
             raise UserError("audio is empty")
         if not np.isfinite(audio).all():
             raise UserError("audio contains NaN or inf samples")
-        audio = resample_audio(audio, int(sr), d.sample_rate)
-        duration = len(audio) / d.sample_rate
-        n_out = self.n_frames_for(duration)
-        m, n = self.seed_frames, self.gen_frames
-        window = m + n
-        n_chunks = max(1, math.ceil(max(n_out - m, 1) / n))
-        total = (n_chunks - 1) * n + window  # frames covered by the chunk grid (>= n_out)
-        r = d.audio_frames_per_motion_frame
-        feats = compute_audio_features(audio, d.sample_rate, d, n_frames=total * r)
-        word_ids = words_to_frames(list(words), total, self.fps, self.vocab)
-        table = self.label_table(labels, words, n_out)
-        table_full = (
-            np.concatenate([table, np.repeat(table[:, -1:], total - n_out, axis=1)], axis=1)
-            if total > n_out
-            else table
+        lay = self.layout
+        audio = resample_audio(audio, int(request.sample_rate), lay.sample_rate)
+        plan = ChunkPlan.for_frames(self.n_frames_for(len(audio) / lay.sample_rate), lay)
+        r = lay.audio_frames_per_motion_frame
+        feats = compute_audio_features(
+            audio, lay.sample_rate, self.cfg.data, n_frames=plan.total * r
         )
-        starts = np.arange(n_chunks) * n
-        chunk_audio = gather_windows(audio, sample_offsets(starts, d), window_audio_samples(d))
-        spk_id, spk_name = self.speaker_id(speaker)
-        extra = self._pretrained_features(audio, words, total)
-        info = {"labels": table, "speaker": spk_name, "starts": starts.tolist()}
-        return self._chunks(
-            starts, feats, word_ids, table_full, chunk_audio, spk_id, seed, n_out, extra
-        ), info
+        words = list(request.words)
+        spk_id, spk_name = self.speaker_id(request.speaker)
+        return PreparedRequest(
+            request=request,
+            plan=plan,
+            audio_features=feats,
+            word_ids=words_to_frames(words, plan.total, lay.fps, self.vocab),
+            chunk_audio=gather_windows(
+                audio, lay.sample_offsets(plan.starts), lay.audio_samples
+            ).astype(np.float32),
+            pretrained=self._pretrained_features(audio, words, plan.total),
+            labels=self.label_table(request, plan.n_out),
+            speaker_id=spk_id,
+            speaker=spk_name,
+        )
 
     def _pretrained_features(
         self, audio: np.ndarray, words: Sequence[WordTiming], total: int
     ) -> dict[str, np.ndarray]:
-        """``{field: (total, D) float32}`` the generator needs (``audio`` at data.sample_rate)."""
+        """``{field: (total, D) float32}`` the generator needs (``audio`` at the model rate)."""
         needed = self.required_features()
         if not needed:
             return {}
@@ -310,55 +370,122 @@ class GesturePipeline:
                 "pipeline has no extractor for them (load it with "
                 "GesturePipeline.from_checkpoint)"
             )
-        out = self.pretrained.clip_features(
-            list(words), audio, self.cfg.data.sample_rate, total, self.fps
+        out = self.pretrained.clip_features(list(words), audio, self.sample_rate, total, self.fps)
+        return {f: np.asarray(out[f], np.float32) for f in needed}
+
+    # -- generation -----------------------------------------------------------------------
+    def stream(self, request: GenerationRequest) -> Iterator[MotionChunk]:
+        """Yield the motion chunk by chunk as soon as each is final."""
+        yield from self.stream_prepared(self.prepare(request))
+
+    def stream_prepared(self, prepared: PreparedRequest) -> Iterator[MotionChunk]:
+        """:meth:`stream` on inputs already computed by :meth:`prepare`."""
+        tables = prepared.plan.extend(prepared.labels)[None]
+        for start, dirs in self._chunk_loop(prepared, tables):
+            yield self._finish(start, dirs[0])
+
+    def generate(self, request: GenerationRequest) -> GenerationResult:
+        """Generate the whole motion of ``request`` (a batch of one)."""
+        prepared = self.prepare(request)
+        parts = list(self.stream_prepared(prepared))
+        return GenerationResult(
+            positions=np.concatenate([c.positions for c in parts]),
+            directions=np.concatenate([c.directions for c in parts]),
+            labels=prepared.labels,
+            words=list(request.words),
+            fps=self.fps,
+            speaker=prepared.speaker,
+            chunk_starts=prepared.plan.starts.tolist(),
         )
-        return {f: out[f] for f in needed}
+
+    def generate_variants(
+        self, request: GenerationRequest | PreparedRequest, tables: np.ndarray
+    ) -> np.ndarray:
+        """Positions ``(B, T, J, 3)`` of one request under ``B`` label tables ``(B, G, T)``.
+
+        The feature-analysis case: row ``b`` equals ``generate`` of the request with
+        ``timeline=tables[b]`` up to float rounding. ``T`` is :meth:`frames_for_samples` of the
+        request's audio; the tables replace the request's own ``timeline``, which must be None.
+
+        Args:
+            request: the request, or its :meth:`prepare` result (to reuse the audio, word and
+                pretrained features over several batches of tables).
+            tables: ``(B, G, T)`` label tables.
+
+        Returns:
+            ``(B, T, J, 3)`` float32 joint positions (neck at the origin).
+
+        Raises:
+            UserError: tables of the wrong shape, a request with a timeline, bad audio.
+        """
+        prepared = request if isinstance(request, PreparedRequest) else None
+        if (request if prepared is None else prepared.request).timeline is not None:
+            raise UserError("generate_variants takes label tables instead of a request timeline")
+        if prepared is None:
+            prepared = self.prepare(request)
+        tables = np.asarray(tables, np.float32)
+        shape = (self.schema.n_groups, prepared.n_frames)
+        if tables.ndim != 3 or tables.shape[1:] != shape:
+            raise UserError(f"label tables must be (B, {shape[0]}, {shape[1]}), got {tables.shape}")
+        b = tables.shape[0]
+        out = np.zeros((b, prepared.n_frames, self.motion_space.n_joints, 3), np.float32)
+        for start, dirs in self._chunk_loop(prepared, prepared.plan.extend(tables)):
+            out[:, start : start + dirs.shape[1]] = dirs.cpu().numpy()
+        return self.motion_space.decode(out, rebone=True)
 
     @torch.no_grad()
-    def _chunks(self, starts, feats, word_ids, table, chunk_audio, spk_id, seed, n_out, extra=None):
-        m, n = self.seed_frames, self.gen_frames
-        window = m + n
-        r = self.cfg.data.audio_frames_per_motion_frame
-        j = UPPER_BODY.n_joints
+    def _chunk_loop(
+        self, prepared: PreparedRequest, tables: np.ndarray
+    ) -> Iterator[tuple[int, torch.Tensor]]:
+        """The one chunk loop: ``(start, directions (B, n, J, 3))`` per final piece.
+
+        Args:
+            prepared: the request's inputs on its chunk grid (shared by every row).
+            tables: ``(B, G, total)`` label table of every row, extended to the grid.
+
+        Yields:
+            The first output frame of the piece and its model-space frames; the pieces
+            tile ``[0, n_out)`` in order.
+        """
+        plan, lay = prepared.plan, self.layout
+        m, n = lay.seed_frames, lay.gen_frames
+        window, r = lay.window_frames, lay.audio_frames_per_motion_frame
+        b = tables.shape[0]
         dev = self.device
-        torch.manual_seed(seed)
-        seed_frames = torch.zeros(1, m, j, 3, device=dev)  # the mean pose in model space
-        pending = None  # (M, J, 3) frames of the previous chunk not emitted yet (its tail)
-        extra = extra or {}
-        for k, s in enumerate(starts):
-            pre = {
-                f: torch.from_numpy(np.ascontiguousarray(a[s : s + window][None])).to(dev)
-                for f, a in extra.items()
-            }
+
+        def rows(x: np.ndarray, dtype: torch.dtype | None = None) -> torch.Tensor:
+            t = torch.from_numpy(np.ascontiguousarray(x))[None].to(dev, dtype)
+            return t.expand(b, *t.shape[1:]).contiguous()
+
+        labels = torch.from_numpy(np.ascontiguousarray(tables, np.float32)).to(dev)
+        speaker = torch.full((b,), prepared.speaker_id, dtype=torch.long, device=dev)
+        torch.manual_seed(prepared.request.seed)
+        seed = torch.zeros(b, m, self.motion_space.n_joints, 3, device=dev)  # the mean pose
+        pending = None  # (B, M, J, 3) frames of the previous chunk not emitted yet (its tail)
+        for k, s in enumerate(int(s) for s in plan.starts):
+            pre = {f: rows(a[s : s + window]) for f, a in prepared.pretrained.items()}
             inputs = GeneratorInputs(
-                seed=seed_frames,
-                audio_features=torch.from_numpy(feats[s * r : (s + window) * r][None]).to(dev),
-                words=torch.from_numpy(word_ids[s : s + window][None]).long().to(dev),
-                labels=torch.from_numpy(table[:, s : s + window][None]).to(dev),
-                speaker=torch.tensor([spk_id], device=dev),
-                audio=torch.from_numpy(chunk_audio[k][None].astype(np.float32)).to(dev),
+                seed=seed,
+                audio_features=rows(prepared.audio_features[s * r : (s + window) * r]),
+                words=rows(prepared.word_ids[s : s + window], torch.long),
+                labels=labels[:, :, s : s + window],
+                speaker=speaker,
+                audio=rows(prepared.chunk_audio[k]),
                 text_features=pre.get(TEXT_FIELD),
                 speech_features=pre.get(SPEECH_FIELD),
             )
-            out = self.generator(inputs).motion[0]  # (window, J, 3)
-            out = continue_chunk(out, pending, m, n)
-            body = out[:n]
-            last = k == len(starts) - 1
-            emit = torch.cat([body, out[n:]]) if last else body
-            seed_frames = out[n : n + m][None]
-            pending = out[n : n + m]
-            begin = int(s)
-            stop = min(n_out, begin + emit.shape[0])
-            if stop <= begin:
+            out = continue_chunk(self.generator(inputs).motion, pending, m, n)  # (B, M + N, J, 3)
+            last = k == plan.n_chunks - 1
+            emit = out if last else out[:, :n]
+            seed = pending = out[:, n : n + m]
+            stop = min(plan.n_out, s + emit.shape[1])
+            if stop <= s:
                 break
-            emit = emit[: stop - begin]
-            yield self._finish(begin, emit)
-            if stop >= n_out:
+            yield s, emit[:, : stop - s]
+            if stop >= plan.n_out:
                 break
 
     def _finish(self, start: int, directions: torch.Tensor) -> MotionChunk:
+        """Model-space frames ``(n, J, 3)`` -> a :class:`MotionChunk` (reboned positions)."""
         dirs = directions.cpu().numpy().astype(np.float32)
-        raw = self.normalizer.denormalize(dirs)
-        pos = directions_to_positions(raw, UPPER_BODY, rebone=True).astype(np.float32)
-        return MotionChunk(start=start, positions=pos, directions=dirs)
+        return MotionChunk(start=start, positions=self.motion_space.decode(dirs), directions=dirs)

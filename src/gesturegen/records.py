@@ -1,7 +1,9 @@
-"""The in-memory records every floor shares: word timings, label intervals, clips.
+"""The in-memory records every floor shares: word timings, label intervals, clips, timelines.
 
-They are plain values on the ground floor of the package; the on-disk formats that read and write them live in :mod:`gesturegen.io`, the rules that interpret them in
-:mod:`gesturegen.labels` and :mod:`gesturegen.data`.
+They are plain values on the ground floor of the package (this module imports nothing from
+``gesturegen``); the on-disk formats that read and write them live in :mod:`gesturegen.io`,
+the rules that interpret them in :mod:`gesturegen.labels` (the one label rasteriser,
+:func:`gesturegen.labels.rasterise`) and :mod:`gesturegen.data`.
 """
 
 from __future__ import annotations
@@ -55,6 +57,60 @@ class LabelInterval:
     start: float  # seconds from clip start
     end: float
     value: str
+
+
+@dataclass(frozen=True)
+class TimelineSpan:
+    """One labelled time span ``[start, end)`` of one group; ``value`` is already encoded.
+
+    ``value`` is a class id (``0`` = annotated, nothing) or, for ``entity_occurrence``, a
+    float in ``[0, 1]``.
+    """
+
+    group: str  # schema group name
+    value: float
+    start: float  # seconds from clip start
+    end: float
+    where: str  # for error messages, e.g. "intervals[2].labels.phase_right"
+
+
+@dataclass(frozen=True)
+class WordEntry:
+    """Labels bound to the ``occurrence``-th (1-based) occurrence of ``word`` in the transcript.
+
+    The entry covers ``[word start - pad_before, word end + pad_after)``; ``word`` may hold
+    several tokens (``"town hall"``), matched against consecutive transcript words.
+    """
+
+    word: str
+    occurrence: int
+    labels: tuple[tuple[str, float], ...]  # (group name, encoded value)
+    pad_before: float  # seconds
+    pad_after: float
+    where: str  # e.g. "words[0]"
+
+
+@dataclass(frozen=True)
+class Timeline:
+    """A validated label timeline: the steering input of ``generate --labels``.
+
+    A plain record; :func:`gesturegen.labels.rasterise` turns it into the per-frame label
+    table and :mod:`gesturegen.io.timeline` parses files into it.
+
+    Attributes:
+        source: where it came from (a file name), for error messages.
+        intervals: labelled spans, in the order listed (later ones win).
+        words: word-bound entries, applied after the intervals.
+        defaults: ``(group, value)`` holding over the whole clip before anything else.
+        groups: the annotated groups (every group the timeline mentions), in schema order;
+            all other groups are unannotated (``-1``).
+    """
+
+    source: str
+    intervals: tuple[TimelineSpan, ...] = ()
+    words: tuple[WordEntry, ...] = ()
+    defaults: tuple[tuple[str, float], ...] = ()
+    groups: tuple[str, ...] = ()
 
 
 def normalize_word(word: str) -> str:

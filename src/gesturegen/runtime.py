@@ -47,3 +47,12 @@ def file_sha1(path: str | Path, limit: int | None = None) -> str:
                 if remaining <= 0:
                     break
     return h.hexdigest()
+
+
+def portable_path(path: str | Path, base: str | Path) -> str:
+    """``path`` relative to the folder ``base``, POSIX-style, for provenance in output files.
+
+    Output files never record absolute paths: a report, a run's ``meta.json`` or a motion file
+    names its inputs relative to its own folder, so the folders can move together.
+    """
+    return Path(os.path.relpath(os.path.abspath(path), os.path.abspath(base))).as_posix()

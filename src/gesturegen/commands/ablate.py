@@ -16,7 +16,7 @@ log = logging.getLogger(__name__)
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--data", required=True, metavar="DATA", help="prepared dataset")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (resumable)")
-    p.add_argument("--config", help="base experiment YAML (e.g. configs/tiny.yaml)")
+    p.add_argument("--config", help="base experiment YAML, or a packaged name (tiny, paper)")
     p.add_argument(
         "--set",
         action="append",

@@ -13,7 +13,7 @@ log = logging.getLogger(__name__)
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="demo_out", metavar="DIR", help="output folder (demo_out)")
-    p.add_argument("--config", help="experiment YAML (default: the packaged tiny config)")
+    p.add_argument("--config", help="experiment YAML or packaged name (default: tiny)")
     p.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="override a config value"
     )

@@ -4,11 +4,16 @@ from __future__ import annotations
 
 import argparse
 import logging
-import os
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from gesturegen.errors import UserError
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from gesturegen.records import WordTiming
 
 NAME = "generate"
 HELP = "generate motion for an audio file (npz, plus optional json, bvh and mp4)"
@@ -39,22 +44,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--device", default="cpu", help="cpu or cuda")
 
 
-def load_words(args, audio, sr):
-    from gesturegen.io.word_timings import read_word_timings, spread_text, voiced_intervals
+def load_words(args: argparse.Namespace, audio: np.ndarray, sr: int) -> list[WordTiming]:
+    """Word timings from ``--words`` (a file), ``--text`` (aligned, else spread) or none.
 
+    Args:
+        args: the parsed command line.
+        audio: ``(S,)`` mono waveform at ``sr``.
+        sr: its sample rate.
+    """
     if args.words:
+        from gesturegen.io.word_timings import read_word_timings
+
         return read_word_timings(args.words)
     if args.text:
-        try:
-            from gesturegen.data.alignment import align_transcript
+        from gesturegen.data.alignment import align_or_spread
 
-            return align_transcript(audio, sr, args.text)
-        except (ImportError, UserError) as exc:
-            log.info(
-                "forced alignment unavailable (%s); spreading the text over voiced audio",
-                str(exc).splitlines()[0],
-            )
-        return spread_text(args.text, len(audio) / sr, voiced_intervals(audio, sr))
+        words, method = align_or_spread(audio, sr, args.text)
+        log.info("words of --text placed by %s", method)
+        return words
     return []
 
 
@@ -62,18 +69,20 @@ def run(args: argparse.Namespace) -> int:
     from gesturegen.data.features.audio import load_audio
     from gesturegen.io.motion_file import save_motion_json, save_motion_npz
     from gesturegen.io.timeline import explain_table, load_timeline
-    from gesturegen.pipeline import GesturePipeline
+    from gesturegen.pipeline import GenerationRequest, GesturePipeline
+    from gesturegen.runtime import portable_path
 
     out = Path(args.out)
     if out.suffix != ".npz":
         raise UserError(f"{out}: --out must end in .npz")
     pipe = GesturePipeline.from_checkpoint(args.checkpoint, device=args.device)
     audio = load_audio(args.audio, pipe.cfg.data)
-    sr = pipe.cfg.data.sample_rate
+    sr = pipe.sample_rate
     words = load_words(args, audio, sr)
     timeline = load_timeline(args.labels) if args.labels else None
+    request = GenerationRequest(audio, sr, words, timeline, args.speaker, args.seed)
     t0 = time.perf_counter()
-    result = pipe.generate(audio, sr, words, timeline, args.speaker, args.seed)
+    result = pipe.generate(request)
     seconds = time.perf_counter() - t0
     if args.explain:
         print(explain_table(result.labels, result.fps, pipe.schema, result.words))
@@ -81,8 +90,8 @@ def run(args: argparse.Namespace) -> int:
     extra = {
         "speaker": result.speaker,
         "seed": args.seed,
-        "checkpoint": str(args.checkpoint),
-        "audio": os.path.abspath(args.audio),
+        "checkpoint": portable_path(args.checkpoint, out.parent),
+        "audio": portable_path(args.audio, out.parent),
     }
     try:
         written.append(
@@ -99,14 +108,17 @@ def run(args: argparse.Namespace) -> int:
 
             written.append(write_bvh(args.bvh, result.positions, result.fps))
         if args.video:
-            from gesturegen.commands import render
+            from gesturegen.render import render_motion_file
 
-            parser = argparse.ArgumentParser()
-            render.add_arguments(parser)
-            argv = [str(out), "--audio", args.audio, "--out", args.video, "--title", "generated"]
-            if args.compare:
-                argv += ["--compare", args.compare]
-            render.run(parser.parse_args(argv))
+            video = render_motion_file(
+                out,
+                args.video,
+                audio=args.audio,
+                compare=args.compare,
+                title="generated",
+                progress=True,
+            )
+            print(video.summary())
             written.append(args.video)
     except BaseException:
         for p in written:  # all or nothing

@@ -19,7 +19,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="CORPUS_DIR",
         help="corpus folder to write (created; splits.json there is kept)",
     )
-    p.add_argument("--config", metavar="CFG", help="experiment config YAML (tracking section)")
+    p.add_argument(
+        "--config", metavar="CFG", help="experiment config YAML or packaged name (tracking section)"
+    )
     p.add_argument(
         "--set",
         action="append",

@@ -68,14 +68,3 @@ class GestureBatch:
 
     def __len__(self) -> int:
         return self.motion.shape[0]
-
-    def select(self, index: torch.Tensor) -> GestureBatch:
-        """Rows ``index`` of every field (a boolean mask or index tensor)."""
-        return dataclasses.replace(
-            self,
-            **{
-                f.name: getattr(self, f.name)[index]
-                for f in dataclasses.fields(self)
-                if getattr(self, f.name) is not None
-            },
-        )

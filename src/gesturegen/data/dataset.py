@@ -1,6 +1,7 @@
 """Reading a prepared dataset: torch ``Dataset`` over the memory-mapped arrays, collate, samplers.
 
-The dataset only reads what ``prepare`` wrote (no models, no GPU, no downloads). Memmaps open
+The dataset only reads what ``prepare`` wrote (no models, no GPU, no downloads); the manifest
+through its format module :mod:`gesturegen.io.prepared`, never through the writer. Memmaps open
 lazily on first access, so a dataset pickles cheaply into DataLoader workers.
 """
 
@@ -18,11 +19,10 @@ from torch.utils.data import DataLoader, Dataset, Sampler
 
 from gesturegen.config import DataConfig
 from gesturegen.data.batch import ARRAY_FIELDS, OPTIONAL_FIELDS, GestureBatch
-from gesturegen.data.features.pretrained_cache import DIM_KEYS as PRETRAINED_DIM_KEYS
 from gesturegen.data.normalization import Normalizer
-from gesturegen.data.prepare import FORMAT, FORMAT_VERSION
 from gesturegen.errors import UserError
 from gesturegen.io.corpus_folder import SPLITS
+from gesturegen.io.prepared import DatasetManifest, read_manifest
 
 log = logging.getLogger(__name__)
 
@@ -41,21 +41,16 @@ def _read_json(path: Path) -> dict:
 
 
 def load_manifest(root: str | Path) -> dict:
-    """``manifest.json`` of a complete prepared dataset.
+    """``manifest.json`` of a complete prepared dataset, as its JSON object.
+
+    The dict view for code that still reads keys by name; the typed record is
+    :func:`gesturegen.io.prepared.read_manifest` (this is its ``to_json()``).
 
     Raises:
-        UserError: not a prepared dataset, incomplete, or written by a newer format.
+        UserError: missing, not a prepared dataset, incomplete, another format version or
+            malformed.
     """
-    root = Path(root)
-    manifest = _read_json(root / "manifest.json")
-    if manifest.get("format") != FORMAT or not manifest.get("complete"):
-        raise UserError(f"{root}: not a complete prepared dataset (run `gesturegen prepare`)")
-    if int(manifest.get("format_version", 0)) > FORMAT_VERSION:
-        raise UserError(
-            f"{root}: dataset format {manifest['format_version']} is newer than "
-            f"this gesturegen ({FORMAT_VERSION}); re-run prepare"
-        )
-    return manifest
+    return read_manifest(root).to_json()
 
 
 def load_vocab(root: str | Path) -> dict:
@@ -73,8 +68,15 @@ def load_normalizer(root: str | Path) -> Normalizer:
 
 
 def load_clips(root: str | Path) -> dict[str, list[dict]]:
-    """``clips.json``: per split, ``{clip_id, corpus, dir, n_frames, first_window, n_windows}``."""
-    return _read_json(Path(root) / "clips.json")
+    """``clips.json``: per split, ``{clip_id, corpus, dir, n_frames, first_window, n_windows}``.
+
+    ``dir`` is stored relative to the dataset folder and returned resolved against ``root``.
+    """
+    clips = _read_json(Path(root) / "clips.json")
+    for entries in clips.values():
+        for entry in entries:
+            entry["dir"] = str(Path(root) / entry["dir"])  # an absolute dir stays as it is
+    return clips
 
 
 def _check_split(split: str) -> None:
@@ -85,10 +87,10 @@ def _check_split(split: str) -> None:
 def corpus_indices(root: str | Path, split: str) -> dict[str, np.ndarray]:
     """Window indices ``{corpus name: (n,) int64}`` of ``split`` (every manifest corpus)."""
     _check_split(split)
-    manifest = load_manifest(root)
+    manifest = read_manifest(root)
     path = Path(root) / split / "corpus.npy"
-    ids = np.load(path) if manifest["splits"][split]["n_windows"] else np.zeros(0, np.int16)
-    return {c["name"]: np.flatnonzero(ids == i) for i, c in enumerate(manifest["corpora"])}
+    ids = np.load(path) if manifest.n_windows(split) else np.zeros(0, np.int16)
+    return {c.name: np.flatnonzero(ids == i) for i, c in enumerate(manifest.corpora)}
 
 
 # -- dataset -------------------------------------------------------------------------------
@@ -106,22 +108,21 @@ class PreparedDataset(Dataset):
         root: the prepared dataset folder.
         split: ``train``, ``val`` or ``test``.
         corpus: restrict to the windows of this corpus (name from the manifest).
+
+    Attributes:
+        info: the dataset's typed :class:`~gesturegen.io.prepared.DatasetManifest`.
     """
 
     def __init__(self, root: str | Path, split: str, corpus: str | None = None) -> None:
         _check_split(split)
         self.root = Path(root)
         self.split = split
-        self.manifest = load_manifest(self.root)
-        self.n_total = int(self.manifest["splits"][split]["n_windows"])
+        self.info: DatasetManifest = read_manifest(self.root)
+        self.n_total = self.info.n_windows(split)
         folder = self.root / split
         self.fields = [f for f in ITEM_FIELDS + OPTIONAL_FIELDS if (folder / f"{f}.npy").is_file()]
-        missing = [f for f in ITEM_FIELDS if f not in self.fields]
-        missing += [
-            f
-            for f, key in PRETRAINED_DIM_KEYS.items()
-            if int(self.manifest.get(key, 0)) > 0 and f not in self.fields
-        ]
+        required = ITEM_FIELDS + tuple(f for f in OPTIONAL_FIELDS if f in self.info.fields)
+        missing = [f for f in required if f not in self.fields]
         if missing:
             raise UserError(f"{folder}: missing arrays {', '.join(missing)}")
         self.corpus = corpus
@@ -132,6 +133,11 @@ class PreparedDataset(Dataset):
                 raise UserError(f"{self.root}: no corpus {corpus!r} (have {', '.join(per)})")
             self.index = per[corpus]
         self._arrays: dict[str, np.ndarray] | None = None
+
+    @property
+    def manifest(self) -> dict:
+        """The manifest as its JSON object (key access); typed: :attr:`info`."""
+        return self.info.to_json()
 
     def _open(self) -> dict[str, np.ndarray]:
         if self._arrays is None:

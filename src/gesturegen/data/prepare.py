@@ -4,6 +4,7 @@ Layout of ``OUT`` (one ``.npy`` per field, first axis = window)::
 
     OUT/
       manifest.json      shapes, dtypes, rates, window sizes, corpora, source hashes, version
+                         (:class:`gesturegen.io.prepared.DatasetManifest`)
       normalizer.npz     mean/std (J, 3) of the train-split direction vectors
       vocab.json         {"words": [...], "speakers": [...], "corpora": [...]}
       labels.json        the label schema (``load_schema().to_json()``)
@@ -50,8 +51,14 @@ from gesturegen.data.features.audio import (
     n_audio_frames,
     resample_audio,
 )
-from gesturegen.data.features.pretrained_cache import PretrainedFeatures, configured_dims
+from gesturegen.data.features.pretrained_cache import (
+    SPEECH_FIELD,
+    TEXT_FIELD,
+    PretrainedFeatures,
+    configured_dims,
+)
 from gesturegen.data.features.text import Vocabulary, count_words, words_to_frames
+from gesturegen.data.motion_space import MotionSpace
 from gesturegen.data.normalization import Normalizer, NormalizerAccumulator, clip_directions
 from gesturegen.data.windows import (
     gather_windows,
@@ -62,14 +69,25 @@ from gesturegen.data.windows import (
 )
 from gesturegen.errors import UserError
 from gesturegen.io.corpus_folder import SPLITS, list_clips, read_clip, read_splits
-from gesturegen.labels import LabelError, load_schema
+from gesturegen.io.prepared import (
+    MANIFEST,
+    CorpusInfo,
+    DatasetManifest,
+    FieldSpec,
+    PretrainedModel,
+    ShortClip,
+    SkippedClip,
+    SplitInfo,
+    is_prepared_dataset,
+    write_manifest,
+)
+from gesturegen.labels import LabelError, load_schema, rasterise
 from gesturegen.records import Clip
+from gesturegen.runtime import portable_path
 from gesturegen.skeleton import UPPER_BODY, resample
 
 log = logging.getLogger(__name__)
 
-FORMAT = "gesturegen-prepared"
-FORMAT_VERSION = 1
 UNKNOWN_SPEAKER = "unknown"
 _WINDOWS_PER_WRITE = 64  # windows gathered at once (about 5 MB of audio)
 # a bad clip: ClipError and LabelError are ValueErrors; unreadable files raise the others
@@ -178,17 +196,10 @@ class _NpyWriter:
             raise RuntimeError(f"{self.path}: wrote {self.written} of {self.n_rows} rows")
 
 
-def _is_dataset(path: Path) -> bool:
-    try:
-        return json.loads((path / "manifest.json").read_text("utf-8")).get("format") == FORMAT
-    except (OSError, ValueError, AttributeError):
-        return False
-
-
 def _check_out(out: Path) -> None:
     if out.is_file() or out.is_symlink():
         raise UserError(f"{out}: exists and is not a directory")
-    if out.is_dir() and any(out.iterdir()) and not _is_dataset(out):
+    if out.is_dir() and any(out.iterdir()) and not is_prepared_dataset(out):
         raise UserError(
             f"{out}: exists and is not a prepared dataset (no gesturegen "
             "manifest.json); refusing to overwrite it"
@@ -452,58 +463,48 @@ def _prepare_into(
         {**vocab.to_json(), "speakers": speakers, "corpora": [s.name for s in specs]},
     )
     _write_json(tmp / "labels.json", schema.to_json())
+    # clip folders relative to the dataset folder (tmp is renamed to out, a sibling)
+    for entries in clip_lists.values():
+        for entry in entries:
+            entry["dir"] = portable_path(entry["dir"], out)
     _write_json(tmp / "clips.json", clip_lists)
     save_config(cfg, tmp / "config.yaml")
-    corpora_meta = []
-    for ci, spec in enumerate(specs):
-        recs = [r for r in records if r.corpus == ci]
-        corpora_meta.append(
-            {
-                "name": spec.name,
-                "dir": os.path.abspath(spec.path),
-                "annotated": any(r.annotated for r in recs),
-                "n_clips": len(recs),
-                "n_windows": sum(r.n_windows for r in recs),
-                "n_windows_per_split": {
-                    s: sum(r.n_windows for r in recs if r.split == s) for s in SPLITS
-                },
-                "source_sha1": hashes[ci],
-                "n_skipped": sum(1 for k in skipped if k["corpus"] == spec.name),
-            }
-        )
-    manifest = {
-        "format": FORMAT,
-        "format_version": FORMAT_VERSION,
-        "complete": True,
-        "version": gesturegen.__version__,
-        "fps": data.fps,
-        "window_frames": t_win,
-        "seed_frames": data.seed_frames,
-        "gen_frames": data.gen_frames,
-        "stride": data.stride,
-        "sample_rate": data.sample_rate,
-        "audio_fps": data.audio_fps,
-        "audio_frames_per_motion_frame": data.audio_frames_per_motion_frame,
-        "audio_samples": window_audio_samples(data),
-        "audio_feature_dim": feature_dim(data),
-        "audio_feature_names": feature_names(data),
-        "n_joints": UPPER_BODY.n_joints,
-        "n_label_groups": schema.n_groups,
-        "vocab_size": len(vocab),
-        "n_speakers": len(speakers),
-        "fields": {
-            name: {"shape": list(shape), "dtype": dtype.str}
+    pretrained_dims = features.dims if features is not None else {}
+    manifest = DatasetManifest(
+        version=gesturegen.__version__,
+        fps=data.fps,
+        window_frames=t_win,
+        seed_frames=data.seed_frames,
+        gen_frames=data.gen_frames,
+        stride=data.stride,
+        sample_rate=data.sample_rate,
+        audio_fps=data.audio_fps,
+        audio_frames_per_motion_frame=data.audio_frames_per_motion_frame,
+        audio_samples=window_audio_samples(data),
+        audio_feature_dim=feature_dim(data),
+        audio_feature_names=tuple(feature_names(data)),
+        n_joints=UPPER_BODY.n_joints,
+        n_label_groups=schema.n_groups,
+        vocab_size=len(vocab),
+        n_speakers=len(speakers),
+        fields={
+            name: FieldSpec(tuple(shape), dtype.str)
             for name, (shape, dtype) in specs_by_field.items()
         },
-        "splits": {s: {"n_windows": counts[s], "n_clips": len(clip_lists[s])} for s in SPLITS},
-        "corpora": corpora_meta,
-        "corpus_seconds": round(sum(r.duration_s for r in records), 3),
-        "skipped": skipped,
-        "too_short": too_short,
-    }
-    if features is not None:  # absent keys without encoders: unchanged manifests
-        manifest.update(features.manifest_entries())
-    _write_json(tmp / "manifest.json", manifest)
+        splits={s: SplitInfo(counts[s], len(clip_lists[s])) for s in SPLITS},
+        corpora=tuple(
+            _corpus_info(ci, spec, records, hashes[ci], skipped, out)
+            for ci, spec in enumerate(specs)
+        ),
+        corpus_seconds=round(sum(r.duration_s for r in records), 3),
+        skipped=tuple(SkippedClip(**k) for k in skipped),
+        too_short=tuple(ShortClip(**k) for k in too_short),
+        # absent keys without encoders: unchanged manifests
+        text_feature_dim=pretrained_dims.get(TEXT_FIELD, 0),
+        speech_feature_dim=pretrained_dims.get(SPEECH_FIELD, 0),
+        pretrained=_pretrained_models(features),
+    )
+    write_manifest(tmp / MANIFEST, manifest)
     log.info(
         "prepared %s: %s windows from %d clips",
         out,
@@ -517,7 +518,36 @@ def _prepare_into(
         n_seen=n_seen,
         skipped=skipped,
         too_short=too_short,
-        corpus_seconds=manifest["corpus_seconds"],
+        corpus_seconds=manifest.corpus_seconds,
+    )
+
+
+def _pretrained_models(features: PretrainedFeatures | None) -> dict[str, PretrainedModel] | None:
+    """Field -> the encoder that computed it (for the manifest); ``None`` without encoders."""
+    if features is None:
+        return None
+    return {k: PretrainedModel(**v) for k, v in features.manifest_entries()["pretrained"].items()}
+
+
+def _corpus_info(
+    ci: int,
+    spec: CorpusSpec,
+    records: list[_ClipRecord],
+    sha1: str,
+    skipped: list[dict],
+    root: Path,
+) -> CorpusInfo:
+    """The manifest entry of corpus ``ci`` (its folder relative to the dataset ``root``)."""
+    recs = [r for r in records if r.corpus == ci]
+    return CorpusInfo(
+        name=spec.name,
+        dir=portable_path(spec.path, root),
+        annotated=any(r.annotated for r in recs),
+        n_clips=len(recs),
+        n_windows=sum(r.n_windows for r in recs),
+        n_windows_per_split={s: sum(r.n_windows for r in recs if r.split == s) for s in SPLITS},
+        source_sha1=sha1,
+        n_skipped=sum(1 for k in skipped if k["corpus"] == spec.name),
     )
 
 
@@ -543,15 +573,13 @@ def _write_clip(
         raise UserError(f"{rec.path}: changed while preparing (frame count)")
     a = data.audio_frames_per_motion_frame
     t_win = data.window_frames
-    motion = normalizer.normalize(clip_directions(pos))  # (K, J, 3)
+    motion = MotionSpace(normalizer).encode(pos)  # (K, J, 3) model space
     audio = resample_audio(clip.audio, clip.sample_rate, data.sample_rate)  # (S,)
     feats = compute_audio_features(audio, data.sample_rate, data, n_frames=rec.n_frames * a)
     onsets = detect_onsets(feats, data)  # (K * A,)
     words = words_to_frames(clip.words, rec.n_frames, data.fps, vocab)  # (K,)
     try:
-        labels = schema.intervals_to_frames(
-            clip.labels or [], rec.n_frames, data.fps, annotated=clip.annotated
-        )  # (G, K)
+        labels = rasterise(clip.labels, clip.words, rec.n_frames, data.fps, schema)  # (G, K)
     except LabelError as exc:
         raise UserError(f"{rec.path / 'labels.tsv'}: {exc}") from None
     extra = (
@@ -586,7 +614,7 @@ def _write_clip(
         {
             "clip_id": rec.clip_id,
             "corpus": spec.name,
-            "dir": os.path.abspath(rec.path),
+            "dir": str(rec.path),  # made relative to the dataset folder when written
             "n_frames": rec.n_frames,
             "first_window": first,
             "n_windows": w,

@@ -2,10 +2,11 @@
 ground-truth motion in the two forms the metrics use.
 
 Ground truth follows ``prepare`` exactly: positions resampled to ``cfg.data.fps`` (linear),
-then :func:`~gesturegen.data.normalization.clip_directions` (neck-centred, template bone
-lengths) and the normaliser, so the normalised directions of a clip cut at the dataset's window
-starts equal the prepared ``motion`` windows. Generated motion goes through the same
-:func:`model_space` function, so both sides are compared in one representation.
+then :meth:`MotionSpace.encode <gesturegen.data.motion_space.MotionSpace.encode>` (neck-centred,
+template bone lengths, normalised), so the normalised directions of a clip cut at the dataset's
+window starts equal the prepared ``motion`` windows. Generated motion goes through the same
+:func:`model_space` function (the same :class:`~gesturegen.data.motion_space.MotionSpace`), so
+both sides are compared in one representation.
 """
 
 from __future__ import annotations
@@ -18,13 +19,13 @@ import torch
 
 from gesturegen.config import ExperimentConfig
 from gesturegen.data.features.audio import resample_audio
-from gesturegen.data.normalization import Normalizer, clip_directions
-from gesturegen.data.windows import window_starts
+from gesturegen.data.motion_space import MotionSpace
+from gesturegen.data.windows import WindowLayout
 from gesturegen.errors import UserError
 from gesturegen.io.corpus_folder import ClipError, read_clip
-from gesturegen.labels import UNANNOTATED, LabelError, LabelSchema
+from gesturegen.labels import UNANNOTATED, LabelError, LabelSchema, rasterise
 from gesturegen.records import WordTiming
-from gesturegen.skeleton import UPPER_BODY, directions_to_positions, resample
+from gesturegen.skeleton import resample
 
 
 @dataclass
@@ -60,20 +61,19 @@ class EvalClip:
     gt_directions: np.ndarray
 
 
-def model_space(positions: np.ndarray, normalizer: Normalizer) -> tuple[np.ndarray, np.ndarray]:
+def model_space(positions: np.ndarray, space: MotionSpace) -> tuple[np.ndarray, np.ndarray]:
     """Positions ``(T, J, 3)`` -> ``(positions, directions)``, both ``(T, J, 3)`` float32.
 
     ``positions``: neck-centred and reboned to template bone lengths (what MAJE and the beat
     detectors read); ``directions``: the normalised direction vectors (what the embedder and
     the recogniser read).
     """
-    raw = clip_directions(positions)
-    pos = directions_to_positions(raw, UPPER_BODY).astype(np.float32)
-    return pos, np.asarray(normalizer.normalize(raw), np.float32)
+    raw = space.directions(positions)
+    return space.to_positions(raw), space.normalize(raw)
 
 
 def load_eval_clip(
-    entry: dict, cfg: ExperimentConfig, normalizer: Normalizer, schema: LabelSchema
+    entry: dict, cfg: ExperimentConfig, space: MotionSpace, schema: LabelSchema
 ) -> EvalClip:
     """Read the clip folder of one ``clips.json`` entry.
 
@@ -96,11 +96,11 @@ def load_eval_clip(
     labels = None
     if clip.annotated:
         try:
-            labels = schema.intervals_to_frames(clip.labels or [], n_frames, d.fps, annotated=True)
+            labels = rasterise(clip.labels or [], clip.words, n_frames, d.fps, schema)
         except LabelError as exc:
             raise UserError(f"{folder / 'labels.tsv'}: {exc}") from None
     gt15 = resample(np.asarray(clip.positions, np.float32), clip.fps, d.fps)
-    pos, dirs = model_space(gt15, normalizer)
+    pos, dirs = model_space(gt15, space)
     return EvalClip(
         clip_id=str(entry["clip_id"]),
         corpus=str(entry["corpus"]),
@@ -118,7 +118,7 @@ def load_eval_clip(
 
 def clip_windows(n_frames: int, cfg: ExperimentConfig) -> np.ndarray:
     """Start frames ``(W,)`` of the dataset's windows (``M + N`` frames, ``cfg.data.stride``)."""
-    return window_starts(n_frames, cfg.data.window_frames, cfg.data.stride)
+    return WindowLayout.from_config(cfg.data).window_starts(n_frames)
 
 
 @torch.no_grad()

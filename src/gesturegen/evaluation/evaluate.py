@@ -40,6 +40,7 @@ from tqdm import tqdm
 
 import gesturegen
 from gesturegen.checkpoint import RunDir
+from gesturegen.config import ExperimentConfig
 from gesturegen.data import dataset as ds
 from gesturegen.errors import UserError
 from gesturegen.evaluation.clips import (
@@ -50,8 +51,7 @@ from gesturegen.evaluation.clips import (
     model_space,
     recognise,
 )
-from gesturegen.evaluation.models import EMBEDDER, RECOGNIZER, load_embedder, load_recognizer
-from gesturegen.labels import load_schema
+from gesturegen.io.prepared import DatasetManifest, read_manifest
 from gesturegen.metrics import (
     BeatScore,
     audio_onsets,
@@ -67,7 +67,10 @@ from gesturegen.metrics import (
     per_group_control,
     pooled_beat_consistency,
 )
-from gesturegen.runtime import atomic_write_json, file_sha1
+from gesturegen.models.builders import EMBEDDER, RECOGNIZER
+from gesturegen.models.loaders import load_embedder, load_recognizer
+from gesturegen.pipeline import GenerationRequest, GesturePipeline
+from gesturegen.runtime import atomic_write_json, file_sha1, portable_path
 
 log = logging.getLogger(__name__)
 
@@ -135,25 +138,28 @@ def select_clips(clips: list[dict], max_clips: int | None) -> list[dict]:
     return out
 
 
-def check_compatible(run_cfg, manifest: dict, data_dir: Path) -> None:
+def check_compatible(run_cfg: ExperimentConfig, manifest: DatasetManifest, data_dir: Path) -> None:
     """Refuse a dataset whose frame rate or window layout differs from the run's config."""
     d = run_cfg.data
     for key, want in (("fps", d.fps), ("seed_frames", d.seed_frames), ("gen_frames", d.gen_frames)):
-        have = manifest.get(key)
-        if have is not None and int(have) != int(want):
+        have = getattr(manifest, key)
+        if int(have) != int(want):
             raise UserError(
                 f"{data_dir / 'manifest.json'}: {key}={have} but the checkpoint "
                 f"was trained with data.{key}={want}"
             )
 
 
-def _speaker(pipe, name: str):
-    return name if name in pipe.speakers else None
-
-
-def _generate(pipe, clip: EvalClip, seed: int):
-    return pipe.generate(
-        clip.audio, clip.sample_rate, clip.words, clip.labels, _speaker(pipe, clip.speaker), seed
+def generation_request(pipe: GesturePipeline, clip: EvalClip, seed: int) -> GenerationRequest:
+    """The request that generates ``clip``: its audio, words, requested labels and speaker
+    (the pipeline's default speaker when the run does not know the clip's)."""
+    return GenerationRequest(
+        audio=clip.audio,
+        sample_rate=clip.sample_rate,
+        words=clip.words,
+        timeline=clip.labels,
+        speaker=clip.speaker if pipe.knows_speaker(clip.speaker) else None,
+        seed=seed,
     )
 
 
@@ -190,8 +196,6 @@ def evaluate(
         UserError: missing checkpoint files (naming the file), an incompatible or incomplete
             dataset, an empty split, unreadable clips.
     """
-    from gesturegen.pipeline import GesturePipeline
-
     run_dir, data_dir = Path(run_dir), Path(data_dir)
     if split not in ("train", "val", "test"):
         raise UserError(f"--split must be train, val or test, got {split!r}")
@@ -199,7 +203,7 @@ def evaluate(
     if not run.root.is_dir():
         raise UserError(f"{run.root}: checkpoint directory not found")
     run.check_files(("generator", EMBEDDER))
-    manifest = ds.load_manifest(data_dir)
+    manifest = read_manifest(data_dir)
     clips = ds.load_clips(data_dir).get(split, [])
     selected = select_clips(clips, max_clips)
     if not selected:
@@ -207,11 +211,12 @@ def evaluate(
     pipe = GesturePipeline.from_checkpoint(run_dir, device=device)
     cfg = pipe.cfg
     check_compatible(cfg, manifest, data_dir)
-    schema = load_schema()
-    n_joints = pipe.normalizer.n_joints
+    schema = pipe.schema
+    space = pipe.motion_space
+    n_joints = space.n_joints
     embedder = load_embedder(run, cfg, n_joints).to(device)
     recognizer = load_recognizer(run, cfg, n_joints)
-    annotated_corpora = {c["name"] for c in manifest["corpora"] if c.get("annotated")}
+    annotated_corpora = {c.name for c in manifest.corpora if c.annotated}
     notes: list[str] = []
     if any(e["corpus"] in annotated_corpora for e in selected) and recognizer is None:
         raise UserError(
@@ -221,11 +226,8 @@ def evaluate(
         )
     if recognizer is not None:
         recognizer.to(device)
-    normalizer = pipe.normalizer
     data_norm = ds.load_normalizer(data_dir)
-    if not (
-        np.allclose(data_norm.mean, normalizer.mean) and np.allclose(data_norm.std, normalizer.std)
-    ):
+    if not (np.allclose(data_norm.mean, space.mean) and np.allclose(data_norm.std, space.std)):
         msg = (
             "the dataset's normaliser differs from the checkpoint's; the checkpoint's is "
             "used for both generated and ground-truth motion"
@@ -243,7 +245,7 @@ def evaluate(
     for e in tqdm(
         selected, desc="evaluate 1/2 ground truth", unit="clip", disable=None if progress else True
     ):
-        clip = load_eval_clip(e, cfg, normalizer, schema)
+        clip = load_eval_clip(e, cfg, space, schema)
         acc[clip.corpus].add_normalisers(clip.gt_positions, fps)
 
     # pass 2: generate, cut into windows, score
@@ -251,11 +253,11 @@ def evaluate(
     for e in tqdm(
         selected, desc="evaluate 2/2 generate", unit="clip", disable=None if progress else True
     ):
-        clip = load_eval_clip(e, cfg, normalizer, schema)
+        clip = load_eval_clip(e, cfg, space, schema)
         a = acc[clip.corpus]
-        result = _generate(pipe, clip, seed)
+        result = pipe.generate(generation_request(pipe, clip, seed))
         t = min(len(result.positions), len(clip.gt_positions))
-        gen_pos, gen_dirs = model_space(result.positions[:t], normalizer)
+        gen_pos, gen_dirs = model_space(result.positions[:t], space)
         gt_pos, gt_dirs = clip.gt_positions[:t], clip.gt_directions[:t]
         a.n_clips += 1
         a.n_frames += t
@@ -407,11 +409,11 @@ def _config_card(
 ) -> dict:
     cfg = run.config()
     return {
-        "checkpoint": str(run.root.resolve()),
+        "checkpoint": str(run.root),
         "checkpoint_sha1": _sha1(run.weights_path("generator")),
         "embedder_sha1": _sha1(run.weights_path(EMBEDDER)),
         "recognizer_sha1": _sha1(run.weights_path(RECOGNIZER)) if has_recognizer else None,
-        "data": str(data_dir.resolve()),
+        "data": str(data_dir),
         "data_manifest_sha1": _sha1(data_dir / "manifest.json"),
         "split": split,
         "seed": seed,
@@ -436,7 +438,14 @@ def _config_card(
 
 
 def write_report(path: str | Path, report: dict) -> None:
-    """Write the report JSON atomically (temporary name in the same folder, then rename)."""
+    """Write the report JSON atomically (temporary name in the same folder, then rename).
+
+    The config card's checkpoint and data paths are written relative to the report's folder.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(path, report)
+    card = dict(report.get("config_card", {}))
+    for key in ("checkpoint", "data"):
+        if card.get(key):
+            card[key] = portable_path(card[key], path.parent)
+    atomic_write_json(path, {**report, "config_card": card} if card else report)

@@ -39,14 +39,15 @@ import gesturegen
 from gesturegen.checkpoint import RunDir
 from gesturegen.data import dataset as ds
 from gesturegen.errors import UserError
-from gesturegen.evaluation.batched import generate_label_variants, segment_frames
 from gesturegen.evaluation.clips import EvalClip, load_eval_clip
 from gesturegen.evaluation.evaluate import check_compatible, select_clips
 from gesturegen.evaluation.report import fmt, markdown_table, to_csv
 from gesturegen.evaluation.variance_stats import TEST_DESCRIPTION, fit_group_effects, mean_ci
-from gesturegen.labels import LabelGroup, load_schema
+from gesturegen.io.prepared import read_manifest
+from gesturegen.labels import LabelGroup
+from gesturegen.pipeline import GenerationRequest, GesturePipeline
 from gesturegen.records import WordTiming
-from gesturegen.runtime import atomic_write_json, atomic_write_text, file_sha1
+from gesturegen.runtime import atomic_write_json, atomic_write_text, file_sha1, portable_path
 
 log = logging.getLogger(__name__)
 
@@ -114,16 +115,16 @@ def interval_bounds(n_frames: int, interval_frames: int, min_frames: int) -> lis
     return out
 
 
-def cut_segments(pipe, clip: EvalClip, interval_s: float) -> list[Segment]:
+def cut_segments(pipe: GesturePipeline, clip: EvalClip, interval_s: float) -> list[Segment]:
     """The intervals of one annotated clip (see the module docstring, step 1)."""
-    d = pipe.cfg.data
-    fps, sr = d.fps, clip.sample_rate
-    bounds = interval_bounds(clip.n_frames, max(1, int(round(interval_s * fps))), d.window_frames)
+    fps, sr = pipe.fps, clip.sample_rate
+    window = pipe.layout.window_frames
+    bounds = interval_bounds(clip.n_frames, max(1, int(round(interval_s * fps))), window)
     out = []
     for k, (a, b) in enumerate(bounds):
         t0, t1 = a / fps, b / fps
         audio = clip.audio[int(round(t0 * sr)) : int(round(t1 * sr))]
-        n = segment_frames(pipe, len(audio), sr)
+        n = pipe.frames_for_samples(len(audio), sr)
         table = clip.labels[:, a : a + n]
         if table.shape[1] < n:
             table = np.concatenate([table, np.repeat(table[:, -1:], n - table.shape[1], 1)], 1)
@@ -184,8 +185,6 @@ def analyze_features(
     Raises:
         UserError: no annotated clip in the split, bad arguments, missing checkpoint files.
     """
-    from gesturegen.pipeline import GesturePipeline
-
     if interval_s <= 0:
         raise UserError(f"--interval-s must be > 0, got {interval_s}")
     if max_values is not None and max_values < 1:
@@ -196,8 +195,8 @@ def analyze_features(
     if out.is_file():
         raise UserError(f"{out}: exists and is not a directory")
     data_dir = Path(data_dir)
-    manifest = ds.load_manifest(data_dir)
-    annotated = {c["name"] for c in manifest["corpora"] if c.get("annotated")}
+    manifest = read_manifest(data_dir)
+    annotated = {c.name for c in manifest.corpora if c.annotated}
     entries = [e for e in ds.load_clips(data_dir).get(split, []) if e["corpus"] in annotated]
     entries = select_clips(entries, max_clips) if entries else []
     if not entries:
@@ -206,46 +205,50 @@ def analyze_features(
         )
     pipe = GesturePipeline.from_checkpoint(run_dir, device=device)
     check_compatible(pipe.cfg, manifest, data_dir)
-    schema = load_schema()
+    schema = pipe.schema
     groups = schema.categorical_groups
 
     # cut all clips first so the bar knows the total
     segments: list[Segment] = []
     speakers: dict[str, str | None] = {}
     for e in entries:
-        clip = load_eval_clip(e, pipe.cfg, pipe.normalizer, schema)
+        clip = load_eval_clip(e, pipe.cfg, pipe.motion_space, schema)
         if clip.labels is None:
             continue
-        speakers[clip.clip_id] = clip.speaker if clip.speaker in pipe.speakers else None
+        speakers[clip.clip_id] = clip.speaker if pipe.knows_speaker(clip.speaker) else None
         segments += cut_segments(pipe, clip, interval_s)
     if not segments:
         raise UserError(
             f"{data_dir}: the annotated clips of split {split!r} are all shorter "
-            f"than one window ({pipe.cfg.data.window_frames} frames)"
+            f"than one window ({pipe.layout.window_frames} frames)"
         )
     plans = [
         [(g, v) for g in groups for v in variant_values(g, s.labels[g.index], max_values)]
         for s in segments
     ]
     total = sum(len(p) + 1 for p in plans)
-    fps = pipe.cfg.data.fps
+    fps = pipe.fps
     rows: list[dict] = []
     with tqdm(
         total=total, desc="analyze-features", unit="gen", disable=None if progress else True
     ) as bar:
         for seg, plan in zip(segments, plans):
-            spk = speakers.get(seg.clip_id)
-            sr = pipe.cfg.data.sample_rate
-            base = generate_label_variants(
-                pipe, seg.audio, sr, seg.words, seg.labels[None], spk, seed
-            )[0]
+            request = GenerationRequest(
+                audio=seg.audio,
+                sample_rate=pipe.sample_rate,
+                words=seg.words,
+                speaker=speakers.get(seg.clip_id),
+                seed=seed,
+            )
+            prepared = pipe.prepare(request)  # audio, words, pretrained features: once
+            base = pipe.generate_variants(prepared, seg.labels[None])[0]
             bar.update(1)
             for lo in range(0, len(plan), batch_size):
                 chunk = plan[lo : lo + batch_size]
                 tables = np.repeat(seg.labels[None], len(chunk), axis=0)
                 for i, (g, v) in enumerate(chunk):
                     tables[i, g.index, :] = v
-                pos = generate_label_variants(pipe, seg.audio, sr, seg.words, tables, spk, seed)
+                pos = pipe.generate_variants(prepared, tables)
                 for (g, v), p in zip(chunk, pos):
                     rows.append(
                         {
@@ -264,9 +267,9 @@ def analyze_features(
     result = summarise(rows, groups)
     run = RunDir(run_dir)
     card = {
-        "checkpoint": str(run.root.resolve()),
+        "checkpoint": portable_path(run.root, out_dir),
         "checkpoint_sha1": file_sha1(run.weights_path("generator")),
-        "data": str(data_dir.resolve()),
+        "data": portable_path(data_dir, out_dir),
         "data_manifest_sha1": file_sha1(data_dir / "manifest.json"),
         "split": split,
         "seed": seed,

@@ -21,6 +21,7 @@ folder are kept.
 from __future__ import annotations
 
 import logging
+import os
 import shutil
 from collections.abc import Sequence
 from pathlib import Path
@@ -29,8 +30,8 @@ from gesturegen.checkpoint import RunDir
 from gesturegen.config import load_config
 from gesturegen.errors import UserError
 from gesturegen.evaluation.evaluate import evaluate, write_report
-from gesturegen.evaluation.models import EMBEDDER, RECOGNIZER
 from gesturegen.evaluation.report import comparison_table, csv_rows, to_csv
+from gesturegen.models.builders import EMBEDDER, RECOGNIZER
 from gesturegen.runtime import atomic_write_json, atomic_write_text
 
 log = logging.getLogger(__name__)
@@ -69,7 +70,8 @@ def _seed_variant(shared: RunDir, run: RunDir) -> None:
     for stage, info in shared.meta().get("stages", {}).items():
         if stage in SHARED_STAGES:
             stages.setdefault(stage, info)
-    meta["shared_stages_from"] = str(shared.root.resolve())
+    # relative to the variant folder, so that the ablation folder can be moved as a whole
+    meta["shared_stages_from"] = os.path.relpath(shared.root, run.root)
     atomic_write_json(run.root / "meta.json", meta)
 
 
@@ -160,7 +162,7 @@ def run_ablation(
     md = (
         f"# Ablation\n\nsplit {split}, evaluation seed {seed}, training seed "
         f"{base.train.seed}, generator budget: {base.train.generator.epochs} epochs"
-        f"{_budget_note(base)}; codec, aPN and embedder shared ({out / SHARED_DIR}); "
+        f"{_budget_note(base)}; codec, aPN and embedder shared (`{SHARED_DIR}/`); "
         f"embedder sha1 {card.get('embedder_sha1')}\n\n{table}\n"
     )
     csv_path, md_path = out / "ablation.csv", out / "ablation.md"

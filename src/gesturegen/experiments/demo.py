@@ -10,24 +10,18 @@ import json
 import logging
 import time
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
 from gesturegen import __version__
-from gesturegen.config import ExperimentConfig, load_config
+from gesturegen.config import ExperimentConfig, load_config, packaged_config_path
 from gesturegen.io.corpus_folder import read_clip, read_splits
-from gesturegen.labels import load_schema
+from gesturegen.labels import rasterise
 from gesturegen.runtime import atomic_write_text
-from gesturegen.skeleton import LEFT_WRIST, RIGHT_WRIST
+from gesturegen.skeleton import LEFT_WRIST, RIGHT_WRIST, resample
 
 log = logging.getLogger(__name__)
-
-
-def packaged_config(name: str = "tiny") -> Path:
-    """Path of a config shipped inside the package (a copy of ``configs/<name>.yaml``)."""
-    return Path(str(resources.files("gesturegen").joinpath(f"resources/configs/{name}.yaml")))
 
 
 @dataclass
@@ -78,18 +72,22 @@ def run_demo(
     from gesturegen.data.prepare import prepare_dataset
     from gesturegen.io.motion_file import save_motion_npz
     from gesturegen.io.timeline import load_timeline
-    from gesturegen.pipeline import GesturePipeline
+    from gesturegen.pipeline import GenerationRequest, GesturePipeline
+    from gesturegen.render import render_motion_file
     from gesturegen.training.run import train
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rep = DemoReport(out)
-    cfg: ExperimentConfig = load_config(cfg_path or packaged_config("tiny"), list(overrides))
+    cfg: ExperimentConfig = load_config(cfg_path or packaged_config_path("tiny"), list(overrides))
     sizes = dict(annotated_clips=6, unannotated_clips=12, seconds=12.0) if quick else {}
 
     t = time.perf_counter()
     summary = synthesize_corpora(out / "corpus", seed=cfg.train.seed, **sizes)
     rep.timings["synth"] = time.perf_counter() - t
+    summary["out_dir"] = Path(summary["out_dir"]).relative_to(out).as_posix()  # as in README
+    for c in summary["corpora"].values():
+        c["path"] = Path(c["path"]).relative_to(out).as_posix()
     rep.numbers["corpus"] = summary
     log.info("[1/6] synthetic corpora in %s (%.1f s)", out / "corpus", rep.timings["synth"])
 
@@ -118,13 +116,10 @@ def run_demo(
     clip_dir, info = _pick_clip(out / "corpus" / "saga", ("left", "right", "church", "roof"))
     clip = info["clip"]
     audio, sr = clip.audio, clip.sample_rate
-    schema = load_schema()
     gen_dir = out / "generated"
     gen_dir.mkdir(exist_ok=True)
-    n_frames = pipe.n_frames_for(len(audio) / sr)
-    original = schema.intervals_to_frames(clip.labels or [], n_frames, pipe.fps)
-
-    from gesturegen.skeleton import resample
+    n_frames = pipe.frames_for_samples(len(audio), sr)
+    original = rasterise(clip.labels or [], clip.words, n_frames, pipe.fps, pipe.schema)
 
     gt = resample(clip.positions, clip.fps, pipe.fps)[:n_frames]
     save_motion_npz(
@@ -139,7 +134,8 @@ def run_demo(
     results_motion = {}
     for name, labels in runs.items():
         t0 = time.perf_counter()
-        res = pipe.generate(audio, sr, clip.words, labels, clip.speaker, seed=0)
+        request = GenerationRequest(audio, sr, clip.words, labels, clip.speaker, seed=0)
+        res = pipe.generate(request)
         dt = time.perf_counter() - t0
         path = gen_dir / f"{name}.npz"
         save_motion_npz(
@@ -171,14 +167,15 @@ def run_demo(
     for name, other, desc in videos:
         mp4 = out / "videos" / f"{name}.mp4"
         mp4.parent.mkdir(exist_ok=True)
-        _render(
+        video = render_motion_file(
             gen_dir / f"{name}.npz",
-            gen_dir / f"{other}.npz",
-            clip_dir / "audio.wav",
             mp4,
-            name,
-            other,
+            audio=clip_dir / "audio.wav",
+            compare=gen_dir / f"{other}.npz",
+            title=name,
+            compare_title=other,
         )
+        log.info("  %s: %d frames at %g fps", video.path, video.n_frames, video.fps)
         rep.files.append((str(mp4), desc))
     rep.timings["render"] = time.perf_counter() - t
     log.info("[5/6] rendered %d videos (%.1f s)", len(videos), rep.timings["render"])
@@ -317,32 +314,6 @@ def _steering_numbers(results, timelines, clip, fps) -> dict:
         )
         out[name] = row
     return out
-
-
-def _render(motion: Path, compare: Path, audio: Path, mp4: Path, title: str, other: str) -> None:
-    import argparse
-
-    from gesturegen.commands import render
-
-    parser = argparse.ArgumentParser()
-    render.add_arguments(parser)
-    render.run(
-        parser.parse_args(
-            [
-                str(motion),
-                "--compare",
-                str(compare),
-                "--audio",
-                str(audio),
-                "--out",
-                str(mp4),
-                "--title",
-                title,
-                "--compare-title",
-                other,
-            ]
-        )
-    )
 
 
 def _write_readme(rep: DemoReport, clip_id: str, timelines: dict[str, Path]) -> None:

@@ -1,4 +1,4 @@
-"""Label timelines: the user's steering input of ``generate --labels`` (architecture §5).
+"""Label timelines: parsing the steering input of ``generate --labels`` (architecture §5).
 
 A timeline is JSON or YAML::
 
@@ -8,12 +8,16 @@ A timeline is JSON or YAML::
                     "labels": {"hand_shape_right": "C", "extent_right": "LARGE"}}],
      "defaults":  {"phrase_right": "iconic"}}
 
-or an ELAN ``.eaf`` with SaGA tier names (``R.G.Right.Phase``, ``R.G.Left.Phrase``,
+or an ELAN ``.eaf``: with SaGA tier names, resolved exactly as ``gesturegen import saga`` does
+(:mod:`gesturegen.io.saga_tiers`: ``R.G.Right.Phase``, ``R.G.Left Phrase``,
 ``R.G.Right.HandShapeShape``, ``R.G.Right.WristDistance``, ``R.G.Right.Extent``,
-``R.G.Right.Practice``, ...) or tiers named after our groups (``phase_right``, ``Spoken Entity``).
+``R.G.Right.Practice``, ... in dotted or spaced spelling), or with tiers named after our groups
+(``phase_right``, ``Spoken Entity``).
 
-Semantics of :meth:`Timeline.to_frames` (per frame ``k`` at time ``k / fps``, spans ``[start,
-end)``):
+This module only parses: :func:`load_timeline` validates a file into a
+:class:`~gesturegen.records.Timeline` record (values encoded by the schema), and
+:func:`gesturegen.labels.rasterise` turns that into the per-frame table, with the rules
+``prepare`` uses for training. What a timeline means:
 
 * A group never mentioned (in ``defaults``, any interval, any word entry, or as an ELAN tier) is
   unannotated: ``-1`` in every frame, so the model gestures freely there.
@@ -22,12 +26,13 @@ end)``):
 * A word entry covers ``[start - pad_before, end + pad_after)`` of the ``occurrence``-th
   (1-based) occurrence of its word in the transcript; a word of several tokens (``"town hall"``)
   matches consecutive transcript words. Matching ignores case and punctuation.
-* A span shorter than a frame still labels the frame nearest to its midpoint.
-* ``entity_occurrence`` follows the explicit values when the timeline gives any. Otherwise it is
-  derived: the schema's occurrence ramp (rise before, 1 during, fall after) around every run of
-  frames where a source group (spoken entity/position, gesture position left/right) holds a
-  class; ``0`` when source groups are annotated but empty; ``-1`` when no source group is
-  annotated, since the timeline then says nothing about entities.
+* ``entity_occurrence`` follows the explicit values when the timeline gives any; otherwise it is
+  derived from the source groups (see :func:`~gesturegen.labels.rasterise`).
+
+SaGA label tiers are lenient as in ``import saga``: a value the schema does not know is dropped
+(logged). SaGA semantic-feature tiers (``R.S.Semantic Feature``, ``R.G.Left Semantic``) hold
+feature types, not labels; ``import saga`` derives entity and position labels from them with
+the words and lexicons, which a timeline does not do, so they are reported and not used.
 
 Group and value names go through the schema: SaGA names, English glosses and known variants.
 Errors name the file and entry, e.g. ``timeline.json: intervals[2].labels.phase_right: unknown
@@ -38,17 +43,14 @@ from __future__ import annotations
 
 import json
 import logging
-import re
-from collections import Counter
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import yaml
 
 from gesturegen.errors import UserError
-from gesturegen.io.word_timings import normalize
+from gesturegen.io.saga_tiers import label_tier, open_eaf, resolve_tiers
 from gesturegen.labels import (
     OCCURRENCE,
     UNANNOTATED,
@@ -56,133 +58,16 @@ from gesturegen.labels import (
     LabelSchema,
     canonical_string,
     load_schema,
-    occurrence_ramp,
 )
-from gesturegen.records import WordTiming
+from gesturegen.records import Timeline, TimelineSpan, WordEntry, WordTiming
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Timeline", "TimelineSpan", "WordEntry", "load_timeline", "explain_table"]
+__all__ = ["load_timeline", "explain_table"]
 
 _TOP_KEYS = ("intervals", "words", "defaults")
 _INTERVAL_KEYS = ("start", "end", "labels")
 _WORD_KEYS = ("word", "occurrence", "labels", "pad_before", "pad_after")
-
-
-@dataclass(frozen=True)
-class TimelineSpan:
-    """One labelled time span of one group (value already encoded by the schema)."""
-
-    group: str
-    value: float
-    start: float
-    end: float
-    where: str  # e.g. "intervals[2].labels.phase_right"
-
-
-@dataclass(frozen=True)
-class WordEntry:
-    """Labels bound to the ``occurrence``-th occurrence of ``word`` in the transcript."""
-
-    word: str
-    occurrence: int
-    labels: tuple[tuple[str, float], ...]  # (group name, encoded value)
-    pad_before: float
-    pad_after: float
-    where: str  # e.g. "words[0]"
-
-
-@dataclass(frozen=True)
-class Timeline:
-    """A validated label timeline; :meth:`to_frames` turns it into the model's label array."""
-
-    source: str
-    intervals: tuple[TimelineSpan, ...] = ()
-    words: tuple[WordEntry, ...] = ()
-    defaults: tuple[tuple[str, float], ...] = ()
-    annotated: frozenset[str] = field(default_factory=frozenset)  # group names mentioned
-
-    @property
-    def groups(self) -> tuple[str, ...]:
-        """Names of the annotated groups, in schema order."""
-        schema = load_schema()
-        return tuple(n for n in schema.names if n in self.annotated)
-
-    def to_frames(
-        self,
-        words: Sequence[WordTiming],
-        n_frames: int,
-        fps: float,
-        schema: LabelSchema | None = None,
-    ) -> np.ndarray:
-        """The per-frame label array ``(G, T)`` float32 (``-1`` unannotated, ``0`` none, ids).
-
-        Args:
-            words: the transcript with times (word entries are looked up in it).
-            n_frames: ``T``.
-            fps: frame rate; frame ``k`` is at ``k / fps`` seconds.
-            schema: the label schema (default: the packaged one).
-
-        Raises:
-            UserError: a word entry whose word (occurrence) is not in the transcript.
-        """
-        schema = schema or load_schema()
-        out = np.full((schema.n_groups, n_frames), UNANNOTATED, np.float32)
-        times = np.arange(n_frames) / fps
-        for name in self.annotated:
-            out[schema.group(name).index] = 0.0
-        for name, value in self.defaults:
-            out[schema.group(name).index] = value
-        for span in self.intervals:
-            out[schema.group(span.group).index, _span_mask(times, span.start, span.end)] = (
-                span.value
-            )
-        keys = [_match_key(w.word) for w in words]
-        for entry in self.words:
-            start, end = self._find_word(entry, words, keys)
-            mask = _span_mask(times, start - entry.pad_before, end + entry.pad_after)
-            for name, value in entry.labels:
-                out[schema.group(name).index, mask] = value
-        if OCCURRENCE not in self.annotated:
-            out[schema.group(OCCURRENCE).index] = _derived_occurrence(out, fps, schema)
-        return out
-
-    def _find_word(
-        self, entry: WordEntry, words: Sequence[WordTiming], keys: list[str]
-    ) -> tuple[float, float]:
-        target = [_match_key(t) for t in entry.word.split()]
-        target = [t for t in target if t] or [_match_key(entry.word)]
-        n = len(target)
-        hits = [i for i in range(len(keys) - n + 1) if keys[i : i + n] == target]
-        if len(hits) < entry.occurrence:
-            found = f"it occurs {len(hits)} time(s)" if hits else "it does not occur"
-            raise UserError(
-                f"{self.source}: {entry.where}: word {entry.word!r} (occurrence "
-                f"{entry.occurrence}) not found in the transcript ({found})"
-            )
-        i = hits[entry.occurrence - 1]
-        return words[i].start, words[i + n - 1].end
-
-
-def _match_key(word: str) -> str:
-    return re.sub(r"[\W_]+", "", normalize(word).casefold())
-
-
-def _span_mask(times: np.ndarray, start: float, end: float) -> np.ndarray:
-    mask = (times >= start) & (times < end)
-    if not mask.any() and len(times) and end > start and start <= times[-1] and end >= 0:
-        mask[int(np.argmin(np.abs(times - 0.5 * (start + end))))] = True
-    return mask
-
-
-def _derived_occurrence(frames: np.ndarray, fps: float, schema: LabelSchema) -> np.ndarray:
-    rows = [frames[schema.group(n).index] for n in schema.occurrence_sources]
-    if all((r == UNANNOTATED).all() for r in rows):
-        return np.full(frames.shape[1], UNANNOTATED, np.float32)
-    active = np.any([r > 0 for r in rows], axis=0)
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], active.astype(np.int8), [0]])))
-    spans = [(on / fps, off / fps) for on, off in edges.reshape(-1, 2)]
-    return occurrence_ramp(spans, frames.shape[1], fps, schema.rise_s, schema.fall_s)
 
 
 # ----------------------------------------------------------------------------- loading
@@ -203,6 +88,10 @@ def _label_error(exc: LabelError, group: str) -> str:
     msg = str(exc)
     prefix = f"{group}: "
     return msg[len(prefix) :] if msg.startswith(prefix) else msg
+
+
+def _in_schema_order(schema: LabelSchema, names: set[str]) -> tuple[str, ...]:
+    return tuple(n for n in schema.names if n in names)
 
 
 class _Parser:
@@ -300,7 +189,7 @@ class _Parser:
             intervals=tuple(spans),
             words=tuple(entries),
             defaults=defaults,
-            annotated=frozenset(self.annotated),
+            groups=_in_schema_order(self.schema, self.annotated),
         )
 
 
@@ -347,80 +236,71 @@ def load_timeline(path: str | Path, schema: LabelSchema | None = None) -> Timeli
 
 # ----------------------------------------------------------------------------- ELAN
 
-_SAGA_HAND_TIERS = {
-    "phase": "phase",
-    "phrase": "phrase",
-    "handshapeshape": "hand_shape",
-    "handshape": "hand_shape",
-    "wristdistance": "wrist_distance",
-    "extent": "extent",
-    "practice": "practice",
-}
-_SAGA_TIER = re.compile(r"^r\.g\.(left|right)\.([a-z]+)$")
-_SEMANTIC_TIER = re.compile(r"^r\.s\.(semantic|sematic)feature$")
-
-
-def _tier_group(schema: LabelSchema, tier: str) -> tuple[str | None, bool]:
-    """(group name, lenient) for an ELAN tier; lenient SaGA tiers map unknown values to 0."""
-    key = re.sub(r"\s+", "", tier).casefold()
-    m = _SAGA_TIER.match(key)
-    if m and m.group(2) in _SAGA_HAND_TIERS:
-        return f"{_SAGA_HAND_TIERS[m.group(2)]}_{m.group(1)}", True
-    if _SEMANTIC_TIER.match(key):
-        return "spoken_entity", True
-    try:
-        return _resolve_group(schema, tier), False
-    except LabelError:
-        return None, False
-
 
 def _load_eaf(path: Path, schema: LabelSchema) -> Timeline:
-    try:
-        import pympi
-    except ImportError:  # pragma: no cover - pympi-ling is a dependency
-        raise UserError(f"{path}: reading ELAN files needs pympi-ling") from None
-    try:
-        eaf = pympi.Elan.Eaf(str(path))
-    except Exception as exc:  # pympi raises ParseError, KeyError, ... on bad XML
-        raise UserError(f"{path}: not a readable ELAN file ({exc})") from None
+    """An ELAN file -> timeline: SaGA label tiers as ``import saga`` reads them, group tiers."""
+    eaf = open_eaf(path)
+    names = list(eaf.get_tier_names())
+    saga = resolve_tiers(names)
+    saga_label_tiers = {tier: group for group, tier in saga.labels.items()}
     spans: list[TimelineSpan] = []
     annotated: set[str] = set()
     ignored = []
-    for tier in eaf.get_tier_names():
-        group, lenient = _tier_group(schema, tier)
-        if group is None:
-            ignored.append(tier)
-            continue
-        unknown: Counter[str] = Counter()
-        tier_spans = []
-        for k, ann in enumerate(eaf.get_annotation_data_for_tier(tier)):
-            start, end, value = ann[0] / 1000.0, ann[1] / 1000.0, str(ann[2])
-            where = f"tier {tier!r} annotation {k + 1}"
-            try:
-                encoded = schema.encode(group, value)
-            except (LabelError, ValueError) as exc:
-                if not lenient:
-                    raise UserError(f"{path}: {where}: {_label_error(exc, group)}") from None
-                unknown[value.strip()] += 1
-                encoded = 0.0
-            if end > start:
-                tier_spans.append(TimelineSpan(group, float(encoded), start, end, where))
-        if group == "spoken_entity" and not any(s.value > 0 for s in tier_spans):
-            ignored.append(tier)  # SaGA semantic features without entity names
-            continue
-        if unknown:
+    for tier in names:  # file order: a later tier of the same group wins where they overlap
+        if tier in saga_label_tiers:
+            group = saga_label_tiers[tier]
+            intervals, unknown = label_tier(eaf, tier, group, schema)
+            where = f"tier {tier!r}"
+            spans += [
+                TimelineSpan(group, schema.encode(group, iv.value), iv.start, iv.end, where)
+                for iv in intervals
+            ]
+            if unknown:
+                log.warning(
+                    "%s: tier %r: %d value(s) not in the schema dropped: %s",
+                    path,
+                    tier,
+                    sum(unknown.values()),
+                    ", ".join(sorted(unknown)[:8]),
+                )
+        elif tier in saga.semantic:
             log.warning(
-                "%s: tier %r: %d value(s) not in the schema set to none: %s",
+                "%s: SaGA semantic-feature tier %r not used: entity and position labels are "
+                "derived from it only by `gesturegen import saga` (words + lexicons)",
                 path,
                 tier,
-                sum(unknown.values()),
-                ", ".join(sorted(unknown)[:8]),
             )
-        spans += tier_spans
+            continue
+        else:
+            try:
+                group = _resolve_group(schema, tier)
+            except LabelError:
+                ignored.append(tier)
+                continue
+            spans += _group_tier(eaf, path, tier, group, schema)
         annotated.add(group)
     if ignored:
         log.info("%s: ignored ELAN tiers without a label group: %s", path, ", ".join(ignored))
-    return Timeline(source=str(path), intervals=tuple(spans), annotated=frozenset(annotated))
+    return Timeline(
+        source=str(path), intervals=tuple(spans), groups=_in_schema_order(schema, annotated)
+    )
+
+
+def _group_tier(eaf, path: Path, tier: str, group: str, schema: LabelSchema) -> list[TimelineSpan]:
+    """A tier named after a group: every value must be known to the schema."""
+    out = []
+    for k, ann in enumerate(eaf.get_annotation_data_for_tier(tier)):
+        if ann[0] is None or ann[1] is None:
+            continue  # not time-aligned
+        start, end, value = ann[0] / 1000.0, ann[1] / 1000.0, str(ann[2] or "")
+        where = f"tier {tier!r} annotation {k + 1}"
+        try:
+            encoded = schema.encode(group, value)
+        except (LabelError, ValueError) as exc:
+            raise UserError(f"{path}: {where}: {_label_error(exc, group)}") from None
+        if end > start:
+            out.append(TimelineSpan(group, float(encoded), start, end, where))
+    return out
 
 
 # ----------------------------------------------------------------------------- explain
@@ -453,7 +333,7 @@ def explain_table(
     """The per-frame label table the model receives, as text (``generate --explain``).
 
     Args:
-        frames: ``(G, T)`` label array from :meth:`Timeline.to_frames`.
+        frames: ``(G, T)`` label table from :func:`gesturegen.labels.rasterise`.
         fps: frame rate.
         words: transcript, to show the word spoken at each frame.
         every_frame: one row per frame; otherwise one row per change of word or labels

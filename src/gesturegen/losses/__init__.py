@@ -6,7 +6,6 @@ from gesturegen.losses.adversarial import (
     wgan_div_penalty,
 )
 from gesturegen.losses.contrastive import supervised_contrastive_loss
-from gesturegen.losses.kl import gaussian_kl
 from gesturegen.losses.labels import label_prediction_loss
 from gesturegen.losses.reconstruction import (
     acceleration_loss,
@@ -17,6 +16,7 @@ from gesturegen.losses.reconstruction import (
     spectral_loss,
     velocity_loss,
 )
+from gesturegen.modules.gaussian import gaussian_kl  # the KL term of every Gaussian code
 
 __all__ = [
     "acceleration_loss",

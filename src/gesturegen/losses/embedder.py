@@ -5,8 +5,8 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from gesturegen.losses.kl import gaussian_kl
 from gesturegen.models.motion_embedder import EmbedderOutput
+from gesturegen.modules.gaussian import gaussian_kl
 
 
 def embedder_loss(
@@ -19,7 +19,7 @@ def embedder_loss(
 
     The reconstruction term is the mean L1 error over all ``M + N`` frames, joints and axes
     (``huber_delta > 0``: the Huber loss ``smooth_l1(x / d, y / d) * d`` instead). The KL is
-    :func:`gesturegen.losses.kl.gaussian_kl` (mean over batch and latent dims).
+    :func:`gesturegen.modules.gaussian.gaussian_kl` (mean over batch and latent dims).
 
     Args:
         out: embedder output, ``recon (B, M + N, J, 3)``, ``mu`` and ``logvar (B, latent)``.

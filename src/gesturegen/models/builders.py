@@ -6,101 +6,54 @@ manifest, vocabularies, label schema), so nothing below types a dimension litera
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 from torch import nn
 
 from gesturegen.config import ExperimentConfig
-from gesturegen.labels import LabelGroup, load_schema
+from gesturegen.dims import ModelDims
+from gesturegen.labels import LabelSchema
 from gesturegen.models.aligner import TemporalAligner
-from gesturegen.models.apn import LabelPredictor
+from gesturegen.models.apn import LabelPredictor, categorical_class_counts
+from gesturegen.models.apn_summary import LabelPredictorSummary
 from gesturegen.models.audio_codec import AudioCodec
 from gesturegen.models.backbone import GRUTransformer
-from gesturegen.models.critic import MotionCritic
-from gesturegen.models.generator import (
-    GestureGenerator,
-    LabelPredictorSummary,
-    SeedPoseEncoder,
-    fusion_dims,
+from gesturegen.models.conditioning import (
+    APN,
+    AUDIO_CODEC,
+    LABELS,
+    ONSETS,
+    SEED,
+    SPEAKER,
+    SPEECH,
+    TEXT,
+    APNCondition,
+    AudioCodecCondition,
+    Condition,
+    ConditionFuser,
+    LabelCondition,
+    OnsetCondition,
+    SeedPoseCondition,
+    SpeakerCondition,
+    SpeechCondition,
+    TextCondition,
 )
+from gesturegen.models.critic import MotionCritic
+from gesturegen.models.generator import GestureGenerator
 from gesturegen.models.label_encoder import LabelEncoder
+from gesturegen.models.label_recognizer import LabelRecognizer
 from gesturegen.models.motion_codec import MotionCodec
+from gesturegen.models.motion_embedder import MotionEmbedder
 from gesturegen.models.onset_encoder import OnsetEncoder
+from gesturegen.models.seed_encoder import SeedPoseEncoder
 from gesturegen.models.speaker import SpeakerDecision, SpeakerEncoder
 from gesturegen.models.speech_encoder import FrameProjection, SpeechEncoder
 from gesturegen.models.text_encoder import TextEncoder
-from gesturegen.skeleton import UPPER_BODY
+from gesturegen.modules.activations import ActivationFactory, StableMish
 
-
-def _schema_groups() -> tuple[LabelGroup, ...]:
-    return load_schema().groups
-
-
-@dataclass(frozen=True)
-class ModelDims:
-    """Data-derived sizes every builder needs.
-
-    Attributes:
-        n_joints: joints J of the skeleton.
-        window_frames: T = M + N frames of a training window.
-        seed_frames: M seed frames.
-        audio_feature_dim: F channels of the frame-aligned audio features.
-        audio_frames_per_frame: r audio feature frames per motion frame.
-        sample_rate: audio sample rate (Hz).
-        fps: motion frame rate.
-        vocab_size: word ids (0 pad, 1 unknown, then words).
-        n_speakers: speaker ids (0 unknown/default).
-        label_groups: label groups in row order of the label array (the schema's).
-        text_feature_dim: width of cached pretrained word vectors (0 = none).
-        speech_feature_dim: width of cached pretrained speech features (0 = none).
-    """
-
-    n_joints: int
-    window_frames: int
-    seed_frames: int
-    audio_feature_dim: int
-    audio_frames_per_frame: int
-    sample_rate: int
-    fps: int
-    vocab_size: int
-    n_speakers: int
-    label_groups: tuple[LabelGroup, ...] = field(default_factory=_schema_groups)
-    text_feature_dim: int = 0
-    speech_feature_dim: int = 0
-
-    @classmethod
-    def from_config(
-        cls,
-        cfg: ExperimentConfig,
-        *,
-        audio_feature_dim: int,
-        vocab_size: int,
-        n_speakers: int,
-        text_feature_dim: int = 0,
-        speech_feature_dim: int = 0,
-        n_joints: int = UPPER_BODY.n_joints,
-        label_groups: tuple[LabelGroup, ...] | None = None,
-    ) -> ModelDims:
-        """Dims from the data section of ``cfg`` plus the sizes a prepared dataset records."""
-        return cls(
-            n_joints=n_joints,
-            window_frames=cfg.data.window_frames,
-            seed_frames=cfg.data.seed_frames,
-            audio_feature_dim=audio_feature_dim,
-            audio_frames_per_frame=cfg.data.audio_frames_per_motion_frame,
-            sample_rate=cfg.data.sample_rate,
-            fps=cfg.data.fps,
-            vocab_size=vocab_size,
-            n_speakers=n_speakers,
-            label_groups=_schema_groups() if label_groups is None else tuple(label_groups),
-            text_feature_dim=text_feature_dim,
-            speech_feature_dim=speech_feature_dim,
-        )
-
-    @property
-    def label_class_counts(self) -> tuple[int, ...]:
-        """``C_g + 1`` for every categorical group, in row order."""
-        return tuple(g.n_classes + 1 for g in self.label_groups if g.categorical)
+CRITIC_ACTIVATION_FACTORIES: dict[str, ActivationFactory] = {
+    "stable_mish": StableMish,
+    "mish": nn.Mish,
+}
+"""``critic.activation`` (one of ``config.CRITIC_ACTIVATIONS``) -> the activation factory."""
 
 
 def build_codec(cfg: ExperimentConfig, dims: ModelDims) -> MotionCodec:
@@ -149,56 +102,12 @@ def build_generator(
     Raises:
         ValueError: a switched-on path lacks its frozen module, or inconsistent sizes.
     """
-    m = cfg.generator
-    p = m.dropout
-    if m.use_apn and apn is None:
-        raise ValueError("generator.use_apn is on but no label predictor was given")
-    if m.use_audio_codec and audio_codec is None:
-        raise ValueError("generator.use_audio_codec is on but no audio codec was given")
-    if m.use_apn and dims.seed_frames % codec.window:
-        raise ValueError(
-            f"seed_frames ({dims.seed_frames}) must be a multiple of the codec window "
-            f"({codec.window}) for the label predictor path"
-        )
     if codec.n_joints != dims.n_joints:
         raise ValueError(f"codec has {codec.n_joints} joints, the data {dims.n_joints}")
-    seed_encoder = SeedPoseEncoder(dims.n_joints, m.hidden, m.seed_dim, p)
-    onset_encoder = OnsetEncoder(
-        dims.audio_feature_dim,
-        dims.audio_frames_per_frame,
-        m.onset_dim,
-        m.onset_channels,
-        m.onset_kernel,
-        p,
-    )
-    audio_projection = None
-    if m.use_audio_codec:
-        audio_projection = FrameProjection(audio_codec.out_dim, m.audio_codec_dim, p)
-    speech_encoder = None
-    if dims.speech_feature_dim > 0:
-        speech_encoder = SpeechEncoder(dims.speech_feature_dim, m.speech_dim, p)
-    text_encoder = TextEncoder(dims.vocab_size, m.text_dim, p, dims.text_feature_dim)
-    speaker_encoder = SpeakerEncoder(dims.n_speakers, m.speaker_dim, p)
-    label_encoder = None
-    if m.use_labels:
-        label_encoder = LabelEncoder(
-            dims.label_groups, m.label_group_dim, m.label_dim, p, m.label_drop_prob
-        )
-    label_summary = None
-    if m.use_apn:
-        label_summary = LabelPredictorSummary(apn.prob_dim, m.apn_dim, p)
-    fused_dim, skip_dim = fusion_dims(
-        seed_encoder,
-        onset_encoder,
-        text_encoder,
-        speaker_encoder,
-        label_encoder,
-        label_summary,
-        audio_projection,
-        speech_encoder,
-    )
+    conditions = build_conditions(cfg, dims, codec, apn, audio_codec)
+    m, p = cfg.generator, cfg.generator.dropout
     backbone = GRUTransformer(
-        in_dim=fused_dim,
+        in_dim=conditions.fused_dim,
         hidden=m.hidden,
         n_heads=m.heads,
         first_transformer_layers=m.first_transformer_layers,
@@ -207,7 +116,7 @@ def build_generator(
         gru_layers=m.gru_layers,
         ff_dim=m.ff_mult * m.hidden,
         dropout=p,
-        skip_dim=skip_dim,
+        skip_dim=conditions.skip_dim,
     )
     aligner = TemporalAligner(
         in_dim=m.hidden,
@@ -220,32 +129,80 @@ def build_generator(
         dropout=p,
     )
     speaker_decision = SpeakerDecision(dims.n_joints, m.speaker_channels, m.speaker_proj_dim, p)
-    return GestureGenerator(
-        seed_encoder=seed_encoder,
-        onset_encoder=onset_encoder,
-        text_encoder=text_encoder,
-        speaker_encoder=speaker_encoder,
-        backbone=backbone,
-        aligner=aligner,
-        speaker_decision=speaker_decision,
-        codec=codec,
-        label_encoder=label_encoder,
-        apn=apn if m.use_apn else None,
-        label_summary=label_summary,
-        audio_codec=audio_codec if m.use_audio_codec else None,
-        audio_projection=audio_projection,
-        speech_encoder=speech_encoder,
+    return GestureGenerator(conditions, backbone, aligner, codec, speaker_decision)
+
+
+def build_conditions(
+    cfg: ExperimentConfig,
+    dims: ModelDims,
+    codec: MotionCodec,
+    apn: LabelPredictor | None = None,
+    audio_codec: AudioCodec | None = None,
+) -> ConditionFuser:
+    """The generator's named conditions, in the paper's fusion order.
+
+    An ablation drops a key: no ``audio_codec`` unless ``generator.use_audio_codec``, no
+    ``speech`` without pretrained speech features in the data, no ``labels`` unless
+    ``generator.use_labels``, no ``apn`` unless ``generator.use_apn``. ``apn`` and
+    ``audio_codec`` are used iff their switch is on; a module passed for a switched-off path is
+    not referenced.
+
+    Raises:
+        ValueError: a switched-on path lacks its frozen module, or the seed is not a whole
+            number of codec windows for the aPN.
+    """
+    m, p = cfg.generator, cfg.generator.dropout
+    if m.use_apn and apn is None:
+        raise ValueError("generator.use_apn is on but no label predictor was given")
+    if m.use_audio_codec and audio_codec is None:
+        raise ValueError("generator.use_audio_codec is on but no audio codec was given")
+    if m.use_apn and dims.seed_frames % codec.window:
+        raise ValueError(
+            f"seed_frames ({dims.seed_frames}) must be a multiple of the codec window "
+            f"({codec.window}) for the label predictor path"
+        )
+    conditions: dict[str, Condition] = {
+        SEED: SeedPoseCondition(SeedPoseEncoder(dims.n_joints, m.hidden, m.seed_dim, p)),
+        ONSETS: OnsetCondition(
+            OnsetEncoder(
+                dims.audio_feature_dim,
+                dims.audio_frames_per_frame,
+                m.onset_dim,
+                m.onset_channels,
+                m.onset_kernel,
+                p,
+            )
+        ),
+    }
+    if m.use_audio_codec:
+        projection = FrameProjection(audio_codec.out_dim, m.audio_codec_dim, p)
+        conditions[AUDIO_CODEC] = AudioCodecCondition(audio_codec, projection)
+    if dims.speech_feature_dim > 0:
+        conditions[SPEECH] = SpeechCondition(
+            SpeechEncoder(dims.speech_feature_dim, m.speech_dim, p)
+        )
+    conditions[TEXT] = TextCondition(
+        TextEncoder(dims.vocab_size, m.text_dim, p, dims.text_feature_dim)
     )
+    conditions[SPEAKER] = SpeakerCondition(SpeakerEncoder(dims.n_speakers, m.speaker_dim, p))
+    if m.use_labels:
+        conditions[LABELS] = LabelCondition(
+            LabelEncoder(dims.label_groups, m.label_group_dim, m.label_dim, p, m.label_drop_prob)
+        )
+    if m.use_apn:
+        summary = LabelPredictorSummary(apn.prob_dim, m.apn_dim, p)
+        conditions[APN] = APNCondition(codec, apn, summary)
+    return ConditionFuser(conditions)
 
 
 def build_critic(cfg: ExperimentConfig, dims: ModelDims) -> MotionCritic:
     """The WGAN-div critic for the generator stage.
 
     Conditions (see ``GestureGenerator.critic_conditions``): audio = folded audio features
-    ``(B, T, r * F)``; text = the generator's per-frame text features ``(B, T,
-    generator.text_dim)``, detached; labels = the ``(B, G, T)`` rows the generator saw, only when
-    ``generator.use_labels`` (else the critic has no label input). Windows are
-    ``dims.window_frames`` long.
+    ``(B, T, audio_frames_per_frame * F)``; text = the generator's per-frame text features
+    ``(B, T, generator.text_dim)``, detached; labels = the ``(B, G, T)`` rows the generator saw,
+    only when ``generator.use_labels`` (else the critic has no label input). Windows are
+    ``dims.window_frames`` long. Every activation is ``critic.activation``.
     """
     return MotionCritic(
         cfg.critic,
@@ -254,24 +211,55 @@ def build_critic(cfg: ExperimentConfig, dims: ModelDims) -> MotionCritic:
         audio_dim=dims.audio_feature_dim * dims.audio_frames_per_frame,
         text_dim=cfg.generator.text_dim,
         label_dim=len(dims.label_groups) if cfg.generator.use_labels else 0,
+        activation=CRITIC_ACTIVATION_FACTORIES[cfg.critic.activation],
     )
 
 
 def count_parameters(module: nn.Module) -> dict[str, int]:
-    """Parameter counts per direct sub-network, plus ``total`` and ``trainable``.
+    """Parameter counts per sub-network, plus ``total`` and ``trainable``.
+
+    One entry per direct child; a child that is an ``nn.ModuleDict`` (the generator's
+    conditions) gets one entry per key instead (``conditions.text``, ...). A parameter shared by
+    two children is counted once, under the first, so the entries add up to ``total``.
 
     Args:
-        module: any module (for the generator: one entry per encoder, backbone, aligner, ...).
+        module: any module (for the generator: one entry per condition, backbone, aligner, ...).
 
     Returns:
-        ``{child_name: n_params, ..., "total": n, "trainable": n_requires_grad}``.
+        ``{name: n_params, ..., "total": n, "trainable": n_requires_grad}``.
     """
-    counts = {
-        name: sum(p.numel() for p in child.parameters()) for name, child in module.named_children()
-    }
+    parts: list[tuple[str, nn.Module]] = []
+    for name, child in module.named_children():
+        if isinstance(child, nn.ModuleDict):
+            parts += [(f"{name}.{key}", sub) for key, sub in child.items()]
+        else:
+            parts.append((name, child))
+    seen: set[int] = set()
+    counts: dict[str, int] = {}
+    for name, part in parts:
+        fresh = [p for p in part.parameters() if id(p) not in seen]
+        seen.update(id(p) for p in fresh)
+        counts[name] = sum(p.numel() for p in fresh)
     direct = sum(p.numel() for p in module.parameters(recurse=False))
     if direct:
         counts["(own)"] = direct
     counts["total"] = sum(p.numel() for p in module.parameters())
     counts["trainable"] = sum(p.numel() for p in module.parameters() if p.requires_grad)
     return counts
+
+
+# -- the evaluation networks of a run (trained by the ``embedder`` stage) -----------------
+
+EMBEDDER = "embedder"  # weight-file names inside the run directory
+RECOGNIZER = "recognizer"
+
+
+def build_embedder(cfg: ExperimentConfig, n_joints: int) -> MotionEmbedder:
+    """A fresh :class:`MotionEmbedder` (FGD feature space) over ``N = cfg.data.gen_frames``
+    frames of ``n_joints``."""
+    return MotionEmbedder(cfg.embedder, n_joints, cfg.data.seed_frames, cfg.data.gen_frames)
+
+
+def build_recognizer(cfg: ExperimentConfig, n_joints: int, schema: LabelSchema) -> LabelRecognizer:
+    """A fresh :class:`LabelRecognizer` with one head per categorical group of ``schema``."""
+    return LabelRecognizer(cfg.recognizer, n_joints, categorical_class_counts(schema))

@@ -8,6 +8,9 @@ learned position embedding per frame. Dilated residual temporal convolutions (di
 
 No BatchNorm and no RNN: the WGAN-div penalty differentiates the critic's input gradient
 again (double backward), which cuDNN RNNs do not support and BatchNorm would couple samples.
+For the same reason every activation comes from one ``activation`` factory: the builder passes
+:class:`~gesturegen.modules.activations.StableMish` (``critic.activation``), whose second
+derivatives stay finite where the fused ``nn.Mish`` gives NaN.
 
 Conditions must be frame-aligned by the caller: ``audio_feats`` and ``text_feats`` are
 ``(B, T, ·)`` at the motion frame rate (e.g. :meth:`AudioCodec.frame_latents` and the per-frame
@@ -20,6 +23,7 @@ import torch
 from torch import nn
 
 from gesturegen.config import CriticConfig
+from gesturegen.modules.activations import ActivationFactory
 from gesturegen.modules.conv import ResStack1d
 
 
@@ -33,6 +37,7 @@ class MotionCritic(nn.Module):
         audio_dim: per-frame audio feature size (0: no audio input).
         text_dim: per-frame text feature size (0: no text input).
         label_dim: label groups ``G`` (0: no label input).
+        activation: factory of every activation of the critic (conv blocks included).
     """
 
     def __init__(
@@ -43,6 +48,8 @@ class MotionCritic(nn.Module):
         audio_dim: int,
         text_dim: int,
         label_dim: int,
+        *,
+        activation: ActivationFactory,
     ) -> None:
         super().__init__()
         c = cfg.channels
@@ -57,7 +64,7 @@ class MotionCritic(nn.Module):
         self.label_in = (
             nn.Sequential(
                 nn.Linear(2 * label_dim, cfg.label_hidden),
-                nn.Mish(),
+                activation(),
                 nn.Linear(cfg.label_hidden, c, bias=False),
             )
             if label_dim > 0
@@ -66,13 +73,15 @@ class MotionCritic(nn.Module):
         self.position = nn.Parameter(torch.zeros(window_frames, c))
         nn.init.normal_(self.position, std=0.02)
         self.temporal = nn.Sequential(
-            ResStack1d(c, cfg.res_channels, cfg.n_blocks, cfg.kernel_size, 2, cfg.dropout),
-            nn.Mish(),
+            ResStack1d(
+                c, cfg.res_channels, cfg.n_blocks, cfg.kernel_size, 2, cfg.dropout, activation
+            ),
+            activation(),
         )
         self.head = nn.Sequential(
             nn.Flatten(1),
             nn.Linear(c * window_frames, cfg.head_hidden),
-            nn.Mish(),
+            activation(),
             nn.Linear(cfg.head_hidden, 1),
         )
 

@@ -23,44 +23,7 @@ import torch
 from torch import Tensor, nn
 
 from gesturegen.labels import UNANNOTATED, LabelGroup
-
-
-def reparameterise(mu: Tensor, logvar: Tensor, sample: bool) -> Tensor:
-    """Reparameterised Gaussian sample ``mu + eps * exp(logvar / 2)`` (``mu`` if not ``sample``).
-
-    Args:
-        mu: ``(..., D)`` means.
-        logvar: ``(..., D)`` log variances.
-        sample: draw noise (training) or return the mean (evaluation).
-
-    Returns:
-        ``(..., D)`` sample.
-    """
-    if not sample:
-        return mu
-    return mu + torch.randn_like(mu) * torch.exp(0.5 * logvar)
-
-
-def gaussian_kl(mu: Tensor, logvar: Tensor, mask: Tensor | None = None) -> Tensor:
-    """KL(N(mu, exp(logvar)) || N(0, I)) per latent dimension, averaged over entries.
-
-    Per entry the KL is averaged over the latent axis (the reference's per-dimension
-    convention; without a mask this equals ``losses.kl.gaussian_kl``), then averaged over the
-    entries where ``mask`` is True.
-
-    Args:
-        mu: ``(..., D)`` means.
-        logvar: ``(..., D)`` log variances.
-        mask: optional bool ``(...)``; only True entries are averaged (0 if none is True).
-
-    Returns:
-        Scalar tensor.
-    """
-    kl = 0.5 * (mu.pow(2) + logvar.exp() - 1.0 - logvar).mean(-1)
-    if mask is None:
-        return kl.mean()
-    weight = mask.to(kl.dtype)
-    return (kl * weight).sum() / weight.sum().clamp_min(1.0)
+from gesturegen.modules.gaussian import gaussian_kl, reparameterise
 
 
 def drop_all_labels(

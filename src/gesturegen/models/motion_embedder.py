@@ -24,6 +24,7 @@ from einops import rearrange
 from torch import nn
 
 from gesturegen.config import EmbedderConfig
+from gesturegen.modules.gaussian import reparameterise
 
 _LOGVAR_CLAMP = 10.0  # |logvar| bound used when sampling (keeps exp() finite)
 
@@ -179,9 +180,5 @@ class MotionEmbedder(nn.Module):
             mode exactly ``mu``.
         """
         mu, logvar = self.posterior(motion)
-        if self.training:
-            std = torch.exp(0.5 * logvar.clamp(-_LOGVAR_CLAMP, _LOGVAR_CLAMP))
-            z = mu + torch.randn_like(std) * std
-        else:
-            z = mu
+        z = reparameterise(mu, logvar, sample=self.training, logvar_clamp=_LOGVAR_CLAMP)
         return EmbedderOutput(recon=self.decode(z, seed), mu=mu, logvar=logvar)

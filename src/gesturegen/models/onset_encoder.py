@@ -1,10 +1,11 @@
 """Onset encoder: frame-aligned audio features -> per-motion-frame beat embedding + onset logits.
 
 Replaces the reference's 90-sample dense beat windows (§2.1) by a clean per-frame encoder: a
-temporal convolution at the audio-feature rate, a fold of the ``r`` audio frames of every
-motion frame into one vector, and a temporal convolution over motion frames. An onset head
-predicts, from the per-frame embedding, one logit per audio frame; the training stage adds a
-BCE loss against the onset target (``GestureBatch.onsets``) so the embedding learns beats.
+temporal convolution at the audio-feature rate, a fold of the ``audio_frames_per_frame`` audio
+frames of every motion frame into one vector, and a temporal convolution over motion frames. An
+onset head predicts, from the per-frame embedding, one logit per audio frame; the training
+stage adds a BCE loss against the onset target (``GestureBatch.onsets``) so the embedding
+learns beats.
 """
 
 from __future__ import annotations
@@ -15,21 +16,23 @@ from einops import rearrange
 from torch import Tensor, nn
 
 
-def fold_audio_features(features: Tensor, frames_per_frame: int) -> Tensor:
-    """Stack the ``r`` audio frames of every motion frame: ``(B, T * r, F) -> (B, T, r * F)``.
+def fold_audio_features(features: Tensor, audio_frames_per_frame: int) -> Tensor:
+    """Stack the audio frames of every motion frame into one row per motion frame.
 
     Args:
-        features: ``(B, Ta, F)`` with ``Ta`` a multiple of ``frames_per_frame``.
-        frames_per_frame: r.
+        features: ``(B, T * audio_frames_per_frame, F)`` frame-aligned audio features.
+        audio_frames_per_frame: audio feature frames per motion frame.
 
     Returns:
-        ``(B, T, r * F)``; row ``t`` holds audio frames ``t * r .. t * r + r - 1`` in order.
+        ``(B, T, audio_frames_per_frame * F)``; row ``t`` holds the audio frames
+        ``t * audio_frames_per_frame`` up to ``(t + 1) * audio_frames_per_frame - 1``, in order.
     """
-    if features.dim() != 3 or features.shape[1] % frames_per_frame:
+    a = audio_frames_per_frame
+    if features.dim() != 3 or features.shape[1] % a:
         raise ValueError(
-            f"expected (B, Ta, F) with Ta a multiple of {frames_per_frame}, got {tuple(features.shape)}"
+            f"expected (B, Ta, F) with Ta a multiple of {a}, got {tuple(features.shape)}"
         )
-    return rearrange(features, "b (t r) f -> b t (r f)", r=frames_per_frame)
+    return rearrange(features, "b (t a) f -> b t (a f)", a=a)
 
 
 @dataclass
@@ -38,7 +41,8 @@ class OnsetEncoderOutput:
 
     Attributes:
         embedding: ``(B, T, D)`` per-motion-frame beat embedding.
-        logits: ``(B, Ta)`` onset logits per audio frame (``Ta = T * r``), before a sigmoid.
+        logits: ``(B, Ta)`` onset logits per audio frame (``Ta = T * audio_frames_per_frame``),
+            before a sigmoid.
     """
 
     embedding: Tensor
@@ -50,7 +54,7 @@ class OnsetEncoder(nn.Module):
 
     Args:
         feature_dim: audio feature channels F.
-        frames_per_frame: audio frames per motion frame r.
+        audio_frames_per_frame: audio feature frames per motion frame.
         out_dim: embedding width D.
         channels: conv channels at the audio rate.
         kernel: temporal kernel at the audio rate (odd; motion-rate kernel is 3).
@@ -60,7 +64,7 @@ class OnsetEncoder(nn.Module):
     def __init__(
         self,
         feature_dim: int,
-        frames_per_frame: int,
+        audio_frames_per_frame: int,
         out_dim: int,
         channels: int,
         kernel: int,
@@ -70,7 +74,7 @@ class OnsetEncoder(nn.Module):
         if kernel % 2 != 1:
             raise ValueError(f"onset kernel must be odd, got {kernel}")
         self.feature_dim = feature_dim
-        self.frames_per_frame = frames_per_frame
+        self.audio_frames_per_frame = audio_frames_per_frame
         self.out_dim = out_dim
         self.audio_conv = nn.Sequential(
             nn.Dropout(dropout),
@@ -79,32 +83,34 @@ class OnsetEncoder(nn.Module):
         )
         self.frame_conv = nn.Sequential(
             nn.Dropout(dropout),
-            nn.Conv1d(channels * frames_per_frame, out_dim, 3, padding=1),
+            nn.Conv1d(channels * audio_frames_per_frame, out_dim, 3, padding=1),
             nn.Mish(),
             nn.Dropout(dropout),
             nn.Conv1d(out_dim, out_dim, 3, padding=1),
             nn.Mish(),
         )
         self.norm = nn.LayerNorm(out_dim)
-        self.onset_head = nn.Linear(out_dim, frames_per_frame)
+        self.onset_head = nn.Linear(out_dim, audio_frames_per_frame)
 
     def forward(self, features: Tensor) -> OnsetEncoderOutput:
         """Encode audio features.
 
         Args:
-            features: ``(B, Ta, F)`` with ``Ta`` a multiple of ``frames_per_frame``.
+            features: ``(B, Ta, F)`` with ``Ta`` a multiple of ``audio_frames_per_frame``.
 
         Returns:
             :class:`OnsetEncoderOutput` with ``(B, T, D)`` embedding and ``(B, Ta)`` logits.
         """
         if features.dim() != 3 or features.shape[-1] != self.feature_dim:
             raise ValueError(f"expected (B, Ta, {self.feature_dim}), got {tuple(features.shape)}")
-        r = self.frames_per_frame
-        if features.shape[1] % r:
-            raise ValueError(f"Ta={features.shape[1]} is not a multiple of r={r}")
+        a = self.audio_frames_per_frame
+        if features.shape[1] % a:
+            raise ValueError(
+                f"Ta={features.shape[1]} is not a multiple of audio_frames_per_frame={a}"
+            )
         h = self.audio_conv(rearrange(features, "b t f -> b f t"))
-        h = rearrange(h, "b c (t r) -> b (r c) t", r=r)
+        h = rearrange(h, "b c (t a) -> b (a c) t", a=a)
         h = rearrange(self.frame_conv(h), "b d t -> b t d")
         embedding = self.norm(h)
-        logits = rearrange(self.onset_head(embedding), "b t r -> b (t r)")
+        logits = rearrange(self.onset_head(embedding), "b t a -> b (t a)")
         return OnsetEncoderOutput(embedding=embedding, logits=logits)

@@ -15,7 +15,7 @@ import torch
 from einops import rearrange
 from torch import Tensor, nn
 
-from gesturegen.models.label_encoder import gaussian_kl, reparameterise
+from gesturegen.modules.gaussian import gaussian_kl, reparameterise
 
 
 @dataclass

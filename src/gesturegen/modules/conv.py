@@ -9,6 +9,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from gesturegen.modules.activations import ActivationFactory
+
 
 class ResBlock1d(nn.Module):
     """Pre-activation residual block ``x + conv1x1(act(conv_k(act(x))))``.
@@ -22,6 +24,8 @@ class ResBlock1d(nn.Module):
         kernel_size: odd kernel of the inner convolution.
         dilation: dilation of the inner convolution.
         dropout: dropout applied to the inner activation.
+        activation: factory of the two activations (``nn.Mish``; the critic passes
+            :class:`~gesturegen.modules.activations.StableMish`).
     """
 
     def __init__(
@@ -31,15 +35,16 @@ class ResBlock1d(nn.Module):
         kernel_size: int = 3,
         dilation: int = 1,
         dropout: float = 0.0,
+        activation: ActivationFactory = nn.Mish,
     ) -> None:
         super().__init__()
         if kernel_size % 2 != 1:
             raise ValueError(f"kernel_size must be odd, got {kernel_size}")
         pad = dilation * (kernel_size - 1) // 2
         self.net = nn.Sequential(
-            nn.Mish(),
+            activation(),
             nn.Conv1d(channels, hidden, kernel_size, padding=pad, dilation=dilation),
-            nn.Mish(),
+            activation(),
             nn.Dropout(dropout),
             nn.Conv1d(hidden, channels, 1),
         )
@@ -59,6 +64,7 @@ class ResStack1d(nn.Sequential):
         kernel_size: odd kernel size.
         dilation_growth: 1 for plain blocks, 2 for a doubling receptive field.
         dropout: inner dropout of every block.
+        activation: factory of every block's activations (default ``nn.Mish``).
     """
 
     def __init__(
@@ -69,10 +75,11 @@ class ResStack1d(nn.Sequential):
         kernel_size: int = 3,
         dilation_growth: int = 1,
         dropout: float = 0.0,
+        activation: ActivationFactory = nn.Mish,
     ) -> None:
         super().__init__(
             *[
-                ResBlock1d(channels, hidden, kernel_size, dilation_growth**i, dropout)
+                ResBlock1d(channels, hidden, kernel_size, dilation_growth**i, dropout, activation)
                 for i in range(n_blocks)
             ]
         )

@@ -10,17 +10,24 @@ at the window end. The motion codec sees the whole window.
 
 from __future__ import annotations
 
-import torch
+from typing import TYPE_CHECKING
 
-from gesturegen.checkpoint import RunDir
+import torch
+from torch import Tensor, nn
+
 from gesturegen.config import ExperimentConfig
+from gesturegen.data.batch import GestureBatch
 from gesturegen.losses import huber, spectral_loss, velocity_loss
 from gesturegen.losses.reconstruction import codec_loss
 from gesturegen.models import builders
 from gesturegen.skeleton import UPPER_BODY
-from gesturegen.training.common import clip_and_step, make_optimizer
-from gesturegen.training.data import TrainingData, per_corpus_mean
-from gesturegen.training.loop import StageLoop
+from gesturegen.training.common import OptimizerStep, make_optimizer
+from gesturegen.training.data import TrainingData
+from gesturegen.training.stage import Stage
+from gesturegen.training.state import LoopState
+
+if TYPE_CHECKING:
+    import lightning as L
 
 
 def _crop(motion: torch.Tensor, window: int) -> torch.Tensor:
@@ -41,88 +48,79 @@ def audio_crop(audio: torch.Tensor, cfg: ExperimentConfig, chunk: int) -> torch.
     return audio[:, : k * chunk]
 
 
-def run_codec_stage(
-    fabric, run: RunDir, data: TrainingData, cfg: ExperimentConfig, resume: bool
-) -> dict:
-    dims = data.dims()
-    st, lw = cfg.train.codec, cfg.loss
-    data.reset_consumed()
-    codec = builders.build_codec(cfg, dims)
-    modules = {"codec": codec}
-    if cfg.generator.use_audio_codec:
-        modules["audio_codec"] = builders.build_audio_codec(cfg, dims)
-    params = [p for m in modules.values() for p in m.parameters()]
-    opt = make_optimizer(params, st)
-    wrapped = {k: fabric.setup_module(m) for k, m in modules.items()}
-    opt = fabric.setup_optimizers(opt)
-    loop = StageLoop(fabric, run, "codec", st, modules, {"codec": opt})
-    if resume:
-        loop.try_resume()
-    parts = UPPER_BODY.parts
+class CodecStage(Stage):
+    """Stage 1: the motion codec (and the audio codec) by reconstruction + commitment.
 
-    def losses(batch) -> dict[str, torch.Tensor]:
-        motion = _crop(batch.motion, codec.window)
-        out = wrapped["codec"](motion)
+    One optimiser (``codec``) updates both codecs; model selection on the validation motion
+    reconstruction (what the aligner depends on). Saves ``codec`` and ``audio_codec``.
+    """
+
+    name = "codec"
+
+    def __init__(self, fabric: L.Fabric, data: TrainingData, cfg: ExperimentConfig) -> None:
+        super().__init__(fabric)
+        self.cfg = cfg
+        self.config = cfg.train.codec
+        dims = data.dims()
+        self.codec = builders.build_codec(cfg, dims)
+        self._modules: dict[str, nn.Module] = {"codec": self.codec}
+        if cfg.generator.use_audio_codec:
+            self._modules["audio_codec"] = builders.build_audio_codec(cfg, dims)
+        params = [p for m in self._modules.values() for p in m.parameters()]
+        self._optimizers = {"codec": make_optimizer(params, self.config)}
+
+    def modules(self) -> dict[str, nn.Module]:
+        return self._modules
+
+    def optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        return self._optimizers
+
+    def bind(self, modules: dict[str, nn.Module], updates: dict[str, OptimizerStep]) -> None:
+        self.wrapped = modules
+        self.update = updates["codec"]
+
+    def losses(self, batch: GestureBatch) -> dict[str, Tensor]:
+        """Every (unweighted) reconstruction term and their weighted sum ``loss``."""
+        loss_cfg = self.cfg.loss
+        motion = _crop(batch.motion, self.codec.window)
+        out = self.wrapped["codec"](motion)
         rec = codec_loss(
-            out.recon, motion, out.commit_loss, 0.0, parts, lw.hand_weight, lw.huber_delta
+            out.recon,
+            motion,
+            out.commit_loss,
+            0.0,
+            UPPER_BODY.parts,
+            loss_cfg.hand_weight,
+            loss_cfg.huber_delta,
         )
-        vel = velocity_loss(out.recon, motion, lw.huber_delta)
+        vel = velocity_loss(out.recon, motion, loss_cfg.huber_delta)
         terms = {"motion_recon": rec, "motion_velocity": vel, "motion_commit": out.commit_loss}
         total = (
-            lw.codec_recon * rec + lw.codec_velocity * vel + lw.codec_commitment * out.commit_loss
+            loss_cfg.codec_recon * rec
+            + loss_cfg.codec_velocity * vel
+            + loss_cfg.codec_commitment * out.commit_loss
         )
-        if "audio_codec" in wrapped:
-            a = wrapped["audio_codec"](audio_crop(batch.audio, cfg, modules["audio_codec"].chunk))
-            a_rec = huber(a.recon, a.target, lw.huber_delta)
+        if "audio_codec" in self.wrapped:
+            chunk = self._modules["audio_codec"].chunk
+            a = self.wrapped["audio_codec"](audio_crop(batch.audio, self.cfg, chunk))
+            a_rec = huber(a.recon, a.target, loss_cfg.huber_delta)
             a_spec = spectral_loss(a.recon, a.target)
             terms.update(audio_recon=a_rec, audio_spectral=a_spec, audio_commit=a.commit_loss)
             total = (
                 total
-                + lw.audio_recon * a_rec
-                + lw.audio_spectral * a_spec
-                + lw.audio_commitment * a.commit_loss
+                + loss_cfg.audio_recon * a_rec
+                + loss_cfg.audio_spectral * a_spec
+                + loss_cfg.audio_commitment * a.commit_loss
             )
         terms["loss"] = total
         return terms
 
-    def train_step(batch, state):
-        batch = batch.to(fabric.device)
-        terms = losses(batch)
-        opt.zero_grad(set_to_none=True)
-        fabric.backward(terms["loss"])
-        clip_and_step(fabric, opt, list(wrapped.values()), st.grad_clip)
+    def train_step(self, batch: GestureBatch, state: LoopState) -> dict[str, float]:
+        terms = self.losses(batch)
+        self.update(terms["loss"])
         return {k: float(v.detach()) for k, v in terms.items()}
 
-    val_loaders = data.val_batches(st)
-
-    def validate():
-        def fn(batch):
-            t = losses(batch)
-            # model selection on the motion reconstruction (what the aligner depends on)
-            return {"loss": t["motion_recon"], **{k: v for k, v in t.items() if k != "loss"}}
-
-        return per_corpus_mean(fn, val_loaders, st.val_batches, fabric.device)
-
-    loop.fit(
-        lambda e, s: data.train_loader(st, e, s), data.steps_per_epoch(st), train_step, validate
-    )
-    loop.restore_best()
-    loop.write_rank_record(data.consumed)
-    if fabric.global_rank == 0:
-        for name, m in modules.items():
-            run.save_weights(name, m)
-        run.update_stage("codec", _summary(loop))
-    fabric.barrier()
-    return _summary(loop)
-
-
-def _summary(loop: StageLoop) -> dict:
-    s = loop.state
-    return {
-        "step": s.step,
-        "epochs": s.epoch,
-        "best_epoch": s.best_epoch + 1,
-        "best_val_loss": s.best_val,
-        "bad_epochs": s.bad_epochs,
-        "history": s.history,
-    }
+    def val_step(self, batch: GestureBatch) -> dict[str, Tensor]:
+        terms = self.losses(batch)
+        # model selection on the motion reconstruction (what the aligner depends on)
+        return {"loss": terms["motion_recon"], **{k: v for k, v in terms.items() if k != "loss"}}

@@ -1,30 +1,38 @@
-"""Pieces every stage shares: optimisers, frozen-module loading, the normaliser as tensors."""
+"""Pieces every stage shares: the optimiser, and one guarded optimiser update."""
 
 from __future__ import annotations
 
 import logging
+from collections.abc import Iterable, Sequence
+from typing import TYPE_CHECKING
 
 import torch
-import torch.nn.functional as F
+from torch import Tensor, nn
 
-from gesturegen.checkpoint import RunDir
-from gesturegen.config import ExperimentConfig, StageConfig
-from gesturegen.errors import UserError
-from gesturegen.models import builders
-from gesturegen.models.builders import ModelDims
+from gesturegen.config import StageConfig
+
+if TYPE_CHECKING:
+    import lightning as L
+
+    from gesturegen.training.state import LoopState
 
 log = logging.getLogger(__name__)
 
 
-def make_optimizer(params, cfg: StageConfig) -> torch.optim.Optimizer:
-    """AdamW with the stage's learning rate, betas and weight decay."""
+def make_optimizer(params: Iterable[nn.Parameter], cfg: StageConfig) -> torch.optim.Optimizer:
+    """AdamW with the stage's learning rate, betas and weight decay (trainable ``params`` only)."""
     params = [p for p in params if p.requires_grad]
     return torch.optim.AdamW(
         params, lr=cfg.lr, betas=tuple(cfg.betas), weight_decay=cfg.weight_decay
     )
 
 
-def clip_and_step(fabric, optimizer, modules, max_norm: float) -> bool:
+def clip_and_step(
+    fabric: L.Fabric,
+    optimizer: torch.optim.Optimizer,
+    modules: Sequence[nn.Module],
+    max_norm: float,
+) -> bool:
     """Clip the gradient norm of each module to ``max_norm`` (0 = off), then step.
 
     A non-finite gradient (an overflow in some backward) skips the update: the gradients are
@@ -44,91 +52,56 @@ def clip_and_step(fabric, optimizer, modules, max_norm: float) -> bool:
         finite = finite and bool(torch.isfinite(norm))
     if not finite:
         optimizer.zero_grad(set_to_none=True)
-        _SKIPPED[0] += 1
-        n = _SKIPPED[0]
-        if n & (n - 1) == 0:  # 1st, 2nd, 4th, 8th, ... skip
-            log.warning("non-finite gradient: optimiser step skipped (%d so far)", n)
         return False
     optimizer.step()
     return True
 
 
-_SKIPPED = [0]  # updates skipped for non-finite gradients in this process
+class OptimizerStep:
+    """One optimiser's update: zero the gradients, backward, clip, step (or skip).
 
+    An update with a non-finite gradient norm is skipped (:func:`clip_and_step`) and counted
+    in ``state.skipped_updates[name]`` of the loop state, so the count is checkpointed and
+    resumed with it. The 1st, 2nd, 4th, 8th, ... skip is logged.
 
-def load_frozen(run: RunDir, cfg: ExperimentConfig, dims: ModelDims, stage: str):
-    """Codec, audio codec and label predictor from earlier stages, frozen.
-
-    Returns ``(codec, audio_codec | None, apn | None)`` as needed by ``stage``.
-    Raises UserError naming the missing stage output.
+    Args:
+        fabric: the Fabric the modules and the optimiser were set up with.
+        name: the optimiser's name (the key of its skip count).
+        optimizer: the Fabric-wrapped optimiser.
+        modules: the Fabric-wrapped modules it updates (gradients clipped one module at a time).
+        max_norm: gradient-norm clip (0 = off).
+        state: the loop state of the stage (holds the skip counts).
     """
 
-    def frozen(name: str, build, hint: str):
-        if not run.has_weights(name):
-            raise UserError(f"{run.weights_path(name)}: missing; {hint}")
-        module = build()
-        run.load_weights(name, module)
-        module.freeze()
-        return module
+    def __init__(
+        self,
+        fabric: L.Fabric,
+        name: str,
+        optimizer: torch.optim.Optimizer,
+        modules: Sequence[nn.Module],
+        max_norm: float,
+        state: LoopState,
+    ) -> None:
+        self.fabric = fabric
+        self.name = name
+        self.optimizer = optimizer
+        self.modules = list(modules)
+        self.max_norm = max_norm
+        self.state = state
 
-    codec = frozen(
-        "codec",
-        lambda: builders.build_codec(cfg, dims),
-        f"stage '{stage}' needs the codec stage first "
-        "(gesturegen train RUN --data DATA --stage codec)",
-    )
-    audio_codec = predictor = None
-    if stage == "generator" and cfg.generator.use_audio_codec:
-        audio_codec = frozen(
-            "audio_codec",
-            lambda: builders.build_audio_codec(cfg, dims),
-            "run the codec stage (or set generator.use_audio_codec=false)",
-        )
-    if stage == "generator" and cfg.generator.use_apn:
-        predictor = frozen(
-            "apn",
-            lambda: builders.build_apn(cfg, dims, codec),
-            "run the apn stage (or set generator.use_apn=false)",
-        )
-    return codec, audio_codec, predictor
+    @property
+    def skipped(self) -> int:
+        """Updates skipped so far in this stage for a non-finite gradient."""
+        return self.state.skipped_updates.get(self.name, 0)
 
-
-class SafeMish(torch.nn.Module):
-    """Mish written as ``x * tanh(softplus(x))``: the values of ``nn.Mish`` (shape-preserving,
-    any ``(...)`` tensor), with finite second derivatives for large inputs."""
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return x * torch.tanh(F.softplus(x))
-
-
-def with_safe_mish(module: torch.nn.Module) -> int:
-    """Replace every ``nn.Mish`` inside ``module`` by :class:`SafeMish`, in place.
-
-    Workaround for the critic: the double backward of PyTorch's fused Mish returns NaN for
-    inputs above about 88 (``exp`` overflows), and the WGAN-div penalty differentiates the
-    critic twice. Once the critic's activations grow that large every critic update has a NaN
-    gradient (skipped by :func:`clip_and_step`), the critic stops learning and the generator
-    drifts against a frozen critic. No parameters change, so weights load either way.
-
-    Returns:
-        How many modules were replaced.
-    """
-    count = 0
-    for parent in module.modules():
-        for name, child in list(parent.named_children()):
-            if isinstance(child, torch.nn.Mish):
-                setattr(parent, name, SafeMish())
-                count += 1
-    return count
-
-
-class Denormalizer(torch.nn.Module):
-    """``x * std + mean`` over ``(..., J, 3)`` with the dataset normaliser as buffers."""
-
-    def __init__(self, mean, std):
-        super().__init__()
-        self.register_buffer("mean", torch.as_tensor(mean, dtype=torch.float32), persistent=False)
-        self.register_buffer("std", torch.as_tensor(std, dtype=torch.float32), persistent=False)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return x * self.std + self.mean
+    def __call__(self, loss: Tensor) -> bool:
+        """Back-propagate the scalar ``loss`` and update; False when the update was skipped."""
+        self.optimizer.zero_grad(set_to_none=True)
+        self.fabric.backward(loss)
+        if clip_and_step(self.fabric, self.optimizer, self.modules, self.max_norm):
+            return True
+        n = self.skipped + 1
+        self.state.skipped_updates[self.name] = n
+        if n & (n - 1) == 0:  # 1st, 2nd, 4th, 8th, ... skip
+            log.warning("%s: non-finite gradient, optimiser step skipped (%d so far)", self.name, n)
+        return False

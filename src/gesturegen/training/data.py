@@ -3,17 +3,21 @@
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
+from torch import Tensor
+from torch.utils.data import DataLoader
 
 from gesturegen.config import ExperimentConfig, StageConfig
 from gesturegen.data import dataset as ds
 from gesturegen.data.batch import GestureBatch
+from gesturegen.dims import ModelDims
 from gesturegen.errors import UserError
-from gesturegen.models.builders import ModelDims
+from gesturegen.io.prepared import CorpusInfo, DatasetManifest, read_manifest
 
 log = logging.getLogger(__name__)
 
@@ -45,7 +49,7 @@ class TrainingData:
 
     root: Path
     cfg: ExperimentConfig
-    manifest: dict
+    manifest: DatasetManifest
     vocab: dict
     rank: int = 0
     world_size: int = 1
@@ -60,11 +64,16 @@ class TrainingData:
         rank: int = 0,
         world_size: int = 1,
         record: bool = False,
-    ):
+    ) -> TrainingData:
+        """Open the prepared dataset at ``root`` for this rank.
+
+        Raises:
+            UserError: ``root`` has no ``manifest.json``.
+        """
         root = Path(root)
         if not (root / "manifest.json").is_file():
             raise UserError(f"{root / 'manifest.json'}: missing (run `gesturegen prepare` first)")
-        return cls(root, cfg, ds.load_manifest(root), ds.load_vocab(root), rank, world_size, record)
+        return cls(root, cfg, read_manifest(root), ds.load_vocab(root), rank, world_size, record)
 
     def reset_consumed(self) -> None:
         """Forget the recorded indices (a stage starts)."""
@@ -75,27 +84,20 @@ class TrainingData:
         m = self.manifest
         return ModelDims.from_config(
             self.cfg,
-            audio_feature_dim=int(m["audio_feature_dim"]),
+            audio_feature_dim=m.audio_feature_dim,
             vocab_size=len(self.vocab["words"]),
             n_speakers=len(self.vocab["speakers"]),
-            text_feature_dim=int(m.get("text_feature_dim", 0)),
-            speech_feature_dim=int(m.get("speech_feature_dim", 0)),
-            n_joints=int(m.get("n_joints", 53)),
+            text_feature_dim=m.text_feature_dim,
+            speech_feature_dim=m.speech_feature_dim,
+            n_joints=m.n_joints,
         )
 
-    def split_size(self, split: str) -> int:
-        return (
-            int(self.manifest["splits"][split]["n_windows"])
-            if split in self.manifest.get("splits", {})
-            else 0
-        )
-
-    def corpora(self) -> list[dict]:
-        return list(self.manifest["corpora"])
+    def corpora(self) -> list[CorpusInfo]:
+        return list(self.manifest.corpora)
 
     def has_annotated(self, split: str = "train") -> bool:
         idx = self.corpus_indices(split)
-        return any(c["annotated"] and len(idx.get(c["name"], [])) for c in self.corpora())
+        return any(c.annotated and len(idx.get(c.name, [])) for c in self.corpora())
 
     def corpus_indices(self, split: str) -> dict[str, np.ndarray]:
         return ds.corpus_indices(self.root, split)
@@ -103,8 +105,15 @@ class TrainingData:
     # -- loaders --------------------------------------------------------------------------
     def train_loader(
         self, stage: StageConfig, epoch: int, start_batch: int, annotated_only: bool = False
-    ):
-        """Batches of one training epoch, skipping ``start_batch`` (resume), rank-sharded."""
+    ) -> DataLoader:
+        """Batches of one training epoch, skipping ``start_batch`` (resume), rank-sharded.
+
+        Args:
+            stage: the stage's settings (batch size).
+            epoch: the epoch (the sampler's shuffle).
+            start_batch: batches of the epoch already consumed.
+            annotated_only: draw from the annotated windows only.
+        """
         dataset = ds.PreparedDataset(self.root, "train")
         annotated = np.asarray(dataset.annotated_mask(), bool)
         ratio = self.cfg.data.annotated_ratio
@@ -141,12 +150,21 @@ class TrainingData:
         per_rank = max(n, stage.batch_size) // self.world_size
         return max(1, per_rank // stage.batch_size)
 
-    def val_batches(self, stage: StageConfig, split: str = "val"):
-        """``{corpus_name: list-like of GestureBatch}`` for per-corpus validation."""
+    def val_batches(
+        self, stage: StageConfig, split: str = "val", annotated_only: bool = False
+    ) -> dict[str, DataLoader]:
+        """``{corpus_name: loader of GestureBatch}`` for per-corpus validation.
+
+        Args:
+            stage: the stage's settings (batch size).
+            split: the split to validate on.
+            annotated_only: only the annotated corpora.
+        """
         out = {}
         dataset = ds.PreparedDataset(self.root, split)
+        annotated = {c.name for c in self.corpora() if c.annotated}
         for name, idx in self.corpus_indices(split).items():
-            if len(idx) == 0:
+            if len(idx) == 0 or (annotated_only and name not in annotated):
                 continue
             sub = torch.utils.data.Subset(dataset, idx.tolist())
             loader = torch.utils.data.DataLoader(
@@ -156,8 +174,23 @@ class TrainingData:
         return out
 
 
-def per_corpus_mean(fn, loaders: dict, max_batches: int, device) -> dict[str, float]:
-    """Evaluate ``fn(batch) -> dict[str, float]`` per corpus; ``val_loss`` = mean over corpora."""
+def per_corpus_mean(
+    fn: Callable[[GestureBatch], dict[str, Tensor]],
+    loaders: dict[str, Iterable[GestureBatch]],
+    max_batches: int,
+    device: torch.device | str,
+) -> dict[str, float]:
+    """Evaluate ``fn(batch)`` per corpus, weighted by batch size.
+
+    Args:
+        fn: metrics of one batch (already on ``device``), including ``loss``.
+        loaders: batches per corpus name.
+        max_batches: at most this many batches per corpus (0 = all).
+        device: where the batches go.
+
+    Returns:
+        ``<corpus>/<key>`` means, and ``val_loss``: the mean of the corpus losses.
+    """
     results: dict[str, float] = {}
     corpus_losses = []
     for name, loader in loaders.items():
@@ -166,7 +199,7 @@ def per_corpus_mean(fn, loaders: dict, max_batches: int, device) -> dict[str, fl
         for i, batch in enumerate(loader):
             if max_batches and i >= max_batches:
                 break
-            batch: GestureBatch = batch.to(device)
+            batch = batch.to(device)
             m = fn(batch)
             n = len(batch)
             for k, v in m.items():

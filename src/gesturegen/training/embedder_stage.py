@@ -13,154 +13,128 @@
   annotated training corpus it is skipped with a logged note (control accuracy is then not
   available).
 
-Both use the optimisation settings of ``cfg.train.embedder`` and the shared
-:class:`~gesturegen.training.loop.StageLoop` (progress, CSV/TensorBoard logs, early stopping
-with restore of the best epoch, exact resume). They keep separate loop states
+They are two loop stages (:class:`EmbedderStage`, :class:`RecognizerStage`) run one after the
+other by ``--stage embedder``, with the optimisation settings of ``cfg.train.embedder`` and the
+shared :class:`~gesturegen.training.loop.StageLoop` (progress, CSV/TensorBoard logs, early
+stopping with restore of the best epoch, exact resume). They keep separate loop states
 (``state/embedder.pt``, ``state/recognizer.pt``) and logs (``logs/embedder.csv``,
-``logs/recognizer.csv``); the stage counts as finished (``meta.json`` ``stages.embedder``)
-only after both are saved. Neither network depends on the generator or on the ablation flags,
-so one trained pair serves every variant of an ablation.
+``logs/recognizer.csv``); ``meta.json`` records both under ``stages.embedder`` (the recogniser
+under its key ``recognizer``, None when skipped). Neither network depends on the generator or
+on the ablation flags, so one trained pair serves every variant of an ablation.
 """
 
 from __future__ import annotations
 
-import logging
+from typing import TYPE_CHECKING
 
 import torch
+from torch import Tensor, nn
 
-from gesturegen.checkpoint import RunDir
 from gesturegen.config import ExperimentConfig
-from gesturegen.evaluation.models import EMBEDDER, RECOGNIZER, build_embedder, build_recognizer
+from gesturegen.data.batch import GestureBatch
 from gesturegen.labels import load_schema
 from gesturegen.losses.embedder import embedder_loss
 from gesturegen.losses.recognizer import recognizer_loss
-from gesturegen.training.codec_stage import _summary
-from gesturegen.training.common import clip_and_step, make_optimizer
-from gesturegen.training.data import TrainingData, per_corpus_mean
-from gesturegen.training.loop import StageLoop
+from gesturegen.models.builders import EMBEDDER, RECOGNIZER, build_embedder, build_recognizer
+from gesturegen.training.common import OptimizerStep, make_optimizer
+from gesturegen.training.data import TrainingData
+from gesturegen.training.stage import Stage
+from gesturegen.training.state import LoopState
 
-log = logging.getLogger(__name__)
+if TYPE_CHECKING:
+    import lightning as L
 
 
-def run_embedder_stage(
-    fabric, run: RunDir, data: TrainingData, cfg: ExperimentConfig, resume: bool
-) -> dict:
-    """Train the embedder (all corpora) and the recogniser (annotated corpora) into ``run``.
+class EmbedderStage(Stage):
+    """The FGD motion embedder on the training windows of all corpora. Saves ``embedder``.
 
-    Returns:
-        The embedder's loop summary (``step``, ``epochs``, ``best_epoch``, ``best_val_loss``,
-        ``history``) with the recogniser's summary under ``"recognizer"`` (``None`` when
-        skipped).
+    Its summary carries ``recognizer: None`` until :class:`RecognizerStage` records its own.
     """
-    summary = _train_embedder(fabric, run, data, cfg, resume)
-    if data.has_annotated("train"):
-        summary["recognizer"] = _train_recognizer(fabric, run, data, cfg, resume)
-    else:
-        log.info(
-            "embedder stage: no annotated corpus in the training split; the label "
-            "recogniser is skipped (control accuracy will not be reported)"
+
+    name = EMBEDDER
+
+    def __init__(self, fabric: L.Fabric, data: TrainingData, cfg: ExperimentConfig) -> None:
+        super().__init__(fabric)
+        self.cfg = cfg
+        self.config = cfg.train.embedder
+        self.seed_frames, self.gen_frames = cfg.data.seed_frames, cfg.data.gen_frames
+        self.embedder = build_embedder(cfg, data.dims().n_joints)
+        self._optimizers = {EMBEDDER: make_optimizer(self.embedder.parameters(), self.config)}
+
+    def modules(self) -> dict[str, nn.Module]:
+        return {EMBEDDER: self.embedder}
+
+    def optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        return self._optimizers
+
+    def bind(self, modules: dict[str, nn.Module], updates: dict[str, OptimizerStep]) -> None:
+        self.wrapped = modules[EMBEDDER]
+        self.update = updates[EMBEDDER]
+
+    def losses(self, batch: GestureBatch) -> tuple[Tensor, dict[str, Tensor]]:
+        """The embedder loss and its terms (``recon``, ``kl``) on the first ``M + N`` frames."""
+        m = self.seed_frames
+        motion = batch.motion[:, : m + self.gen_frames]  # (B, M + N, J, 3)
+        out = self.wrapped(motion[:, :m], motion[:, m:])
+        return embedder_loss(
+            out, motion, self.cfg.embedder.kl_weight, self.cfg.embedder.huber_delta
         )
-        summary["recognizer"] = None
-    if fabric.global_rank == 0:
-        run.update_stage("embedder", summary)
-    fabric.barrier()
-    return summary
+
+    def train_step(self, batch: GestureBatch, state: LoopState) -> dict[str, float]:
+        loss, terms = self.losses(batch)
+        self.update(loss)
+        return {k: float(v) for k, v in terms.items()}
+
+    def val_step(self, batch: GestureBatch) -> dict[str, Tensor]:
+        _, terms = self.losses(batch)
+        # model selection on the reconstruction (eval mode decodes exactly mu)
+        return {"loss": terms["recon"], "kl": terms["kl"]}
+
+    def summary(self, state: LoopState) -> dict:
+        return {**state.summary(), RECOGNIZER: None}
 
 
-def _train_embedder(
-    fabric, run: RunDir, data: TrainingData, cfg: ExperimentConfig, resume: bool
-) -> dict:
-    st = cfg.train.embedder
-    ec = cfg.embedder
-    m, n = cfg.data.seed_frames, cfg.data.gen_frames
-    embedder = build_embedder(cfg, data.dims().n_joints)
-    opt = make_optimizer(embedder.parameters(), st)
-    wrapped = fabric.setup_module(embedder)
-    opt = fabric.setup_optimizers(opt)
-    loop = StageLoop(fabric, run, EMBEDDER, st, {EMBEDDER: embedder}, {EMBEDDER: opt})
-    if resume:
-        loop.try_resume()
+class RecognizerStage(Stage):
+    """The control label recogniser on the annotated training windows. Saves ``recognizer``.
 
-    def losses(batch) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        motion = batch.motion[:, : m + n]  # (B, M + N, J, 3)
-        out = wrapped(motion[:, :m], motion[:, m:])
-        return embedder_loss(out, motion, ec.kl_weight, ec.huber_delta)
+    Recorded inside the embedder's ``meta.json`` entry (``stages.embedder.recognizer``).
+    """
 
-    def train_step(batch, state):
-        loss, parts = losses(batch.to(fabric.device))
-        opt.zero_grad(set_to_none=True)
-        fabric.backward(loss)
-        clip_and_step(fabric, opt, [wrapped], st.grad_clip)
-        return {k: float(v) for k, v in parts.items()}
+    name = RECOGNIZER
+    annotated_only = True
+    part_of = EMBEDDER
 
-    val_loaders = data.val_batches(st)
+    def __init__(self, fabric: L.Fabric, data: TrainingData, cfg: ExperimentConfig) -> None:
+        super().__init__(fabric)
+        self.config = cfg.train.embedder
+        schema = load_schema()
+        self.categorical_rows = [g.index for g in schema.categorical_groups]
+        self.recognizer = build_recognizer(cfg, data.dims().n_joints, schema)
+        self._optimizers = {RECOGNIZER: make_optimizer(self.recognizer.parameters(), self.config)}
 
-    def validate():
-        def fn(batch):
-            _, parts = losses(batch)
-            # model selection on the reconstruction (eval mode decodes exactly mu)
-            return {"loss": parts["recon"], "kl": parts["kl"]}
+    def modules(self) -> dict[str, nn.Module]:
+        return {RECOGNIZER: self.recognizer}
 
-        return per_corpus_mean(fn, val_loaders, st.val_batches, fabric.device)
+    def optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        return self._optimizers
 
-    loop.fit(
-        lambda e, s: data.train_loader(st, e, s), data.steps_per_epoch(st), train_step, validate
-    )
-    loop.restore_best()
-    if fabric.global_rank == 0:
-        run.save_weights(EMBEDDER, embedder)
-    fabric.barrier()
-    return _summary(loop)
+    def bind(self, modules: dict[str, nn.Module], updates: dict[str, OptimizerStep]) -> None:
+        self.wrapped = modules[RECOGNIZER]
+        self.update = updates[RECOGNIZER]
 
-
-def _train_recognizer(
-    fabric, run: RunDir, data: TrainingData, cfg: ExperimentConfig, resume: bool
-) -> dict:
-    st = cfg.train.embedder
-    schema = load_schema()
-    cat_index = [g.index for g in schema.categorical_groups]
-    recognizer = build_recognizer(cfg, data.dims().n_joints, schema)
-    opt = make_optimizer(recognizer.parameters(), st)
-    wrapped = fabric.setup_module(recognizer)
-    opt = fabric.setup_optimizers(opt)
-    loop = StageLoop(fabric, run, RECOGNIZER, st, {RECOGNIZER: recognizer}, {RECOGNIZER: opt})
-    if resume:
-        loop.try_resume()
-
-    def train_step(batch, state):
-        batch = batch.to(fabric.device)
-        loss = recognizer_loss(wrapped(batch.motion), batch.labels, cat_index)
-        opt.zero_grad(set_to_none=True)
-        fabric.backward(loss)
-        clip_and_step(fabric, opt, [wrapped], st.grad_clip)
+    def train_step(self, batch: GestureBatch, state: LoopState) -> dict[str, float]:
+        loss = recognizer_loss(self.wrapped(batch.motion), batch.labels, self.categorical_rows)
+        self.update(loss)
         return {"loss": float(loss.detach())}
 
-    annotated = {c["name"] for c in data.corpora() if c["annotated"]}
-    val_loaders = {k: v for k, v in data.val_batches(st).items() if k in annotated}
-
-    def validate():
-        def fn(batch):
-            logits = wrapped(batch.motion)
-            loss = recognizer_loss(logits, batch.labels, cat_index)
-            acc = []
-            for lg, row in zip(logits, cat_index):
-                target = batch.labels[:, row]
-                mask = target >= 0
-                if mask.any():
-                    hit = lg.argmax(-1)[mask] == target[mask].round().long()
-                    acc.append(hit.float().mean())
-            return {"loss": loss, "accuracy": torch.stack(acc).mean() if acc else loss * 0}
-
-        return per_corpus_mean(fn, val_loaders, st.val_batches, fabric.device)
-
-    loop.fit(
-        lambda e, s: data.train_loader(st, e, s, annotated_only=True),
-        data.steps_per_epoch(st, annotated_only=True),
-        train_step,
-        validate,
-    )
-    loop.restore_best()
-    if fabric.global_rank == 0:
-        run.save_weights(RECOGNIZER, recognizer)
-    fabric.barrier()
-    return _summary(loop)
+    def val_step(self, batch: GestureBatch) -> dict[str, Tensor]:
+        logits = self.wrapped(batch.motion)
+        loss = recognizer_loss(logits, batch.labels, self.categorical_rows)
+        accuracy = []
+        for group_logits, row in zip(logits, self.categorical_rows):
+            target = batch.labels[:, row]
+            mask = target >= 0
+            if mask.any():
+                hit = group_logits.argmax(-1)[mask] == target[mask].round().long()
+                accuracy.append(hit.float().mean())
+        return {"loss": loss, "accuracy": torch.stack(accuracy).mean() if accuracy else loss * 0}

@@ -1,11 +1,13 @@
-"""The shared training loop: epochs, per-corpus validation, early stopping, checkpoints, resume.
+"""The shared training loop: set-up, epochs, per-corpus validation, early stopping, resume.
 
-Every stage (codec, apn, generator, ...) gives the loop a ``train_step`` and a ``validate``
-function; the loop owns the step counter, the schedule of checkpoints, metric logging (CSV +
-TensorBoard), early stopping with restore of the best epoch, and exact resume: model and
-optimiser states, epoch, batch offset inside the epoch (the sampler skips what was consumed)
-and the torch (CPU and CUDA), NumPy and Python RNG states of every rank are saved every
-``checkpoint_every`` steps.
+:meth:`StageLoop.run` runs one :class:`~gesturegen.training.stage.Stage` from set-up to saved
+weights. The stage says what is trained; the loop owns the rest: Fabric set-up of the stage's
+modules and optimisers, the step counter, the schedule of checkpoints, metric logging (CSV +
+TensorBoard), early stopping with restore of the best epoch, the one "finished" rule
+(:func:`is_finished`), the closing block and exact resume: model and optimiser states, epoch,
+batch offset inside the epoch (the sampler skips what was consumed), the updates skipped for a
+non-finite gradient, and the torch (CPU and CUDA), NumPy and Python RNG states of every rank are
+saved every ``checkpoint_every`` steps.
 
 Under DDP every rank runs the loop; only rank 0 writes checkpoints, CSV and TensorBoard, and
 the validation metrics of rank 0 are broadcast so all ranks take the same early-stopping and
@@ -25,15 +27,22 @@ import math
 import os
 import random
 import time
-from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Iterable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
+from torch import nn
 from tqdm import tqdm
 
 from gesturegen.checkpoint import RunDir
-from gesturegen.config import StageConfig
+from gesturegen.training.common import OptimizerStep
+from gesturegen.training.data import TrainingData, per_corpus_mean
+from gesturegen.training.stage import Stage
+from gesturegen.training.state import LoopState, is_finished
+
+if TYPE_CHECKING:
+    import lightning as L
 
 log = logging.getLogger(__name__)
 
@@ -43,17 +52,6 @@ RECORD_ENV = "GESTUREGEN_RECORD_RANKS"  # "1": every rank writes RUN/ranks/<stag
 def recording_ranks() -> bool:
     """Whether the opt-in per-rank record (``GESTUREGEN_RECORD_RANKS=1``) is on."""
     return os.environ.get(RECORD_ENV, "") not in ("", "0")
-
-
-@dataclass
-class LoopState:
-    epoch: int = 0  # current epoch (0-based)
-    batch_in_epoch: int = 0  # batches of `epoch` already consumed
-    step: int = 0  # optimiser steps done
-    best_val: float = math.inf
-    best_epoch: int = -1
-    bad_epochs: int = 0
-    history: list[dict] = field(default_factory=list)  # per-epoch validation summaries
 
 
 class MetricLogger:
@@ -91,56 +89,129 @@ class MetricLogger:
             self._tb.close()
 
 
+def setup_stage(
+    fabric: L.Fabric, stage: Stage, state: LoopState
+) -> dict[str, torch.optim.Optimizer]:
+    """Set the stage's modules and optimisers up with Fabric and bind them to the stage.
+
+    Each optimiser gets an :class:`OptimizerStep` over the (wrapped) modules whose parameters
+    it holds, counting its skipped updates into ``state``.
+
+    Returns:
+        The Fabric-wrapped optimisers by name (what the loop checkpoints).
+    """
+    raw = stage.modules()
+    modules = {k: fabric.setup_module(m) for k, m in raw.items()}
+    names, plain = zip(*stage.optimizers().items())
+    wrapped = fabric.setup_optimizers(*plain)  # one optimiser in: one out, not a tuple
+    optimizers = dict(zip(names, wrapped if len(names) > 1 else (wrapped,)))
+    updates = {}
+    for name, optimizer in optimizers.items():
+        held = {id(p) for group in optimizer.param_groups for p in group["params"]}
+        updated = [modules[k] for k, m in raw.items() if any(id(p) in held for p in m.parameters())]
+        updates[name] = OptimizerStep(
+            fabric, name, optimizer, updated, stage.config.grad_clip, state
+        )
+    stage.bind(modules, updates)
+    return optimizers
+
+
 class StageLoop:
-    """Runs one stage to completion (or until ``max_steps``), resumable.
+    """Runs training stages to completion (or until ``max_steps``), resumable.
 
     Args:
         fabric: the Lightning Fabric object (devices, DDP, precision).
         run: checkpoint directory.
-        stage: stage name (``codec``, ``apn``, ``generator``...).
-        cfg: the stage's optimisation config.
-        modules: trainable modules by weight-file name (saved as ``<name>.safetensors``).
-        optimizers: optimisers by name.
+        data: the prepared dataset (training loaders, validation loaders per corpus).
     """
 
-    def __init__(
-        self,
-        fabric,
-        run: RunDir,
-        stage: str,
-        cfg: StageConfig,
-        modules: dict[str, torch.nn.Module],
-        optimizers: dict[str, torch.optim.Optimizer],
-    ):
+    def __init__(self, fabric: L.Fabric, run: RunDir, data: TrainingData):
         self.fabric = fabric
-        self.run = run
-        self.stage = stage
-        self.cfg = cfg
-        self.modules = modules
-        self.optimizers = optimizers
-        self.state = LoopState()
+        self.run_dir = run
+        self.data = data
         self.is_main = fabric.global_rank == 0
-        self.logger = MetricLogger(run, stage, self.is_main)
+        self.state = LoopState()
+        self.stage: Stage | None = None
+        self.modules: dict[str, nn.Module] = {}  # the stage's raw trainable modules
+        self.optimizers: dict[str, torch.optim.Optimizer] = {}  # Fabric-wrapped
+        self.best_modules: dict[str, dict] | None = None  # state dicts of the best epoch
+        self._rng_to_restore: dict | None = None
+        self.logger: MetricLogger | None = None
+
+    # -- one stage, start to end -------------------------------------------------------------
+    def run(self, stage: Stage, resume: bool = False) -> dict | None:
+        """Set up, (resume,) train, then save ``stage``'s outputs and record its summary.
+
+        With ``resume``, a stage that finished under the current config (:func:`is_finished`
+        on its ``meta.json`` record, with its state file present) is skipped.
+
+        Returns:
+            The stage's summary (:meth:`Stage.summary`), or None when it was skipped.
+        """
+        cfg = stage.config
+        recorded = self.recorded(stage)
+        if (
+            resume
+            and recorded
+            and self.run_dir.state_path(stage.name).is_file()
+            and is_finished(
+                cfg,
+                epoch=int(recorded.get("epochs", 0)),
+                step=int(recorded.get("step", 0)),
+                bad_epochs=int(recorded.get("bad_epochs", 0)),
+            )
+        ):
+            log.info("stage %s already finished; skipping", stage.name)
+            return None
+        if self.is_main:
+            log.info("== stage %s ==", stage.name)
+        self.stage, self.state = stage, LoopState()
+        self.best_modules, self._rng_to_restore = None, None
+        self.data.reset_consumed()
+        self.modules = stage.modules()
+        self.optimizers = setup_stage(self.fabric, stage, self.state)
+        if resume:
+            self.try_resume()
+        self._fit()
+        # the closing block
+        self.restore_best()
+        self.write_rank_record(self.data.consumed)
+        summary = stage.summary(self.state)
+        if self.is_main:
+            for name, module in stage.outputs().items():
+                self.run_dir.save_weights(name, module)
+            self.record(stage, summary)
+        self.fabric.barrier()
+        return summary
+
+    def recorded(self, stage: Stage) -> dict | None:
+        """The stage's summary as ``meta.json`` records it (None: never finished a run)."""
+        stages = self.run_dir.meta().get("stages", {})
+        if stage.part_of is None:
+            return stages.get(stage.name)
+        return (stages.get(stage.part_of) or {}).get(stage.name)
+
+    def record(self, stage: Stage, summary: dict) -> None:
+        """Write ``summary`` into ``meta.json`` (``stages.<name>``, or nested in ``part_of``)."""
+        if stage.part_of is None:
+            self.run_dir.update_stage(stage.name, summary)
+            return
+        parent = self.run_dir.meta().get("stages", {}).get(stage.part_of) or {}
+        self.run_dir.update_stage(stage.part_of, {**parent, stage.name: summary})
 
     # -- state ----------------------------------------------------------------------------
-    def _raw(self, m: torch.nn.Module) -> torch.nn.Module:
+    @staticmethod
+    def _raw(m: nn.Module) -> nn.Module:
         return getattr(m, "module", m)
 
     def _snapshot(self, rng_per_rank: list[dict]) -> dict:
         s = self.state
         return {
-            "loop": {
-                "epoch": s.epoch,
-                "batch_in_epoch": s.batch_in_epoch,
-                "step": s.step,
-                "best_val": s.best_val,
-                "best_epoch": s.best_epoch,
-                "bad_epochs": s.bad_epochs,
-            },
+            "loop": s.to_checkpoint(),
             "history": [{k: float(v) for k, v in h.items()} for h in s.history],
             "modules": {k: self._raw(m).state_dict() for k, m in self.modules.items()},
             "optimizers": {k: o.state_dict() for k, o in self.optimizers.items()},
-            "best_modules": getattr(self, "_best_modules", None) or {},
+            "best_modules": self.best_modules or {},
             "torch_rng": rng_per_rank[0]["torch"],
             "python_rng": rng_per_rank[0]["python"],
             "rng_per_rank": rng_per_rank,
@@ -157,33 +228,29 @@ class StageLoop:
         dist.all_gather_object(out, mine)
         return out
 
+    @property
+    def name(self) -> str:
+        assert self.stage is not None, "no stage is running"
+        return self.stage.name
+
     def save_checkpoint(self) -> None:
         """Write ``state/<stage>.pt`` (rank 0; every rank contributes its RNG states)."""
         rng = self._gather_rng()
         if self.is_main:
-            self.run.save_state(self.stage, self._snapshot(rng))
+            self.run_dir.save_state(self.name, self._snapshot(rng))
         self.fabric.barrier()
 
     def try_resume(self) -> bool:
-        """Restore the saved state of this stage; returns False when there is none."""
-        snap = self.run.load_state(self.stage)
+        """Restore the saved state of the running stage; returns False when there is none."""
+        snap = self.run_dir.load_state(self.name)
         if snap is None:
             return False
-        loop = snap["loop"]
-        self.state = LoopState(
-            epoch=int(loop["epoch"]),
-            batch_in_epoch=int(loop["batch_in_epoch"]),
-            step=int(loop["step"]),
-            best_val=float(loop["best_val"]),
-            best_epoch=int(loop["best_epoch"]),
-            bad_epochs=int(loop["bad_epochs"]),
-            history=list(snap.get("history", [])),
-        )
+        self.state.restore(snap["loop"], snap.get("history", []))
         for k, m in self.modules.items():
             self._raw(m).load_state_dict(snap["modules"][k])
         for k, o in self.optimizers.items():
             o.load_state_dict(snap["optimizers"][k])
-        self._best_modules = snap.get("best_modules") or None
+        self.best_modules = snap.get("best_modules") or None
         per_rank = snap.get("rng_per_rank") or [
             {"torch": snap["torch_rng"], "python": snap["python_rng"]}
         ]
@@ -192,14 +259,14 @@ class StageLoop:
             log.warning(
                 "%s: checkpoint has RNG states of %d ranks, running %d; resume is not "
                 "bitwise exact",
-                self.stage,
+                self.name,
                 len(per_rank),
                 self.fabric.world_size,
             )
         self._rng_to_restore = per_rank[rank % len(per_rank)]
         log.info(
             "%s: resumed at epoch %d, batch %d, step %d",
-            self.stage,
+            self.name,
             self.state.epoch,
             self.state.batch_in_epoch,
             self.state.step,
@@ -207,9 +274,8 @@ class StageLoop:
         return True
 
     def _restore_rng(self) -> None:
-        pending = getattr(self, "_rng_to_restore", None)
-        if pending is not None:
-            _set_rng_state(pending)
+        if self._rng_to_restore is not None:
+            _set_rng_state(self._rng_to_restore)
             self._rng_to_restore = None
 
     # -- multi-process record --------------------------------------------------------------
@@ -226,7 +292,7 @@ class StageLoop:
         rank = self.fabric.global_rank
         idx = [int(i) for i in consumed]
         record = {
-            "stage": self.stage,
+            "stage": self.name,
             "rank": rank,
             "world_size": self.fabric.world_size,
             "step": self.state.step,
@@ -248,136 +314,118 @@ class StageLoop:
                 for k, m in self.modules.items()
             },
         }
-        path = self.run.root / "ranks" / f"{self.stage}.rank{rank}.json"
+        path = self.run_dir.root / "ranks" / f"{self.name}.rank{rank}.json"
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.name}.tmp")
         tmp.write_text(json.dumps(record), "utf-8")
         os.replace(tmp, path)
 
     # -- main loop ------------------------------------------------------------------------
-    def fit(
-        self,
-        make_batches: Callable[[int, int], Iterable],
-        steps_in_epoch: int,
-        train_step: Callable[[object, LoopState], dict[str, float]],
-        validate: Callable[[], dict[str, float]],
-        on_epoch_start: Callable[[int], None] | None = None,
-    ) -> LoopState:
-        """Train until the epoch budget, ``max_steps`` or early stopping ends the stage.
-
-        Args:
-            make_batches: ``(epoch, start_batch) -> iterable`` of batches of that epoch,
-                skipping the first ``start_batch`` ones (resume).
-            steps_in_epoch: batches per epoch.
-            train_step: one optimisation step; returns scalar metrics to log.
-            validate: returns metrics including ``val_loss`` (already averaged per corpus).
-            on_epoch_start: hook (dropout schedule, ...).
-        """
-        cfg, s = self.cfg, self.state
+    def _fit(self) -> LoopState:
+        """Train the running stage until :func:`is_finished` (epochs, max_steps, patience)."""
+        stage, s = self.stage, self.state
+        assert stage is not None, "_fit() runs inside run(stage)"
+        cfg = stage.config
+        only = stage.annotated_only
+        steps_in_epoch = self.data.steps_per_epoch(cfg, annotated_only=only)
         if cfg.steps_per_epoch:
             steps_in_epoch = min(steps_in_epoch, cfg.steps_per_epoch)
+        val_batches = self.data.val_batches(cfg, annotated_only=only)
+        self.logger = MetricLogger(self.run_dir, stage.name, self.is_main)
         # a resumed stage that already reached max_steps or early stopping does nothing more
-        stop = bool(cfg.max_steps and s.step >= cfg.max_steps) or bool(
-            cfg.patience and s.bad_epochs >= cfg.patience
-        )
-        while s.epoch < cfg.epochs and not stop:
-            if on_epoch_start is not None:
-                on_epoch_start(s.epoch)
+        while not s.finished(cfg):
+            stage.on_epoch_start(s.epoch)
             for m in self.modules.values():
                 m.train()
-            batches = iter(make_batches(s.epoch, s.batch_in_epoch))
+            batches = iter(
+                self.data.train_loader(cfg, s.epoch, s.batch_in_epoch, annotated_only=only)
+            )
             self._restore_rng()  # after the iterator exists, so resumed RNG streams match
             bar = tqdm(
                 total=steps_in_epoch,
                 initial=s.batch_in_epoch,
                 leave=False,
-                desc=f"{self.stage} epoch {s.epoch + 1}/{cfg.epochs}",
+                desc=f"{stage.name} epoch {s.epoch + 1}/{cfg.epochs}",
                 disable=not self.is_main,
                 dynamic_ncols=True,
             )
             t0 = time.perf_counter()
+            stopped = False  # by max_steps, inside the epoch
             while s.batch_in_epoch < steps_in_epoch:
                 try:
                     batch = next(batches)
                 except StopIteration:
                     break
-                metrics = train_step(batch, s)
+                metrics = stage.train_step(batch.to(self.fabric.device), s)
                 s.step += 1
                 s.batch_in_epoch += 1
                 bar.update(1)
                 if s.step % 10 == 0 or s.batch_in_epoch == steps_in_epoch:
                     bar.set_postfix({k: f"{v:.3g}" for k, v in list(metrics.items())[:3]})
                     self.logger.log(s.step, s.epoch, {f"train/{k}": v for k, v in metrics.items()})
-                if cfg.max_steps and s.step >= cfg.max_steps:
-                    stop = True
+                if s.finished(cfg):  # within an epoch only max_steps can end the stage
+                    stopped = True
                     break
                 if cfg.checkpoint_every and s.step % cfg.checkpoint_every == 0:
                     self.save_checkpoint()
             bar.close()
-            if s.batch_in_epoch < steps_in_epoch and stop:
+            if stopped and s.batch_in_epoch < steps_in_epoch:
                 self.save_checkpoint()  # stopped mid-epoch by max_steps: resumable from here
                 break
-            for m in self.modules.values():
-                m.eval()
-            with torch.no_grad():
-                val = validate()
-            if self.fabric.world_size > 1:  # one decision for all ranks (rank 0's numbers)
-                val = self.fabric.broadcast(val, src=0)
-            val_loss = float(val.get("val_loss", math.nan))
-            summary = {
-                "epoch": s.epoch,
-                "val_loss": val_loss,
-                "seconds": time.perf_counter() - t0,
-                **val,
-            }
-            s.history.append(summary)
-            self.logger.log(s.step, s.epoch, {f"val/{k}": v for k, v in val.items()})
-            if self.is_main:
-                log.info(
-                    "%s epoch %d/%d: %s",
-                    self.stage,
-                    s.epoch + 1,
-                    cfg.epochs,
-                    ", ".join(f"{k} {v:.4g}" for k, v in val.items()),
-                )
-            if val_loss < s.best_val - 1e-9 or math.isnan(s.best_val):
-                s.best_val, s.best_epoch, s.bad_epochs = val_loss, s.epoch, 0
-                self._best_modules = {
-                    k: copy.deepcopy(self._raw(m).state_dict()) for k, m in self.modules.items()
-                }
-            else:
-                s.bad_epochs += 1
-            s.epoch += 1
-            s.batch_in_epoch = 0
-            if cfg.patience and s.bad_epochs >= cfg.patience:
-                log.info(
-                    "%s: early stopping after %d epochs without improvement (best epoch %d)",
-                    self.stage,
-                    s.bad_epochs,
-                    s.best_epoch + 1,
-                )
-                stop = True
-            if cfg.max_steps and s.step >= cfg.max_steps:
-                stop = True
+            self._end_epoch(val_batches, t0)
             self.save_checkpoint()
         self.logger.close()
         return s
 
+    def _end_epoch(self, val_batches: dict[str, Iterable], t0: float) -> None:
+        """Validate, log, keep the best weights, count bad epochs, move to the next epoch."""
+        stage, s = self.stage, self.state
+        cfg = stage.config
+        for m in self.modules.values():
+            m.eval()
+        with torch.no_grad():
+            val = per_corpus_mean(stage.val_step, val_batches, cfg.val_batches, self.fabric.device)
+        if self.fabric.world_size > 1:  # one decision for all ranks (rank 0's numbers)
+            val = self.fabric.broadcast(val, src=0)
+        val_loss = float(val.get("val_loss", math.nan))
+        summary = {
+            "epoch": s.epoch,
+            "val_loss": val_loss,
+            "seconds": time.perf_counter() - t0,
+            **val,
+        }
+        s.history.append(summary)
+        self.logger.log(s.step, s.epoch, {f"val/{k}": v for k, v in val.items()})
+        if self.is_main:
+            log.info(
+                "%s epoch %d/%d: %s",
+                stage.name,
+                s.epoch + 1,
+                cfg.epochs,
+                ", ".join(f"{k} {v:.4g}" for k, v in val.items()),
+            )
+        if val_loss < s.best_val - 1e-9 or math.isnan(s.best_val):
+            s.best_val, s.best_epoch, s.bad_epochs = val_loss, s.epoch, 0
+            self.best_modules = {
+                k: copy.deepcopy(self._raw(m).state_dict()) for k, m in self.modules.items()
+            }
+        else:
+            s.bad_epochs += 1
+        s.epoch += 1
+        s.batch_in_epoch = 0
+        if cfg.patience and s.bad_epochs >= cfg.patience:
+            log.info(
+                "%s: early stopping after %d epochs without improvement (best epoch %d)",
+                stage.name,
+                s.bad_epochs,
+                s.best_epoch + 1,
+            )
+
     def restore_best(self) -> None:
         """Load the weights of the best validation epoch into the modules."""
-        best = getattr(self, "_best_modules", None)
-        if best:
+        if self.best_modules:
             for k, m in self.modules.items():
-                self._raw(m).load_state_dict(best[k])
-
-    @property
-    def finished(self) -> bool:
-        s, cfg = self.state, self.cfg
-        return (
-            s.epoch >= cfg.epochs
-            or (cfg.patience and s.bad_epochs >= cfg.patience)
-            or bool(cfg.max_steps and s.step >= cfg.max_steps)
-        )
+                self._raw(m).load_state_dict(self.best_modules[k])
 
 
 def _digest(named_tensors: Iterable[tuple[str, torch.Tensor]]) -> str:

@@ -3,34 +3,34 @@
 from __future__ import annotations
 
 import logging
+from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from gesturegen.checkpoint import RunDir
 from gesturegen.config import ExperimentConfig
 from gesturegen.errors import UserError
-from gesturegen.training.apn_stage import run_apn_stage
-from gesturegen.training.codec_stage import run_codec_stage
+from gesturegen.training.apn_stage import ApnStage
+from gesturegen.training.codec_stage import CodecStage
 from gesturegen.training.data import TrainingData
-from gesturegen.training.embedder_stage import run_embedder_stage
+from gesturegen.training.embedder_stage import EmbedderStage, RecognizerStage
 from gesturegen.training.fabric_setup import make_fabric
-from gesturegen.training.generator_stage import run_generator_stage
-from gesturegen.training.loop import recording_ranks
+from gesturegen.training.generator_stage import GeneratorStage
+from gesturegen.training.loop import StageLoop, recording_ranks
+from gesturegen.training.stage import Stage
+
+if TYPE_CHECKING:
+    import lightning as L
 
 log = logging.getLogger(__name__)
 
-STAGES = {
-    "codec": run_codec_stage,
-    "apn": run_apn_stage,
-    "embedder": run_embedder_stage,
-    "generator": run_generator_stage,
-}
-ORDER = ("codec", "apn", "embedder", "generator")
+STAGES = ("codec", "apn", "embedder", "generator")  # `--stage` names, in dependency order
 
 
 def stages_for(name: str, cfg: ExperimentConfig) -> list[str]:
     """The stages ``--stage name`` runs (``all``: every available one in dependency order)."""
     if name == "all":
-        out = [s for s in ORDER if s in STAGES]
+        out = list(STAGES)
         if not cfg.generator.use_apn:
             out.remove("apn")
         return out
@@ -40,6 +40,36 @@ def stages_for(name: str, cfg: ExperimentConfig) -> list[str]:
     return [name]
 
 
+def loop_stages(
+    name: str, fabric: L.Fabric, run: RunDir, data: TrainingData, cfg: ExperimentConfig
+) -> Iterator[Stage]:
+    """The loop stages of ``--stage name``, each built only once the one before has run.
+
+    Lazily, so that every stage is built from the RNG state its predecessor left (its
+    initial weights do not depend on whether a later stage exists).
+
+    Raises:
+        UserError: a stage's inputs are missing (an earlier stage's weights, annotations).
+    """
+    if name == "codec":
+        yield CodecStage(fabric, data, cfg)
+    elif name == "apn":
+        yield ApnStage(fabric, run, data, cfg)
+    elif name == "embedder":
+        yield EmbedderStage(fabric, data, cfg)
+        if data.has_annotated("train"):
+            yield RecognizerStage(fabric, data, cfg)
+        else:
+            log.info(
+                "embedder stage: no annotated corpus in the training split; the label "
+                "recogniser is skipped (control accuracy will not be reported)"
+            )
+    elif name == "generator":
+        yield GeneratorStage.from_run(fabric, run, data, cfg)
+    else:
+        raise UserError(f"unknown stage {name!r}")
+
+
 def train(
     run_dir: str | Path,
     data_dir: str | Path,
@@ -47,7 +77,14 @@ def train(
     stage: str = "all",
     resume: bool = False,
 ) -> dict:
-    """Train ``stage`` (or all stages) into ``run_dir``; returns per-stage summaries."""
+    """Train ``stage`` (or all stages) into ``run_dir``.
+
+    With ``resume``, stages that finished under the current config are skipped and an
+    interrupted one continues exactly where its last checkpoint left it.
+
+    Returns:
+        ``{stage: summary}`` of the stages that ran, as ``meta.json`` records them.
+    """
     from gesturegen.runtime import seed_everything
 
     fabric = make_fabric(cfg.train)
@@ -58,30 +95,11 @@ def train(
     if fabric.global_rank == 0:
         run.initialise(cfg, data_dir, data.dims())
     fabric.barrier()
+    loop = StageLoop(fabric, run, data)
     results = {}
     for name in stages_for(stage, cfg):
         seed_everything(cfg.train.seed + fabric.global_rank)
-        if resume and _finished(run, name, cfg):
-            log.info("stage %s already finished; skipping", name)
-            continue
-        if fabric.global_rank == 0:
-            log.info("== stage %s ==", name)
-        results[name] = STAGES[name](fabric, run, data, cfg, resume)
+        ran = [loop.run(s, resume) is not None for s in loop_stages(name, fabric, run, data, cfg)]
+        if any(ran):
+            results[name] = run.meta()["stages"][name]
     return results
-
-
-def _finished(run: RunDir, stage: str, cfg: ExperimentConfig) -> bool:
-    """Whether ``stage`` completed under the *current* config (so ``--resume`` skips it).
-
-    A stage stopped by ``max_steps`` is not finished for a config with a larger (or no)
-    ``max_steps``: resuming continues it from its checkpoint.
-    """
-    info = run.meta().get("stages", {}).get(stage)
-    if not info or not run.state_path(stage).is_file():
-        return False
-    st = getattr(cfg.train, stage)
-    return (
-        int(info.get("epochs", 0)) >= st.epochs
-        or bool(st.patience and int(info.get("bad_epochs", 0)) >= st.patience)
-        or bool(st.max_steps and int(info.get("step", 0)) >= st.max_steps)
-    )

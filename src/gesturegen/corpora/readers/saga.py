@@ -17,8 +17,9 @@ Times in the sentence file are seconds or milliseconds (``sentence_units``; ``au
 milliseconds when the largest end time cannot be seconds of this recording, i.e. exceeds
 1.2 x its duration + 5). Each sentence's time is spread over its words by letter count.
 
-Tiers (names compared case-insensitively without spaces/dots, so ``R.G.Right.Phase`` and
-``R.G.Right Phase`` are the same; known typos accepted):
+Tiers (resolved by :mod:`gesturegen.io.saga_tiers`, the resolver ``generate --labels
+file.eaf`` shares: names compared case-insensitively without spaces/dots, so
+``R.G.Right.Phase`` and ``R.G.Right Phase`` are the same; known typos accepted):
 
 * ``R.G.{Left,Right}.Phase``, ``.Phrase``, ``.HandShapeShape``, ``.WristDistance``,
   ``.Extent``, ``.Practice`` -> phase, phrase, hand shape, wrist distance, extent, practice;
@@ -51,7 +52,6 @@ Splits: by recording, seeded shuffle, about 84/8/8 (the paper: 21/2/2 videos); a
 from __future__ import annotations
 
 import os
-import re
 from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -74,34 +74,22 @@ from gesturegen.corpora.readers.common import (
 from gesturegen.corpora.readers.lexicons import load_lexicon, vote
 from gesturegen.errors import UserError
 from gesturegen.io.corpus_folder import validate_clip, write_clip
+from gesturegen.io.saga_tiers import (
+    SagaTiers,
+    label_tier,
+    open_eaf,
+    resolve_tiers,
+    tier_intervals,
+)
 from gesturegen.io.word_timings import spread_text
-from gesturegen.labels import LabelError, load_schema
+from gesturegen.labels import load_schema
 from gesturegen.records import Clip, LabelInterval, WordTiming
 from gesturegen.skeleton import UPPER_BODY, resample
 
 Translator = Callable[[str], str]
 """German sentence -> English sentence (the pluggable translation hook)."""
 
-HAND_TIERS = {
-    "phase": ("phase",),
-    "phrase": ("phrase",),
-    "hand_shape": ("handshapeshape", "handshape"),
-    "wrist_distance": ("wristdistance",),
-    "extent": ("extent",),
-    "practice": ("practice",),
-}
-"""Group stem -> tier name endings (after ``rg<hand>``) in canonical tier keys."""
-
-_SPOKEN_SEMANTIC = re.compile(r"^rsse(m|ma|man)[a-z]*$")
-_GESTURE_SEMANTIC = re.compile(r"^rg(left|right)se(m|ma|man)[a-z]*$")
-_ENGLISH = re.compile(r"(english|englisch|[._ -]en$)", re.IGNORECASE)
 PAPER_CLASSIFIED_SHARE = 0.96
-
-
-def tier_key(name: str) -> str:
-    """Canonical tier name: casefolded, only letters and digits (``R.G.Right.Phase`` ->
-    ``rgrightphase``)."""
-    return re.sub(r"[^0-9a-z]", "", name.casefold())
 
 
 @dataclass
@@ -122,50 +110,6 @@ class SagaStats:
         self.classified += other.classified
         self.ties += other.ties
         self.unknown.update(other.unknown)
-
-
-@dataclass(frozen=True)
-class SagaTiers:
-    """Tier names of one ELAN file, resolved by role."""
-
-    labels: dict[str, str]  # group -> tier name
-    words: str | None
-    english: str | None
-    spoken_semantic: tuple[str, ...]
-    gesture_semantic: dict[str, tuple[str, ...]]  # "left"/"right" -> tier names
-
-
-def resolve_tiers(names: Sequence[str]) -> SagaTiers:
-    """Find the SaGA tiers among ``names`` (exact SaGA names, spacing variants, typos)."""
-    keys = {tier_key(n): n for n in names}
-    labels: dict[str, str] = {}
-    for hand in ("left", "right"):
-        for group, endings in HAND_TIERS.items():
-            for end in endings:
-                if f"rg{hand}{end}" in keys:
-                    labels[f"{group}_{hand}"] = keys[f"rg{hand}{end}"]
-                    break
-    words = keys.get("rsform")
-    english = next((n for n in names if n != words and _ENGLISH.search(n)), None)
-    spoken = tuple(n for k, n in keys.items() if _SPOKEN_SEMANTIC.match(k))
-    gesture = {
-        h: tuple(
-            n for k, n in keys.items() if (m := _GESTURE_SEMANTIC.match(k)) and m.group(1) == h
-        )
-        for h in ("left", "right")
-    }
-    return SagaTiers(labels, words, english, spoken, gesture)
-
-
-def _intervals(eaf, tier: str) -> list[tuple[float, float, str]]:
-    """``(start_s, end_s, value)`` of a tier, sorted; unaligned annotations are skipped."""
-    out = []
-    for item in eaf.get_annotation_data_for_tier(tier):
-        start, end, value = item[0], item[1], item[2]
-        if start is None or end is None:
-            continue
-        out.append((start / 1000.0, end / 1000.0, str(value or "")))
-    return sorted(out)
 
 
 def _spread_interval(text: str, start: float, end: float) -> list[WordTiming]:
@@ -300,21 +244,16 @@ def derive_semantic_labels(
 
 
 def encode_tier_labels(eaf, tiers: SagaTiers, stats: SagaStats) -> list[LabelInterval]:
-    """Label intervals of the hand tiers, values normalised through the schema.
+    """Label intervals of the hand tiers (:func:`gesturegen.io.saga_tiers.label_tier`).
 
     Unknown values are counted in ``stats.unknown`` and dropped; empty values are skipped.
     """
     schema = load_schema()
     out = []
     for group, tier in tiers.labels.items():
-        for start, end, value in _intervals(eaf, tier):
-            try:
-                cid = schema.encode(group, value)
-            except LabelError:
-                stats.unknown[(group, value.strip())] += 1
-                continue
-            if cid > 0 and end > start:
-                out.append(LabelInterval(group, start, end, schema.decode(group, cid)))
+        intervals, unknown = label_tier(eaf, tier, group, schema)
+        out += intervals
+        stats.unknown.update({(group, value): n for value, n in unknown.items()})
     return out
 
 
@@ -398,16 +337,11 @@ def read_saga_recording(
     Returns:
         ``(clip, transcripts {lang: words}, stats)``.
     """
-    import pympi
-
     eaf_path = Path(eaf_path)
     stem = eaf_path.name[: -len(".eaf")] if eaf_path.name.endswith(".eaf") else eaf_path.stem
-    try:
-        eaf = pympi.Elan.Eaf(str(eaf_path), suppress_version_warning=True)
-    except Exception as exc:  # pympi raises bare exceptions on malformed XML
-        raise UserError(f"{eaf_path}: unreadable ELAN file ({exc})") from None
+    eaf = open_eaf(eaf_path)
     tiers = resolve_tiers(list(eaf.get_tier_names()))
-    if not tiers.labels and not tiers.spoken_semantic and not any(tiers.gesture_semantic.values()):
+    if not tiers.found:
         raise UserError(
             f"{eaf_path}: no SaGA tiers found (tiers: {', '.join(eaf.get_tier_names())})"
         )
@@ -426,13 +360,13 @@ def read_saga_recording(
     limit = max(len(audio) / SAMPLE_RATE, duration)
 
     # transcripts
-    raw_de = _intervals(eaf, tiers.words) if tiers.words else []
+    raw_de = tier_intervals(eaf, tiers.words) if tiers.words else []
     transcripts: dict[str, list[WordTiming]] = {}
     if raw_de:
         transcripts["de"] = words_from_intervals(raw_de)
     english_source = None
     if tiers.english:
-        transcripts["en"] = words_from_intervals(_intervals(eaf, tiers.english))
+        transcripts["en"] = words_from_intervals(tier_intervals(eaf, tiers.english))
         english_source = f"tier {tiers.english}"
     elif (sentences := _sentence_file(eaf_path.parent, stem)) is not None:
         rows = read_sentence_file(sentences, limit, sentence_units)
@@ -459,9 +393,9 @@ def read_saga_recording(
     stats = SagaStats()
     labels = encode_tier_labels(eaf, tiers, stats)
     lex_lang = "de" if "de" in transcripts else "en"
-    spoken = [iv for t in tiers.spoken_semantic for iv in _intervals(eaf, t)]
+    spoken = [iv for t in tiers.spoken_semantic for iv in tier_intervals(eaf, t)]
     gesture = {
-        h: [iv for t in names for iv in _intervals(eaf, t)]
+        h: [iv for t in names for iv in tier_intervals(eaf, t)]
         for h, names in tiers.gesture_semantic.items()
     }
     derived, sem = derive_semantic_labels(
