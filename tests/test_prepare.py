@@ -16,6 +16,7 @@ import torch
 
 from gesturegen.cli import main
 from gesturegen.config import DataConfig, load_config
+from gesturegen.data import dataset as ds
 from gesturegen.data import prepare as prep
 from gesturegen.data.features.text import Vocabulary, words_to_frames
 from gesturegen.data.normalization import Normalizer, NormalizerAccumulator, clip_directions
@@ -126,8 +127,9 @@ def test_clips_json_indexes_windows(prepared):
             rows = slice(c["first_window"], c["first_window"] + c["n_windows"])
             assert np.all(ci[rows] == i)
             np.testing.assert_array_equal(sf[rows], window_starts(c["n_frames"], 34, 8))
-            assert Path(c["dir"]).is_dir() and c["corpus"] in ("saga", "bige")
-            assert read_splits(Path(c["dir"]).parent)[c["clip_id"]] == split
+            folder = prepared / c["dir"]  # stored relative to the dataset folder
+            assert folder.is_dir() and c["corpus"] in ("saga", "bige")
+            assert read_splits(folder.parent)[c["clip_id"]] == split
 
 
 def test_labels_words_motion_content(prepared):
@@ -156,8 +158,7 @@ def test_labels_words_motion_content(prepared):
 
 
 def test_window_audio_matches_the_clip(prepared):
-    clips = json.loads((prepared / "clips.json").read_text())
-    c = clips["train"][0]
+    c = ds.load_clips(prepared)["train"][0]
     clip = read_clip(c["dir"])
     w = c["first_window"] + 1  # second window of the clip
     start = int(load(prepared, "train", "start_frame")[w])
@@ -369,3 +370,22 @@ def test_clip_directions_are_neck_centred_and_reboned():
     assert not np.allclose(bone_lengths(pos), UPPER_BODY.bone_lengths)  # input was not reboned
     shifted = clip_directions(pos + 5.0)  # translation invariant (neck-centred)
     np.testing.assert_allclose(shifted, d, atol=1e-5)
+
+
+def test_dataset_records_its_inputs_relative_to_itself(corpora, prepared, tmp_path):
+    """No absolute paths in the dataset: it still finds its corpora after both move together."""
+    import shutil
+
+    raw = json.loads((prepared / "clips.json").read_text())
+    manifest = json.loads((prepared / "manifest.json").read_text())
+    dirs = [e["dir"] for entries in raw.values() for e in entries]
+    dirs += [c["dir"] for c in manifest["corpora"]]
+    assert dirs and not any(Path(d).is_absolute() for d in dirs)
+    moved = tmp_path / "moved"
+    # move the dataset and the corpora together, keeping their relative layout
+    shutil.copytree(prepared.parent, moved / prepared.parent.name)
+    shutil.copytree(corpora[0][1].parent, moved / corpora[0][1].parent.name)
+    relocated = moved / prepared.parent.name / prepared.name
+    entries = [e for split in ds.load_clips(relocated).values() for e in split]
+    assert entries and all(Path(e["dir"]).is_dir() for e in entries)
+    assert all(str(Path(e["dir"])).startswith(str(moved)) for e in entries)
