@@ -221,6 +221,74 @@ def test_training_and_evaluation_are_independent():
     assert not bad, _report("training <-> evaluation imports", bad)
 
 
+# The floors of docs/architecture.md: an area imports only areas on lower floors.
+FLOORS = {
+    "__init__": 0,  # the version string (the public API loads lazily, via importlib)
+    "records": 0,
+    "skeleton": 0,
+    "config": 0,
+    "errors": 0,
+    "runtime": 0,
+    "labels": 1,
+    "modules": 1,
+    "io": 2,
+    "metrics": 2,
+    "dims": 2,
+    "data": 3,
+    "render": 3,
+    "checkpoint": 4,
+    "corpora": 4,
+    "models": 5,
+    "pipeline": 6,
+    "losses": 6,
+    "training": 7,
+    "evaluation": 7,
+    "experiments": 8,
+    "commands": 9,
+    "cli": 9,
+    "__main__": 10,
+}
+
+
+def test_every_area_has_a_floor_and_imports_only_lower_floors():
+    areas = {area(m) for m in modules()}
+    assert areas == set(FLOORS), f"areas without a floor: {sorted(areas - set(FLOORS))}"
+    bad = [
+        e
+        for e in edges()
+        if area(e.src) != area(e.dst) and FLOORS[area(e.src)] <= FLOORS[area(e.dst)]
+    ]
+    assert not bad, _report("imports of a higher or the same floor", bad)
+
+
+def test_models_and_the_data_pipeline_are_independent():
+    """``models/`` and ``modules/`` never import ``data/`` (nor type-only), and ``data/`` never
+    imports ``models/``: networks take tensors, the data pipeline makes them."""
+    bad = [
+        e
+        for e in edges()
+        if (area(e.src) in ("models", "modules") and area(e.dst) == "data")
+        or (area(e.src) == "data" and area(e.dst) == "models")
+    ]
+    assert not bad, _report("models <-> data imports", bad)
+
+
+def test_ground_floor_imports_nothing_above_it():
+    """``records``, ``skeleton``, ``config``, ``errors`` and ``runtime`` import no other area;
+    ``labels`` only ``records`` and ``errors``."""
+    ground = {"records", "skeleton", "config", "errors", "runtime"}
+    bad = [
+        e
+        for e in edges()
+        if area(e.src) != area(e.dst)
+        and (
+            (area(e.src) in ground)
+            or (area(e.src) == "labels" and area(e.dst) not in ("records", "errors"))
+        )
+    ]
+    assert not bad, _report("ground-floor imports", bad)
+
+
 def test_the_cli_layer_is_called_by_nobody_and_commands_are_independent():
     """Library code never imports ``gesturegen.commands`` or ``gesturegen.cli``; no command
     imports another (each maps its arguments to a library function)."""

@@ -13,27 +13,24 @@ import pytest
 
 pytest.importorskip("transformers", reason="the 'text' extra is not installed")
 
-from gesturegen.config import load_config  # noqa: E402
 from gesturegen.data.prepare import prepare_dataset  # noqa: E402
 from gesturegen.evaluation.feature_analysis import analyze_features  # noqa: E402
 from gesturegen.pipeline import GesturePipeline  # noqa: E402
 from gesturegen.training.run import train  # noqa: E402
 from helpers_corpus import make_two_corpora  # noqa: E402
-from test_pretrained_prepare import DS, DT, STAGE_KEYS, _tiny_bert, _tiny_wav2vec  # noqa: E402
+from test_pretrained_prepare import (  # noqa: E402
+    DS,
+    DT,
+    _tiny_bert,
+    _tiny_wav2vec,
+    features_run_config,
+)
 
 
 def test_analyze_features_on_a_run_with_pretrained_features(tmp_path):
     bert, w2v = _tiny_bert(tmp_path / "bert"), _tiny_wav2vec(tmp_path / "w2v")
     corpora = make_two_corpora(tmp_path / "corpus", seconds=4.0, n_annotated=6, n_unannotated=6)
-    cfg = load_config(
-        "tiny",
-        [f"train.{s}.{k}" for s in ("codec", "generator") for k in STAGE_KEYS]
-        + [
-            "generator.use_apn=false",
-            f"data.text_encoder_path={bert}",
-            f"data.speech_encoder_path={w2v}",
-        ],
-    )
+    cfg = features_run_config(bert, w2v)
     data, run = tmp_path / "data", tmp_path / "run"
     prepare_dataset(data, corpora, cfg, progress=False)
     train(run, data, cfg, "codec")

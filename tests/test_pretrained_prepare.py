@@ -43,6 +43,19 @@ DT, DS = 24, 12  # tiny model widths
 STAGE_KEYS = ("epochs=1", "steps_per_epoch=2", "batch_size=8", "val_batches=1")
 
 
+def features_run_config(bert: Path, w2v: Path):
+    """The tiny config for a two-stage run (codec, generator) with both pretrained encoders."""
+    return load_config(
+        "tiny",
+        [f"train.{s}.{k}" for s in ("codec", "generator") for k in STAGE_KEYS]
+        + [
+            "generator.use_apn=false",
+            f"data.text_encoder_path={bert}",
+            f"data.speech_encoder_path={w2v}",
+        ],
+    )
+
+
 def _tiny_bert(d: Path) -> Path:
     import torch
 
@@ -197,15 +210,7 @@ def test_train_and_generate_with_features(setup, tmp_path):
     bert, w2v = tmp_path / "bert", tmp_path / "w2v"
     shutil.copytree(setup["bert"], bert)
     shutil.copytree(setup["w2v"], w2v)
-    cfg = load_config(
-        "tiny",
-        [f"train.{s}.{k}" for s in ("codec", "generator") for k in STAGE_KEYS]
-        + [
-            "generator.use_apn=false",
-            f"data.text_encoder_path={bert}",
-            f"data.speech_encoder_path={w2v}",
-        ],
-    )
+    cfg = features_run_config(bert, w2v)
     run = tmp_path / "run"
     train(run, setup["root"] / "data", cfg, "codec")
     train(run, setup["root"] / "data", cfg, "generator")

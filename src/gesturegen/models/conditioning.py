@@ -29,7 +29,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import torch
 from torch import Tensor, nn
@@ -45,8 +45,21 @@ from gesturegen.models.speaker import SpeakerEncoder
 from gesturegen.models.speech_encoder import FrameProjection, SpeechEncoder
 from gesturegen.models.text_encoder import TextEncoder
 
-if TYPE_CHECKING:
-    from gesturegen.data.batch import GestureBatch
+
+class BatchFields(Protocol):
+    """What :meth:`GeneratorInputs.from_batch` reads of a training batch: the fields of
+    ``data.batch.GestureBatch`` (models never import the data pipeline, so it is named here
+    by shape only)."""
+
+    motion: Tensor  # (B, T, J, 3)
+    audio_features: Tensor  # (B, A*T, F)
+    words: Tensor  # (B, T)
+    labels: Tensor  # (B, G, T)
+    speaker: Tensor  # (B,)
+    audio: Tensor  # (B, S)
+    text_features: Tensor | None  # (B, T, Dt)
+    speech_features: Tensor | None  # (B, T, Ds)
+
 
 SEED = "seed"
 ONSETS = "onsets"
@@ -88,7 +101,7 @@ class GeneratorInputs:
         return self.words.shape[1]
 
     @classmethod
-    def from_batch(cls, batch: GestureBatch, seed_frames: int) -> GeneratorInputs:
+    def from_batch(cls, batch: BatchFields, seed_frames: int) -> GeneratorInputs:
         """Inputs of a training batch: the first ``seed_frames`` motion frames are the seed."""
         return cls(
             seed=batch.motion[:, :seed_frames],
