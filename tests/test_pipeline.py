@@ -83,6 +83,41 @@ def test_stream_equals_generate(pipe_and_clip):
     np.testing.assert_array_equal(np.concatenate([c.positions for c in chunks]), full.positions)
 
 
+def test_temperature_samples_the_latents_from_the_seed(pipe_and_clip):
+    """T > 0: one seed repeats exactly, another seed differs; T = 0: the seed changes nothing."""
+    pipe, clip, _, _ = pipe_and_clip
+    audio = clip.audio[: 6 * clip.sample_rate]
+
+    def run(seed: int, temperature: float) -> np.ndarray:
+        request = GenerationRequest(
+            audio, clip.sample_rate, clip.words, None, clip.speaker, seed, temperature
+        )
+        return pipe.generate(request).positions
+
+    mean_0, mean_1 = run(0, 0.0), run(1, 0.0)
+    np.testing.assert_array_equal(mean_0, mean_1)
+    hot_0, hot_0_again, hot_1 = run(0, 1.0), run(0, 1.0), run(1, 1.0)
+    np.testing.assert_array_equal(hot_0, hot_0_again)
+    assert np.abs(hot_0 - hot_1).mean() > 1e-4
+    assert np.abs(hot_0 - mean_0).mean() > 1e-4
+    # more noise moves the motion further from the latent means, on average over seeds
+    warm = np.mean([np.abs(run(s, 0.3) - mean_0).mean() for s in range(3)])
+    hot = np.mean([np.abs(run(s, 1.0) - mean_0).mean() for s in range(3)])
+    assert hot > warm > 0
+    # streaming draws the same noise as generate
+    request = GenerationRequest(audio, clip.sample_rate, clip.words, None, clip.speaker, 0, 1.0)
+    chunks = np.concatenate([c.positions for c in pipe.stream(request)])
+    np.testing.assert_array_equal(chunks, hot_0)
+
+
+def test_temperature_must_be_a_finite_non_negative_number():
+    from gesturegen.errors import UserError
+
+    for bad in (-1.0, float("nan"), float("inf"), True):
+        with pytest.raises(UserError, match="temperature"):
+            GenerationRequest(np.zeros(10, np.float32), temperature=bad)
+
+
 def test_generate_cli_outputs(pipe_and_clip, tmp_path):
     _, clip, run, clip_dir = pipe_and_clip
     timeline = tmp_path / "tl.yaml"
@@ -147,6 +182,7 @@ def test_generate_cli_outputs(pipe_and_clip, tmp_path):
         "unknown_group",
         "unknown_value",
         "missing_weights",
+        "negative_temperature",
     ],
 )
 def test_bad_input_exit_2_one_line(pipe_and_clip, tmp_path, case):
@@ -178,6 +214,8 @@ def test_bad_input_exit_2_one_line(pipe_and_clip, tmp_path, case):
             if f.is_file() and f.name != "generator.safetensors":
                 (broken / f.name).write_bytes(f.read_bytes())
         args = ["--checkpoint", str(broken)]
+    elif case == "negative_temperature":
+        args += ["--temperature", "-0.5"]
     out = tmp_path / "o.npz"
     proc = subprocess.run(
         [

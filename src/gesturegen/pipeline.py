@@ -106,7 +106,9 @@ class GenerationRequest:
             table for the ``T`` frames generated, or None (all unannotated); rasterised by
             :func:`gesturegen.labels.rasterise`.
         speaker: speaker name or id (None: the first training speaker).
-        seed: torch seed set before generation (same seed, same output).
+        seed: seed of the noise drawn at ``temperature > 0`` (same seed, same output).
+        temperature: scale of the noise drawn for the label and speaker latents; 0 (the
+            default) uses their means, so the motion does not depend on ``seed``.
     """
 
     audio: np.ndarray
@@ -115,6 +117,12 @@ class GenerationRequest:
     timeline: Timeline | Sequence[LabelInterval] | np.ndarray | None = None
     speaker: str | int | None = None
     seed: int = 0
+    temperature: float = 0.0
+
+    def __post_init__(self) -> None:
+        t = self.temperature
+        if isinstance(t, bool) or not isinstance(t, (int, float)) or not (0 <= t < float("inf")):
+            raise UserError(f"temperature must be a finite number >= 0, got {t!r}")
 
 
 @dataclass
@@ -459,7 +467,8 @@ class GesturePipeline:
 
         labels = torch.from_numpy(np.ascontiguousarray(tables, np.float32)).to(dev)
         speaker = torch.full((b,), prepared.speaker_id, dtype=torch.long, device=dev)
-        torch.manual_seed(prepared.request.seed)
+        temperature = float(prepared.request.temperature)
+        noise = torch.Generator(device=dev).manual_seed(int(prepared.request.seed))
         seed = torch.zeros(b, m, self.motion_space.n_joints, 3, device=dev)  # the mean pose
         pending = None  # (B, M, J, 3) frames of the previous chunk not emitted yet (its tail)
         for k, s in enumerate(int(s) for s in plan.starts):
@@ -473,6 +482,8 @@ class GesturePipeline:
                 audio=rows(prepared.chunk_audio[k]),
                 text_features=pre.get(TEXT_FIELD),
                 speech_features=pre.get(SPEECH_FIELD),
+                temperature=temperature,
+                noise=noise,
             )
             out = continue_chunk(self.generator(inputs).motion, pending, m, n)  # (B, M + N, J, 3)
             last = k == plan.n_chunks - 1

@@ -32,7 +32,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     src.add_argument("--text", help="plain transcript (spread over the voiced parts of the audio)")
     p.add_argument("--labels", metavar="FILE", help="label timeline (JSON/YAML) or ELAN .eaf")
     p.add_argument("--speaker", help="speaker name or id (default: the first training speaker)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (same seed, same output)")
+    p.add_argument(
+        "--seed", type=int, default=0, help="seed of the sampled latents (same seed, same output)"
+    )
+    p.add_argument(
+        "--temperature",
+        type=float,
+        default=0.0,
+        metavar="T",
+        help="sample the label and speaker latents with noise scaled by T (default 0: their "
+        "means, deterministic whatever the seed)",
+    )
     p.add_argument("--out", required=True, metavar="OUT.npz", help="motion file to write")
     p.add_argument("--json", dest="json_out", metavar="OUT.json", help="also write engine JSON")
     p.add_argument("--bvh", metavar="OUT.bvh", help="also write a BVH with joint rotations")
@@ -72,6 +82,8 @@ def run(args: argparse.Namespace) -> int:
     from gesturegen.pipeline import GenerationRequest, GesturePipeline
     from gesturegen.runtime import portable_path
 
+    if not 0 <= args.temperature < float("inf"):
+        raise UserError(f"--temperature must be a finite number >= 0, got {args.temperature}")
     out = Path(args.out)
     if out.suffix != ".npz":
         raise UserError(f"{out}: --out must end in .npz")
@@ -80,7 +92,9 @@ def run(args: argparse.Namespace) -> int:
     sr = pipe.sample_rate
     words = load_words(args, audio, sr)
     timeline = load_timeline(args.labels) if args.labels else None
-    request = GenerationRequest(audio, sr, words, timeline, args.speaker, args.seed)
+    request = GenerationRequest(
+        audio, sr, words, timeline, args.speaker, args.seed, args.temperature
+    )
     t0 = time.perf_counter()
     result = pipe.generate(request)
     seconds = time.perf_counter() - t0
@@ -90,6 +104,7 @@ def run(args: argparse.Namespace) -> int:
     extra = {
         "speaker": result.speaker,
         "seed": args.seed,
+        "temperature": args.temperature,
         "checkpoint": portable_path(args.checkpoint, out.parent),
         "audio": portable_path(args.audio, out.parent),
     }

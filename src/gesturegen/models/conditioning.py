@@ -84,6 +84,9 @@ class GeneratorInputs:
         audio: ``(B, S)`` 16 kHz waveform, or None when no audio codec is used.
         text_features: ``(B, T, Dt)`` pretrained word vectors or None.
         speech_features: ``(B, T, Ds)`` pretrained speech features or None.
+        temperature: eval mode only: scale of the noise drawn for the label and speaker
+            latents (0: their means, so the output is a deterministic function of the inputs).
+        noise: the torch RNG that noise is drawn from (seeded by the caller), or None.
     """
 
     seed: Tensor
@@ -94,6 +97,8 @@ class GeneratorInputs:
     audio: Tensor | None = None
     text_features: Tensor | None = None
     speech_features: Tensor | None = None
+    temperature: float = 0.0
+    noise: torch.Generator | None = None
 
     @property
     def n_frames(self) -> int:
@@ -276,7 +281,7 @@ class SpeakerCondition(Condition):
 
     def forward(self, inputs: GeneratorInputs) -> SpeakerConditionOutput:
         """Features ``(B, T, Dz)``, the code ``(B, Dz)`` and its KL term."""
-        code = self.encoder(inputs.speaker)
+        code = self.encoder(inputs.speaker, inputs.temperature, inputs.noise)
         frames = code.z[:, None].expand(-1, inputs.n_frames, -1)
         return SpeakerConditionOutput(embedding=frames, kl=code.kl, code=code.z)
 
@@ -290,7 +295,7 @@ class LabelCondition(Condition):
 
     def forward(self, inputs: GeneratorInputs) -> LabelConditionOutput:
         """Features ``(B, T, out_dim)``, KL over annotated entries and the labels seen."""
-        out = self.encoder(inputs.labels)
+        out = self.encoder(inputs.labels, inputs.noise, inputs.temperature)
         return LabelConditionOutput(embedding=out.embedding, kl=out.kl, labels=out.labels)
 
 

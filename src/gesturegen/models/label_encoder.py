@@ -131,14 +131,20 @@ class LabelEncoder(nn.Module):
         )
 
     def forward(
-        self, labels: Tensor, generator: torch.Generator | None = None
+        self,
+        labels: Tensor,
+        generator: torch.Generator | None = None,
+        temperature: float = 0.0,
     ) -> LabelEncoderOutput:
         """Encode per-frame labels.
 
         Args:
             labels: ``(B, G, T)`` float; ``-1`` unannotated, ``0`` none, ``1..C`` class id
                 (the occurrence row holds a float in ``[0, 1]`` or ``-1``).
-            generator: optional torch RNG for the training-time label drop.
+            generator: optional torch RNG for the training-time label drop, and for the
+                latent noise in eval mode.
+            temperature: in eval mode, the scale of the sampled latent noise (0: the means,
+                deterministic); training always samples at 1.
 
         Returns:
             :class:`LabelEncoderOutput`.
@@ -163,7 +169,10 @@ class LabelEncoder(nn.Module):
             mus.append(mu)
             logvars.append(logvar)
         mu, logvar = torch.stack(mus, dim=2), torch.stack(logvars, dim=2)  # (B, T, G, e)
-        z = reparameterise(mu, logvar, sample=self.training)
+        if self.training:  # training samples at temperature 1 from the global RNG
+            z = reparameterise(mu, logvar, sample=True)
+        else:
+            z = reparameterise(mu, logvar, temperature > 0, None, temperature, generator)
         group_vectors = torch.where(annotated[..., None], z, torch.zeros_like(z))
         kl = gaussian_kl(mu, logvar, annotated)
         embedding = self.fuse(group_vectors.flatten(2))

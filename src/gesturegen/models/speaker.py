@@ -55,11 +55,19 @@ class SpeakerEncoder(nn.Module):
         self.mu = nn.Linear(dim, dim)
         self.logvar = nn.Linear(dim, dim)
 
-    def forward(self, speaker: Tensor) -> SpeakerCode:
+    def forward(
+        self,
+        speaker: Tensor,
+        temperature: float = 0.0,
+        generator: torch.Generator | None = None,
+    ) -> SpeakerCode:
         """Encode speaker ids.
 
         Args:
             speaker: ``(B,)`` int64 ids in ``[0, n_speakers)``.
+            temperature: in eval mode, the scale of the sampled latent noise (0: the mean);
+                training always samples at 1 from the global RNG.
+            generator: torch RNG for that noise in eval mode.
 
         Returns:
             :class:`SpeakerCode`.
@@ -68,7 +76,10 @@ class SpeakerEncoder(nn.Module):
             raise ValueError(f"speaker must be (B,), got {tuple(speaker.shape)}")
         h = self.mlp(self.embedding(speaker))
         mu, logvar = self.mu(h), self.logvar(h)
-        z = reparameterise(mu, logvar, sample=self.training)
+        if self.training:
+            z = reparameterise(mu, logvar, sample=True)
+        else:
+            z = reparameterise(mu, logvar, temperature > 0, None, temperature, generator)
         return SpeakerCode(z=z, mu=mu, logvar=logvar, kl=gaussian_kl(mu, logvar))
 
 

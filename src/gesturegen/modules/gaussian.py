@@ -11,26 +11,38 @@ from torch import Tensor
 
 
 def reparameterise(
-    mu: Tensor, logvar: Tensor, sample: bool, logvar_clamp: float | None = None
+    mu: Tensor,
+    logvar: Tensor,
+    sample: bool,
+    logvar_clamp: float | None = None,
+    temperature: float = 1.0,
+    generator: torch.Generator | None = None,
 ) -> Tensor:
-    """Reparameterised sample ``mu + eps * exp(logvar / 2)`` (``mu`` if not ``sample``).
+    """Reparameterised sample ``mu + temperature * eps * exp(logvar / 2)`` (``mu`` if not
+    ``sample`` or at temperature 0).
 
     Args:
         mu: ``(..., D)`` means.
         logvar: ``(..., D)`` log variances.
-        sample: draw noise (training) or return the mean (evaluation).
+        sample: draw noise (training, or sampling at inference) or return the mean.
         logvar_clamp: if given, ``logvar`` is clamped to ``[-clamp, clamp]`` for the sample
             (keeps ``exp`` finite); the returned mean is never affected.
+        temperature: scale of the noise (1 in training).
+        generator: torch RNG for ``eps`` (default: the global one).
 
     Returns:
         ``(..., D)`` sample.
     """
-    if not sample:
+    if not sample or temperature == 0:
         return mu
     if logvar_clamp is not None:
         logvar = logvar.clamp(-logvar_clamp, logvar_clamp)
     std = torch.exp(0.5 * logvar)
-    return mu + torch.randn_like(std) * std
+    if generator is None:
+        eps = torch.randn_like(std)
+    else:
+        eps = torch.randn(std.shape, generator=generator, device=std.device, dtype=std.dtype)
+    return mu + (eps * std if temperature == 1 else temperature * eps * std)
 
 
 def gaussian_kl(mu: Tensor, logvar: Tensor, mask: Tensor | None = None) -> Tensor:
