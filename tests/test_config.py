@@ -126,3 +126,37 @@ def test_paper_config_holds_the_paper_values():
         0.3,
     )
     assert cfg.data.annotated_ratio == 0.2 and cfg.generator.label_drop_prob == 0.25
+
+
+def test_every_config_key_is_read_outside_config_py():
+    """A key that nothing reads is a dead switch: each field of every config section must be
+    read somewhere in the package outside ``config.py``: as an attribute (``x.name`` in code,
+    not in a docstring or comment) or by its bare name as a string (``getattr(x, "name")``)."""
+    import ast
+    from pathlib import Path
+
+    import gesturegen
+    from gesturegen.config import ExperimentConfig
+
+    pkg = Path(gesturegen.__file__).parent
+    read = set()
+    for path in pkg.rglob("*.py"):
+        if path.name == "config.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Attribute):
+                read.add(node.attr)
+            elif isinstance(node, ast.Constant) and isinstance(node.value, str):
+                read.add(node.value)
+    unread = []
+
+    def walk(cls, prefix: str) -> None:
+        for f in dataclasses.fields(cls):
+            value = getattr(cls(), f.name)
+            if dataclasses.is_dataclass(value):
+                walk(type(value), f"{prefix}{f.name}.")
+            elif f.name not in read:
+                unread.append(prefix + f.name)
+
+    walk(ExperimentConfig, "")
+    assert not unread, f"config keys nothing reads: {unread}"

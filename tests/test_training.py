@@ -360,3 +360,53 @@ def test_critic_mish_has_finite_second_derivatives():
     assert not clip_and_step(fabric, opt, [lin], 0.5)
     assert all(torch.equal(p, q) for p, q in zip(lin.parameters(), before))
     assert all(p.grad is None for p in lin.parameters())
+
+
+def _codec_gradients(dataset: Path, codec_gan: float) -> tuple[dict, dict]:
+    """Codec gradients of one codec-stage step at ``loss.codec_gan``, from the same weights."""
+    from lightning import Fabric
+
+    from gesturegen.data.dataset import PreparedDataset
+    from gesturegen.training.codec_stage import CRITIC, CodecStage
+    from gesturegen.training.data import TrainingData
+    from gesturegen.training.loop import setup_stage
+    from gesturegen.training.state import LoopState
+
+    cfg = load_config(TINY, [f"loss.codec_gan={codec_gan}"])
+    fabric = Fabric(accelerator="cpu", devices=1)
+    torch.manual_seed(0)  # the same codec and critic weights whatever the weight
+    stage = CodecStage(fabric, TrainingData.open(dataset, cfg), cfg)
+    assert (CRITIC in stage.modules()) == (codec_gan > 0)
+    assert CRITIC not in stage.outputs()
+    setup_stage(fabric, stage, LoopState())
+    ds = PreparedDataset(dataset, "train")
+    batch = collate([ds[i] for i in range(8)])
+    torch.manual_seed(1)
+    terms = stage.losses(batch, adversarial=True)
+    assert ("motion_adversarial" in terms) == (codec_gan > 0)
+    stage.codec.zero_grad(set_to_none=True)
+    terms["loss"].backward()
+    grads = {k: p.grad.clone() for k, p in stage.codec.named_parameters() if p.grad is not None}
+    return grads, terms
+
+
+def test_codec_gan_changes_the_codec_gradients_linearly(dataset):
+    """``loss.codec_gan`` adds ``w * d(adversarial)/d(codec)`` to the codec's gradient."""
+    g0, t0 = _codec_gradients(dataset, 0.0)
+    g1, t1 = _codec_gradients(dataset, 1.0)
+    g2, t2 = _codec_gradients(dataset, 2.0)
+    torch.testing.assert_close(t1["motion_recon"], t0["motion_recon"])
+    torch.testing.assert_close(t1["motion_adversarial"], t2["motion_adversarial"])
+    changed = [k for k in g0 if not torch.allclose(g1[k], g0[k])]
+    assert changed, "codec_gan > 0 left every codec gradient unchanged"
+    for k in g0:  # the adversarial part of the gradient scales with the weight
+        torch.testing.assert_close(g2[k] - g0[k], 2 * (g1[k] - g0[k]), rtol=1e-4, atol=1e-7)
+
+
+def test_codec_stage_trains_with_the_gan_term(dataset, tmp_path):
+    run = tmp_path / "run"
+    assert _train(run, dataset, "codec", "loss.codec_gan=0.5") == 0
+    assert (run / "codec.safetensors").is_file()
+    assert not (run / "codec_critic.safetensors").exists()
+    log = (run / "logs" / "codec.csv").read_text()
+    assert "motion_adversarial" in log and "codec_critic" in log

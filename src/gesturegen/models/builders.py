@@ -215,6 +215,24 @@ def build_critic(cfg: ExperimentConfig, dims: ModelDims) -> MotionCritic:
     )
 
 
+def build_codec_critic(cfg: ExperimentConfig, dims: ModelDims, window_frames: int) -> MotionCritic:
+    """The unconditional WGAN-div critic of the codec stage (``loss.codec_gan > 0``).
+
+    It scores the codec's ``window_frames``-frame training crops (real motion against the
+    reconstruction) with the generator critic's layer sizes (``critic.*``) and no audio,
+    text or label input.
+    """
+    return MotionCritic(
+        cfg.critic,
+        n_joints=dims.n_joints,
+        window_frames=window_frames,
+        audio_dim=0,
+        text_dim=0,
+        label_dim=0,
+        activation=CRITIC_ACTIVATION_FACTORIES[cfg.critic.activation],
+    )
+
+
 def count_parameters(module: nn.Module) -> dict[str, int]:
     """Parameter counts per sub-network, plus ``total`` and ``trainable``.
 

@@ -1,5 +1,11 @@
 """Stage 1: the motion codec VQ_G (and the audio codec VQ_A) by reconstruction + commitment.
 
+With ``loss.codec_gan > 0`` VQ_G is trained as the paper pre-trains it, with a WGAN-div term:
+an unconditional critic (:func:`~gesturegen.models.builders.build_codec_critic`) scores the
+real training crops against their reconstructions, one critic update per step, and the codec
+adds ``codec_gan`` times the generator's adversarial term to its loss. Model selection stays on
+the validation reconstruction; the critic is not saved with the run.
+
 Training windows overlap (a new window every ``data.stride`` frames), so each window's full
 audio would show every sample to the audio codec ``T / stride`` times per epoch. The audio
 codec, which treats 0.25 s chunks independently, is therefore trained on the whole chunks that
@@ -20,7 +26,9 @@ from gesturegen.data.batch import GestureBatch
 from gesturegen.losses import huber, spectral_loss, velocity_loss
 from gesturegen.losses.reconstruction import codec_loss
 from gesturegen.models import builders
+from gesturegen.models.generator import CriticConditions
 from gesturegen.skeleton import UPPER_BODY
+from gesturegen.training.adversarial import WGANDivCritic
 from gesturegen.training.common import OptimizerStep, make_optimizer
 from gesturegen.training.data import TrainingData
 from gesturegen.training.stage import Stage
@@ -28,6 +36,9 @@ from gesturegen.training.state import LoopState
 
 if TYPE_CHECKING:
     import lightning as L
+
+CRITIC = "codec_critic"  # the codec critic's module and optimiser name (loss.codec_gan > 0)
+_UNCONDITIONAL = CriticConditions(audio=None, text=None, labels=None)
 
 
 def _crop(motion: torch.Tensor, window: int) -> torch.Tensor:
@@ -68,6 +79,12 @@ class CodecStage(Stage):
             self._modules["audio_codec"] = builders.build_audio_codec(cfg, dims)
         params = [p for m in self._modules.values() for p in m.parameters()]
         self._optimizers = {"codec": make_optimizer(params, self.config)}
+        self.adversary: WGANDivCritic | None = None
+        if cfg.loss.codec_gan > 0:
+            frames = dims.window_frames - dims.window_frames % self.codec.window
+            critic = builders.build_codec_critic(cfg, dims, frames)
+            self._modules[CRITIC] = critic
+            self._optimizers[CRITIC] = make_optimizer(critic.parameters(), self.config)
 
     def modules(self) -> dict[str, nn.Module]:
         return self._modules
@@ -75,12 +92,25 @@ class CodecStage(Stage):
     def optimizers(self) -> dict[str, torch.optim.Optimizer]:
         return self._optimizers
 
+    def outputs(self) -> dict[str, nn.Module]:
+        """The codecs (the codec critic is training machinery, not a run output)."""
+        return {k: m for k, m in self._modules.items() if k != CRITIC}
+
     def bind(self, modules: dict[str, nn.Module], updates: dict[str, OptimizerStep]) -> None:
         self.wrapped = modules
         self.update = updates["codec"]
+        if CRITIC in modules:
+            loss = self.cfg.loss
+            self.adversary = WGANDivCritic(
+                modules[CRITIC], updates[CRITIC], loss.penalty_k, loss.penalty_p
+            )
 
-    def losses(self, batch: GestureBatch) -> dict[str, Tensor]:
-        """Every (unweighted) reconstruction term and their weighted sum ``loss``."""
+    def losses(self, batch: GestureBatch, adversarial: bool = False) -> dict[str, Tensor]:
+        """Every (unweighted) reconstruction term and their weighted sum ``loss``.
+
+        With ``adversarial`` (training with ``loss.codec_gan > 0``) the critic is updated on
+        the batch first, and its generator term (``motion_adversarial``) joins the loss.
+        """
         loss_cfg = self.cfg.loss
         motion = _crop(batch.motion, self.codec.window)
         out = self.wrapped["codec"](motion)
@@ -100,6 +130,11 @@ class CodecStage(Stage):
             + loss_cfg.codec_velocity * vel
             + loss_cfg.codec_commitment * out.commit_loss
         )
+        if adversarial and self.adversary is not None:
+            critic = self.adversary.update(motion, out.recon, _UNCONDITIONAL)["critic"]
+            adv = self.adversary.generator_loss(out.recon, _UNCONDITIONAL)
+            terms.update(motion_adversarial=adv, codec_critic=torch.tensor(critic))
+            total = total + loss_cfg.codec_gan * adv
         if "audio_codec" in self.wrapped:
             chunk = self._modules["audio_codec"].chunk
             a = self.wrapped["audio_codec"](audio_crop(batch.audio, self.cfg, chunk))
@@ -116,7 +151,7 @@ class CodecStage(Stage):
         return terms
 
     def train_step(self, batch: GestureBatch, state: LoopState) -> dict[str, float]:
-        terms = self.losses(batch)
+        terms = self.losses(batch, adversarial=True)
         self.update(terms["loss"])
         return {k: float(v.detach()) for k, v in terms.items()}
 
