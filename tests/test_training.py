@@ -410,3 +410,30 @@ def test_codec_stage_trains_with_the_gan_term(dataset, tmp_path):
     assert not (run / "codec_critic.safetensors").exists()
     log = (run / "logs" / "codec.csv").read_text()
     assert "motion_adversarial" in log and "codec_critic" in log
+
+
+def test_resume_under_another_config_is_refused(full_run, dataset, tmp_path, capsys):
+    """``--resume`` with another model or loss setting: exit 2 naming the key, nothing written."""
+    run = _copy_pretrained(full_run, tmp_path / "run")
+    config_before = (run / "config.yaml").read_text()
+    rc = _train(run, dataset, "generator", "generator.hidden=48", resume=True)
+    assert rc == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert len(err) == 1 and "--resume with another config" in err[0]
+    assert "generator.hidden: 64 -> 48" in err[0] and "config.yaml" in err[0]
+    assert (run / "config.yaml").read_text() == config_before
+
+
+def test_stages_of_another_dataset_are_not_built_on(full_run, dataset, tmp_path, capsys):
+    """Training a stage into a run whose stages saw another prepared dataset: exit 2."""
+    other = tmp_path / "other_data"
+    shutil.copytree(dataset, other)
+    manifest = json.loads((other / "manifest.json").read_text())
+    manifest["corpus_seconds"] += 1.0  # stands for a re-prepared, different dataset
+    (other / "manifest.json").write_text(json.dumps(manifest))
+    run = _copy_pretrained(full_run, tmp_path / "run")
+    assert _train(run, other, "generator") == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert len(err) == 1 and "another prepared dataset" in err[0] and "corpus_seconds" in err[0]
+    assert not (run / "generator.safetensors").exists()
+    assert json.loads((run / "manifest.json").read_text()) != manifest  # the run's copy kept

@@ -27,7 +27,7 @@ import torch
 from safetensors.torch import load_file, save_file
 
 from gesturegen import __version__
-from gesturegen.config import ExperimentConfig, load_config, save_config
+from gesturegen.config import ExperimentConfig, config_to_dict, load_config, save_config
 from gesturegen.data.features.text import Vocabulary
 from gesturegen.data.normalization import Normalizer
 from gesturegen.dims import ModelDims
@@ -36,6 +36,29 @@ from gesturegen.labels import LabelSchema, load_schema, schema_difference
 from gesturegen.runtime import atomic_write_json, portable_path
 
 DATASET_FILES = ("normalizer.npz", "vocab.json", "labels.json", "manifest.json")
+_REUSABLE_SECTIONS = ("train", "name", "tracking")  # may change on --resume
+
+
+def _differences(old: object, new: object, where: str = "", limit: int = 3) -> list[str]:
+    """Up to ``limit`` phrases ``key: old -> new`` where two JSON-like values differ."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        out: list[str] = []
+        for key in [*old, *(k for k in new if k not in old)]:
+            at = f"{where}.{key}" if where else str(key)
+            if key not in old or key not in new:
+                out.append(
+                    f"{at}: {'absent' if key not in old else old[key]!r} -> "
+                    f"{'absent' if key not in new else new[key]!r}"
+                )
+            else:
+                out += _differences(old[key], new[key], at, limit - len(out))
+            if len(out) >= limit:
+                return out[:limit]
+        return out
+    if old != new:
+        shown = [repr(v) if len(repr(v)) <= 40 else repr(v)[:37] + "..." for v in (old, new)]
+        return [f"{where or 'value'}: {shown[0]} -> {shown[1]}"]
+    return []
 
 
 class RunDir:
@@ -66,6 +89,42 @@ class RunDir:
         )
         meta.setdefault("stages", {})
         atomic_write_json(self.root / "meta.json", meta)
+
+    def check_reuse(self, cfg: ExperimentConfig, data_dir: str | Path, resume: bool) -> None:
+        """Refuse to build on stages trained under another dataset (or, on ``resume``, config).
+
+        A run whose ``meta.json`` records finished or started stages keeps them only if the
+        prepared dataset is the same (its ``manifest.json`` equals the run's copy). With
+        ``resume`` the config must also be the same, except the ``train`` section (a resumed
+        run may get more epochs), ``name`` and ``tracking``.
+
+        Raises:
+            UserError: naming the file and the first differences.
+        """
+        if not self.meta().get("stages"):
+            return  # nothing trained yet: any config and dataset may start here
+        ours, theirs = self.root / "manifest.json", Path(data_dir) / "manifest.json"
+        if ours.is_file() and theirs.is_file():
+            diff = _differences(
+                json.loads(ours.read_text("utf-8")), json.loads(theirs.read_text("utf-8"))
+            )
+            if diff:
+                raise UserError(
+                    f"{ours}: the run's stages were trained on another prepared dataset than "
+                    f"{data_dir} ({'; '.join(diff)}); train into a new run folder"
+                )
+        if resume and (self.root / "config.yaml").is_file():
+            old, new = config_to_dict(self.config()), config_to_dict(cfg)
+            for section in _REUSABLE_SECTIONS:
+                old.pop(section, None)
+                new.pop(section, None)
+            diff = _differences(old, new)
+            if diff:
+                raise UserError(
+                    f"{self.root / 'config.yaml'}: --resume with another config "
+                    f"({'; '.join(diff)}); resume with the run's config or train into a new "
+                    "run folder"
+                )
 
     # -- metadata -------------------------------------------------------------------------
     def meta(self) -> dict:

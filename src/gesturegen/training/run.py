@@ -82,6 +82,10 @@ def train(
     With ``resume``, stages that finished under the current config are skipped and an
     interrupted one continues exactly where its last checkpoint left it.
 
+    Raises:
+        UserError: the run holds stages trained on another dataset, or (``resume``) under
+            another config (:meth:`RunDir.check_reuse`).
+
     Returns:
         ``{stage: summary}`` of the stages that ran, as ``meta.json`` records them.
     """
@@ -92,6 +96,7 @@ def train(
         data_dir, cfg, fabric.global_rank, fabric.world_size, record=recording_ranks()
     )
     run = RunDir(run_dir)
+    run.check_reuse(cfg, data_dir, resume)  # on every rank: all refuse together
     if fabric.global_rank == 0:
         run.initialise(cfg, data_dir, data.dims())
     fabric.barrier()
