@@ -225,3 +225,16 @@ def test_table_helpers():
     assert fmt(1e-6, 3) == "1.00e-06"
     table = markdown_table(["a", "b"], [["1", "2"]])
     assert table.splitlines() == ["| a | b |", "| --- | --- |", "| 1 | 2 |"]
+
+
+def test_diversity_across_seeds_is_zero_at_temperature_zero_only(tiny_run):
+    _, data, run = tiny_run
+    kwargs = dict(max_clips=1, diversity_repeats=2, progress=False, takes=2)
+    means = evaluate(run, data, temperature=0.0, **kwargs)
+    sampled = evaluate(run, data, temperature=1.0, **kwargs)
+    assert means["config_card"]["takes"] == 2 and sampled["config_card"]["temperature"] == 1.0
+    for name in means["corpora"]:
+        assert means["corpora"][name]["rows"]["model"]["take_diversity"] == 0.0
+        assert sampled["corpora"][name]["rows"]["model"]["take_diversity"] > 0.0
+    single = evaluate(run, data, max_clips=1, diversity_repeats=2, progress=False)
+    assert all(c["rows"]["model"]["take_diversity"] is None for c in single["corpora"].values())

@@ -201,3 +201,18 @@ def test_velocity_at_joins_finds_a_seam() -> None:
     assert jump_join > 5 * jump_inside
     with pytest.raises(ValueError):
         velocity_at_joins(x, [0])
+
+
+def test_take_diversity_closed_form():
+    from gesturegen.metrics import take_diversity
+
+    base = np.random.default_rng(0).normal(size=(5, 4))
+    shift = np.array([1.0, -2.0, 0.5, 0.0])
+    two = np.stack([base, base + shift])
+    assert take_diversity(two) == pytest.approx(3.5)  # sum |shift|
+    assert take_diversity(two, metric="l2") == pytest.approx(np.sqrt(5.25))
+    three = np.stack([base, base + shift, base + 2 * shift])  # pairs: 1, 1, 2 shifts
+    assert take_diversity(three) == pytest.approx(3.5 * 4 / 3)
+    assert take_diversity(np.stack([base, base, base])) == 0.0
+    with pytest.raises(ValueError):
+        take_diversity(base[None])

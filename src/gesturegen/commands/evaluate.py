@@ -27,6 +27,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="generation and pairing seed (default 0)")
     p.add_argument("--device", default="cpu", help="cpu or cuda (default: cpu)")
     p.add_argument(
+        "--temperature",
+        type=float,
+        default=0.0,
+        metavar="T",
+        help="sample the label and speaker latents at T (default 0: their means)",
+    )
+    p.add_argument(
+        "--takes",
+        type=int,
+        default=1,
+        metavar="K",
+        help="generate every clip K times (seeds SEED..SEED+K-1) and report the diversity "
+        "across seeds (default 1: off)",
+    )
+    p.add_argument(
         "--diversity-repeats",
         type=int,
         default=100,
@@ -52,6 +67,8 @@ def run(args: argparse.Namespace) -> int:
         max_clips=args.max_clips,
         device=args.device,
         diversity_repeats=args.diversity_repeats,
+        temperature=args.temperature,
+        takes=args.takes,
     )
     write_report(out, report)
     print(evaluation_table(report, name=Path(args.checkpoint).name or "model"))

@@ -14,6 +14,9 @@ unannotated corpora are reported separately, as the paper reports SaGA and BiGe)
 * ``diversity``: :func:`~gesturegen.metrics.diversity`, mean L1 distance of 1000 random pairs of
   window features drawn with ``seed``; ``diversity_repeats`` gives mean and std over
   ``diversity_repeats`` draws (seeds ``seed, seed + 1, ...``). Ground truth: same on GT features.
+* ``take_diversity`` (model row, with ``takes >= 2``): :func:`~gesturegen.metrics.take_diversity`,
+  the mean L1 distance between the window features of ``takes`` generations of each clip with
+  seeds ``seed, seed + 1, ...`` at ``temperature``: diversity across seeds, 0 at temperature 0.
 * ``maje``: :func:`~gesturegen.metrics.maje` over the generated frames ``M..M+N`` of every
   window (frames in the overlap of two windows count once per window, as in window-wise
   validation); ``mpjpe`` is the Euclidean variant beside it.
@@ -66,6 +69,7 @@ from gesturegen.metrics import (
     mean_joint_position_error,
     per_group_control,
     pooled_beat_consistency,
+    take_diversity,
 )
 from gesturegen.models.builders import EMBEDDER, RECOGNIZER
 from gesturegen.models.loaders import load_embedder, load_recognizer
@@ -101,6 +105,9 @@ class _CorpusAcc:
     speed_frames: int = 0
     angle_sum: np.ndarray | None = None
     angle_steps: int = 0
+    # diversity across seeds (``takes >= 2``): take_diversity summed per window
+    take_distance_sum: float = 0.0
+    take_windows: int = 0
 
     def add_normalisers(self, gt_positions: np.ndarray, fps: float) -> None:
         t = gt_positions.shape[0]
@@ -150,7 +157,9 @@ def check_compatible(run_cfg: ExperimentConfig, manifest: DatasetManifest, data_
             )
 
 
-def generation_request(pipe: GesturePipeline, clip: EvalClip, seed: int) -> GenerationRequest:
+def generation_request(
+    pipe: GesturePipeline, clip: EvalClip, seed: int, temperature: float = 0.0
+) -> GenerationRequest:
     """The request that generates ``clip``: its audio, words, requested labels and speaker
     (the pipeline's default speaker when the run does not know the clip's)."""
     return GenerationRequest(
@@ -160,6 +169,7 @@ def generation_request(pipe: GesturePipeline, clip: EvalClip, seed: int) -> Gene
         timeline=clip.labels,
         speaker=clip.speaker if pipe.knows_speaker(clip.speaker) else None,
         seed=seed,
+        temperature=temperature,
     )
 
 
@@ -173,6 +183,8 @@ def evaluate(
     diversity_pairs: int = 1000,
     diversity_repeats: int = 100,
     progress: bool = True,
+    temperature: float = 0.0,
+    takes: int = 1,
 ) -> dict:
     """Evaluate a trained run on one split of a prepared dataset (see the module docstring).
 
@@ -187,6 +199,10 @@ def evaluate(
         diversity_pairs: random pairs per diversity draw (the paper: 1000).
         diversity_repeats: draws for the diversity spread.
         progress: show tqdm bars.
+        temperature: sampling temperature of the label and speaker latents (0: their means).
+        takes: with ``takes >= 2``, every clip is generated again with seeds ``seed + 1 ..
+            seed + takes - 1`` and ``rows.model.take_diversity`` reports the mean L1 distance
+            between the takes' embedder features (diversity across seeds; 0 at temperature 0).
 
     Returns:
         The report: ``{"format", "format_version", "config_card", "corpora": {name: {...,
@@ -197,6 +213,10 @@ def evaluate(
             dataset, an empty split, unreadable clips.
     """
     run_dir, data_dir = Path(run_dir), Path(data_dir)
+    if takes < 1:
+        raise UserError(f"--takes must be >= 1, got {takes}")
+    if not 0 <= temperature < float("inf"):
+        raise UserError(f"--temperature must be a finite number >= 0, got {temperature}")
     if split not in ("train", "val", "test"):
         raise UserError(f"--split must be train, val or test, got {split!r}")
     run = RunDir(run_dir)
@@ -255,13 +275,22 @@ def evaluate(
     ):
         clip = load_eval_clip(e, cfg, space, schema)
         a = acc[clip.corpus]
-        result = pipe.generate(generation_request(pipe, clip, seed))
+        result = pipe.generate(generation_request(pipe, clip, seed, temperature))
         t = min(len(result.positions), len(clip.gt_positions))
         gen_pos, gen_dirs = model_space(result.positions[:t], space)
         gt_pos, gt_dirs = clip.gt_positions[:t], clip.gt_directions[:t]
         a.n_clips += 1
         a.n_frames += t
         starts = clip_windows(t, cfg)
+        if len(starts) and takes > 1:
+            features = [embed_windows(embedder, gen_dirs, starts, m)]
+            for k in range(1, takes):
+                again = pipe.generate(generation_request(pipe, clip, seed + k, temperature))
+                features.append(
+                    embed_windows(embedder, model_space(again.positions[:t], space)[1], starts, m)
+                )
+            a.take_distance_sum += take_diversity(np.stack(features)) * len(starts)
+            a.take_windows += len(starts)
         if len(starts):
             a.gen_feats.append(embed_windows(embedder, gen_dirs, starts, m))
             a.gt_feats.append(embed_windows(embedder, gt_dirs, starts, m))
@@ -309,6 +338,8 @@ def evaluate(
         diversity_pairs,
         diversity_repeats,
         recognizer is not None,
+        temperature,
+        takes,
     )
     return {
         "format": REPORT_FORMAT,
@@ -362,6 +393,9 @@ def _summarise(
     rows["ground_truth"]["maje"] = 0.0
     rows["ground_truth"]["mpjpe"] = 0.0
     w = a.error_windows
+    rows["model"]["take_diversity"] = (
+        a.take_distance_sum / a.take_windows if a.take_windows else None
+    )
     rows["model"]["maje"] = a.maje_sum / w if w else None
     rows["model"]["mpjpe"] = a.mpjpe_sum / w if w else None
     for row in ROWS:
@@ -406,6 +440,8 @@ def _config_card(
     n_pairs: int,
     repeats: int,
     has_recognizer: bool,
+    temperature: float,
+    takes: int,
 ) -> dict:
     cfg = run.config()
     return {
@@ -431,6 +467,8 @@ def _config_card(
         "feature_dim": cfg.embedder.latent,
         "diversity_pairs": n_pairs,
         "diversity_repeats": repeats,
+        "temperature": temperature,
+        "takes": takes,
         "beat_default": DEFAULT_BEAT,
         "beat_variants": list(BEAT_VARIANT_NAMES),
         "device": device,

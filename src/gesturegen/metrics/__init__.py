@@ -19,7 +19,7 @@ from gesturegen.metrics.beat import (
     pooled_beat_consistency,
 )
 from gesturegen.metrics.control import control_scores, per_group_control
-from gesturegen.metrics.diversity import diversity, diversity_spread, l1div
+from gesturegen.metrics.diversity import diversity, diversity_spread, l1div, take_diversity
 from gesturegen.metrics.frechet import (
     fgd,
     frechet_distance,
@@ -53,6 +53,7 @@ __all__ = [
     "dataset_mean_speed",
     "diversity",
     "diversity_spread",
+    "take_diversity",
     "fgd",
     "frechet_distance",
     "frechet_from_stats",

@@ -88,6 +88,31 @@ def diversity_spread(
     return float(values.mean()), float(values.std())
 
 
+def take_diversity(takes: np.ndarray, metric: str = "l1") -> float:
+    """Mean distance between the takes of the same input (diversity across seeds).
+
+    For every window, the mean distance over all pairs of its ``K`` takes (generated from the
+    same speech and labels with different seeds), averaged over windows. Deterministic
+    generation gives exactly 0.
+
+    Args:
+        takes: ``(K, W, D)`` embedder features of ``K >= 2`` takes of the same ``W`` windows.
+        metric: ``"l1"`` (the field's diversity distance) or ``"l2"``.
+
+    Returns:
+        The mean pairwise distance.
+    """
+    takes = np.asarray(takes, np.float64)
+    if takes.ndim != 3 or takes.shape[0] < 2:
+        raise ValueError(f"takes must be (K >= 2, W, D), got {takes.shape}")
+    if metric not in _METRICS:
+        raise ValueError(f"metric must be one of {_METRICS}, got {metric!r}")
+    i, j = np.triu_indices(takes.shape[0], k=1)
+    diff = takes[i] - takes[j]  # (pairs, W, D)
+    dist = np.abs(diff).sum(-1) if metric == "l1" else np.sqrt((diff**2).sum(-1))
+    return float(dist.mean())
+
+
 def l1div(positions: np.ndarray) -> float:
     """BEAT/EMAGE "L1Div" of one generated sequence (``peers-and-metrics.md`` §3.3).
 
