@@ -158,6 +158,7 @@ def run_demo(
     )
 
     rep.numbers["steering"] = _steering_numbers(results_motion, timelines, clip, pipe.fps)
+    rep.numbers["handedness"] = _handedness_numbers(pipe, out / "corpus" / "saga")
 
     t = time.perf_counter()
     videos = [
@@ -316,6 +317,28 @@ def _steering_numbers(results, timelines, clip, fps) -> dict:
     return out
 
 
+def _handedness_numbers(pipe, corpus: Path) -> dict:
+    """One-hand stroke ratios on every annotated test clip, and their medians."""
+    from gesturegen.evaluation.steering import handedness
+
+    splits = read_splits(corpus)
+    clips = {}
+    for cid in sorted(c for c, s in splits.items() if s == "test"):
+        clip = read_clip(corpus / cid)
+        if not clip.annotated:
+            continue
+        try:
+            result = handedness(pipe, clip)
+        except ValueError:  # shorter than the first stroke interval
+            continue
+        clips[cid] = {h: round(result.ratio(h), 2) for h in ("right", "left")}
+    medians = {
+        h: round(float(np.median([c[h] for c in clips.values()])), 2) if clips else None
+        for h in ("right", "left")
+    }
+    return {"clips": clips, "median": medians}
+
+
 def _write_readme(rep: DemoReport, clip_id: str, timelines: dict[str, Path]) -> None:
     lines = [
         f"# gesturegen demo ({__version__})",
@@ -362,6 +385,24 @@ def _write_readme(rep: DemoReport, clip_id: str, timelines: dict[str, Path]) -> 
             f"{r['right_wrist_speed_original']} | {r['left_wrist_speed_edited']} | "
             f"{r['left_wrist_speed_original']} | {r['right_over_left_edited']} |"
         )
+    hand = rep.numbers.get("handedness", {})
+    if hand.get("clips"):
+        lines += [
+            "",
+            "## Handedness on every annotated test clip",
+            "",
+            "A deictic indexing stroke asked of one hand (the other asked for nothing) in each "
+            "of the 2 s intervals at 2, 6 and 10 s: the asked wrist's mean speed over the "
+            "other wrist's (`gesturegen.evaluation.steering`; the steering test uses the same "
+            "protocol):",
+            "",
+            "| clip | right asked: right/left | left asked: left/right |",
+            "| --- | --- | --- |",
+        ]
+        for cid, r in hand["clips"].items():
+            lines.append(f"| {cid} | {r['right']} | {r['left']} |")
+        m = hand["median"]
+        lines.append(f"| median | {m['right']} | {m['left']} |")
     lines += [
         "",
         "Generation speed (seconds of motion per second of wall time): "

@@ -1,0 +1,93 @@
+"""Handedness of label control: a stroke asked of one hand moves that wrist more.
+
+The protocol of the steering test and of the demo's per-clip table: for each hand and each
+interval, every label group is annotated as "nothing" except an indexing deictic stroke of that
+hand inside the interval (so the other hand is asked for no gesture); the clip is generated once
+per interval, and the mean wrist speed of both wrists inside the interval is measured. The
+ratio for a hand is its wrist's speed over the other wrist's when that hand is asked.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from gesturegen.labels import LabelSchema
+from gesturegen.pipeline import GenerationRequest, GesturePipeline
+from gesturegen.records import Clip
+from gesturegen.skeleton import LEFT_WRIST, RIGHT_WRIST
+
+STROKE_INTERVALS = ((2.0, 4.0), (6.0, 8.0), (10.0, 12.0))  # seconds
+_STROKE = (("phase", "stroke"), ("practice", "indexing"), ("phrase", "deictic"))
+_WRISTS = {"right": RIGHT_WRIST, "left": LEFT_WRIST}
+
+
+def stroke_table(
+    schema: LabelSchema, n_frames: int, fps: float, hand: str, start: float, end: float
+) -> np.ndarray:
+    """``(G, T)``: every group annotated as nothing except a ``hand`` stroke in ``[start, end)``."""
+    table = np.zeros((schema.n_groups, n_frames), np.float32)
+    s, e = int(start * fps), int(end * fps)
+    for group, value in _STROKE:
+        name = f"{group}_{hand}"
+        table[schema.group(name).index, s:e] = schema.encode(name, value)
+    return table
+
+
+def wrist_speed(positions: np.ndarray, joint: int, start: float, end: float, fps: float) -> float:
+    """Mean speed (units per frame) of ``joint`` of ``(T, J, 3)`` positions in ``[start, end)``."""
+    p = positions[int(start * fps) : int(end * fps), joint]
+    if len(p) < 2:
+        return 0.0
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=-1).mean())
+
+
+@dataclass(frozen=True)
+class Handedness:
+    """Wrist speeds of one clip under one-hand stroke requests.
+
+    Attributes:
+        speeds: asked hand -> ``{"right": speed, "left": speed}``, means over the intervals.
+        intervals: the intervals used (those inside the clip).
+    """
+
+    speeds: dict[str, dict[str, float]]
+    intervals: tuple[tuple[float, float], ...]
+
+    def ratio(self, hand: str) -> float:
+        """The asked wrist's speed over the other wrist's, when ``hand`` is asked."""
+        other = "left" if hand == "right" else "right"
+        return self.speeds[hand][hand] / max(self.speeds[hand][other], 1e-12)
+
+
+def handedness(
+    pipe: GesturePipeline,
+    clip: Clip,
+    intervals: Sequence[tuple[float, float]] = STROKE_INTERVALS,
+    seed: int = 0,
+) -> Handedness:
+    """Generate ``clip`` under a one-hand stroke per interval and hand; measure both wrists.
+
+    Raises:
+        ValueError: no interval lies inside the clip.
+    """
+    inside = tuple((s, e) for s, e in intervals if e <= clip.duration)
+    if not inside:
+        raise ValueError(f"clip {clip.clip_id}: no stroke interval inside {clip.duration:.1f} s")
+    n = pipe.frames_for_samples(len(clip.audio), clip.sample_rate)
+    speaker = clip.speaker if pipe.knows_speaker(clip.speaker) else None
+    speeds: dict[str, dict[str, float]] = {}
+    for hand in ("right", "left"):
+        got = {side: [] for side in _WRISTS}
+        for start, end in inside:
+            table = stroke_table(pipe.schema, n, pipe.fps, hand, start, end)
+            request = GenerationRequest(
+                clip.audio, clip.sample_rate, clip.words, table, speaker, seed
+            )
+            positions = pipe.generate(request).positions
+            for side, joint in _WRISTS.items():
+                got[side].append(wrist_speed(positions, joint, start, end, pipe.fps))
+        speeds[hand] = {side: float(np.mean(v)) for side, v in got.items()}
+    return Handedness(speeds=speeds, intervals=inside)
