@@ -94,6 +94,18 @@ def continue_chunk(
     return torch.cat([pending, (1 - w) * continued + w * shifted], dim=-3)
 
 
+def check_temperature(value: object) -> float:
+    """``value`` as a sampling temperature: a finite number >= 0.
+
+    Raises:
+        UserError: anything else (a bool, a negative, NaN or infinite value).
+    """
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if not ok or not 0 <= value < float("inf"):
+        raise UserError(f"temperature must be a finite number >= 0, got {value!r}")
+    return float(value)
+
+
 @dataclass(frozen=True, eq=False)  # eq=False: arrays have no truth value; identity compares
 class GenerationRequest:
     """What to generate motion for.
@@ -120,9 +132,7 @@ class GenerationRequest:
     temperature: float = 0.0
 
     def __post_init__(self) -> None:
-        t = self.temperature
-        if isinstance(t, bool) or not isinstance(t, (int, float)) or not (0 <= t < float("inf")):
-            raise UserError(f"temperature must be a finite number >= 0, got {t!r}")
+        check_temperature(self.temperature)
 
 
 @dataclass

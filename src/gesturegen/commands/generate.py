@@ -79,11 +79,10 @@ def run(args: argparse.Namespace) -> int:
     from gesturegen.data.features.audio import load_audio
     from gesturegen.io.motion_file import save_motion_json, save_motion_npz
     from gesturegen.io.timeline import explain_table, load_timeline
-    from gesturegen.pipeline import GenerationRequest, GesturePipeline
+    from gesturegen.pipeline import GenerationRequest, GesturePipeline, check_temperature
     from gesturegen.runtime import portable_path
 
-    if not 0 <= args.temperature < float("inf"):
-        raise UserError(f"--temperature must be a finite number >= 0, got {args.temperature}")
+    check_temperature(args.temperature)  # before the checkpoint is loaded
     out = Path(args.out)
     if out.suffix != ".npz":
         raise UserError(f"{out}: --out must end in .npz")

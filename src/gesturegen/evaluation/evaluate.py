@@ -73,7 +73,7 @@ from gesturegen.metrics import (
 )
 from gesturegen.models.builders import EMBEDDER, RECOGNIZER
 from gesturegen.models.loaders import load_embedder, load_recognizer
-from gesturegen.pipeline import GenerationRequest, GesturePipeline
+from gesturegen.pipeline import GenerationRequest, GesturePipeline, check_temperature
 from gesturegen.runtime import atomic_write_json, file_sha1, portable_path
 
 log = logging.getLogger(__name__)
@@ -215,8 +215,7 @@ def evaluate(
     run_dir, data_dir = Path(run_dir), Path(data_dir)
     if takes < 1:
         raise UserError(f"--takes must be >= 1, got {takes}")
-    if not 0 <= temperature < float("inf"):
-        raise UserError(f"--temperature must be a finite number >= 0, got {temperature}")
+    check_temperature(temperature)
     if split not in ("train", "val", "test"):
         raise UserError(f"--split must be train, val or test, got {split!r}")
     run = RunDir(run_dir)
