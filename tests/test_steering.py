@@ -36,5 +36,6 @@ def test_stroke_table_and_wrist_speed_closed_form():
     assert (table[schema.group("phase_right").index] == 0).all()  # the other hand: nothing
     positions = np.zeros((60, 53, 3), np.float32)
     positions[:, 7, 0] = np.arange(60) * 0.5  # joint 7 moves 0.5 per frame
-    assert wrist_speed(positions, 7, 1.0, 2.0, 15.0) == pytest.approx(0.5)
-    assert wrist_speed(positions, 8, 1.0, 2.0, 15.0) == 0.0
+    assert wrist_speed(positions, 7, slice(15, 30)) == pytest.approx(0.5)
+    assert wrist_speed(positions, 8, slice(15, 30)) == 0.0
+    assert wrist_speed(positions, 7, slice(15, 16)) == 0.0  # one frame: no speed

@@ -36,9 +36,9 @@ def stroke_table(
     return table
 
 
-def wrist_speed(positions: np.ndarray, joint: int, start: float, end: float, fps: float) -> float:
-    """Mean speed (units per frame) of ``joint`` of ``(T, J, 3)`` positions in ``[start, end)``."""
-    p = positions[int(start * fps) : int(end * fps), joint]
+def wrist_speed(positions: np.ndarray, joint: int, frames: slice) -> float:
+    """Mean speed (units per frame) of ``joint`` of ``(T, J, 3)`` positions over ``frames``."""
+    p = positions[frames, joint]
     if len(p) < 2:
         return 0.0
     return float(np.linalg.norm(np.diff(p, axis=0), axis=-1).mean())
@@ -83,11 +83,12 @@ def handedness(
         got = {side: [] for side in _WRISTS}
         for start, end in inside:
             table = stroke_table(pipe.schema, n, pipe.fps, hand, start, end)
+            span = slice(int(start * pipe.fps), int(end * pipe.fps))
             request = GenerationRequest(
                 clip.audio, clip.sample_rate, clip.words, table, speaker, seed
             )
             positions = pipe.generate(request).positions
             for side, joint in _WRISTS.items():
-                got[side].append(wrist_speed(positions, joint, start, end, pipe.fps))
+                got[side].append(wrist_speed(positions, joint, span))
         speeds[hand] = {side: float(np.mean(v)) for side, v in got.items()}
     return Handedness(speeds=speeds, intervals=inside)

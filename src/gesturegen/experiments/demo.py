@@ -16,6 +16,7 @@ import numpy as np
 
 from gesturegen import __version__
 from gesturegen.config import ExperimentConfig, load_config, packaged_config_path
+from gesturegen.evaluation.steering import handedness, wrist_speed
 from gesturegen.io.corpus_folder import read_clip, read_splits
 from gesturegen.labels import rasterise
 from gesturegen.runtime import atomic_write_text
@@ -30,14 +31,6 @@ class DemoReport:
     timings: dict[str, float] = field(default_factory=dict)
     numbers: dict[str, object] = field(default_factory=dict)
     files: list[tuple[str, str]] = field(default_factory=list)  # (path, description)
-
-
-def _wrist_speed(positions: np.ndarray, joint: int, frames: slice) -> float:
-    """Mean speed (units per frame) of one joint over a frame range of ``(T, J, 3)``."""
-    p = positions[frames, joint]
-    if len(p) < 2:
-        return 0.0
-    return float(np.linalg.norm(np.diff(p, axis=0), axis=-1).mean())
 
 
 def _pick_clip(corpus: Path, want_words: tuple[str, ...]) -> tuple[Path, dict]:
@@ -308,8 +301,8 @@ def _steering_numbers(results, timelines, clip, fps) -> dict:
         e, o = results[name].positions, results["original"].positions
         row = {"word": w.word, "start_s": round(w.start, 2)}
         for side, j in (("right", RIGHT_WRIST), ("left", LEFT_WRIST)):
-            row[f"{side}_wrist_speed_edited"] = round(_wrist_speed(e, j, span), 5)
-            row[f"{side}_wrist_speed_original"] = round(_wrist_speed(o, j, span), 5)
+            row[f"{side}_wrist_speed_edited"] = round(wrist_speed(e, j, span), 5)
+            row[f"{side}_wrist_speed_original"] = round(wrist_speed(o, j, span), 5)
         row["right_over_left_edited"] = round(
             row["right_wrist_speed_edited"] / max(row["left_wrist_speed_edited"], 1e-9), 2
         )
@@ -319,8 +312,6 @@ def _steering_numbers(results, timelines, clip, fps) -> dict:
 
 def _handedness_numbers(pipe, corpus: Path) -> dict:
     """One-hand stroke ratios on every annotated test clip, and their medians."""
-    from gesturegen.evaluation.steering import handedness
-
     splits = read_splits(corpus)
     clips = {}
     for cid in sorted(c for c, s in splits.items() if s == "test"):
