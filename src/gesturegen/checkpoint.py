@@ -171,12 +171,17 @@ class RunDir:
             )
         return schema
 
-    def dims(self) -> ModelDims:
-        """The data-derived model sizes recorded in ``meta.json`` (label groups: the schema's)."""
+    def dims(self, schema: LabelSchema | None = None) -> ModelDims:
+        """The data-derived model sizes recorded in ``meta.json`` (label groups: the schema's).
+
+        Args:
+            schema: the run's checked schema when the caller already has it (default:
+                :meth:`schema`).
+        """
         raw = self.meta().get("dims")
         if not isinstance(raw, dict):
             raise UserError(f"{self.root / 'meta.json'}: no model dims recorded")
-        return ModelDims.from_json(raw, self.schema())
+        return ModelDims.from_json(raw, self.schema() if schema is None else schema)
 
     def vocab_json(self) -> dict:
         p = self.root / "vocab.json"

@@ -294,7 +294,7 @@ class GesturePipeline:
         run.check_files(REQUIRED_WEIGHTS)
         cfg = run.config()
         schema = run.schema()  # refuses a run trained under another label schema
-        dims = run.dims()
+        dims = run.dims(schema)
         generator = load_generator(run, cfg, dims)
         pretrained = None
         feature_dims = {TEXT_FIELD: dims.text_feature_dim, SPEECH_FIELD: dims.speech_feature_dim}
