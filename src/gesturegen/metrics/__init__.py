@@ -7,14 +7,17 @@ from gesturegen.metrics.beat import (
     BEAT_VARIANTS,
     EMAGE_JOINTS,
     HA2G_ANGLE_JOINTS,
+    BeatNormalisers,
     BeatScore,
     BeatVariant,
     audio_onsets,
     beat_consistency,
+    beat_normalisers,
     bone_angle_change,
     clip_beat_consistency,
     dataset_mean_angle_change,
     get_variant,
+    merge_beat_normalisers,
     motion_beats,
     pooled_beat_consistency,
 )
@@ -22,10 +25,20 @@ from gesturegen.metrics.control import control_scores, per_group_control
 from gesturegen.metrics.diversity import diversity, diversity_spread, l1div, take_diversity
 from gesturegen.metrics.frechet import (
     fgd,
+    fgd_bootstrap,
     frechet_distance,
     frechet_from_stats,
     gaussian_stats,
     trace_sqrt_product,
+)
+from gesturegen.metrics.joins import (
+    JoinKinematics,
+    join_kinematics,
+    pooled_rest_reversion,
+    rest_distance,
+    rest_reversion_distances,
+    span_jerks,
+    step_speeds,
 )
 from gesturegen.metrics.kinematics import (
     bone_length_error,
@@ -38,6 +51,17 @@ from gesturegen.metrics.kinematics import (
 from gesturegen.metrics.maje import maje, mean_joint_position_error
 
 __all__ = [
+    "BeatNormalisers",
+    "beat_normalisers",
+    "merge_beat_normalisers",
+    "fgd_bootstrap",
+    "JoinKinematics",
+    "join_kinematics",
+    "pooled_rest_reversion",
+    "rest_distance",
+    "rest_reversion_distances",
+    "span_jerks",
+    "step_speeds",
     "BEAT_VARIANTS",
     "EMAGE_JOINTS",
     "HA2G_ANGLE_JOINTS",

@@ -318,6 +318,68 @@ def dataset_mean_angle_change(
     return total / steps
 
 
+@dataclass(frozen=True)
+class BeatNormalisers:
+    """The dataset normalisers of the beat detectors, with their pooling weights.
+
+    Attributes:
+        mean_speed: ``(J,)`` frame-weighted mean joint speed (EMAGE normaliser), units/s.
+        mean_angle_change: ``(P,)`` step-weighted mean angle change (HA2G normaliser).
+        n_frames: frames behind ``mean_speed``.
+        n_steps: frame steps behind ``mean_angle_change``.
+    """
+
+    mean_speed: np.ndarray
+    mean_angle_change: np.ndarray
+    n_frames: int
+    n_steps: int
+
+
+def beat_normalisers(clips: Iterable[np.ndarray], fps: float) -> BeatNormalisers:
+    """Both beat normalisers of some ground-truth clips (compute them on the training split).
+
+    Equal to ``dataset_mean_speed(clips, fps)`` and ``dataset_mean_angle_change(clips)``;
+    clips with fewer than 2 frames are skipped.
+
+    Args:
+        clips: ``(T_i, J, 3)`` position arrays at ``fps``.
+        fps: frame rate.
+
+    Raises:
+        ValueError: no clip has 2 frames.
+    """
+    parts = []
+    for clip in clips:
+        x = np.asarray(clip, dtype=np.float64)
+        if x.shape[0] < 2:
+            continue
+        parts.append(
+            BeatNormalisers(
+                mean_speed=joint_speed(x, fps).mean(axis=0),
+                mean_angle_change=bone_angle_change(x).mean(axis=0),
+                n_frames=x.shape[0],
+                n_steps=x.shape[0] - 1,
+            )
+        )
+    return merge_beat_normalisers(parts)
+
+
+def merge_beat_normalisers(parts: Iterable[BeatNormalisers]) -> BeatNormalisers:
+    """Pool normalisers of disjoint clip sets, weighted by their frames and steps.
+
+    Raises:
+        ValueError: nothing to merge.
+    """
+    parts = [p for p in parts if p.n_frames > 0]
+    if not parts:
+        raise ValueError("no clip with at least 2 frames")
+    frames = sum(p.n_frames for p in parts)
+    steps = sum(p.n_steps for p in parts)
+    speed = sum(np.asarray(p.mean_speed, np.float64) * p.n_frames for p in parts) / frames
+    angle = sum(np.asarray(p.mean_angle_change, np.float64) * p.n_steps for p in parts) / steps
+    return BeatNormalisers(speed, angle, frames, steps)
+
+
 def _speed_beats(
     x: np.ndarray,
     fps: float,

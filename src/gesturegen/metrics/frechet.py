@@ -150,3 +150,44 @@ def fgd(real_feats: np.ndarray, gen_feats: np.ndarray) -> float:
         FGD, a finite float >= 0 (0 for identical sets).
     """
     return frechet_distance(real_feats, gen_feats)
+
+
+def fgd_bootstrap(
+    real_feats: np.ndarray,
+    gen_feats: np.ndarray,
+    n_resamples: int = 200,
+    seed: int = 0,
+    level: float = 0.95,
+) -> tuple[float, float]:
+    """Percentile bootstrap interval of :func:`fgd`.
+
+    Each resample draws ``N`` real and ``M`` generated rows with replacement (the two sets
+    independently, ``np.random.default_rng(seed)``) and computes the FGD; the interval is the
+    ``(1 - level) / 2`` and ``(1 + level) / 2`` quantiles of those values. Rows are treated as
+    independent: windows that overlap in time (stride < window) are correlated, so the interval
+    understates the uncertainty of an FGD over overlapping windows.
+
+    Args:
+        real_feats: ``(N, D)`` ground-truth features, N >= 2.
+        gen_feats: ``(M, D)`` generated features, M >= 2.
+        n_resamples: bootstrap resamples (>= 1).
+        seed: seed of the resampling.
+        level: coverage of the interval, in (0, 1).
+
+    Returns:
+        ``(lo, hi)``.
+    """
+    a = _as_features(real_feats, "real_feats")
+    b = _as_features(gen_feats, "gen_feats")
+    if n_resamples < 1:
+        raise ValueError(f"n_resamples must be >= 1, got {n_resamples}")
+    if not 0 < level < 1:
+        raise ValueError(f"level must lie in (0, 1), got {level}")
+    rng = np.random.default_rng(seed)
+    values = np.empty(n_resamples)
+    for i in range(n_resamples):
+        ra = a[rng.integers(0, len(a), size=len(a))]
+        rb = b[rng.integers(0, len(b), size=len(b))]
+        values[i] = frechet_from_stats(*gaussian_stats(ra), *gaussian_stats(rb))
+    lo, hi = np.quantile(values, [(1 - level) / 2, (1 + level) / 2])
+    return float(lo), float(hi)
