@@ -173,3 +173,68 @@ def test_optimizer_step_skips_non_finite_gradients():
     assert update(lin(torch.ones(1, 2)).sum())
     assert not all(torch.equal(p, q) for p, q in zip(lin.parameters(), before))
     assert update.skipped == 1
+
+
+class WarmupStage(ToyStage):
+    """Selects only epochs from ``first`` on (a GAN warm-up); counts steps from then on."""
+
+    selection_rule = "toy epochs after the warm-up"
+
+    def __init__(self, fabric, cfg, first, **kwargs):
+        super().__init__(fabric, cfg, **kwargs)
+        self.first = first
+
+    def train_step(self, batch, state):
+        if state.epoch >= self.first:
+            state.counters["late"] = state.counters.get("late", 0) + 1
+        return super().train_step(batch, state)
+
+    def selectable(self, state):
+        return state.epoch >= self.first
+
+
+def _run_warmup(tmp, cfg, first, resume=False, **stage_args):
+    torch.manual_seed(0)
+    fabric = Fabric(accelerator="cpu", devices=1)
+    stage = WarmupStage(fabric, cfg, first, **stage_args)
+    loop = StageLoop(fabric, RunDir(tmp), ToyData())
+    loop.run(stage, resume=resume)
+    return stage.model, loop
+
+
+def test_selection_only_among_selectable_epochs_with_fallback(tmp_path, caplog):
+    """The best epoch overall is in the warm-up; the restored one is the best after it."""
+    losses = [1.0, 0.1, 0.5, 0.3, 0.4, 0.6]  # epochs 0..5; the warm-up is epochs 0..2
+    cfg = StageConfig(epochs=6, checkpoint_every=0, patience=2)
+    _, loop = _run_warmup(tmp_path / "a", cfg, 3, val_losses=losses)
+    s = loop.state
+    # patience counts selectable epochs only: epochs 1..2 (worse than 0.1) did not stop it
+    assert s.epoch == 6 and s.best_epoch == 3 and s.best_selectable and s.bad_epochs == 2
+    assert s.best_val == pytest.approx(0.3)
+    assert s.counters == {"late": 24} and s.counters_at_best == {"late": 8}
+    assert RunDir(tmp_path / "a").meta()["stages"]["toy"]["best_epoch"] == 4
+    assert "training ended before any epoch" not in caplog.text
+    # every epoch selectable (the default): the plain rule, best epoch 1
+    _, plain = _run(tmp_path / "b", cfg, val_losses=losses)
+    assert plain.state.best_epoch == 1 and plain.state.epoch == 4  # early-stopped
+    # training ends inside the warm-up: the best epoch overall, with a warning
+    _, loop = _run_warmup(tmp_path / "c", dataclasses.replace(cfg, epochs=3), 3, val_losses=losses)
+    assert loop.state.best_epoch == 1 and not loop.state.best_selectable
+    assert "training ended before any epoch the stage selects from" in caplog.text
+    assert "toy epochs after the warm-up" in caplog.text
+
+
+def test_selection_state_is_resumed_exactly(tmp_path):
+    cfg = StageConfig(epochs=4, checkpoint_every=3, patience=0)
+    full, a = _run_warmup(tmp_path / "a", cfg, 2)
+    _run_warmup(tmp_path / "b", dataclasses.replace(cfg, max_steps=21), 2)  # mid epoch 2
+    saved = RunDir(tmp_path / "b").load_state("toy")["loop"]
+    assert saved["counters"] == {"late": 5} and saved["best_selectable"] is False
+    resumed, b = _run_warmup(tmp_path / "b", cfg, 2, resume=True)
+    assert (b.state.best_epoch, b.state.counters_at_best) == (
+        a.state.best_epoch,
+        a.state.counters_at_best,
+    )
+    assert a.state.best_epoch >= 2 and b.state.counters == a.state.counters == {"late": 16}
+    for p, q in zip(full.parameters(), resumed.parameters()):
+        assert torch.equal(p, q)

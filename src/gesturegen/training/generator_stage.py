@@ -5,6 +5,14 @@ on (real, detached fake) with the WGAN-div penalty, then the generator loss (reg
 velocity, acceleration, position-space terms, KL terms, contrastive speaker loss, onset BCE
 and the adversarial term) and its update. The dropout schedule (+``dropout_step`` every
 ``dropout_every`` epochs up to ``dropout_max``) runs at the start of every epoch.
+
+Model selection: the lowest validation regression loss, but with ``loss.gan > 0`` only among
+the epochs that end after the generator took adversarial steps (after the warm-up of
+``train.gan_warmup_epochs``): a GAN term worsens the regression fit, so selecting over all
+epochs would always restore a pre-GAN generator. If training ends inside the warm-up, the best
+epoch overall is restored and the loop warns. ``meta.json`` records ``adversarial_steps``
+and ``adversarial_steps_at_best`` (generator steps with the adversarial term up to and
+including the restored epoch).
 """
 
 from __future__ import annotations
@@ -40,6 +48,9 @@ from gesturegen.training.state import LoopState
 
 if TYPE_CHECKING:
     import lightning as L
+
+
+ADVERSARIAL_STEPS = "adversarial_steps"  # LoopState.counters key: steps with the GAN term
 
 
 def dropout_at(cfg: ExperimentConfig, epoch: int) -> float:
@@ -99,7 +110,8 @@ class GeneratorStage(Stage):
     Per step: one generator forward; when the adversarial term is on (:meth:`adversarial_on`),
     ``train.critic_steps`` critic updates on (real, detached fake), then the generator loss
     (:func:`generator_losses` + ``loss.gan`` * the adversarial term) and its update. Model
-    selection on the validation regression loss. Saves ``generator`` and ``critic``.
+    selection on the validation regression loss, among post-warm-up epochs when the GAN term
+    is on (:meth:`selectable`). Saves ``generator`` and ``critic``.
 
     Args:
         fabric: the Fabric of the run.
@@ -110,6 +122,7 @@ class GeneratorStage(Stage):
     """
 
     name = "generator"
+    selection_rule = "epochs with adversarial steps, after train.gan_warmup_epochs"
 
     def __init__(
         self,
@@ -176,7 +189,23 @@ class GeneratorStage(Stage):
         )
 
     def train_step(self, batch: GestureBatch, state: LoopState) -> dict[str, float]:
-        return self.step(batch, self.adversarial_on(state))
+        adversarial = self.adversarial_on(state)
+        metrics = self.step(batch, adversarial)
+        if adversarial:  # counted in the loop state: checkpointed, restored on resume
+            state.counters[ADVERSARIAL_STEPS] = state.counters.get(ADVERSARIAL_STEPS, 0) + 1
+        return metrics
+
+    def selectable(self, state: LoopState) -> bool:
+        """Every epoch with ``loss.gan = 0``; else only once adversarial steps were taken."""
+        return self.cfg.loss.gan <= 0 or state.counters.get(ADVERSARIAL_STEPS, 0) > 0
+
+    def summary(self, state: LoopState) -> dict:
+        """The loop summary plus the adversarial steps in total and up to the restored epoch."""
+        return {
+            **state.summary(),
+            "adversarial_steps": state.counters.get(ADVERSARIAL_STEPS, 0),
+            "adversarial_steps_at_best": state.counters_at_best.get(ADVERSARIAL_STEPS, 0),
+        }
 
     def step(self, batch: GestureBatch, adversarial: bool) -> dict[str, float]:
         """One generator-stage step on a batch on the device (also timed by the benchmark).

@@ -3,7 +3,8 @@
 :meth:`StageLoop.run` runs one :class:`~gesturegen.training.stage.Stage` from set-up to saved
 weights. The stage says what is trained; the loop owns the rest: Fabric set-up of the stage's
 modules and optimisers, the step counter, the schedule of checkpoints, metric logging (CSV +
-TensorBoard), early stopping with restore of the best epoch, the one "finished" rule
+TensorBoard), early stopping with restore of the best epoch (among the epochs the stage calls
+selectable, :meth:`Stage.selectable`), the one "finished" rule
 (:func:`is_finished`), the closing block and exact resume: model and optimiser states, epoch,
 batch offset inside the epoch (the sampler skips what was consumed), the updates skipped for a
 non-finite gradient, and the torch (CPU and CUDA), NumPy and Python RNG states of every rank are
@@ -174,6 +175,14 @@ class StageLoop:
             self.try_resume()
         self._fit()
         # the closing block
+        if self.state.best_epoch >= 0 and not self.state.best_selectable:
+            log.warning(
+                "%s: training ended before any epoch the stage selects from (%s); restoring "
+                "the best epoch overall (%d)",
+                stage.name,
+                stage.selection_rule,
+                self.state.best_epoch + 1,
+            )
         self.restore_best()
         self.write_rank_record(self.data.consumed)
         summary = stage.summary(self.state)
@@ -404,12 +413,21 @@ class StageLoop:
                 cfg.epochs,
                 ", ".join(f"{k} {v:.4g}" for k, v in val.items()),
             )
-        if val_loss < s.best_val - 1e-9 or math.isnan(s.best_val):
+        selectable = stage.selectable(s)
+        if selectable and s.best_epoch >= 0 and not s.best_selectable:
+            better = True  # the first selectable epoch replaces the fallback best
+        elif not selectable and s.best_selectable:
+            better = False
+        else:
+            better = val_loss < s.best_val - 1e-9 or math.isnan(s.best_val)
+        if better:
             s.best_val, s.best_epoch, s.bad_epochs = val_loss, s.epoch, 0
+            s.best_selectable = selectable
+            s.counters_at_best = dict(s.counters)
             self.best_modules = {
                 k: copy.deepcopy(self._raw(m).state_dict()) for k, m in self.modules.items()
             }
-        else:
+        elif selectable:  # early stopping waits for the selectable epochs
             s.bad_epochs += 1
         s.epoch += 1
         s.batch_in_epoch = 0

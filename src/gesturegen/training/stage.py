@@ -48,6 +48,7 @@ class Stage:
         part_of: when set, the summary is recorded inside that stage's ``meta.json`` entry
             (``stages.<part_of>.<name>``), which then finishes only with this one: one
             ``--stage`` made of two loop stages.
+        selection_rule: words for :meth:`selectable`, for the loop's warning.
         fabric: the Fabric of the run.
     """
 
@@ -55,6 +56,7 @@ class Stage:
     config: StageConfig
     annotated_only: bool = False
     part_of: str | None = None
+    selection_rule: str = "every epoch"
 
     def __init__(self, fabric: L.Fabric) -> None:
         self.fabric = fabric
@@ -106,6 +108,16 @@ class Stage:
             them per corpus (``val/<corpus>/<key>``) and ``val_loss`` over corpora.
         """
         raise NotImplementedError
+
+    def selectable(self, state: LoopState) -> bool:
+        """Whether the epoch that just ended (``state.epoch``) may be the restored one.
+
+        The loop keeps the epoch with the lowest validation ``loss`` among selectable epochs;
+        before the first selectable epoch it keeps the best epoch overall as a fallback (and
+        warns if training ends there). Early stopping counts selectable epochs only.
+        Default: every epoch.
+        """
+        return True
 
     def summary(self, state: LoopState) -> dict:
         """What ``meta.json`` records for the finished stage (default: the loop summary)."""

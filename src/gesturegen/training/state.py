@@ -41,6 +41,11 @@ class LoopState:
     bad_epochs: int = 0
     history: list[dict] = field(default_factory=list)  # per-epoch validation summaries
     skipped_updates: dict[str, int] = field(default_factory=dict)  # optimiser -> non-finite skips
+    # whether the best epoch is one the stage allows restoring (Stage.selectable); False only
+    # while no selectable epoch has ended (the best epoch overall is then the fallback)
+    best_selectable: bool = False
+    counters: dict[str, int] = field(default_factory=dict)  # stage counts (adversarial steps)
+    counters_at_best: dict[str, int] = field(default_factory=dict)  # `counters` at best_epoch
 
     def finished(self, cfg: StageConfig) -> bool:
         """:func:`is_finished` for this state."""
@@ -67,6 +72,9 @@ class LoopState:
             "best_epoch": self.best_epoch,
             "bad_epochs": self.bad_epochs,
             "skipped_updates": {k: int(v) for k, v in self.skipped_updates.items()},
+            "best_selectable": self.best_selectable,
+            "counters": {k: int(v) for k, v in self.counters.items()},
+            "counters_at_best": {k: int(v) for k, v in self.counters_at_best.items()},
         }
 
     def restore(self, loop: dict, history: list[dict]) -> None:
@@ -79,3 +87,7 @@ class LoopState:
         self.bad_epochs = int(loop["bad_epochs"])
         self.history = list(history)
         self.skipped_updates = {k: int(v) for k, v in loop.get("skipped_updates", {}).items()}
+        # a checkpoint from before selection rules: every epoch was selectable
+        self.best_selectable = bool(loop.get("best_selectable", self.best_epoch >= 0))
+        self.counters = {k: int(v) for k, v in loop.get("counters", {}).items()}
+        self.counters_at_best = {k: int(v) for k, v in loop.get("counters_at_best", {}).items()}
