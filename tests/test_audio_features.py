@@ -60,19 +60,61 @@ def test_onsets_hit_clicks_within_one_frame():
         i = int(t * SR)
         audio[i : i + 40] += 0.8 * np.hanning(40) * np.sign(rng.standard_normal(40))
     feats = compute_audio_features(audio, SR, CFG)
-    onsets = detect_onsets(feats, CFG)
+    onsets = detect_onsets(audio, CFG)
     assert onsets.shape == (feats.shape[0],) and onsets.dtype == np.float32
     found = np.flatnonzero(onsets)
     expected = times * CFG.audio_fps
     assert len(found) == len(times)
     assert np.all(np.abs(found - expected) <= 1.0 + 1e-9)
-    # the onset-strength channel itself peaks there
+    # the onset-strength channel peaks there too (the two detectors agree on clicks)
     env = feats[:, channel(CFG, "onset_strength")]
-    assert env[found].min() > 10 * np.median(env)
-    # waveform input gives the same target
-    np.testing.assert_array_equal(detect_onsets(audio, CFG), onsets)
+    near = np.stack([env[found - 1], env[found], env[found + 1]]).max(axis=0)
+    assert near.min() > 10 * np.median(env)
+    # audio at another rate gives the same target; an explicit frame count pads or cuts
+    audio_22k = resample_audio(audio, SR, 22050)
+    np.testing.assert_array_equal(detect_onsets(audio_22k, CFG, 22050), onsets)
+    assert detect_onsets(audio, CFG, n_frames=200)[: len(onsets)].tolist() == onsets.tolist()
     # silence: no onsets
     assert detect_onsets(np.zeros(SR, np.float32), CFG).sum() == 0
+
+
+def test_onset_target_is_not_a_function_of_the_onset_strength_channel(monkeypatch):
+    """The target comes from the waveform by its own detector (L6), never from the features.
+
+    A tone that jumps in pitch at constant loudness: the ``onset_strength`` channel (log-mel
+    flux) peaks at both jumps and peak-picking it (the old target) finds them; the energy
+    detector finds no onset there. Clicks added at other times are found by both.
+    """
+    from gesturegen.data.features import audio as audio_module
+
+    rng = np.random.default_rng(1)
+    t = np.arange(3 * SR) / SR
+    freq = np.where(t < 1.0, 200.0, np.where(t < 2.0, 700.0, 300.0))
+    tone = 0.3 * np.sin(2 * np.pi * np.cumsum(freq) / SR)
+    tone[: SR // 4] *= np.linspace(0.0, 1.0, SR // 4) ** 8  # no onset at the very start either
+    clicks = (0.5, 1.5, 2.5)
+    for c in clicks:
+        i = int(c * SR)
+        tone[i : i + 40] += 0.9 * np.hanning(40) * np.sign(rng.standard_normal(40))
+    tone = (tone + 1e-3 * rng.standard_normal(len(tone))).astype(np.float32)
+    feats = compute_audio_features(tone, SR, CFG)
+    old = audio_module._peak_pick(
+        feats[:, channel(CFG, "onset_strength")], CFG.audio_fps, CFG.onset_delta
+    )
+    jumps = np.array([1.0, 2.0]) * CFG.audio_fps
+    assert all(np.abs(old - j).min() <= 1 for j in jumps), old  # the channel peaks at the jumps
+    found = np.flatnonzero(detect_onsets(tone, CFG))
+    assert all(np.abs(found - j).min() > 3 for j in jumps), found  # the target does not
+    assert all(np.abs(found - c * CFG.audio_fps).min() <= 1 for c in clicks), found
+
+    # the target never looks at the features: it does not compute them, and refuses them
+    def no_features(*args, **kwargs):
+        raise AssertionError("detect_onsets computed the audio features")
+
+    monkeypatch.setattr(audio_module, "compute_audio_features", no_features)
+    np.testing.assert_array_equal(np.flatnonzero(audio_module.detect_onsets(tone, CFG)), found)
+    with pytest.raises(ValueError, match="waveform"):
+        detect_onsets(feats, CFG)
 
 
 @pytest.mark.parametrize("freq", [200.0, 110.0, 330.0])

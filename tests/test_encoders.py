@@ -9,7 +9,7 @@ import torch
 
 from gesturegen.labels import load_schema
 from gesturegen.models.backbone import GRUTransformer
-from gesturegen.models.label_encoder import LabelEncoder, drop_all_labels
+from gesturegen.models.label_encoder import LabelEncoder, drop_all_labels, drop_label_groups
 from gesturegen.models.onset_encoder import OnsetEncoder, fold_audio_features
 from gesturegen.models.speaker import SpeakerDecision, SpeakerEncoder
 from gesturegen.models.speech_encoder import SpeechEncoder
@@ -184,6 +184,61 @@ def test_label_drop_is_per_sample_with_the_configured_share() -> None:
     enc = LabelEncoder(SCHEMA.groups, group_dim=4, out_dim=8, dropout=0.0, drop_prob=1.0)
     assert torch.count_nonzero(enc.train()(labels[:8]).embedding) == 0
     assert torch.count_nonzero(enc.eval()(labels[:8]).embedding) > 0
+
+
+def test_label_group_drop_is_per_sample_and_group_with_the_configured_share() -> None:
+    """Each (sample, group) row is -1 over all frames with probability p, else untouched."""
+    n, p = 3000, 0.15
+    labels = _random_labels(n, 5, torch.Generator().manual_seed(6))
+    before = labels.clone()
+    dropped = drop_label_groups(labels, p, torch.Generator().manual_seed(7))
+    assert torch.equal(labels, before)  # the input is not modified
+    gone = (dropped == -1).all(2)  # (B, G)
+    unchanged = (dropped == labels).all(2)
+    assert bool((gone | unchanged).all()), "a group lost only some of its frames"
+    assert not bool((labels == -1).any())  # so every -1 row above was dropped
+    share = gone.float().mean().item()  # n * G = 51000 draws: sd 0.0016
+    assert abs(share - p) < 0.01, share
+    per_group = gone.float().mean(0)  # n draws each: sd 0.0065
+    assert bool(((per_group - p).abs() < 0.035).all()), per_group
+    # independent across groups: P(two given groups both dropped) = p^2
+    both = (gone[:, 0] & gone[:, 1]).float().mean().item()
+    assert abs(both - p * p) < 0.015, both
+    # the same seed gives the same drop; key 0 drops nothing
+    again = drop_label_groups(labels, p, torch.Generator().manual_seed(7))
+    assert torch.equal(again, dropped)
+    assert torch.equal(drop_label_groups(labels, 0.0, torch.Generator().manual_seed(7)), labels)
+    # the encoder applies it in training mode only, after (and independently of) the full drop
+    enc = LabelEncoder(SCHEMA.groups, 4, 8, 0.0, drop_prob=0.0, group_drop_prob=p)
+    seen = enc.train()(labels[:400], torch.Generator().manual_seed(8)).labels
+    share = (seen == -1).all(2).float().mean().item()
+    assert 0.1 < share < 0.2 and not bool((seen == -1).flatten(1).all(1).all())
+    assert torch.equal(enc.eval()(labels[:400]).labels, labels[:400])
+    enc.group_drop_prob = 0.0
+    assert torch.equal(enc.train()(labels[:400]).labels, labels[:400])
+
+
+def test_speaker_drop_trains_the_unknown_speaker_row() -> None:
+    """With drop p a share p of the ids becomes 0 in training; row 0 then gets gradient."""
+    torch.manual_seed(0)
+    ids = torch.randint(1, 7, (4000,))
+    grads = {}
+    for p in (0.0, 0.1):
+        enc = SpeakerEncoder(n_speakers=7, dim=5, dropout=0.0, drop_prob=p).train()
+        code = enc(ids, generator=torch.Generator().manual_seed(9))
+        code.mu.sum().backward()
+        grads[p] = enc.embedding.weight.grad[0].abs().sum().item()
+    assert grads[0.0] == 0.0 and grads[0.1] > 0.0
+    # the share of dropped ids: which rows' embeddings reached the MLP
+    enc = SpeakerEncoder(n_speakers=7, dim=5, dropout=0.0, drop_prob=0.1).train()
+    seen = []
+    enc.embedding.register_forward_hook(lambda m, args, out: seen.append(args[0]))
+    enc(ids, generator=torch.Generator().manual_seed(9))
+    share = (seen[0] == 0).float().mean().item()
+    assert abs(share - 0.1) < 0.015, share
+    assert torch.equal(seen[0][seen[0] != 0], ids[seen[0] != 0])
+    enc.eval()(ids)
+    assert torch.equal(seen[1], ids)  # no drop at inference
 
 
 def test_speaker_encoder_and_decision() -> None:

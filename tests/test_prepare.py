@@ -184,6 +184,14 @@ def test_normalizer_and_vocab_fitted_on_train_only(corpora, prepared, tmp_path):
     np.testing.assert_array_equal(a.mean, b.mean)
     np.testing.assert_array_equal(a.std, b.std)
     assert "zebra" not in json.loads((out / "vocab.json").read_text())["words"]
+    beat = [
+        json.loads((p / "manifest.json").read_text())["beat_normalisers"] for p in (prepared, out)
+    ]
+    assert beat[0] == beat[1] and set(beat[0]) == {"saga", "bige"}  # the training split's
+    assert (
+        beat[0]["saga"]["split"] == "train"
+        and len(beat[0]["saga"]["mean_speed"]) == UPPER_BODY.n_joints
+    )
     assert not np.array_equal(load(prepared, "val", "motion"), load(out, "val", "motion"))
     np.testing.assert_array_equal(load(prepared, "train", "motion"), load(out, "train", "motion"))
 
@@ -389,3 +397,43 @@ def test_dataset_records_its_inputs_relative_to_itself(corpora, prepared, tmp_pa
     entries = [e for split in ds.load_clips(relocated).values() for e in split]
     assert entries and all(Path(e["dir"]).is_dir() for e in entries)
     assert all(str(Path(e["dir"])).startswith(str(moved)) for e in entries)
+
+
+def test_unseen_speakers_map_to_the_unknown_id_in_prepare_and_inference(tmp_path):
+    """L10: one rule: a speaker outside the training split is id 0 ("unknown") when a dataset
+    is prepared and when a run generates (the pipeline's default speaker)."""
+    from types import SimpleNamespace
+
+    from gesturegen.data.speakers import UNKNOWN_SPEAKER, speaker_index, speaker_table
+    from gesturegen.pipeline import GesturePipeline
+
+    def split_of(i: int) -> str:  # spk_new (clips 2 and 5) is only in val and test
+        return {2: "val", 5: "test"}.get(i, "train")
+
+    corpus = make_corpus(
+        tmp_path, "saga", n_clips=6, seconds=SECONDS, speakers=("spk_a", "spk_b", "spk_new"),
+        split_of=split_of, seed=3,
+    )  # fmt: skip
+    out = tmp_path / "data"
+    prep.prepare_dataset(out, [("saga", corpus)], CFG, progress=False)
+    speakers = json.loads((out / "vocab.json").read_text())["speakers"]
+    assert (
+        speakers
+        == speaker_table(["spk_b", "spk_a", "spk_a"])
+        == [UNKNOWN_SPEAKER, "spk_a", "spk_b"]
+    )
+    clips = json.loads((out / "clips.json").read_text())
+    for split in ("val", "test"):
+        ids = load(out, split, "speaker")
+        assert len(ids) > 0 and set(ids.tolist()) == {0}, (split, ids)
+        assert [c["speaker"] for c in clips[split]] == ["spk_new"]
+    assert set(load(out, "train", "speaker").tolist()) == {1, 2}
+    # inference: no speaker (the evaluation and steering default for clips of unknown
+    # speakers) resolves by the same rule
+    assert speaker_index(speakers, "spk_new") == speaker_index(speakers, None) == 0
+    assert speaker_index(speakers, "spk_b") == 2
+    pipe = SimpleNamespace(speakers=speakers)
+    assert GesturePipeline.speaker_id(pipe, None) == (0, UNKNOWN_SPEAKER)
+    assert GesturePipeline.speaker_id(pipe, "spk_b") == (2, "spk_b")
+    with pytest.raises(UserError, match="unknown speaker 'typo'"):
+        GesturePipeline.speaker_id(pipe, "typo")

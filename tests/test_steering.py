@@ -6,7 +6,8 @@ import pytest
 from gesturegen.evaluation.steering import STROKE_INTERVALS, handedness, stroke_table, wrist_speed
 from gesturegen.io.corpus_folder import read_clip, read_splits
 from gesturegen.labels import load_schema
-from gesturegen.pipeline import GesturePipeline
+from gesturegen.pipeline import GenerationRequest, GesturePipeline
+from gesturegen.skeleton import LEFT_WRIST, RIGHT_WRIST
 
 pytestmark = pytest.mark.xdist_group("tiny_run")
 
@@ -39,3 +40,49 @@ def test_stroke_table_and_wrist_speed_closed_form():
     assert wrist_speed(positions, 7, slice(15, 30)) == pytest.approx(0.5)
     assert wrist_speed(positions, 8, slice(15, 30)) == 0.0
     assert wrist_speed(positions, 7, slice(15, 16)) == 0.0  # one frame: no speed
+
+
+# the groups a partial steering timeline names (both hands); every other group stays -1
+_PARTIAL_GROUPS = ("phase", "practice", "phrase")
+
+
+def _partial_handedness(pipe, clip) -> dict[str, float]:
+    """The handedness protocol with a partial table: only phase/practice/phrase are named."""
+    named = {f"{g}_{h}" for g in _PARTIAL_GROUPS for h in ("right", "left")}
+    unnamed = [g.index for g in pipe.schema.groups if g.name not in named]
+    assert len(unnamed) == pipe.schema.n_groups - 6
+    n = pipe.frames_for_samples(len(clip.audio), clip.sample_rate)
+    inside = [(s, e) for s, e in STROKE_INTERVALS if e <= clip.duration]
+    speaker = clip.speaker if pipe.knows_speaker(clip.speaker) else None
+    wrists = {"right": RIGHT_WRIST, "left": LEFT_WRIST}
+    ratios = {}
+    for hand, other in (("right", "left"), ("left", "right")):
+        asked, rest = [], []
+        for start, end in inside:
+            table = stroke_table(pipe.schema, n, pipe.fps, hand, start, end)
+            table[unnamed] = -1.0  # unspecified, as a timeline leaves the groups it omits
+            span = slice(int(start * pipe.fps), int(end * pipe.fps))
+            request = GenerationRequest(clip.audio, clip.sample_rate, clip.words, table, speaker)
+            positions = pipe.generate(request).positions
+            asked.append(wrist_speed(positions, wrists[hand], span))
+            rest.append(wrist_speed(positions, wrists[other], span))
+        ratios[hand] = float(np.mean(asked)) / max(float(np.mean(rest)), 1e-12)
+    return ratios
+
+
+def test_requested_wrist_moves_more_with_a_partial_timeline(tiny_run):
+    """M4: a timeline naming only phase_*, practice_* and phrase_* (the other 11 groups -1)
+    steers the hands: the median over the annotated test clips of the asked wrist's speed over
+    the other wrist's is at least 1.5 for both hands."""
+    corpus, _, run = tiny_run
+    pipe = GesturePipeline.from_checkpoint(run)
+    saga = corpus / "saga"
+    per_clip = {}
+    for clip_id in sorted(c for c, s in read_splits(saga).items() if s == "test"):
+        clip = read_clip(saga / clip_id)
+        if clip.annotated and clip.duration >= STROKE_INTERVALS[0][1]:
+            per_clip[clip_id] = _partial_handedness(pipe, clip)
+    assert per_clip
+    medians = {h: float(np.median([r[h] for r in per_clip.values()])) for h in ("right", "left")}
+    assert medians["right"] >= 1.5, (medians, per_clip)
+    assert medians["left"] >= 1.5, (medians, per_clip)

@@ -437,3 +437,41 @@ def test_stages_of_another_dataset_are_not_built_on(full_run, dataset, tmp_path,
     assert len(err) == 1 and "another prepared dataset" in err[0] and "corpus_seconds" in err[0]
     assert not (run / "generator.safetensors").exists()
     assert json.loads((run / "manifest.json").read_text()) != manifest  # the run's copy kept
+
+
+def test_gan_generator_is_selected_after_the_warm_up(full_run, dataset, tmp_path, caplog):
+    """H2: with ``loss.gan > 0`` the restored epoch had adversarial steps; ``gan = 0`` and a run
+    that ends inside the warm-up keep the best epoch overall (the latter with a warning)."""
+    sets = ("train.generator.epochs=3", "train.generator.steps_per_epoch=3")
+    best = {}
+    for name, extra in {
+        "gan": ("train.gan_warmup_epochs=2",),
+        "no_gan": ("train.gan_warmup_epochs=2", "loss.gan=0"),
+        "warmup_only": ("train.gan_warmup_epochs=5",),
+    }.items():
+        run = _copy_pretrained(full_run, tmp_path / name)
+        assert _train(run, dataset, "generator", *sets, *extra) == 0
+        best[name] = _meta(run)["stages"]["generator"]
+    gan = best["gan"]
+    assert gan["best_epoch"] == 3  # 1-based: the only epoch after the 2 warm-up epochs
+    assert gan["adversarial_steps_at_best"] == gan["adversarial_steps"] == 3
+    for name in ("no_gan", "warmup_only"):
+        record = best[name]
+        losses = [h["val_loss"] for h in record["history"]]
+        assert record["best_epoch"] == 1 + losses.index(min(losses))
+        assert record["adversarial_steps"] == record["adversarial_steps_at_best"] == 0
+    warnings = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert sum("training ended before any epoch" in w for w in warnings) == 1
+
+
+def test_label_group_drop_changes_the_training(full_run, dataset, tmp_path):
+    """M4: ``generator.label_group_drop_prob`` reaches the training (other weights with 0)."""
+    sets = ("train.generator.epochs=1", "train.generator.steps_per_epoch=3")
+    weights = {}
+    for p in ("0.0", "0.5"):
+        run = _copy_pretrained(full_run, tmp_path / p)
+        assert _train(run, dataset, "generator", *sets, f"generator.label_group_drop_prob={p}") == 0
+        weights[p] = _tensors(run, "generator")
+    label_keys = [k for k in weights["0.0"] if "label" in k]
+    assert label_keys
+    assert any(not torch.equal(weights["0.0"][k], weights["0.5"][k]) for k in label_keys)

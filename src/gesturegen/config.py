@@ -255,6 +255,12 @@ class GeneratorConfig:
     use_apn: bool = True  # ablation: frozen aPN over the seed frames
     use_audio_codec: bool = True  # frozen VQ_A frame latents as an input
     label_drop_prob: float = 0.25  # training: chance that a sample loses all its labels
+    # training: chance that one label group of a sample is left unspecified (-1), drawn per
+    # (sample, group) independently of the whole-sample drop; trains partial timelines
+    label_group_drop_prob: float = 0.15
+    # training: chance that a sample's speaker id is replaced by 0 (unknown speaker), so that
+    # the unknown-speaker row, used for every speaker outside the training split, is trained
+    speaker_drop_prob: float = 0.1
     heads: int = 5  # attention heads (must divide hidden)
     first_transformer_layers: int = 2  # T1
     transformer_layers: int = 5  # T2
@@ -284,6 +290,10 @@ class GeneratorConfig:
             raise ConfigError("generator.dropout must be in [0, 1)")
         if not 0.0 <= self.label_drop_prob <= 1.0:
             raise ConfigError("generator.label_drop_prob must be in [0, 1]")
+        if not 0.0 <= self.label_group_drop_prob <= 1.0:
+            raise ConfigError("generator.label_group_drop_prob must be in [0, 1]")
+        if not 0.0 <= self.speaker_drop_prob <= 1.0:
+            raise ConfigError("generator.speaker_drop_prob must be in [0, 1]")
         if min(self.first_transformer_layers, self.transformer_layers) < 0:
             raise ConfigError("generator transformer layer counts must be >= 0")
         if min(self.first_gru_layers, self.gru_layers) < 1:

@@ -38,6 +38,7 @@ from gesturegen.data.features.pretrained_cache import (
 from gesturegen.data.features.text import Vocabulary, words_to_frames
 from gesturegen.data.motion_space import MotionSpace
 from gesturegen.data.normalization import Normalizer
+from gesturegen.data.speakers import speaker_index
 from gesturegen.data.windows import ChunkPlan, WindowLayout, gather_windows
 from gesturegen.errors import UserError
 from gesturegen.labels import LabelError, LabelSchema, load_schema, rasterise
@@ -117,7 +118,8 @@ class GenerationRequest:
         timeline: the labels to steer with: a parsed timeline, label intervals, a ``(G, T)``
             table for the ``T`` frames generated, or None (all unannotated); rasterised by
             :func:`gesturegen.labels.rasterise`.
-        speaker: speaker name or id (None: the first training speaker).
+        speaker: speaker name or id (None: the unknown speaker, id 0, as ``prepare`` maps
+            every speaker outside the training split).
         seed: seed of the noise drawn at ``temperature > 0`` (same seed, same output).
         temperature: scale of the noise drawn for the label and speaker latents; 0 (the
             default) uses their means, so the motion does not depend on ``seed``.
@@ -313,9 +315,14 @@ class GesturePipeline:
 
     # -- inputs ---------------------------------------------------------------------------
     def speaker_id(self, speaker: str | int | None) -> tuple[int, str]:
-        """Resolve a speaker name or id; default: the first training speaker."""
+        """Resolve a speaker name or id; None: the unknown speaker (id 0, ``data/speakers.py``).
+
+        Raises:
+            UserError: an id out of range, or a name the run does not know (a typo is refused
+                rather than silently generated as the unknown speaker; pass None for that).
+        """
         if speaker is None or speaker == "":
-            idx = 1 if len(self.speakers) > 1 else 0
+            idx = speaker_index(self.speakers, None)
             return idx, self.speakers[idx]
         if isinstance(speaker, int) or str(speaker).isdigit():
             idx = int(speaker)

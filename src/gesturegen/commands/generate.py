@@ -31,7 +31,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     src.add_argument("--text", help="plain transcript (spread over the voiced parts of the audio)")
     p.add_argument("--labels", metavar="FILE", help="label timeline (JSON/YAML) or ELAN .eaf")
-    p.add_argument("--speaker", help="speaker name or id (default: the first training speaker)")
+    p.add_argument("--speaker", help="speaker name or id (default: the unknown speaker, id 0)")
     p.add_argument(
         "--seed", type=int, default=0, help="seed of the sampled latents (same seed, same output)"
     )

@@ -60,6 +60,7 @@ from gesturegen.data.features.pretrained_cache import (
 from gesturegen.data.features.text import Vocabulary, count_words, words_to_frames
 from gesturegen.data.motion_space import MotionSpace
 from gesturegen.data.normalization import Normalizer, NormalizerAccumulator, clip_directions
+from gesturegen.data.speakers import speaker_index, speaker_table
 from gesturegen.data.windows import (
     gather_windows,
     n_windows,
@@ -88,7 +89,6 @@ from gesturegen.skeleton import UPPER_BODY, resample
 
 log = logging.getLogger(__name__)
 
-UNKNOWN_SPEAKER = "unknown"
 _WINDOWS_PER_WRITE = 64  # windows gathered at once (about 5 MB of audio)
 # a bad clip: ClipError and LabelError are ValueErrors; unreadable files raise the others
 _CLIP_ERRORS = (ValueError, OSError, UnicodeDecodeError, KeyError)
@@ -417,8 +417,7 @@ def _prepare_into(
         )
     normalizer = scan.normalizer.finalize()
     vocab = Vocabulary.build(scan.words, data.max_vocab)
-    speakers = [UNKNOWN_SPEAKER] + sorted(s for s in scan.speakers if s != UNKNOWN_SPEAKER)
-    speaker_ids = {s: i for i, s in enumerate(speakers)}
+    speakers = speaker_table(scan.speakers)  # id 0: every speaker outside the training split
 
     # -- pass 2: compute every stream per clip and append its windows ------------------------
     specs_by_field = field_specs(data)
@@ -440,7 +439,7 @@ def _prepare_into(
                     writers[rec.split],
                     clip_lists[rec.split],
                     specs[rec.corpus],
-                    speaker_ids,
+                    speakers,
                     vocab,
                     normalizer,
                     data,
@@ -556,7 +555,7 @@ def _write_clip(
     writers: dict[str, _NpyWriter],
     clip_list: list[dict],
     spec: CorpusSpec,
-    speaker_ids: dict[str, int],
+    speakers: list[str],
     vocab: Vocabulary,
     normalizer: Normalizer,
     data: DataConfig,
@@ -576,7 +575,7 @@ def _write_clip(
     motion = MotionSpace(normalizer).encode(pos)  # (K, J, 3) model space
     audio = resample_audio(clip.audio, clip.sample_rate, data.sample_rate)  # (S,)
     feats = compute_audio_features(audio, data.sample_rate, data, n_frames=rec.n_frames * a)
-    onsets = detect_onsets(feats, data)  # (K * A,)
+    onsets = detect_onsets(audio, data, data.sample_rate, rec.n_frames * a)  # (K * A,)
     words = words_to_frames(clip.words, rec.n_frames, data.fps, vocab)  # (K,)
     try:
         labels = rasterise(clip.labels, clip.words, rec.n_frames, data.fps, schema)  # (G, K)
@@ -603,7 +602,7 @@ def _write_clip(
         writers["onsets"].append(gather_windows(onsets, starts * a, t_win * a))
         writers["words"].append(gather_windows(words, starts, t_win))
         writers["labels"].append(gather_windows(labels.T, starts, t_win).transpose(0, 2, 1))
-        writers["speaker"].append(np.full(n, speaker_ids.get(clip.speaker, 0)))
+        writers["speaker"].append(np.full(n, speaker_index(speakers, clip.speaker)))
         writers["corpus"].append(np.full(n, rec.corpus))
         writers["annotated"].append(np.full(n, clip.annotated))
         writers["clip_index"].append(np.full(n, len(clip_list)))

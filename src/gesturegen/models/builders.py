@@ -184,10 +184,19 @@ def build_conditions(
     conditions[TEXT] = TextCondition(
         TextEncoder(dims.vocab_size, m.text_dim, p, dims.text_feature_dim)
     )
-    conditions[SPEAKER] = SpeakerCondition(SpeakerEncoder(dims.n_speakers, m.speaker_dim, p))
+    conditions[SPEAKER] = SpeakerCondition(
+        SpeakerEncoder(dims.n_speakers, m.speaker_dim, p, m.speaker_drop_prob)
+    )
     if m.use_labels:
         conditions[LABELS] = LabelCondition(
-            LabelEncoder(dims.label_groups, m.label_group_dim, m.label_dim, p, m.label_drop_prob)
+            LabelEncoder(
+                dims.label_groups,
+                m.label_group_dim,
+                m.label_dim,
+                p,
+                m.label_drop_prob,
+                m.label_group_drop_prob,
+            )
         )
     if m.use_apn:
         summary = LabelPredictorSummary(apn.prob_dim, m.apn_dim, p)

@@ -10,8 +10,13 @@ mapped by a bias-free MLP, so a frame without any annotation contributes exactly
 The KL term is the mean, over annotated (sample, frame, group) entries only, of the KL
 divergence of ``N(mu, exp(logvar))`` from ``N(0, I)`` per latent dimension.
 
-Training-time label drop (paper §4.3): with probability ``drop_prob`` a *sample* loses all of
-its labels (set to ``-1``); one draw per sample, not per group.
+Training-time label drop, two independent draws (both from the RNG passed to ``forward``):
+
+- paper §4.3: with probability ``drop_prob`` a *sample* loses all of its labels (set to ``-1``);
+- with probability ``group_drop_prob`` each *group* of a sample is set to ``-1`` over the whole
+  window, independently per (sample, group). A timeline leaves every group it does not name at
+  ``-1`` while the named ones carry values; without this drop the generator would never see
+  such a partial table in training (annotated clips fill every group).
 """
 
 from __future__ import annotations
@@ -43,6 +48,26 @@ def drop_all_labels(
         return labels
     u = torch.rand(labels.shape[0], generator=generator, device=labels.device)
     dropped = (u < drop_prob)[:, None, None]
+    return torch.where(dropped, torch.full_like(labels, float(UNANNOTATED)), labels)
+
+
+def drop_label_groups(
+    labels: Tensor, drop_prob: float, generator: torch.Generator | None = None
+) -> Tensor:
+    """Set random (sample, group) rows to ``-1`` over all frames (one draw per pair).
+
+    Args:
+        labels: ``(B, G, T)`` float labels.
+        drop_prob: probability that one group of one sample becomes unspecified.
+        generator: optional torch RNG (default: the global one).
+
+    Returns:
+        ``(B, G, T)`` labels (a new tensor; the input is not modified).
+    """
+    if drop_prob <= 0.0:
+        return labels
+    u = torch.rand(labels.shape[:2], generator=generator, device=labels.device)
+    dropped = (u < drop_prob)[:, :, None]
     return torch.where(dropped, torch.full_like(labels, float(UNANNOTATED)), labels)
 
 
@@ -103,6 +128,7 @@ class LabelEncoder(nn.Module):
         out_dim: fused embedding width Dl.
         dropout: dropout inside the group MLPs and before the fusion.
         drop_prob: training-time probability of dropping all labels of a sample.
+        group_drop_prob: training-time probability of dropping one group of a sample.
     """
 
     def __init__(
@@ -112,12 +138,14 @@ class LabelEncoder(nn.Module):
         out_dim: int,
         dropout: float,
         drop_prob: float,
+        group_drop_prob: float = 0.0,
     ) -> None:
         super().__init__()
         self.groups = tuple(groups)
         self.group_dim = group_dim
         self.out_dim = out_dim
         self.drop_prob = drop_prob
+        self.group_drop_prob = group_drop_prob
         self.encoders = nn.ModuleList(
             _GroupEncoder(g.n_classes, g.categorical, group_dim, dropout) for g in self.groups
         )
@@ -141,7 +169,7 @@ class LabelEncoder(nn.Module):
         Args:
             labels: ``(B, G, T)`` float; ``-1`` unannotated, ``0`` none, ``1..C`` class id
                 (the occurrence row holds a float in ``[0, 1]`` or ``-1``).
-            generator: optional torch RNG for the training-time label drop, and for the
+            generator: optional torch RNG for the training-time label drops, and for the
                 latent noise in eval mode.
             temperature: in eval mode, the scale of the sampled latent noise (0: the means,
                 deterministic); training always samples at 1.
@@ -158,6 +186,7 @@ class LabelEncoder(nn.Module):
             )
         if self.training:
             labels = drop_all_labels(labels, self.drop_prob, generator)
+            labels = drop_label_groups(labels, self.group_drop_prob, generator)
         values = labels.transpose(1, 2)  # (B, T, G)
         annotated = values > UNANNOTATED + 0.5
         mus, logvars = [], []

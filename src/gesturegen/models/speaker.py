@@ -1,7 +1,9 @@
 """Speaker identity: an embedding with reparameterisation, and the speaker decision network.
 
 :class:`SpeakerEncoder` turns a speaker id into a code ``z`` (with a KL term) that conditions
-the generator. :class:`SpeakerDecision` embeds *generated* motion into a space where the
+the generator. Id 0 is the unknown speaker: every speaker outside the training split maps to it
+(``data/speakers.py``), and training replaces a sample's id by 0 with probability ``drop_prob``
+so that this row is learnt as "any speaker". :class:`SpeakerDecision` embeds *generated* motion into a space where the
 supervised contrastive loss (``losses.contrastive``) pulls motions of the same speaker
 together; it produces embeddings, never a softmax (the reference fed softmax outputs to a
 cross-entropy, §2.5 / §7.4).
@@ -39,14 +41,16 @@ class SpeakerEncoder(nn.Module):
     """Speaker ids ``(B,)`` -> :class:`SpeakerCode` with ``(B, Dz)`` codes.
 
     Args:
-        n_speakers: size of the speaker vocabulary (id 0 = unknown/default).
+        n_speakers: size of the speaker vocabulary (id 0 = unknown).
         dim: code width Dz (also the width of the embedding and MLP).
         dropout: dropout inside the MLP.
+        drop_prob: training-time probability that a sample's id is replaced by 0.
     """
 
-    def __init__(self, n_speakers: int, dim: int, dropout: float) -> None:
+    def __init__(self, n_speakers: int, dim: int, dropout: float, drop_prob: float = 0.0) -> None:
         super().__init__()
         self.n_speakers = n_speakers
+        self.drop_prob = drop_prob
         self.out_dim = dim
         self.embedding = nn.Embedding(n_speakers, dim)
         self.mlp = nn.Sequential(
@@ -67,13 +71,17 @@ class SpeakerEncoder(nn.Module):
             speaker: ``(B,)`` int64 ids in ``[0, n_speakers)``.
             temperature: in eval mode, the scale of the sampled latent noise (0: the mean);
                 training always samples at 1 from the global RNG.
-            generator: torch RNG for that noise in eval mode.
+            generator: torch RNG for the training-time speaker drop and for that noise in
+                eval mode.
 
         Returns:
             :class:`SpeakerCode`.
         """
         if speaker.dim() != 1:
             raise ValueError(f"speaker must be (B,), got {tuple(speaker.shape)}")
+        if self.training and self.drop_prob > 0.0:
+            u = torch.rand(speaker.shape, generator=generator, device=speaker.device)
+            speaker = torch.where(u < self.drop_prob, torch.zeros_like(speaker), speaker)
         h = self.mlp(self.embedding(speaker))
         mu, logvar = self.mu(h), self.logvar(h)
         if self.training:

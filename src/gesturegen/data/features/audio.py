@@ -1,5 +1,8 @@
 """Frame-aligned audio features, onset targets and audio loading (pure functions).
 
+The onset target (:func:`detect_onsets`) is computed from the waveform by its own detector, not
+from the ``onset_strength`` channel below.
+
 Features run at ``cfg.audio_fps = fps * audio_frames_per_motion_frame`` (60 Hz by default), so
 motion frame ``i`` owns feature frames ``[i * A, (i + 1) * A)``. Feature frame ``k`` is centred
 on sample ``round(k * sr / audio_fps)`` (16000 / 60 is not an integer, so frames are placed
@@ -26,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 import scipy.fft
+import scipy.signal
 import soundfile as sf
 
 from gesturegen.config import DataConfig
@@ -37,6 +41,12 @@ SILENCE_RMS = 1e-3  # frames quieter than this (about -60 dBFS) are never voiced
 VOICING_THRESHOLD = 0.45  # normalised autocorrelation peak needed for a voiced frame
 OCTAVE_TOLERANCE = 0.9  # the shortest lag whose peak reaches this share of the best wins
 _CHUNK_FRAMES = 2048  # feature frames processed at once (bounds memory for long audio)
+# onset target (detect_onsets): an energy envelope finer than the feature frames
+ONSET_WINDOW = 256  # samples (16 ms at 16 kHz) per energy frame
+ONSET_HOP = 80  # samples (5 ms): the envelope runs at 200 Hz
+ONSET_LAG = 2  # hops (10 ms) over which the energy rise is measured
+ONSET_MIN_RISE = 0.23  # least ln-RMS rise over the lag of an onset (2 dB in 10 ms)
+ONSET_FLOOR_DB = 60.0  # energy more than this below the clip's loudest frame is silence
 
 
 # -- layout ----------------------------------------------------------------------------------
@@ -272,26 +282,79 @@ def _peak_pick(env: np.ndarray, fps: float, delta: float) -> np.ndarray:
     return np.asarray(keep, np.int64)
 
 
-def detect_onsets(
-    features_or_audio: np.ndarray, cfg: DataConfig, sr: int | None = None
-) -> np.ndarray:
-    """Onset target ``(Ta,)`` float32: 1 at detected onsets, else 0.
+def energy_envelope(audio: np.ndarray, sr: int) -> np.ndarray:
+    """Log RMS ``(H,)`` of Hann frames of :data:`ONSET_WINDOW` samples every :data:`ONSET_HOP`.
 
-    Peaks of the onset-strength channel (scaled to ``[0, 1]`` over the input) that are local
-    maxima within +-30 ms, exceed the +-100 ms local mean by ``cfg.onset_delta`` and lie more
-    than 30 ms after the previous onset.
+    Frame ``j`` is centred on sample ``j * ONSET_HOP``. Energy below the loudest frame minus
+    :data:`ONSET_FLOOR_DB` (and below :data:`RMS_FLOOR`) is clamped there, so noise in
+    near-silence does not rise.
+    """
+    x = np.asarray(audio, np.float64).reshape(-1)
+    n_hops = len(x) // ONSET_HOP + 1
+    w2 = _hann(ONSET_WINDOW).astype(np.float64) ** 2
+    padded = np.pad(x * x, (ONSET_WINDOW // 2, ONSET_WINDOW))
+    power = scipy.signal.oaconvolve(padded, w2[::-1], mode="valid")  # power[i]: frame at i
+    ms = np.maximum(power[: n_hops * ONSET_HOP : ONSET_HOP] / w2.sum(), 0.0)
+    rms = np.sqrt(ms)
+    floor = max(RMS_FLOOR, float(rms.max(initial=0.0)) * 10 ** (-ONSET_FLOOR_DB / 20))
+    return np.log(np.maximum(rms, floor))
+
+
+def detect_onsets(
+    audio: np.ndarray, cfg: DataConfig, sr: int | None = None, n_frames: int | None = None
+) -> np.ndarray:
+    """Onset target ``(Ta,)`` float32 from the waveform: 1 at detected onsets, else 0.
+
+    An energy-envelope detector, independent of the feature channels (the target the onset
+    encoder learns must not be a function of its own input, such as ``onset_strength``):
+
+    1. log RMS at 200 Hz (:func:`energy_envelope`: 16 ms Hann frames every 5 ms, finer than
+       the 32 ms / 60 Hz feature frames);
+    2. its rise over :data:`ONSET_LAG` hops (10 ms), clipped at 0;
+    3. peaks of the rise (scaled to ``[0, 1]`` over the clip) that are local maxima within
+       +-30 ms, exceed the +-100 ms local mean by ``cfg.onset_delta``, lie more than 30 ms
+       after the previous onset and rise by at least :data:`ONSET_MIN_RISE` (2 dB in 10 ms);
+    4. each peak backtracked to the local energy minimum before it (the start of the rise,
+       as librosa's ``onset_backtrack``), timed at the leading edge of that frame's window
+       plus half a hop, and placed on the nearest feature frame.
+
+    A change of spectrum at constant energy (a pitch jump, a formant move) is no onset here,
+    while the ``onset_strength`` channel (log-mel flux) peaks there.
 
     Args:
-        features_or_audio: features ``(Ta, F)`` from :func:`compute_audio_features`, or a
-            waveform ``(S,)`` (features are computed first).
-        cfg: data config.
-        sr: sample rate of a waveform input (default ``cfg.sample_rate``).
+        audio: ``(S,)`` mono waveform (resampled to ``cfg.sample_rate`` first).
+        cfg: data config (rates, ``onset_delta``).
+        sr: its sample rate (default ``cfg.sample_rate``).
+        n_frames: Ta; default ``ceil(duration * audio_fps)``, as :func:`compute_audio_features`.
+
+    Raises:
+        ValueError: ``audio`` is not one-dimensional (features are not accepted).
     """
-    x = np.asarray(features_or_audio)
-    if x.ndim == 1:
-        x = compute_audio_features(x, sr or cfg.sample_rate, cfg)
-    if x.ndim != 2 or x.shape[1] != feature_dim(cfg):
-        raise ValueError(f"expected features (Ta, {feature_dim(cfg)}) or audio (S,), got {x.shape}")
-    out = np.zeros(x.shape[0], np.float32)
-    out[_peak_pick(x[:, channel(cfg, "onset_strength")], cfg.audio_fps, cfg.onset_delta)] = 1.0
+    x = np.asarray(audio, np.float32)
+    if x.ndim != 1:
+        raise ValueError(f"the onset target is computed from a waveform (S,), got {x.shape}")
+    x = resample_audio(x, sr or cfg.sample_rate, cfg.sample_rate)
+    sr = cfg.sample_rate
+    if n_frames is None:
+        n_frames = int(math.ceil(len(x) * cfg.audio_fps / sr - 1e-9))
+    out = np.zeros(n_frames, np.float32)
+    if n_frames == 0 or len(x) == 0:
+        return out
+    log_rms = energy_envelope(x, sr)
+    rise = np.zeros_like(log_rms)
+    rise[ONSET_LAG:] = np.maximum(log_rms[ONSET_LAG:] - log_rms[:-ONSET_LAG], 0.0)
+    hop_fps = sr / ONSET_HOP
+    peaks = _peak_pick(rise, hop_fps, cfg.onset_delta)
+    peaks = peaks[rise[peaks] >= ONSET_MIN_RISE]
+    if len(peaks) == 0:
+        return out
+    inner = log_rms[1:-1]
+    minima = np.flatnonzero((inner <= log_rms[:-2]) & (inner < log_rms[2:])) + 1
+    minima = np.concatenate([[0], minima])
+    starts = minima[np.searchsorted(minima, peaks, side="right") - 1]
+    # the minimum frame is the last one whose window the rise has not entered: the onset lies
+    # between its window's leading edge and the next frame's (half a hop later on average)
+    seconds = (starts * ONSET_HOP + ONSET_WINDOW // 2 + ONSET_HOP / 2) / sr
+    frames = np.rint(seconds * cfg.audio_fps).astype(np.int64)
+    out[np.clip(frames, 0, n_frames - 1)] = 1.0
     return out

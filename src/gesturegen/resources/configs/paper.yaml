@@ -17,6 +17,8 @@ generator:
   first_gru_layers: 1
   gru_layers: 4
   label_drop_prob: 0.25
+  # not in the paper: an independent per-group drop that trains partial timelines
+  label_group_drop_prob: 0.15
 loss:
   regression: 20.0
   gan: 2.0

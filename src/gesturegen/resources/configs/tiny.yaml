@@ -32,6 +32,7 @@ generator:
   apn_dim: 16
   speaker_proj_dim: 16
   speaker_channels: 16
+  label_group_drop_prob: 0.15  # per (sample, group); trains partial timelines
 train:
   codec: {epochs: 6, batch_size: 64, lr: 2.0e-3, patience: 0, checkpoint_every: 200}
   apn: {epochs: 4, batch_size: 64, lr: 2.0e-3, patience: 0, checkpoint_every: 200}
