@@ -1,0 +1,143 @@
+"""Counterfactual control: edits, stratified class draws and the scores (closed form)."""
+
+import numpy as np
+import pytest
+
+from gesturegen.evaluation.counterfactual import (
+    OTHER_CLIP,
+    SET_CLASS,
+    SWAP_HANDS,
+    ClassCycle,
+    class_runs,
+    counterfactual_control,
+    counterfactual_edits,
+    fit_length,
+    hand_groups,
+    score_counterfactual,
+    set_other_class,
+    swap_hands,
+)
+from gesturegen.labels import load_schema
+
+
+def _labels(schema, n=40, seed=0):
+    """A table with one right-hand gesture in frames 10..20 and a left one in 25..35."""
+    rng = np.random.default_rng(seed)
+    t = np.zeros((schema.n_groups, n), np.float32)
+    for name in hand_groups(schema):
+        g = schema.group(name)
+        span = slice(10, 20) if g.hand == "right" else slice(25, 35)
+        t[g.index, span] = rng.integers(1, g.n_classes + 1)
+    t[schema.group("entity_occurrence").index] = -1
+    return t
+
+
+def test_swap_hands_exchanges_rows_and_is_an_involution():
+    schema = load_schema()
+    t = _labels(schema)
+    s = swap_hands(t, schema)
+    for name in hand_groups(schema):
+        twin = (
+            name.replace("_left", "_RIGHT").replace("_right", "_left").replace("_RIGHT", "_right")
+        )
+        assert np.array_equal(s[schema.group(name).index], t[schema.group(twin).index])
+    assert np.array_equal(swap_hands(s, schema), t)
+    spoken = schema.group("spoken_entity").index
+    assert np.array_equal(s[spoken], t[spoken])
+
+
+def test_class_runs_closed_form():
+    assert class_runs(np.array([0, 2, 2, 0, 3, 1, 1, -1])) == [(1, 3, 2), (4, 5, 3), (5, 7, 1)]
+    assert class_runs(np.zeros(5)) == []
+
+
+def test_class_cycle_is_stratified_and_never_repeats_the_own_class():
+    cycle = ClassCycle(4, np.random.default_rng(0))
+    drawn = [cycle.draw(own=1) for _ in range(300)]
+    assert 1 not in drawn
+    counts = np.bincount(drawn, minlength=5)[2:]
+    assert counts.max() - counts.min() <= 2  # classes 2..4 about equally often
+    with pytest.raises(ValueError):
+        ClassCycle(1, np.random.default_rng(0))
+
+
+def test_set_other_class_changes_only_the_runs():
+    schema = load_schema()
+    t = _labels(schema)
+    row = schema.group("hand_shape_right").index
+    out = set_other_class(
+        t, row, ClassCycle(schema.group("hand_shape_right").n_classes, np.random.default_rng(1))
+    )
+    assert (out[row, 10:20] != t[row, 10:20]).all() and (out[row, 10:20] > 0).all()
+    assert np.array_equal(np.delete(out, row, 0), np.delete(t, row, 0))
+    assert np.array_equal(out[row, :10], t[row, :10])
+    empty = np.zeros_like(t)
+    assert set_other_class(empty, row, ClassCycle(3, np.random.default_rng(0))) is None
+
+
+def test_edits_cover_every_kind_and_differ_from_the_original():
+    schema = load_schema()
+    t, other = _labels(schema, seed=0), _labels(schema, n=30, seed=1)
+    cycles = {
+        n: ClassCycle(schema.group(n).n_classes, np.random.default_rng(0))
+        for n in hand_groups(schema)
+    }
+    edits = counterfactual_edits(t, other, schema, cycles, draws=2)
+    kinds = [e.kind for e in edits]
+    assert kinds.count(SWAP_HANDS) == 1 and kinds.count(OTHER_CLIP) == 1
+    assert kinds.count(SET_CLASS) == 2 * len(hand_groups(schema))
+    assert all(not np.array_equal(e.labels, t) for e in edits)
+    assert fit_length(other, 40).shape == t.shape and (fit_length(other, 40)[:, 30:] == 0).all()
+
+
+def test_scores_closed_form():
+    schema = load_schema()
+    r = schema.group("extent_right").index
+    original = np.zeros((schema.n_groups, 10), np.float32)
+    original[r, :4] = 1
+    edited = original.copy()
+    edited[r, :4] = 2  # 4 changed frames
+    rec_orig = np.zeros_like(original, dtype=np.int64)
+    rec_orig[r, :4] = 1  # the original generation showed class 1 (missed the request 2)
+    rec_edit = rec_orig.copy()
+    rec_edit[r, :3] = 2  # the edit moved 3 of the 4 frames to the requested class
+    scores = score_counterfactual([(original, edited, rec_orig, rec_edit)], schema)
+    assert set(scores) == {"extent_right"}
+    s = scores["extent_right"]
+    assert s["n"] == 10 and s["n_edited"] == 4 and s["n_edits"] == 1
+    assert s["accuracy"] == pytest.approx(9 / 10)  # 6 "none" frames + 3 of 4 edited
+    assert s["edited_accuracy"] == pytest.approx(3 / 4)
+    assert s["changed_to_requested"] == pytest.approx(3 / 4)
+
+
+def _oracle(tables_by_clip):
+    """generate/recognise pair of a model that shows exactly what it is asked."""
+
+    def generate(i, tables):
+        return tables.copy()
+
+    def recognise(table):
+        return np.clip(np.rint(table), 0, None).astype(np.int64)
+
+    return generate, recognise
+
+
+def test_an_obedient_model_scores_one_and_a_deaf_one_never_moves():
+    schema = load_schema()
+    clips = [_labels(schema, seed=s) for s in range(3)]
+    generate, recognise = _oracle(clips)
+    obey = counterfactual_control(generate, recognise, clips, schema, seed=0)
+    for name in hand_groups(schema):
+        s = obey["per_group"][name]
+        assert s["accuracy"] == 1.0 and s["edited_accuracy"] == 1.0
+        assert s["changed_to_requested"] == 1.0
+    assert set(obey["per_kind"]) == {SWAP_HANDS, SET_CLASS, OTHER_CLIP}
+
+    def deaf(i, tables):  # always the clip's own motion
+        return np.repeat(tables[:1], len(tables), axis=0)
+
+    ignore = counterfactual_control(deaf, recognise, clips, schema, seed=0)
+    for name in hand_groups(schema):
+        s = ignore["per_group"][name]
+        assert s["edited_accuracy"] == 0.0 and s["changed_to_requested"] == 0.0
+    assert ignore["hand_groups"]["changed_to_requested"] == 0.0
