@@ -92,7 +92,7 @@ def test_csv_has_four_rows_per_corpus(ablated):
         mine = [r for r in rows if r["corpus"] == corpus]
         assert [r["variant"] for r in mine] == list(VARIANTS)
         for r in mine:
-            for key in ("fgd", "diversity", "maje", "bc_emage"):
+            for key in ("fgd", "fgd_ci_lo", "diversity_mean", "maje", "bc_emage", "join_velocity"):
                 assert math.isfinite(float(r[key]))
             if corpus == "saga":
                 assert 0.0 <= float(r["control_accuracy"]) <= 1.0
@@ -113,6 +113,7 @@ def test_markdown_table_rows(ablated):
         "w/o both",
     ]
     assert "saga FGD" in lines[0] and "bige Control acc." in lines[0]
+    assert "w/o aPN" in md and "saga Rest rev." in lines[0] and "rest rev." in md
     assert "| GT |" in printed
 
 

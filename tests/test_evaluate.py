@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 import json
 import math
@@ -19,10 +20,22 @@ from gesturegen.config import load_config
 from gesturegen.data import dataset as ds
 from gesturegen.data.motion_space import MotionSpace
 from gesturegen.evaluation.clips import clip_windows, load_eval_clip
-from gesturegen.evaluation.evaluate import BEAT_VARIANT_NAMES, evaluate, select_clips, write_report
-from gesturegen.evaluation.report import fmt, markdown_table
+from gesturegen.evaluation.evaluate import (
+    BEAT_VARIANT_NAMES,
+    NORMALISERS_FROM_EVALUATED,
+    NORMALISERS_FROM_TRAIN,
+    evaluate,
+    select_clips,
+    split_halves,
+    write_report,
+)
+from gesturegen.evaluation.joins import unblended_sequence
+from gesturegen.evaluation.report import csv_rows, fmt, markdown_table
+from gesturegen.io.prepared import read_manifest, write_manifest
 from gesturegen.labels import load_schema
+from gesturegen.metrics import beat_normalisers
 from gesturegen.models.loaders import load_embedder, load_recognizer
+from gesturegen.pipeline import GenerationRequest, GesturePipeline
 from gesturegen.runtime import file_sha1
 from gesturegen.training.run import stages_for
 
@@ -139,6 +152,14 @@ def test_report_has_every_section(evaluated, tiny_run):
         gt, model = sec["rows"]["ground_truth"], sec["rows"]["model"]
         assert gt["fgd"] == 0.0 and gt["maje"] == 0.0  # by definition
         assert model["fgd"] > 0 and model["maje"] > 0
+        lo, hi = model["fgd_ci"]
+        assert 0.0 <= lo <= hi and lo < model["fgd"] * 1.5 and hi > model["fgd"] / 1.5
+        assert gt["fgd_split_half"] > 0
+        assert sec["beat_normalisers"]["source"] == NORMALISERS_FROM_TRAIN
+        joins = model["joins"]
+        assert joins["n_joins"] > 0 and gt["joins"]["n_joins"] == joins["n_joins"]
+        for row in (joins, joins["blended"], gt["joins"]):
+            assert row["velocity"] > 0 and row["jerk"] > 0 and row["rest_reversion"] > 0
         for row in (gt, model):
             assert row["diversity"] > 0
             assert row["diversity_repeats"]["n"] == 5 and row["diversity_repeats"]["std"] >= 0
@@ -161,7 +182,8 @@ def test_markdown_table_is_printed(evaluated):
     _, text, _ = evaluated
     lines = [ln for ln in text.splitlines() if ln.startswith("|")]
     assert lines[0].startswith("| Method |") and "saga FGD" in lines[0] and "bige BC" in lines[0]
-    assert lines[2].startswith("| GT | 0.000 |")
+    assert lines[2].startswith("| GT | 0.000 (split-half ")
+    assert "saga Join vel." in lines[0] and "bige Rest rev." in lines[0]
     assert len(lines) == 4  # header, rule, GT, model
     assert "ceil." in lines[3]
 
@@ -238,3 +260,92 @@ def test_diversity_across_seeds_is_zero_at_temperature_zero_only(tiny_run):
         assert sampled["corpora"][name]["rows"]["model"]["take_diversity"] > 0.0
     single = evaluate(run, data, max_clips=1, diversity_repeats=2, progress=False)
     assert all(c["rows"]["model"]["take_diversity"] is None for c in single["corpora"].values())
+
+
+def test_table_and_csv_show_the_mean_diversity_and_the_fgd_interval(evaluated):
+    report, text, _ = evaluated
+    sec = report["corpora"]["saga"]
+    model = sec["rows"]["model"]
+    row = next(r for r in csv_rows("m", report) if r["corpus"] == "saga")
+    assert row["diversity_mean"] == model["diversity_repeats"]["mean"]
+    assert row["diversity_single_draw"] == model["diversity"]
+    assert [row["fgd_ci_lo"], row["fgd_ci_hi"]] == model["fgd_ci"]
+    assert row["rest_reversion"] == model["joins"]["rest_reversion"]
+    model_line = [ln for ln in text.splitlines() if ln.startswith("|")][3]
+    assert fmt(model["diversity_repeats"]["mean"]) in model_line
+    assert f"{fmt(model['fgd'])} [{fmt(model['fgd_ci'][0])}, " in model_line
+
+
+def test_raw_chunks_leave_the_motion_unchanged_and_tile(tiny_run):
+    _, data, run = tiny_run
+    pipe = GesturePipeline.from_checkpoint(run)
+    rng = np.random.default_rng(0)
+    request = GenerationRequest(audio=rng.normal(0, 0.1, 16000 * 6).astype(np.float32))
+    plain = pipe.generate(request)
+    kept = pipe.generate(request, keep_raw_chunks=True)
+    assert plain.raw_chunks is None
+    np.testing.assert_array_equal(kept.positions, plain.positions)
+    m, n = pipe.seed_frames, pipe.gen_frames
+    raw = kept.raw_chunks
+    assert raw.shape == (len(kept.chunk_starts), m + n, pipe.motion_space.n_joints, 3)
+    seq, joins = unblended_sequence(raw, kept.chunk_starts, m, len(plain.positions))
+    assert len(seq) == len(plain.positions) and joins == [s + m for s in kept.chunk_starts[1:]]
+    np.testing.assert_array_equal(seq[: m + n], raw[0])
+    np.testing.assert_array_equal(seq[joins[0] : joins[0] + n], raw[1, m:])
+    # the blended motion keeps the previous chunk's frames up to the join: the same as raw
+    np.testing.assert_allclose(kept.directions[: joins[0]], seq[: joins[0]], atol=1e-5)
+
+
+def test_unblended_sequence_and_split_halves_closed_form():
+    raw = np.arange(3 * 6, dtype=float).reshape(3, 6, 1, 1) * np.ones((1, 1, 2, 3))
+    seq, joins = unblended_sequence(raw, [0, 4, 8], seed_frames=2, n_frames=13)
+    assert joins == [6, 10]
+    np.testing.assert_array_equal(seq[:, 0, 0], [0, 1, 2, 3, 4, 5, 8, 9, 10, 11, 14, 15, 16])
+    with np.testing.assert_raises(ValueError):
+        unblended_sequence(raw, [0, 3, 8], seed_frames=2, n_frames=13)
+    np.testing.assert_array_equal(
+        split_halves(np.array([0, 8, 16, 24, 32]), 50, 10), [0, 0, -1, -1, 1]
+    )
+
+
+def test_beat_normalisers_come_from_the_training_split(evaluated, tiny_run):
+    report, _, _ = evaluated
+    _, data, run = tiny_run
+    cfg = RunDir(run).config()
+    space, schema = MotionSpace(ds.load_normalizer(data)), load_schema()
+    stored = read_manifest(data).beat_normalisers
+    assert set(stored) == {"saga", "bige"}
+    clips = ds.load_clips(data)
+    for name, sec in report["corpora"].items():
+        assert stored[name].split == "train"
+
+        def fit(split, corpus=name):
+            entries = [e for e in clips[split] if e["corpus"] == corpus]
+            gt = [load_eval_clip(e, cfg, space, schema).gt_positions for e in entries]
+            return beat_normalisers(gt, cfg.data.fps)
+
+        train, test = fit("train"), fit("test")
+        # prepare's statistics are those of the training clips in evaluate's representation
+        np.testing.assert_allclose(stored[name].mean_speed, train.mean_speed, rtol=1e-4)
+        np.testing.assert_allclose(
+            stored[name].mean_angle_change, train.mean_angle_change, rtol=1e-4
+        )
+        used = sec["beat_normalisers"]
+        np.testing.assert_allclose(used["mean_speed"], train.mean_speed, rtol=1e-4)
+        assert not np.allclose(used["mean_speed"], test.mean_speed, rtol=1e-3)
+
+
+def test_dataset_without_stored_normalisers_falls_back_with_a_note(tiny_run, caplog):
+    _, data, run = tiny_run
+    old = data.parent / "data_without_beat_normalisers"  # a sibling: clips.json paths hold
+    if not old.exists():
+        shutil.copytree(data, old)
+        manifest = read_manifest(old)
+        write_manifest(old, dataclasses.replace(manifest, beat_normalisers=None))
+    assert "beat_normalisers" not in json.loads((old / "manifest.json").read_text())
+    caplog.set_level("WARNING")
+    report = evaluate(run, old, max_clips=1, diversity_repeats=2, progress=False)
+    assert "training-split beat normalisers" in caplog.text
+    assert any("training-split beat normalisers" in n for n in report["notes"])
+    for sec in report["corpora"].values():
+        assert sec["beat_normalisers"]["source"] == NORMALISERS_FROM_EVALUATED

@@ -164,6 +164,10 @@ class GenerationResult:
         fps: frame rate of the motion.
         speaker: the resolved speaker name.
         chunk_starts: first output frame of every chunk.
+        raw_chunks: ``(K, M + N, J, 3)`` the generator's output of every chunk before the
+            join (:func:`continue_chunk`), model space; only from ``generate(...,
+            keep_raw_chunks=True)``, else None. Chunk ``k`` covers output frames
+            ``chunk_starts[k] ..`` (its first ``M`` rows reproduce its seed).
     """
 
     positions: np.ndarray
@@ -173,6 +177,7 @@ class GenerationResult:
     fps: int
     speaker: str
     chunk_starts: list[int]
+    raw_chunks: np.ndarray | None = None
 
 
 @dataclass
@@ -403,16 +408,26 @@ class GesturePipeline:
         """Yield the motion chunk by chunk as soon as each is final."""
         yield from self.stream_prepared(self.prepare(request))
 
-    def stream_prepared(self, prepared: PreparedRequest) -> Iterator[MotionChunk]:
-        """:meth:`stream` on inputs already computed by :meth:`prepare`."""
+    def stream_prepared(
+        self, prepared: PreparedRequest, raw: list[torch.Tensor] | None = None
+    ) -> Iterator[MotionChunk]:
+        """:meth:`stream` on inputs already computed by :meth:`prepare` (``raw``: see
+        :meth:`_chunk_loop`)."""
         tables = prepared.plan.extend(prepared.labels)[None]
-        for start, dirs in self._chunk_loop(prepared, tables):
+        for start, dirs in self._chunk_loop(prepared, tables, raw):
             yield self._finish(start, dirs[0])
 
-    def generate(self, request: GenerationRequest) -> GenerationResult:
-        """Generate the whole motion of ``request`` (a batch of one)."""
+    def generate(
+        self, request: GenerationRequest, keep_raw_chunks: bool = False
+    ) -> GenerationResult:
+        """Generate the whole motion of ``request`` (a batch of one).
+
+        With ``keep_raw_chunks`` the result also holds every chunk's unblended generator
+        output (:attr:`GenerationResult.raw_chunks`); the motion itself is the same.
+        """
         prepared = self.prepare(request)
-        parts = list(self.stream_prepared(prepared))
+        raw: list[torch.Tensor] | None = [] if keep_raw_chunks else None
+        parts = list(self.stream_prepared(prepared, raw))
         return GenerationResult(
             positions=np.concatenate([c.positions for c in parts]),
             directions=np.concatenate([c.directions for c in parts]),
@@ -421,6 +436,7 @@ class GesturePipeline:
             fps=self.fps,
             speaker=prepared.speaker,
             chunk_starts=prepared.plan.starts.tolist(),
+            raw_chunks=None if raw is None else torch.cat(raw).cpu().numpy(),
         )
 
     def generate_variants(
@@ -460,13 +476,18 @@ class GesturePipeline:
 
     @torch.no_grad()
     def _chunk_loop(
-        self, prepared: PreparedRequest, tables: np.ndarray
+        self,
+        prepared: PreparedRequest,
+        tables: np.ndarray,
+        raw: list[torch.Tensor] | None = None,
     ) -> Iterator[tuple[int, torch.Tensor]]:
         """The one chunk loop: ``(start, directions (B, n, J, 3))`` per final piece.
 
         Args:
             prepared: the request's inputs on its chunk grid (shared by every row).
             tables: ``(B, G, total)`` label table of every row, extended to the grid.
+            raw: when given, the generator's output ``(B, M + N, J, 3)`` of every chunk,
+                before the join, is appended to it (the evaluation of the joins).
 
         Yields:
             The first output frame of the piece and its model-space frames; the pieces
@@ -502,7 +523,10 @@ class GesturePipeline:
                 temperature=temperature,
                 noise=noise,
             )
-            out = continue_chunk(self.generator(inputs).motion, pending, m, n)  # (B, M + N, J, 3)
+            motion = self.generator(inputs).motion  # (B, M + N, J, 3) unblended
+            if raw is not None:
+                raw.append(motion)
+            out = continue_chunk(motion, pending, m, n)  # (B, M + N, J, 3)
             last = k == plan.n_chunks - 1
             emit = out if last else out[:, :n]
             seed = pending = out[:, n : n + m]

@@ -20,6 +20,12 @@ folder, or ``default`` for the MiniLM bundle) / ``data.speech_encoder_path`` (a 
 (:mod:`gesturegen.data.features.pretrained_cache`); the manifest then records ``text_feature_dim`` /
 ``speech_feature_dim`` and, under ``pretrained``, each model's folder and file fingerprint.
 
+The manifest's ``beat_normalisers`` hold, per corpus, the normalisers of the beat-consistency
+detectors (EMAGE mean joint speed, HA2G mean angle change;
+:func:`gesturegen.metrics.beat_normalisers`), fitted on the training split's ground truth in
+the representation ``evaluate`` scores (resampled to ``fps``, neck-centred, template bone
+lengths), so the evaluation never takes statistics from the split it scores.
+
 It streams: pass 1 validates every clip, counts its windows and accumulates the normaliser
 (train split), word and speaker counts; pass 2 recomputes each clip's streams and appends its
 windows to preallocated ``.npy`` files, so memory does not grow with the corpus. Everything is
@@ -72,6 +78,7 @@ from gesturegen.errors import UserError
 from gesturegen.io.corpus_folder import SPLITS, list_clips, read_clip, read_splits
 from gesturegen.io.prepared import (
     MANIFEST,
+    BeatNormaliserInfo,
     CorpusInfo,
     DatasetManifest,
     FieldSpec,
@@ -83,9 +90,10 @@ from gesturegen.io.prepared import (
     write_manifest,
 )
 from gesturegen.labels import LabelError, load_schema, rasterise
+from gesturegen.metrics import BeatNormalisers, beat_normalisers, merge_beat_normalisers
 from gesturegen.records import Clip
 from gesturegen.runtime import portable_path
-from gesturegen.skeleton import UPPER_BODY, resample
+from gesturegen.skeleton import UPPER_BODY, directions_to_positions, resample
 
 log = logging.getLogger(__name__)
 
@@ -321,6 +329,7 @@ class _Scan:
     normalizer: NormalizerAccumulator = field(default_factory=NormalizerAccumulator)
     words: Counter = field(default_factory=Counter)
     speakers: Counter = field(default_factory=Counter)
+    beat: dict[str, list[BeatNormalisers]] = field(default_factory=dict)  # corpus -> per clip
 
     def skip(self, corpus: str, clip_id: str, reason: str) -> None:
         log.warning("skipping clip %s/%s: %s", corpus, clip_id, reason)
@@ -367,6 +376,10 @@ class _Scan:
         )
         if split == "train":
             self.normalizer.update(clip_directions(pos))
+            canonical = directions_to_positions(clip_directions(pos), UPPER_BODY)
+            if len(canonical) >= 2:
+                part = beat_normalisers([canonical], data.fps)
+                self.beat.setdefault(spec.name, []).append(part)
             count_words(clip.words, self.words)
             self.speakers[clip.speaker] += 1
 
@@ -502,6 +515,7 @@ def _prepare_into(
         text_feature_dim=pretrained_dims.get(TEXT_FIELD, 0),
         speech_feature_dim=pretrained_dims.get(SPEECH_FIELD, 0),
         pretrained=_pretrained_models(features),
+        beat_normalisers=_beat_normalisers(scan),
     )
     write_manifest(tmp / MANIFEST, manifest)
     log.info(
@@ -519,6 +533,21 @@ def _prepare_into(
         too_short=too_short,
         corpus_seconds=manifest.corpus_seconds,
     )
+
+
+def _beat_normalisers(scan: _Scan) -> dict[str, BeatNormaliserInfo]:
+    """Corpus -> beat normalisers of its training-split ground truth (corpora with train clips)."""
+    out = {}
+    for name, parts in scan.beat.items():
+        b = merge_beat_normalisers(parts)
+        out[name] = BeatNormaliserInfo(
+            split="train",
+            mean_speed=tuple(float(x) for x in b.mean_speed),
+            mean_angle_change=tuple(float(x) for x in b.mean_angle_change),
+            n_frames=b.n_frames,
+            n_steps=b.n_steps,
+        )
+    return out
 
 
 def _pretrained_models(features: PretrainedFeatures | None) -> dict[str, PretrainedModel] | None:

@@ -10,10 +10,18 @@ unannotated corpora are reported separately, as the paper reports SaGA and BiGe)
 
 * ``fgd``: :func:`~gesturegen.metrics.fgd` between the embedder means (``mu`` of frames
   ``M..M+N``) of the ground-truth and the generated windows; the ground-truth row is 0 by
-  definition.
+  definition. ``fgd_ci`` (model row): ``[lo, hi]``, the 95% percentile bootstrap interval
+  (:func:`~gesturegen.metrics.fgd_bootstrap`, :data:`FGD_BOOTSTRAP_RESAMPLES` resamples of the
+  windows, seeded with ``seed``; overlapping windows are treated as independent, so it is on the
+  narrow side). ``fgd_split_half`` (ground-truth row): the FGD between the two halves of the
+  ground truth, the first-half and the second-half windows of every clip (windows crossing the
+  clip's middle frame are left out, so the halves share no frame): the noise floor of FGD on this
+  split (computed on half as many windows, so somewhat above the floor of the full set).
 * ``diversity``: :func:`~gesturegen.metrics.diversity`, mean L1 distance of 1000 random pairs of
-  window features drawn with ``seed``; ``diversity_repeats`` gives mean and std over
-  ``diversity_repeats`` draws (seeds ``seed, seed + 1, ...``). Ground truth: same on GT features.
+  window features drawn with ``seed`` (one draw); ``diversity_repeats`` gives mean and std over
+  ``diversity_repeats`` draws (seeds ``seed, seed + 1, ...``); the tables show
+  ``diversity_repeats.mean``, the paper's average over repeats. Ground truth: same on GT
+  features.
 * ``take_diversity`` (model row, with ``takes >= 2``): :func:`~gesturegen.metrics.take_diversity`,
   the mean L1 distance between the window features of ``takes`` generations of each clip with
   seeds ``seed, seed + 1, ...`` at ``temperature``: diversity across seeds, 0 at temperature 0.
@@ -21,8 +29,21 @@ unannotated corpora are reported separately, as the paper reports SaGA and BiGe)
   window (frames in the overlap of two windows count once per window, as in window-wise
   validation); ``mpjpe`` is the Euclidean variant beside it.
 * ``beat_consistency``: the ``emage`` (default, reported as ``bc``), ``ha2g`` and ``beat2022``
-  variants on whole clips, with the dataset normalisers (mean joint speed, mean angle change)
-  computed on the ground-truth motion of this corpus and split.
+  variants on whole clips, with the dataset normalisers (mean joint speed, mean angle change) of
+  this corpus that ``prepare`` fitted on the **training split's** ground truth
+  (``manifest.json`` ``beat_normalisers``). A dataset prepared before they were stored falls
+  back to the ground truth of the evaluated corpus and split, with a note;
+  ``beat_normalisers.source`` says which.
+* ``joins``: the chunk joins of long-form generation (:mod:`gesturegen.evaluation.joins`). Model
+  row: on the **unblended** generator output of every chunk (before the pipeline's join rule),
+  ``velocity`` (mean step speed of the fastest joint across a join, units/s),
+  ``velocity_inside`` (the same inside chunks), ``jerk`` / ``jerk_inside`` (mean jerk of the
+  four-frame spans centred on a join / touching none, units/s^3), ``rest_reversion``
+  (``sum d_before / sum d_after`` over joins, ``d`` the mean distance to the dataset's mean
+  pose over the ``K = M`` frames before / after the join: 1 no reversion, > 1 chunks start
+  nearer the rest pose than the previous chunk ended), ``n_joins``; ``blended`` holds the same
+  numbers on the final (blended) motion. Ground-truth row: the same numbers of the ground truth
+  at the same frames (what continuous motion gives).
 * ``control`` (annotated corpora, needs ``RUN/recognizer.safetensors``): the recogniser applied
   to the generated motion, accuracy and macro-F1 against the *requested* labels per categorical
   group on frames where the group is annotated (class 0 "none" counts as a class), with the
@@ -54,19 +75,22 @@ from gesturegen.evaluation.clips import (
     model_space,
     recognise,
 )
+from gesturegen.evaluation.joins import JoinAccumulator, unblended_sequence
 from gesturegen.io.prepared import DatasetManifest, read_manifest
 from gesturegen.metrics import (
+    BeatNormalisers,
     BeatScore,
     audio_onsets,
+    beat_normalisers,
     clip_beat_consistency,
-    dataset_mean_angle_change,
-    dataset_mean_speed,
     diversity,
     diversity_spread,
     fgd,
+    fgd_bootstrap,
     get_variant,
     maje,
     mean_joint_position_error,
+    merge_beat_normalisers,
     per_group_control,
     pooled_beat_consistency,
     take_diversity,
@@ -83,6 +107,11 @@ REPORT_VERSION = 1
 BEAT_VARIANT_NAMES = ("emage", "ha2g", "beat2022")
 DEFAULT_BEAT = "emage"
 ROWS = ("ground_truth", "model")
+FGD_BOOTSTRAP_RESAMPLES = 200
+FGD_CI_LEVEL = 0.95
+JOIN_SOURCES = ("model", "blended", "ground_truth")  # unblended chunks, final motion, GT
+NORMALISERS_FROM_TRAIN = "train split (prepared dataset)"
+NORMALISERS_FROM_EVALUATED = "evaluated split ground truth (dataset prepared without them)"
 
 
 @dataclass
@@ -94,39 +123,30 @@ class _CorpusAcc:
     n_frames: int = 0
     gen_feats: list = field(default_factory=list)
     gt_feats: list = field(default_factory=list)
+    gt_half: list = field(default_factory=list)  # per clip (W,): 0 first half, 1 second, -1 none
     maje_sum: float = 0.0
     mpjpe_sum: float = 0.0
     error_windows: int = 0
     beats: dict = field(default_factory=dict)  # variant -> row -> [BeatScore]
     requested: list = field(default_factory=list)  # (G, T) per clip
     recognised: dict = field(default_factory=lambda: {r: [] for r in ROWS})
-    # ground-truth normalisers of the beat detectors (pre-pass)
-    speed_sum: np.ndarray | None = None
-    speed_frames: int = 0
-    angle_sum: np.ndarray | None = None
-    angle_steps: int = 0
+    # normalisers of the beat detectors: stored by prepare, else fitted in a pre-pass
+    normalisers: BeatNormalisers | None = None
+    normaliser_source: str | None = None
+    normaliser_parts: list = field(default_factory=list)  # fallback pre-pass, per clip
+    # chunk joins, per source of :data:`JOIN_SOURCES`
+    joins: dict = field(default_factory=lambda: {s: JoinAccumulator() for s in JOIN_SOURCES})
     # diversity across seeds (``takes >= 2``): take_diversity summed per window
     take_distance_sum: float = 0.0
     take_windows: int = 0
 
-    def add_normalisers(self, gt_positions: np.ndarray, fps: float) -> None:
-        t = gt_positions.shape[0]
-        if t < 2:
-            return
-        s = dataset_mean_speed([gt_positions], fps) * t
-        a = dataset_mean_angle_change([gt_positions]) * (t - 1)
-        self.speed_sum = s if self.speed_sum is None else self.speed_sum + s
-        self.angle_sum = a if self.angle_sum is None else self.angle_sum + a
-        self.speed_frames += t
-        self.angle_steps += t - 1
-
     @property
     def mean_speed(self) -> np.ndarray | None:
-        return None if self.speed_sum is None else self.speed_sum / self.speed_frames
+        return None if self.normalisers is None else self.normalisers.mean_speed
 
     @property
     def mean_angle_change(self) -> np.ndarray | None:
-        return None if self.angle_sum is None else self.angle_sum / self.angle_steps
+        return None if self.normalisers is None else self.normalisers.mean_angle_change
 
 
 def select_clips(clips: list[dict], max_clips: int | None) -> list[dict]:
@@ -155,6 +175,33 @@ def check_compatible(run_cfg: ExperimentConfig, manifest: DatasetManifest, data_
                 f"{data_dir / 'manifest.json'}: {key}={have} but the checkpoint "
                 f"was trained with data.{key}={want}"
             )
+
+
+def stored_beat_normalisers(manifest: DatasetManifest, corpus: str) -> BeatNormalisers | None:
+    """The training-split beat normalisers ``prepare`` stored for ``corpus`` (None: absent)."""
+    info = (manifest.beat_normalisers or {}).get(corpus)
+    if info is None:
+        return None
+    return BeatNormalisers(
+        mean_speed=np.asarray(info.mean_speed, np.float64),
+        mean_angle_change=np.asarray(info.mean_angle_change, np.float64),
+        n_frames=info.n_frames,
+        n_steps=info.n_steps,
+    )
+
+
+def split_halves(starts: np.ndarray, n_frames: int, window_frames: int) -> np.ndarray:
+    """The half of every window of one clip ``(W,)`` for the split-half ground-truth FGD.
+
+    0: the window ends by the clip's middle frame ``n_frames // 2``; 1: it starts there or
+    later; -1: it crosses the middle (left out, so the halves share no frame).
+    """
+    starts = np.asarray(starts, np.int64)
+    mid = n_frames // 2
+    half = np.full(len(starts), -1, np.int64)
+    half[starts + window_frames <= mid] = 0
+    half[starts >= mid] = 1
+    return half
 
 
 def generation_request(
@@ -260,12 +307,39 @@ def evaluate(
     for e in selected:
         acc.setdefault(e["corpus"], _CorpusAcc(annotated=e["corpus"] in annotated_corpora))
 
-    # pass 1: dataset normalisers of the beat detectors from ground truth
+    # pass 1: the beat detectors' normalisers: the training split's, stored by prepare; for a
+    # dataset prepared without them, fitted on this split's ground truth (the old behaviour)
+    missing = []
+    for name, a in acc.items():
+        a.normalisers = stored_beat_normalisers(manifest, name)
+        if a.normalisers is None:
+            missing.append(name)
+        else:
+            a.normaliser_source = NORMALISERS_FROM_TRAIN
+    if missing:
+        msg = (
+            f"{', '.join(missing)}: the dataset stores no training-split beat normalisers "
+            f"(prepared before they were); they are fitted on the {split} split's ground "
+            "truth instead (re-run `gesturegen prepare` to use the training split's)"
+        )
+        log.warning(msg)
+        notes.append(msg)
     for e in tqdm(
-        selected, desc="evaluate 1/2 ground truth", unit="clip", disable=None if progress else True
+        [e for e in selected if e["corpus"] in missing],
+        desc="evaluate 1/2 ground truth",
+        unit="clip",
+        disable=None if progress else True,
     ):
         clip = load_eval_clip(e, cfg, space, schema)
-        acc[clip.corpus].add_normalisers(clip.gt_positions, fps)
+        if len(clip.gt_positions) >= 2:
+            part = beat_normalisers([clip.gt_positions], fps)
+            acc[clip.corpus].normaliser_parts.append(part)
+    for name in missing:
+        if acc[name].normaliser_parts:
+            acc[name].normalisers = merge_beat_normalisers(acc[name].normaliser_parts)
+            acc[name].normaliser_source = NORMALISERS_FROM_EVALUATED
+    # the rest pose of the rest-reversion score: the dataset's mean pose (model-space zero)
+    rest_pose = model_space(space.decode(np.zeros((1, n_joints, 3), np.float32)), space)[0][0]
 
     # pass 2: generate, cut into windows, score
     variants = [get_variant(v) for v in BEAT_VARIANT_NAMES]
@@ -274,10 +348,16 @@ def evaluate(
     ):
         clip = load_eval_clip(e, cfg, space, schema)
         a = acc[clip.corpus]
-        result = pipe.generate(generation_request(pipe, clip, seed, temperature))
+        request = generation_request(pipe, clip, seed, temperature)
+        result = pipe.generate(request, keep_raw_chunks=True)
         t = min(len(result.positions), len(clip.gt_positions))
         gen_pos, gen_dirs = model_space(result.positions[:t], space)
         gt_pos, gt_dirs = clip.gt_positions[:t], clip.gt_directions[:t]
+        raw = result.raw_chunks
+        raw_dirs, joins = unblended_sequence(raw, result.chunk_starts[: len(raw)], m, t)
+        raw_pos = model_space(space.decode(raw_dirs), space)[0]
+        for source, pos in (("model", raw_pos), ("blended", gen_pos), ("ground_truth", gt_pos)):
+            a.joins[source].add(pos, joins, fps, rest_pose, m)
         a.n_clips += 1
         a.n_frames += t
         starts = clip_windows(t, cfg)
@@ -293,6 +373,7 @@ def evaluate(
         if len(starts):
             a.gen_feats.append(embed_windows(embedder, gen_dirs, starts, m))
             a.gt_feats.append(embed_windows(embedder, gt_dirs, starts, m))
+            a.gt_half.append(split_halves(starts, t, cfg.data.window_frames))
             idx = starts[:, None] + np.arange(cfg.data.window_frames)[None, :]
             gw, tw = gen_pos[idx], gt_pos[idx]  # (W, M + N, J, 3)
             a.maje_sum += maje(gw, tw, frames=slice(m, None)) * len(starts)
@@ -380,6 +461,17 @@ def _summarise(
         notes.append(f"{name}: fewer than 2 windows; FGD and Diversity are not defined")
     rows["ground_truth"]["fgd"] = 0.0  # by definition
     rows["model"]["fgd"] = _finite(fgd(gt, gen)) if enough else None
+    rows["model"]["fgd_ci"] = (
+        [_finite(x) for x in fgd_bootstrap(gt, gen, FGD_BOOTSTRAP_RESAMPLES, seed, FGD_CI_LEVEL)]
+        if enough
+        else None
+    )
+    half = np.concatenate(a.gt_half) if a.gt_half else np.zeros(0, np.int64)
+    if (half == 0).sum() >= 2 and (half == 1).sum() >= 2:
+        rows["ground_truth"]["fgd_split_half"] = _finite(fgd(gt[half == 0], gt[half == 1]))
+    else:
+        rows["ground_truth"]["fgd_split_half"] = None
+        notes.append(f"{name}: fewer than 2 windows in a half; no split-half FGD")
     seeds = list(range(seed, seed + max(1, repeats)))
     for row, feats in (("ground_truth", gt), ("model", gen)):
         r = rows[row]
@@ -397,6 +489,11 @@ def _summarise(
     )
     rows["model"]["maje"] = a.maje_sum / w if w else None
     rows["model"]["mpjpe"] = a.mpjpe_sum / w if w else None
+    model_joins = a.joins["model"].summary()
+    rows["model"]["joins"] = (
+        None if model_joins is None else {**model_joins, "blended": a.joins["blended"].summary()}
+    )
+    rows["ground_truth"]["joins"] = a.joins["ground_truth"].summary()
     for row in ROWS:
         bc = {v: _beat(a.beats.get(v, {}).get(row, [])) for v in BEAT_VARIANT_NAMES}
         rows[row]["beat_consistency"] = bc
@@ -415,6 +512,7 @@ def _summarise(
         "n_windows": int(len(gen)),
         "n_frames": a.n_frames,
         "beat_normalisers": {
+            "source": a.normaliser_source,
             "mean_speed": None if a.mean_speed is None else a.mean_speed.tolist(),
             "mean_angle_change": None
             if a.mean_angle_change is None
@@ -466,6 +564,9 @@ def _config_card(
         "feature_dim": cfg.embedder.latent,
         "diversity_pairs": n_pairs,
         "diversity_repeats": repeats,
+        "fgd_bootstrap_resamples": FGD_BOOTSTRAP_RESAMPLES,
+        "fgd_ci_level": FGD_CI_LEVEL,
+        "join_frames": cfg.data.seed_frames,  # K of the rest-reversion score
         "temperature": temperature,
         "takes": takes,
         "beat_default": DEFAULT_BEAT,

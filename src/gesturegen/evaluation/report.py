@@ -1,5 +1,13 @@
 """Markdown and CSV tables of evaluation reports (the paper's layout: methods as rows, metrics
-as columns, one block of columns per corpus)."""
+as columns, one block of columns per corpus).
+
+Cells: FGD of a model row with its bootstrap interval ``[lo, hi]`` (``fgd_ci``), FGD of the GT
+row with the split-half ground-truth FGD (``fgd_split_half``, the noise floor); Diversity is the
+mean over the diversity repeats (``diversity_repeats.mean``), not the single draw
+``diversity``; the join columns (``joins``) are measured on the unblended chunk outputs, the GT
+row at the same frames of the ground truth; control accuracy of a model row with the
+recogniser's ceiling on ground truth.
+"""
 
 from __future__ import annotations
 
@@ -11,10 +19,13 @@ from collections.abc import Sequence
 # (column title, key path inside a report row, digits)
 METRIC_COLUMNS: tuple[tuple[str, tuple[str, ...], int], ...] = (
     ("FGD ↓", ("fgd",), 3),
-    ("Diversity ↑", ("diversity",), 3),
+    ("Diversity ↑", ("diversity_repeats", "mean"), 3),
     ("MAJE ↓", ("maje",), 4),
     ("BC ↑", ("bc",), 3),
     ("Control acc. ↑", ("control", "accuracy"), 3),
+    ("Join vel.", ("joins", "velocity"), 3),
+    ("Join jerk", ("joins", "jerk"), 1),
+    ("Rest rev.", ("joins", "rest_reversion"), 3),
 )
 CSV_FIELDS = (
     "variant",
@@ -23,8 +34,12 @@ CSV_FIELDS = (
     "n_clips",
     "n_windows",
     "fgd",
-    "diversity",
+    "fgd_ci_lo",
+    "fgd_ci_hi",
+    "gt_fgd_split_half",
+    "diversity_mean",
     "diversity_std",
+    "diversity_single_draw",
     "maje",
     "mpjpe",
     "bc_emage",
@@ -34,6 +49,17 @@ CSV_FIELDS = (
     "control_macro_f1",
     "control_majority_rate",
     "control_ceiling_accuracy",
+    "join_velocity",
+    "join_velocity_inside",
+    "join_jerk",
+    "join_jerk_inside",
+    "rest_reversion",
+    "join_velocity_blended",
+    "join_jerk_blended",
+    "rest_reversion_blended",
+    "gt_join_velocity",
+    "gt_join_jerk",
+    "gt_rest_reversion",
 )
 
 
@@ -70,9 +96,18 @@ def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
 
 
 def _cells(row: dict | None, ceiling: dict | None = None) -> list[str]:
+    """Cells of a model row (``ceiling``: the ground-truth row of its report) or, without
+    ``ceiling``, of the GT row."""
     out = []
     for _title, path, digits in METRIC_COLUMNS:
         cell = fmt(lookup(row, path), digits)
+        if path == ("fgd",) and cell != "-":
+            ci = lookup(row, ("fgd_ci",))
+            half = lookup(row, ("fgd_split_half",))
+            if ceiling is not None and isinstance(ci, list) and len(ci) == 2:
+                cell += f" [{fmt(ci[0], digits)}, {fmt(ci[1], digits)}]"
+            elif ceiling is None and half is not None:
+                cell += f" (split-half {fmt(half, digits)})"
         if path == ("control", "accuracy") and ceiling is not None and cell != "-":
             cell += f" (ceil. {fmt(lookup(ceiling, path), digits)})"
         out.append(cell)
@@ -116,10 +151,25 @@ def evaluation_table(report: dict, name: str = "model") -> str:
     table = comparison_table([(name, report)], corpora, gt_report=report)
     note = (
         f"\n\nsplit {card.get('split')}, seed {card.get('seed')}, {card.get('n_clips')} "
-        f"clips, {card.get('n_windows')} windows; BC = {card.get('beat_default')} variant; "
-        "control accuracy over categorical groups (ceil. = recogniser on ground truth)"
+        f"clips, {card.get('n_windows')} windows; {column_legend(card)}"
     )
     return table + note
+
+
+def column_legend(card: dict) -> str:
+    """What the table columns hold, from a report's config card (one paragraph)."""
+    level = card.get("fgd_ci_level")
+    level = "-" if level is None else f"{round(100 * float(level))}%"
+    return (
+        f"FGD [{level} bootstrap interval over windows], GT row: split-half FGD of the ground "
+        f"truth (noise floor); Diversity: mean of {card.get('diversity_repeats')} draws of "
+        f"{card.get('diversity_pairs')} pairs; BC = {card.get('beat_default')} variant; "
+        "control accuracy over categorical groups (ceil. = recogniser on ground truth); "
+        "join velocity (units/s) and jerk (units/s^3) on the unblended chunk outputs, GT row: "
+        "the ground truth at the same frames; rest rev. = distance to the mean pose over the "
+        f"{card.get('join_frames')} frames before a chunk join / after it (1: none, > 1: "
+        "chunks start nearer the rest pose)"
+    )
 
 
 def csv_rows(variant: str, report: dict) -> list[dict]:
@@ -136,8 +186,12 @@ def csv_rows(variant: str, report: dict) -> list[dict]:
                 "n_clips": sec.get("n_clips"),
                 "n_windows": sec.get("n_windows"),
                 "fgd": model.get("fgd"),
-                "diversity": model.get("diversity"),
+                "fgd_ci_lo": (model.get("fgd_ci") or [None, None])[0],
+                "fgd_ci_hi": (model.get("fgd_ci") or [None, None])[1],
+                "gt_fgd_split_half": gt.get("fgd_split_half"),
+                "diversity_mean": lookup(model, ("diversity_repeats", "mean")),
                 "diversity_std": lookup(model, ("diversity_repeats", "std")),
+                "diversity_single_draw": model.get("diversity"),
                 "maje": model.get("maje"),
                 "mpjpe": model.get("mpjpe"),
                 "bc_emage": lookup(model, ("beat_consistency", "emage")),
@@ -147,6 +201,17 @@ def csv_rows(variant: str, report: dict) -> list[dict]:
                 "control_macro_f1": lookup(model, ("control", "macro_f1")),
                 "control_majority_rate": lookup(model, ("control", "majority_rate")),
                 "control_ceiling_accuracy": lookup(gt, ("control", "accuracy")),
+                "join_velocity": lookup(model, ("joins", "velocity")),
+                "join_velocity_inside": lookup(model, ("joins", "velocity_inside")),
+                "join_jerk": lookup(model, ("joins", "jerk")),
+                "join_jerk_inside": lookup(model, ("joins", "jerk_inside")),
+                "rest_reversion": lookup(model, ("joins", "rest_reversion")),
+                "join_velocity_blended": lookup(model, ("joins", "blended", "velocity")),
+                "join_jerk_blended": lookup(model, ("joins", "blended", "jerk")),
+                "rest_reversion_blended": lookup(model, ("joins", "blended", "rest_reversion")),
+                "gt_join_velocity": lookup(gt, ("joins", "velocity")),
+                "gt_join_jerk": lookup(gt, ("joins", "jerk")),
+                "gt_rest_reversion": lookup(gt, ("joins", "rest_reversion")),
             }
         )
     return out

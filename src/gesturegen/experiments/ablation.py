@@ -12,7 +12,10 @@ folder ``DIR/<variant>``. Only the generator is trained per variant, with the sa
 is the generator's inputs, and every variant is scored in the same FGD feature space (one
 embedder). Each variant is then evaluated like ``gesturegen evaluate`` (``report.json`` in its
 folder), and ``DIR/ablation.csv`` (one row per variant and corpus) and ``DIR/ablation.md``
-(the paper's layout, with the ground-truth row of the full variant's report) are written.
+(the paper's layout, with the ground-truth row of the full variant's report) are written. Both
+carry the chunk-join columns (join velocity and jerk on the unblended chunk outputs, rest
+reversion at chunk onsets), which measure what the aPN is for, and FGD with its bootstrap
+interval.
 
 Re-running the same command resumes: finished stages are skipped, weights already in a variant
 folder are kept.
@@ -30,7 +33,7 @@ from gesturegen.checkpoint import RunDir
 from gesturegen.config import load_config
 from gesturegen.errors import UserError
 from gesturegen.evaluation.evaluate import evaluate, write_report
-from gesturegen.evaluation.report import comparison_table, csv_rows, to_csv
+from gesturegen.evaluation.report import column_legend, comparison_table, csv_rows, to_csv
 from gesturegen.models.builders import EMBEDDER, RECOGNIZER
 from gesturegen.runtime import atomic_write_json, atomic_write_text
 
@@ -163,7 +166,7 @@ def run_ablation(
         f"# Ablation\n\nsplit {split}, evaluation seed {seed}, training seed "
         f"{base.train.seed}, generator budget: {base.train.generator.epochs} epochs"
         f"{_budget_note(base)}; codec, aPN and embedder shared (`{SHARED_DIR}/`); "
-        f"embedder sha1 {card.get('embedder_sha1')}\n\n{table}\n"
+        f"embedder sha1 {card.get('embedder_sha1')}\n\n{table}\n\n{column_legend(card)}\n"
     )
     csv_path, md_path = out / "ablation.csv", out / "ablation.md"
     atomic_write_text(csv_path, to_csv(rows))

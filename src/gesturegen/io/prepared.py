@@ -19,9 +19,12 @@ The manifest is one JSON object::
      n_windows, n_windows_per_split, source_sha1, n_skipped}], "corpus_seconds": 123.4,
      "skipped": [{corpus, clip, reason}], "too_short": [{corpus, clip, n_frames}],
      ["text_feature_dim", "speech_feature_dim", "pretrained": {field: {path, config_value,
-     dim, model_sha1}}]}
+     dim, model_sha1}}], "beat_normalisers": {corpus: {split, mean_speed, mean_angle_change,
+     n_frames, n_steps}}}
 
 The bracketed keys exist only for a dataset prepared with pretrained encoders.
+``beat_normalisers`` (the beat-consistency normalisers of each corpus, fitted on its
+training-split ground truth) is absent in datasets prepared before it existed.
 """
 
 from __future__ import annotations
@@ -106,6 +109,12 @@ class _Object:
         if any(isinstance(x, bool) or not isinstance(x, int) for x in v):
             raise self.fail(key, f"must be a list of integers, got {v!r}")
         return tuple(v)
+
+    def floats(self, key: str) -> tuple[float, ...]:
+        v = self.array(key)
+        if any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in v):
+            raise self.fail(key, "must be a list of numbers")
+        return tuple(float(x) for x in v)
 
     def strs(self, key: str) -> tuple[str, ...]:
         v = self.array(key)
@@ -275,6 +284,37 @@ class PretrainedModel:
 
 
 @dataclass(frozen=True)
+class BeatNormaliserInfo:
+    """The beat-consistency normalisers of one corpus (EMAGE mean speed, HA2G angle change),
+    fitted by ``prepare`` on the ground truth of one split (the training split)."""
+
+    split: str  # the split they were fitted on
+    mean_speed: tuple[float, ...]  # (J,) mean joint speed, units/s
+    mean_angle_change: tuple[float, ...]  # (P,) mean angle change per frame step
+    n_frames: int
+    n_steps: int
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "split": self.split,
+            "mean_speed": list(self.mean_speed),
+            "mean_angle_change": list(self.mean_angle_change),
+            "n_frames": self.n_frames,
+            "n_steps": self.n_steps,
+        }
+
+    @classmethod
+    def _read(cls, o: _Object) -> BeatNormaliserInfo:
+        return cls(
+            split=o.string("split"),
+            mean_speed=o.floats("mean_speed"),
+            mean_angle_change=o.floats("mean_angle_change"),
+            n_frames=o.integer("n_frames"),
+            n_steps=o.integer("n_steps"),
+        )
+
+
+@dataclass(frozen=True)
 class DatasetManifest:
     """Everything ``manifest.json`` records about a prepared dataset.
 
@@ -304,6 +344,8 @@ class DatasetManifest:
         text_feature_dim: width of cached pretrained text features (0: none stored).
         speech_feature_dim: width of cached pretrained speech features (0: none stored).
         pretrained: field -> the encoder that computed it; ``None`` without encoders.
+        beat_normalisers: corpus name -> its beat-consistency normalisers (training split);
+            ``None`` for a dataset prepared before they were stored.
         format: always :data:`FORMAT`.
         format_version: :data:`FORMAT_VERSION` of the writer.
         complete: written last by prepare, so always true on disk.
@@ -334,6 +376,7 @@ class DatasetManifest:
     text_feature_dim: int = 0
     speech_feature_dim: int = 0
     pretrained: dict[str, PretrainedModel] | None = None
+    beat_normalisers: dict[str, BeatNormaliserInfo] | None = None
     format: str = FORMAT
     format_version: int = FORMAT_VERSION
     complete: bool = True
@@ -378,6 +421,8 @@ class DatasetManifest:
             out["speech_feature_dim"] = self.speech_feature_dim
         if self.pretrained is not None:
             out["pretrained"] = {k: v.to_json() for k, v in self.pretrained.items()}
+        if self.beat_normalisers is not None:
+            out["beat_normalisers"] = {k: v.to_json() for k, v in self.beat_normalisers.items()}
         return out
 
     @classmethod
@@ -440,6 +485,9 @@ class DatasetManifest:
             else 0,
             pretrained=o.mapping("pretrained", PretrainedModel._read)
             if o.has("pretrained")
+            else None,
+            beat_normalisers=o.mapping("beat_normalisers", BeatNormaliserInfo._read)
+            if o.has("beat_normalisers")
             else None,
         )
 
