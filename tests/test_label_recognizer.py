@@ -147,3 +147,46 @@ def test_config_section_and_validation() -> None:
     assert cfg.recognizer.n_blocks == 2 and cfg.recognizer.channels == 16
     with pytest.raises(ConfigError, match="kernel_size"):
         RecognizerConfig(kernel_size=2)
+
+
+def _recognizer_weights(corpus, data, tmp, overrides):
+    from gesturegen.checkpoint import RunDir
+    from gesturegen.training.run import train
+
+    base = [
+        "embedder.latent=8",
+        "embedder.channels=[8,8]",
+        "embedder.norm_groups=4",
+        "embedder.fc_hidden=16",
+        "embedder.decoder_hidden=8",
+        "embedder.decoder_layers=1",
+        "train.embedder.epochs=1",
+        "train.embedder.steps_per_epoch=1",
+        "recognizer.channels=8",
+        "recognizer.res_channels=8",
+        "recognizer.n_blocks=1",
+        "train.recognizer.epochs=1",
+        "train.recognizer.steps_per_epoch=2",
+        "train.recognizer.batch_size=8",
+    ]
+    cfg = load_config(None, base + overrides)
+    train(tmp, data, cfg, "embedder")
+    run = RunDir(tmp)
+    from safetensors.torch import load_file
+
+    return load_file(run.weights_path("recognizer")), run.meta()["stages"]["embedder"]
+
+
+@pytest.mark.xdist_group("tiny_run")
+def test_recognizer_stage_reads_its_own_schedule_and_the_mirror_switch(tiny_run, tmp_path):
+    corpus, data, _ = tiny_run
+    ref, meta = _recognizer_weights(corpus, data, tmp_path / "a", [])
+    assert meta["recognizer"]["step"] == 2  # train.recognizer, not train.embedder
+    same, _ = _recognizer_weights(corpus, data, tmp_path / "b", [])
+    longer, meta3 = _recognizer_weights(corpus, data, tmp_path / "c", ["train.recognizer.epochs=2"])
+    plain, _ = _recognizer_weights(corpus, data, tmp_path / "d", ["recognizer.mirror=false"])
+    assert meta3["recognizer"]["step"] == 4
+    key = next(iter(ref))
+    assert all(torch.equal(ref[k], same[k]) for k in ref)  # deterministic
+    assert not torch.equal(ref[key], longer[key])
+    assert any(not torch.equal(ref[k], plain[k]) for k in ref)  # the mirrored half counts

@@ -194,6 +194,7 @@ class RecognizerConfig:
     n_blocks: int = 4  # dilations 1, 2, 4, ... (receptive field 1 + (k - 1) * (2^n - 1))
     kernel_size: int = 3  # odd temporal kernel
     dropout: float = 0.1
+    mirror: bool = True  # training: every batch also seen left-right mirrored (labels swapped)
 
     def __post_init__(self) -> None:
         if self.channels < 1 or self.res_channels < 1 or self.n_blocks < 0:
@@ -337,6 +338,9 @@ class TrainConfig:
     generator: StageConfig = field(default_factory=StageConfig)
     embedder: StageConfig = field(
         default_factory=lambda: _stage(epochs=60, batch_size=128, lr=3e-4)
+    )
+    recognizer: StageConfig = field(
+        default_factory=lambda: _stage(epochs=100, batch_size=128, lr=1e-3, patience=0)
     )
     critic_steps: int = 1  # critic updates per generator update
     gan_every: int = 1  # adversarial generator term on every k-th generator step

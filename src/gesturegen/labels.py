@@ -95,6 +95,21 @@ class LabelSchema:
     def categorical_groups(self) -> tuple[LabelGroup, ...]:
         return tuple(g for g in self.groups if g.categorical)
 
+    @property
+    def mirror_order(self) -> np.ndarray:
+        """``(G,)`` row permutation of a label array that exchanges every ``*_left`` group with
+        its ``*_right`` twin (the labels of the mirror-image motion; both hands share their
+        vocabularies)."""
+        names = self.names
+        out = []
+        for name in names:
+            twin = name
+            for a, b in (("_left", "_right"), ("_right", "_left")):
+                if name.endswith(a) and name[: -len(a)] + b in names:
+                    twin = name[: -len(a)] + b
+            out.append(names.index(twin))
+        return np.asarray(out, np.int64)
+
     def group(self, name: str) -> LabelGroup:
         key = canonical_string(name).replace(" ", "_").replace("-", "_")
         for g in self.groups:

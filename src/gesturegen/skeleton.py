@@ -96,6 +96,38 @@ class Skeleton:
     def children(self, joint: int) -> list[int]:
         return [j for j, p in enumerate(self.parents) if p == joint]
 
+    @property
+    def mirror_order(self) -> np.ndarray:
+        """``(J,)`` joint permutation that exchanges every ``left_*`` joint with its ``right_*``
+        twin (joints without a twin map to themselves)."""
+        return np.asarray([self.names.index(_twin(n, self.names)) for n in self.names])
+
+
+def _twin(name: str, names: tuple[str, ...]) -> str:
+    for a, b in (("left_", "right_"), ("right_", "left_")):
+        if name.startswith(a) and b + name[len(a) :] in names:
+            return b + name[len(a) :]
+    return name
+
+
+def mirror_directions(directions: np.ndarray, skeleton: Skeleton) -> np.ndarray:
+    """Raw direction vectors ``(..., J, 3)`` of the left-right mirror image of the motion.
+
+    The body is reflected in the sagittal plane (x -> -x, x being the lateral axis), every
+    joint takes its twin's vector, and each vector is rescaled from the twin's template bone
+    length to its own (the two thumbs differ), so template-length input stays template-length.
+    Works on numpy arrays and torch tensors alike.
+    """
+    order = skeleton.mirror_order
+    lengths = skeleton.bone_lengths
+    scale = (lengths / np.maximum(lengths[order], 1e-12))[:, None] * np.array([-1.0, 1.0, 1.0])
+    if not isinstance(directions, np.ndarray):  # a torch tensor
+        import torch
+
+        scale = torch.as_tensor(scale, dtype=directions.dtype, device=directions.device)
+        order = torch.as_tensor(order, device=directions.device)
+    return directions[..., order, :] * scale
+
 
 _NAMES, _PARENTS, _LENGTHS = _build_tree()
 

@@ -63,24 +63,9 @@ def hand_groups(schema: LabelSchema) -> list[str]:
     return [g.name for g in schema.categorical_groups if g.hand is not None]
 
 
-def mirror_row_order(schema: LabelSchema) -> np.ndarray:
-    """``(G,)`` row permutation that exchanges every left-hand group with its right twin."""
-    names = list(schema.names)
-    order = []
-    for name in names:
-        if name.endswith("_left"):
-            twin = name[: -len("_left")] + "_right"
-        elif name.endswith("_right"):
-            twin = name[: -len("_right")] + "_left"
-        else:
-            twin = name
-        order.append(names.index(twin) if twin in names else names.index(name))
-    return np.asarray(order, np.int64)
-
-
 def swap_hands(labels: np.ndarray, schema: LabelSchema) -> np.ndarray:
     """``(G, T)`` labels with the left- and right-hand rows exchanged."""
-    return np.asarray(labels)[mirror_row_order(schema)].copy()
+    return np.asarray(labels)[schema.mirror_order].copy()
 
 
 def class_runs(row: np.ndarray) -> list[tuple[int, int, int]]:

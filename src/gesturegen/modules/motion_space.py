@@ -12,7 +12,7 @@ import numpy as np
 import torch
 
 from gesturegen.modules.kinematics import directions_to_positions_torch
-from gesturegen.skeleton import Skeleton
+from gesturegen.skeleton import Skeleton, mirror_directions
 
 
 def rescale_bones_torch(directions: torch.Tensor, skeleton: Skeleton) -> torch.Tensor:
@@ -77,3 +77,32 @@ class MotionSpaceModule(torch.nn.Module):
     def decode(self, normalized: torch.Tensor, rebone: bool = False) -> torch.Tensor:
         """Model space ``(..., J, 3)`` -> positions ``(..., J, 3)`` (differentiable)."""
         return decode_positions(self.denormalize(normalized), self.skeleton, rebone)
+
+
+class MotionMirror(torch.nn.Module):
+    """Left-right mirror of model-space motion and its label rows (training augmentation).
+
+    ``forward(motion, labels)``: ``motion (B, T, J, 3)`` normalised directions -> those of the
+    mirror image (:func:`gesturegen.skeleton.mirror_directions` between denormalise and
+    normalise); ``labels (B, G, T)`` -> rows permuted by ``label_order`` (left/right groups
+    exchanged).
+    """
+
+    mean: torch.Tensor
+    std: torch.Tensor
+    label_order: torch.Tensor
+
+    def __init__(
+        self, mean: np.ndarray, std: np.ndarray, skeleton: Skeleton, label_order: np.ndarray
+    ) -> None:
+        super().__init__()
+        self.skeleton = skeleton
+        self.register_buffer("mean", torch.as_tensor(mean, dtype=torch.float32), False)
+        self.register_buffer("std", torch.as_tensor(std, dtype=torch.float32), False)
+        self.register_buffer("label_order", torch.as_tensor(label_order, dtype=torch.long), False)
+
+    def forward(
+        self, motion: torch.Tensor, labels: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        raw = mirror_directions(motion * self.std + self.mean, self.skeleton)
+        return (raw - self.mean) / self.std, labels[:, self.label_order]

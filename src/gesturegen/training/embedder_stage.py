@@ -8,13 +8,16 @@
   ``RUN/embedder.safetensors``; its latent mean is the FGD/Diversity feature space.
 * **Recogniser** (:class:`~gesturegen.models.label_recognizer.LabelRecognizer`): trained on the
   ground-truth windows of the **annotated** training split only (per-frame cross-entropy of
-  every categorical group, unannotated frames ignored). Model selection: the validation
+  every categorical group, unannotated frames ignored), with its own optimisation settings
+  ``cfg.train.recognizer``; with ``recognizer.mirror`` every batch is also seen left-right
+  mirrored with its hand groups swapped (twice the data, both hands alike). Model selection: the validation
   cross-entropy of the annotated corpora. Saved as ``RUN/recognizer.safetensors``; without an
   annotated training corpus it is skipped with a logged note (control accuracy is then not
   available).
 
 They are two loop stages (:class:`EmbedderStage`, :class:`RecognizerStage`) run one after the
-other by ``--stage embedder``, with the optimisation settings of ``cfg.train.embedder`` and the
+other by ``--stage embedder``, with the optimisation settings of ``cfg.train.embedder`` and
+``cfg.train.recognizer`` and the
 shared :class:`~gesturegen.training.loop.StageLoop` (progress, CSV/TensorBoard logs, early
 stopping with restore of the best epoch, exact resume). They keep separate loop states
 (``state/embedder.pt``, ``state/recognizer.pt``) and logs (``logs/embedder.csv``,
@@ -31,11 +34,14 @@ import torch
 from torch import Tensor, nn
 
 from gesturegen.config import ExperimentConfig
+from gesturegen.data import dataset as ds
 from gesturegen.data.batch import GestureBatch
 from gesturegen.labels import load_schema
 from gesturegen.losses.embedder import embedder_loss
 from gesturegen.losses.recognizer import recognizer_loss
 from gesturegen.models.builders import EMBEDDER, RECOGNIZER, build_embedder, build_recognizer
+from gesturegen.modules.motion_space import MotionMirror
+from gesturegen.skeleton import UPPER_BODY
 from gesturegen.training.common import OptimizerStep, make_optimizer
 from gesturegen.training.data import TrainingData
 from gesturegen.training.stage import Stage
@@ -106,11 +112,22 @@ class RecognizerStage(Stage):
 
     def __init__(self, fabric: L.Fabric, data: TrainingData, cfg: ExperimentConfig) -> None:
         super().__init__(fabric)
-        self.config = cfg.train.embedder
+        self.config = cfg.train.recognizer
         schema = load_schema()
         self.categorical_rows = [g.index for g in schema.categorical_groups]
         self.recognizer = build_recognizer(cfg, data.dims().n_joints, schema)
         self._optimizers = {RECOGNIZER: make_optimizer(self.recognizer.parameters(), self.config)}
+        self.mirror = None
+        if cfg.recognizer.mirror:
+            norm = ds.load_normalizer(data.root)
+            self.mirror = MotionMirror(norm.mean, norm.std, UPPER_BODY, schema.mirror_order)
+
+    def _augmented(self, batch: GestureBatch) -> tuple[Tensor, Tensor]:
+        """``(motion, labels)`` of the batch, followed by its mirror image when enabled."""
+        if self.mirror is None:
+            return batch.motion, batch.labels
+        motion, labels = self.mirror(batch.motion, batch.labels)
+        return torch.cat([batch.motion, motion]), torch.cat([batch.labels, labels])
 
     def modules(self) -> dict[str, nn.Module]:
         return {RECOGNIZER: self.recognizer}
@@ -123,7 +140,8 @@ class RecognizerStage(Stage):
         self.update = updates[RECOGNIZER]
 
     def train_step(self, batch: GestureBatch, state: LoopState) -> dict[str, float]:
-        loss = recognizer_loss(self.wrapped(batch.motion), batch.labels, self.categorical_rows)
+        motion, labels = self._augmented(batch)
+        loss = recognizer_loss(self.wrapped(motion), labels, self.categorical_rows)
         self.update(loss)
         return {"loss": float(loss.detach())}
 

@@ -37,6 +37,7 @@ train:
   codec: {epochs: 6, batch_size: 64, lr: 2.0e-3, patience: 0, checkpoint_every: 200}
   apn: {epochs: 4, batch_size: 64, lr: 2.0e-3, patience: 0, checkpoint_every: 200}
   embedder: {epochs: 6, batch_size: 64, lr: 2.0e-3, patience: 0, checkpoint_every: 200}
+  recognizer: {epochs: 40, batch_size: 64, lr: 2.0e-3, patience: 0, checkpoint_every: 400}
   generator: {epochs: 24, batch_size: 32, lr: 1.0e-3, patience: 0, checkpoint_every: 200}
   gan_warmup_epochs: 16
   dropout_every: 8

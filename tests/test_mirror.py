@@ -1,0 +1,61 @@
+"""Left-right mirror of motion and labels (the recogniser's training augmentation)."""
+
+import numpy as np
+import torch
+
+from gesturegen.labels import load_schema
+from gesturegen.modules.motion_space import MotionMirror
+from gesturegen.skeleton import (
+    LEFT_WRIST,
+    RIGHT_WRIST,
+    UPPER_BODY,
+    directions_to_positions,
+    mirror_directions,
+    positions_to_directions,
+    template_pose,
+)
+
+
+def test_mirror_reflects_positions_and_is_an_involution():
+    rng = np.random.default_rng(0)
+    pose = template_pose() + rng.normal(0, 0.01, (53, 3))
+    pose[RIGHT_WRIST, 1] += 0.2  # raise the right wrist
+    dirs = positions_to_directions(pose[None])[0]
+    mirrored = mirror_directions(dirs, UPPER_BODY)
+    back = mirror_directions(mirrored, UPPER_BODY)
+    lengths = UPPER_BODY.bone_lengths
+    # bone lengths are exchanged by the twin rescaling; template-length vectors stay templates
+    tmpl = positions_to_directions(template_pose()[None])[0]
+    t2 = mirror_directions(tmpl, UPPER_BODY)
+    assert np.allclose(np.linalg.norm(t2[1:], axis=-1), lengths[1:], atol=1e-6)
+    # the mirror image of the template is the template (it is symmetric up to the thumbs)
+    pos = directions_to_positions(t2[None])[0]
+    assert np.allclose(pos[LEFT_WRIST], template_pose()[LEFT_WRIST], atol=1e-6)
+    # the raised right wrist becomes a raised left wrist, x negated
+    mp = directions_to_positions(mirrored[None])[0]
+    p = directions_to_positions(dirs[None])[0]
+    assert np.isclose(mp[LEFT_WRIST, 1], p[RIGHT_WRIST, 1], atol=1e-6)
+    assert np.isclose(mp[LEFT_WRIST, 0], -p[RIGHT_WRIST, 0], atol=1e-6)
+    assert np.allclose(back, dirs, atol=1e-6)
+
+
+def test_motion_mirror_module_matches_numpy_and_swaps_label_rows():
+    schema = load_schema()
+    rng = np.random.default_rng(1)
+    mean = rng.normal(0, 0.01, (53, 3)).astype(np.float32)
+    std = rng.uniform(0.5, 2.0, (53, 3)).astype(np.float32)
+    mirror = MotionMirror(mean, std, UPPER_BODY, schema.mirror_order)
+    motion = torch.randn(2, 5, 53, 3)
+    labels = torch.arange(2 * schema.n_groups * 5, dtype=torch.float32).reshape(2, -1, 5)
+    m, lab = mirror(motion, labels)
+    raw = motion.numpy() * std + mean
+    expect = (mirror_directions(raw, UPPER_BODY) - mean) / std
+    assert np.allclose(m.numpy(), expect, atol=1e-5)
+    left, right = schema.group("hand_shape_left").index, schema.group("hand_shape_right").index
+    assert torch.equal(lab[:, left], labels[:, right]) and torch.equal(
+        lab[:, right], labels[:, left]
+    )
+    spoken = schema.group("spoken_entity").index
+    assert torch.equal(lab[:, spoken], labels[:, spoken])
+    m2, lab2 = mirror(m, lab)
+    assert torch.allclose(m2, motion, atol=1e-4) and torch.equal(lab2, labels)
