@@ -180,12 +180,36 @@ def test_report_has_every_section(evaluated, tiny_run):
 
 def test_markdown_table_is_printed(evaluated):
     _, text, _ = evaluated
-    lines = [ln for ln in text.splitlines() if ln.startswith("|")]
+    first = text.split("\n\n")[0]  # the comparison table; the counterfactual one follows
+    lines = [ln for ln in first.splitlines() if ln.startswith("|")]
     assert lines[0].startswith("| Method |") and "saga FGD" in lines[0] and "bige BC" in lines[0]
     assert lines[2].startswith("| GT | 0.000 (split-half ")
     assert "saga Join vel." in lines[0] and "bige Rest rev." in lines[0]
     assert len(lines) == 4  # header, rule, GT, model
     assert "ceil." in lines[3]
+
+
+def test_counterfactual_control_is_scored_against_the_edited_request(evaluated):
+    report, text, _ = evaluated
+    assert report["config_card"]["counterfactual_draws"] == 1
+    assert "counterfactual_control" not in report["corpora"]["bige"]["rows"]["model"]
+    cf = report["corpora"]["saga"]["rows"]["model"]["counterfactual_control"]
+    ceiling = report["corpora"]["saga"]["rows"]["ground_truth"]["control"]["per_group"]
+    assert cf["n_clips"] == report["corpora"]["saga"]["n_clips"]
+    assert set(cf["per_kind"]) == {"swap_hands", "set_class", "other_clip"}
+    for name in ("phase_right", "hand_shape_left", "practice_right", "extent_left"):
+        sc = cf["per_group"][name]
+        assert sc["ceiling"] == ceiling[name]["accuracy"]
+        assert sc["n"] > 0 and 0 < sc["n_edited"] <= sc["n"] and sc["n_edits"] >= 1
+        for key in ("accuracy", "macro_f1", "majority_rate", "edited_accuracy"):
+            assert 0.0 <= sc[key] <= 1.0
+        moved = sc["changed_to_requested"]
+        assert moved is None or 0.0 <= moved <= 1.0
+    schema = load_schema()
+    hands = {g.name for g in schema.categorical_groups if g.hand is not None}
+    assert hands <= set(cf["per_group"]) <= {g.name for g in schema.categorical_groups}
+    assert cf["hand_groups"]["n_groups"] == len(hands)
+    assert "Counterfactual control, saga" in text and "| hand_shape_right |" in text
 
 
 def test_evaluate_twice_gives_identical_numbers(evaluated, tiny_run):

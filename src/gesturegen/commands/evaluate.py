@@ -42,6 +42,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "across seeds (default 1: off)",
     )
     p.add_argument(
+        "--counterfactual-draws",
+        type=int,
+        default=1,
+        metavar="D",
+        help="counterfactual control: edits that set each hand group to another class, per "
+        "annotated clip (default 1; 0: off)",
+    )
+    p.add_argument(
         "--diversity-repeats",
         type=int,
         default=100,
@@ -52,7 +60,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from gesturegen.evaluation.evaluate import evaluate, write_report
-    from gesturegen.evaluation.report import evaluation_table
+    from gesturegen.evaluation.report import counterfactual_table, evaluation_table
 
     out = Path(args.out)
     if out.suffix != ".json":
@@ -69,8 +77,12 @@ def run(args: argparse.Namespace) -> int:
         diversity_repeats=args.diversity_repeats,
         temperature=args.temperature,
         takes=args.takes,
+        counterfactual_draws=args.counterfactual_draws,
     )
     write_report(out, report)
     print(evaluation_table(report, name=Path(args.checkpoint).name or "model"))
+    table = counterfactual_table(report)
+    if table:
+        print(table)
     log.info("report: %s", out)
     return 0

@@ -49,6 +49,13 @@ unannotated corpora are reported separately, as the paper reports SaGA and BiGe)
   group on frames where the group is annotated (class 0 "none" counts as a class), with the
   majority-class rate; the ground-truth row holds the recogniser's own scores on ground-truth
   motion (the ceiling). Summaries are unweighted means over groups.
+* ``counterfactual_control`` (model row of annotated corpora, ``counterfactual_draws >= 1``):
+  the annotated clips generated again under edited requests (hands swapped, one hand group
+  set to another class, another clip's labels) and scored against the *edited* request
+  (:mod:`gesturegen.evaluation.counterfactual`): per group ``accuracy``, ``macro_f1``,
+  ``majority_rate``, ``edited_accuracy``, ``changed_to_requested``, ``n`` and the recogniser's
+  ``ceiling`` (its ground-truth accuracy), plus summaries per edit kind and over the hand
+  groups. The original-label ``control`` stays beside it.
 
 The report is deterministic: the same checkpoint, data, split and seed give identical numbers.
 """
@@ -75,6 +82,7 @@ from gesturegen.evaluation.clips import (
     model_space,
     recognise,
 )
+from gesturegen.evaluation.counterfactual import counterfactual_control
 from gesturegen.evaluation.joins import JoinAccumulator, unblended_sequence
 from gesturegen.io.prepared import DatasetManifest, read_manifest
 from gesturegen.metrics import (
@@ -129,6 +137,8 @@ class _CorpusAcc:
     error_windows: int = 0
     beats: dict = field(default_factory=dict)  # variant -> row -> [BeatScore]
     requested: list = field(default_factory=list)  # (G, T) per clip
+    # annotated clips for the counterfactual edits: (label-free request, (G, T) labels)
+    edit_sources: list = field(default_factory=list)
     recognised: dict = field(default_factory=lambda: {r: [] for r in ROWS})
     # normalisers of the beat detectors: stored by prepare, else fitted in a pre-pass
     normalisers: BeatNormalisers | None = None
@@ -232,6 +242,7 @@ def evaluate(
     progress: bool = True,
     temperature: float = 0.0,
     takes: int = 1,
+    counterfactual_draws: int = 1,
 ) -> dict:
     """Evaluate a trained run on one split of a prepared dataset (see the module docstring).
 
@@ -250,6 +261,8 @@ def evaluate(
         takes: with ``takes >= 2``, every clip is generated again with seeds ``seed + 1 ..
             seed + takes - 1`` and ``rows.model.take_diversity`` reports the mean L1 distance
             between the takes' embedder features (diversity across seeds; 0 at temperature 0).
+        counterfactual_draws: ``set_class`` edits per hand group and annotated clip of the
+            counterfactual control score (0: no counterfactual control).
 
     Returns:
         The report: ``{"format", "format_version", "config_card", "corpora": {name: {...,
@@ -262,6 +275,8 @@ def evaluate(
     run_dir, data_dir = Path(run_dir), Path(data_dir)
     if takes < 1:
         raise UserError(f"--takes must be >= 1, got {takes}")
+    if counterfactual_draws < 0:
+        raise UserError(f"--counterfactual-draws must be >= 0, got {counterfactual_draws}")
     check_temperature(temperature)
     if split not in ("train", "val", "test"):
         raise UserError(f"--split must be train, val or test, got {split!r}")
@@ -402,11 +417,28 @@ def evaluate(
             a.requested.append(clip.labels[:, :t])
             a.recognised["model"].append(recognise(recognizer, gen_dirs, schema))
             a.recognised["ground_truth"].append(recognise(recognizer, gt_dirs, schema))
+            if counterfactual_draws:
+                plain = GenerationRequest(
+                    request.audio,
+                    request.sample_rate,
+                    request.words,
+                    None,
+                    request.speaker,
+                    request.seed,
+                    request.temperature,
+                )
+                a.edit_sources.append((plain, clip.labels))
 
     corpora = {
         name: _summarise(a, seed, diversity_pairs, diversity_repeats, schema, notes, name)
         for name, a in acc.items()
     }
+    for name, a in acc.items():
+        if a.edit_sources:
+            ceiling = (corpora[name]["rows"]["ground_truth"].get("control") or {}).get("per_group")
+            corpora[name]["rows"]["model"]["counterfactual_control"] = _counterfactual(
+                pipe, recognizer, a.edit_sources, schema, seed, counterfactual_draws, ceiling
+            )
     card = _config_card(
         run,
         data_dir,
@@ -420,6 +452,7 @@ def evaluate(
         recognizer is not None,
         temperature,
         takes,
+        counterfactual_draws,
     )
     return {
         "format": REPORT_FORMAT,
@@ -428,6 +461,30 @@ def evaluate(
         "corpora": corpora,
         "notes": notes,
     }
+
+
+def _counterfactual(
+    pipe: GesturePipeline,
+    recognizer,
+    sources: list[tuple[GenerationRequest, np.ndarray]],
+    schema,
+    seed: int,
+    draws: int,
+    ceiling: dict | None,
+) -> dict:
+    """Counterfactual control of one corpus's annotated clips (one batched call per clip)."""
+    space = pipe.motion_space
+
+    def generate_tables(i: int, tables: np.ndarray) -> np.ndarray:
+        return pipe.generate_variants(sources[i][0], tables)
+
+    def recognise_positions(positions: np.ndarray) -> np.ndarray:
+        return recognise(recognizer, model_space(positions, space)[1], schema)
+
+    labels = [lab for _, lab in sources]
+    return counterfactual_control(
+        generate_tables, recognise_positions, labels, schema, seed, draws, ceiling
+    )
 
 
 def _finite(x: float | None) -> float | None:
@@ -539,6 +596,7 @@ def _config_card(
     has_recognizer: bool,
     temperature: float,
     takes: int,
+    counterfactual_draws: int = 1,
 ) -> dict:
     cfg = run.config()
     return {
@@ -569,6 +627,7 @@ def _config_card(
         "join_frames": cfg.data.seed_frames,  # K of the rest-reversion score
         "temperature": temperature,
         "takes": takes,
+        "counterfactual_draws": counterfactual_draws,
         "beat_default": DEFAULT_BEAT,
         "beat_variants": list(BEAT_VARIANT_NAMES),
         "device": device,

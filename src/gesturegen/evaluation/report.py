@@ -23,6 +23,8 @@ METRIC_COLUMNS: tuple[tuple[str, tuple[str, ...], int], ...] = (
     ("MAJE ↓", ("maje",), 4),
     ("BC ↑", ("bc",), 3),
     ("Control acc. ↑", ("control", "accuracy"), 3),
+    ("Counterf. acc. ↑", ("counterfactual_control", "hand_groups", "accuracy"), 3),
+    ("Moved ↑", ("counterfactual_control", "hand_groups", "changed_to_requested"), 3),
     ("Join vel.", ("joins", "velocity"), 3),
     ("Join jerk", ("joins", "jerk"), 1),
     ("Rest rev.", ("joins", "rest_reversion"), 3),
@@ -49,6 +51,9 @@ CSV_FIELDS = (
     "control_macro_f1",
     "control_majority_rate",
     "control_ceiling_accuracy",
+    "counterfactual_accuracy",
+    "counterfactual_edited_accuracy",
+    "counterfactual_changed_to_requested",
     "join_velocity",
     "join_velocity_inside",
     "join_jerk",
@@ -172,6 +177,54 @@ def column_legend(card: dict) -> str:
     )
 
 
+_CF = ("counterfactual_control", "hand_groups")
+
+
+def counterfactual_table(report: dict, digits: int = 3) -> str:
+    """Per-group counterfactual control of every annotated corpus of ``report`` (Markdown;
+    empty when the report has none): the recogniser's ceiling and the edited requests'
+    majority rate beside the counterfactual and the original-label accuracy."""
+    blocks = []
+    for corpus, sec in report.get("corpora", {}).items():
+        cf = lookup(sec, ("rows", "model", "counterfactual_control"))
+        if not cf:
+            continue
+        original = lookup(sec, ("rows", "model", "control", "per_group")) or {}
+        rows = []
+        for group, sc in cf["per_group"].items():
+            ceiling = sc.get("ceiling")
+            ratio = sc["accuracy"] / ceiling if ceiling else None
+            rows.append(
+                [
+                    group,
+                    fmt(ceiling, digits),
+                    fmt(sc["majority_rate"], digits),
+                    fmt(lookup(original, (group, "accuracy")), digits),
+                    fmt(sc["accuracy"], digits),
+                    fmt(ratio, 2),
+                    fmt(sc["edited_accuracy"], digits),
+                    fmt(sc["changed_to_requested"], digits),
+                    str(sc["n_edits"]),
+                ]
+            )
+        header = [
+            "group",
+            "ceiling",
+            "majority",
+            "original acc.",
+            "counterf. acc.",
+            "/ ceiling",
+            "edited frames acc.",
+            "moved to requested",
+            "edits",
+        ]
+        blocks.append(
+            f"Counterfactual control, {corpus} ({cf['n_clips']} clips, {cf['draws']} draw(s) "
+            f"per group):\n\n" + markdown_table(header, rows)
+        )
+    return "\n\n".join(blocks)
+
+
 def csv_rows(variant: str, report: dict) -> list[dict]:
     """One flat row per corpus of ``report`` (fields :data:`CSV_FIELDS`)."""
     out = []
@@ -201,6 +254,11 @@ def csv_rows(variant: str, report: dict) -> list[dict]:
                 "control_macro_f1": lookup(model, ("control", "macro_f1")),
                 "control_majority_rate": lookup(model, ("control", "majority_rate")),
                 "control_ceiling_accuracy": lookup(gt, ("control", "accuracy")),
+                "counterfactual_accuracy": lookup(model, (*_CF, "accuracy")),
+                "counterfactual_edited_accuracy": lookup(model, (*_CF, "edited_accuracy")),
+                "counterfactual_changed_to_requested": lookup(
+                    model, (*_CF, "changed_to_requested")
+                ),
                 "join_velocity": lookup(model, ("joins", "velocity")),
                 "join_velocity_inside": lookup(model, ("joins", "velocity_inside")),
                 "join_jerk": lookup(model, ("joins", "jerk")),
