@@ -96,6 +96,7 @@ def test_csv_has_four_rows_per_corpus(ablated):
                 assert math.isfinite(float(r[key]))
             if corpus == "saga":
                 assert 0.0 <= float(r["control_accuracy"]) <= 1.0
+                assert 0.0 <= float(r["counterfactual_accuracy"]) <= 1.0
                 assert 0.0 <= float(r["control_ceiling_accuracy"]) <= 1.0
             else:
                 assert r["control_accuracy"] == ""
@@ -104,7 +105,8 @@ def test_csv_has_four_rows_per_corpus(ablated):
 def test_markdown_table_rows(ablated):
     out, printed = ablated
     md = (out / "ablation.md").read_text()
-    lines = [ln for ln in md.splitlines() if ln.startswith("|")]
+    head, _, counterfactual = md.partition("## Counterfactual control, saga")
+    lines = [ln for ln in head.splitlines() if ln.startswith("|")]
     assert [ln.split("|")[1].strip() for ln in lines[2:]] == [
         "GT",
         "full",
@@ -115,6 +117,10 @@ def test_markdown_table_rows(ablated):
     assert "saga FGD" in lines[0] and "bige Control acc." in lines[0]
     assert "w/o aPN" in md and "saga Rest rev." in lines[0] and "rest rev." in md
     assert "| GT |" in printed
+    assert "saga Counterf. acc." in lines[0]
+    cf = [ln for ln in counterfactual.splitlines() if ln.startswith("|")]
+    assert "full acc. / moved" in cf[0] and "w/o both acc. / moved" in cf[0]
+    assert any(ln.startswith("| hand_shape_right |") for ln in cf)
 
 
 def test_variants_share_stages_and_differ_in_flags(ablated):

@@ -86,3 +86,22 @@ def test_requested_wrist_moves_more_with_a_partial_timeline(tiny_run):
     medians = {h: float(np.median([r[h] for r in per_clip.values()])) for h in ("right", "left")}
     assert medians["right"] >= 1.5, (medians, per_clip)
     assert medians["left"] >= 1.5, (medians, per_clip)
+
+
+def test_shape_table_and_fingertip_ratio_closed_form():
+    from gesturegen.evaluation.steering import fingertip_ratio, shape_table
+    from gesturegen.skeleton import UPPER_BODY
+
+    schema = load_schema()
+    t = shape_table(schema, 60, 15.0, "right", 1.0, 2.0, "G")
+    shape = schema.group("hand_shape_right").index
+    assert (t[shape, 15:30] == schema.encode("hand_shape_right", "G")).all()
+    assert (t[shape, :15] == 0).all()
+    assert (t[schema.group("phase_left").index] == 0).all()
+    assert (t[schema.group("practice_right").index] == -1).all()  # a partial timeline
+    pos = np.zeros((10, 53, 3), np.float32)
+    w = UPPER_BODY.index("right_hand_wrist")
+    pos[:, UPPER_BODY.index("right_index_4"), 0] = 0.08  # index tip 0.08 from the wrist
+    pos[:, UPPER_BODY.index("right_middle_4"), 1] = 0.04  # middle tip 0.04
+    pos[:, w] = 0.0
+    assert fingertip_ratio(pos, "right", slice(0, 10)) == pytest.approx(2.0)

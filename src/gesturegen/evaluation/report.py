@@ -225,6 +225,33 @@ def counterfactual_table(report: dict, digits: int = 3) -> str:
     return "\n\n".join(blocks)
 
 
+def counterfactual_comparison(
+    methods: Sequence[tuple[str, dict]], corpus: str, digits: int = 3
+) -> str:
+    """Per-group counterfactual accuracy / moved-to-requested of several reports side by side
+    (rows: the groups of the first report that has them; empty when none has any)."""
+    per = {
+        name: lookup(rep, ("corpora", corpus, "rows", "model", "counterfactual_control"))
+        for name, rep in methods
+    }
+    first = next((cf for cf in per.values() if cf), None)
+    if first is None:
+        return ""
+    header = ["group", "ceiling"] + [f"{name} acc. / moved" for name, _ in methods]
+    rows = []
+    for group, sc in first["per_group"].items():
+        line = [group, fmt(sc.get("ceiling"), digits)]
+        for name, _ in methods:
+            g = lookup(per[name], ("per_group", group))
+            line.append(
+                "-"
+                if g is None
+                else f"{fmt(g['accuracy'], digits)} / {fmt(g['changed_to_requested'], digits)}"
+            )
+        rows.append(line)
+    return markdown_table(header, rows)
+
+
 def csv_rows(variant: str, report: dict) -> list[dict]:
     """One flat row per corpus of ``report`` (fields :data:`CSV_FIELDS`)."""
     out = []

@@ -33,7 +33,13 @@ from gesturegen.checkpoint import RunDir
 from gesturegen.config import load_config
 from gesturegen.errors import UserError
 from gesturegen.evaluation.evaluate import evaluate, write_report
-from gesturegen.evaluation.report import column_legend, comparison_table, csv_rows, to_csv
+from gesturegen.evaluation.report import (
+    column_legend,
+    comparison_table,
+    counterfactual_comparison,
+    csv_rows,
+    to_csv,
+)
 from gesturegen.models.builders import EMBEDDER, RECOGNIZER
 from gesturegen.runtime import atomic_write_json, atomic_write_text
 
@@ -168,6 +174,15 @@ def run_ablation(
         f"{_budget_note(base)}; codec, aPN and embedder shared (`{SHARED_DIR}/`); "
         f"embedder sha1 {card.get('embedder_sha1')}\n\n{table}\n\n{column_legend(card)}\n"
     )
+    methods = [(TITLES[n], reports[n]) for n in reports]
+    for corpus in corpora:
+        cf = counterfactual_comparison(methods, corpus)
+        if cf:
+            md += (
+                f"\n## Counterfactual control, {corpus}\n\nPer group: accuracy against the "
+                "edited requests / share of edited frames the edit moved to the requested "
+                f"class (`gesturegen evaluate`, counterfactual_control).\n\n{cf}\n"
+            )
     csv_path, md_path = out / "ablation.csv", out / "ablation.md"
     atomic_write_text(csv_path, to_csv(rows))
     atomic_write_text(md_path, md)

@@ -16,13 +16,15 @@ import numpy as np
 
 from gesturegen import __version__
 from gesturegen.config import ExperimentConfig, load_config, packaged_config_path
-from gesturegen.evaluation.steering import handedness, wrist_speed
+from gesturegen.evaluation.steering import handedness, shape_contrast, wrist_speed
 from gesturegen.io.corpus_folder import read_clip, read_splits
 from gesturegen.labels import rasterise
 from gesturegen.runtime import atomic_write_text
 from gesturegen.skeleton import LEFT_WRIST, RIGHT_WRIST, resample
 
 log = logging.getLogger(__name__)
+
+FEATURE_INTERVAL_S = 2.5  # feature-variance intervals: 8 per 20 s clip, >= 12 on the test split
 
 
 @dataclass
@@ -187,20 +189,26 @@ def _evaluate(rep: DemoReport, out: Path) -> None:
     paper's feature-variance analysis, written into the demo folder."""
     from gesturegen.evaluation.evaluate import evaluate, write_report
     from gesturegen.evaluation.feature_analysis import analyze_features, stats_markdown
-    from gesturegen.evaluation.report import evaluation_table
+    from gesturegen.evaluation.report import counterfactual_table, evaluation_table
 
     report = evaluate(
         out / "run", out / "data", split="test", seed=0, diversity_repeats=20, progress=False
     )
     write_report(out / "evaluation" / "report.json", report)
     rep.numbers["evaluation_table"] = evaluation_table(report, "tiny demo model")
+    rep.numbers["counterfactual_table"] = counterfactual_table(report)
+    rep.numbers["evaluation"] = {
+        name: {k: sec["rows"]["model"].get(k) for k in ("counterfactual_control", "control")}
+        for name, sec in report["corpora"].items()
+        if sec["annotated"]
+    }
     rep.files.append((str(out / "evaluation" / "report.json"), "test-split metrics per corpus"))
     analysis = analyze_features(
         out / "run",
         out / "data",
         out / "feature_analysis",
         split="test",
-        interval_s=20.0,
+        interval_s=FEATURE_INTERVAL_S,
         max_values=3,
     )
     rep.numbers["feature_table"] = stats_markdown(analysis)
@@ -323,10 +331,11 @@ def _handedness_numbers(pipe, corpus: Path) -> dict:
         except ValueError:  # shorter than the first stroke interval
             continue
         clips[cid] = {h: round(result.ratio(h), 2) for h in ("right", "left")}
-    medians = {
-        h: round(float(np.median([c[h] for c in clips.values()])), 2) if clips else None
-        for h in ("right", "left")
-    }
+        for h in ("right", "left"):
+            for shape, ratio in shape_contrast(pipe, clip, h).items():
+                clips[cid][f"{h}_{shape}"] = round(ratio, 2)
+    keys = next(iter(clips.values())).keys() if clips else ()
+    medians = {k: round(float(np.median([c[k] for c in clips.values()])), 2) for k in keys}
     return {"clips": clips, "median": medians}
 
 
@@ -394,6 +403,20 @@ def _write_readme(rep: DemoReport, clip_id: str, timelines: dict[str, Path]) -> 
             lines.append(f"| {cid} | {r['right']} | {r['left']} |")
         m = hand["median"]
         lines.append(f"| median | {m['right']} | {m['left']} |")
+        lines += [
+            "",
+            "Hand shape: a one-hand stroke with only the phase and hand-shape rows annotated "
+            "(`steering.shape_contrast`), shape `G` (index extended) or `B` (flat hand); the "
+            "index/middle fingertip-to-wrist distance ratio (synthetic ground truth: about 2 "
+            "for `G`, 1 for `B`):",
+            "",
+            "| clip | right G | right B | left G | left B |",
+            "| --- | --- | --- | --- | --- |",
+        ]
+        for cid, r in [*hand["clips"].items(), ("median", m)]:
+            lines.append(
+                f"| {cid} | {r['right_G']} | {r['right_B']} | {r['left_G']} | {r['left_B']} |"
+            )
     lines += [
         "",
         "Generation speed (seconds of motion per second of wall time): "
@@ -406,7 +429,9 @@ def _write_readme(rep: DemoReport, clip_id: str, timelines: dict[str, Path]) -> 
             "",
             rep.numbers["evaluation_table"],
             "",
-            "## Guidance by target features (test split, 20 s intervals)",
+            rep.numbers["counterfactual_table"],
+            "",
+            f"## Guidance by target features (test split, {FEATURE_INTERVAL_S:g} s intervals)",
             "",
             rep.numbers["feature_table"],
             "",

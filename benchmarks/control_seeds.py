@@ -1,0 +1,119 @@
+"""Label control over training seeds: the demo's model trained with several seeds.
+
+For every seed: the demo's synthetic corpora (``gesturegen demo`` sizes, corpus seed 0, the
+same for every training seed) are prepared once with the tiny config; all stages are trained
+with ``train.seed=SEED``; then, on every annotated test clip:
+
+* handedness (:func:`gesturegen.evaluation.steering.handedness`): the asked wrist's speed over
+  the other wrist's for a one-hand stroke, per hand;
+* hand shape (:func:`gesturegen.evaluation.steering.shape_contrast`): the right and left
+  fingertip ratio under a ``G`` and a ``B`` stroke request;
+* counterfactual control (``gesturegen evaluate``, ``rows.model.counterfactual_control``):
+  accuracy against the edited requests per hand group, with the recogniser's ceiling.
+
+Prints, per seed, the median over clips; then the median over seeds and the spread (min and
+max over seeds) of every figure; writes everything to ``OUT/control_seeds.json``.
+
+Usage::
+
+    python benchmarks/control_seeds.py --out /tmp/control_seeds [--seeds 0 1 2] [--quick]
+
+``--quick`` uses the demo's ``--quick`` corpus sizes (a smoke run, not the reported figures).
+About 10 minutes per seed on 2 CPU cores at the demo's sizes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from gesturegen.config import load_config, packaged_config_path
+from gesturegen.corpora.synthetic import synthesize_corpora
+from gesturegen.data.prepare import prepare_dataset
+from gesturegen.evaluation.counterfactual import hand_groups
+from gesturegen.evaluation.evaluate import evaluate
+from gesturegen.evaluation.steering import handedness, shape_contrast
+from gesturegen.io.corpus_folder import read_clip, read_splits
+from gesturegen.labels import load_schema
+from gesturegen.pipeline import GesturePipeline
+from gesturegen.runtime import atomic_write_json
+from gesturegen.training.run import train
+
+
+def seed_figures(run: Path, data: Path, saga: Path) -> dict[str, float]:
+    """The figures of one trained run (medians over the annotated test clips)."""
+    pipe = GesturePipeline.from_checkpoint(run)
+    clips = [read_clip(saga / c) for c, s in sorted(read_splits(saga).items()) if s == "test"]
+    out: dict[str, list[float]] = {}
+    for clip in clips:
+        h = handedness(pipe, clip)
+        for hand in ("right", "left"):
+            out.setdefault(f"handedness_{hand}", []).append(h.ratio(hand))
+            for shape, ratio in shape_contrast(pipe, clip, hand).items():
+                out.setdefault(f"fingertip_{hand}_{shape}", []).append(ratio)
+    figures = {k: float(np.median(v)) for k, v in out.items()}
+    report = evaluate(run, data, split="test", diversity_repeats=5, progress=False)
+    cf = report["corpora"]["saga"]["rows"]["model"]["counterfactual_control"]
+    for group in hand_groups(load_schema()):
+        sc = cf["per_group"].get(group)
+        if sc is None:
+            continue
+        figures[f"counterfactual_{group}"] = sc["accuracy"]
+        figures[f"ceiling_{group}"] = sc["ceiling"]
+        if sc["ceiling"]:
+            figures[f"counterfactual_over_ceiling_{group}"] = sc["accuracy"] / sc["ceiling"]
+        if sc["changed_to_requested"] is not None:
+            figures[f"moved_{group}"] = sc["changed_to_requested"]
+    figures["counterfactual_hand_groups"] = cf["hand_groups"]["accuracy"]
+    figures["moved_hand_groups"] = cf["hand_groups"]["changed_to_requested"]
+    return figures
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, required=True, help="working folder")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--quick", action="store_true", help="the demo's --quick corpus sizes")
+    args = ap.parse_args()
+    out: Path = args.out
+    cfg = load_config(packaged_config_path("tiny"))
+    sizes = dict(annotated_clips=6, unannotated_clips=12, seconds=12.0) if args.quick else {}
+    if not (out / "data" / "manifest.json").is_file():
+        synthesize_corpora(out / "corpus", seed=0, progress=False, **sizes)
+        corpora = [("saga", out / "corpus" / "saga"), ("bige", out / "corpus" / "bige")]
+        prepare_dataset(out / "data", corpora, cfg, progress=False)
+    per_seed: dict[int, dict[str, float]] = {}
+    for seed in args.seeds:
+        t = time.perf_counter()
+        run = out / f"seed_{seed}"
+        seeded = load_config(packaged_config_path("tiny"), [f"train.seed={seed}"])
+        if not (run / "generator.safetensors").is_file():
+            train(run, out / "data", seeded, "all")
+        per_seed[seed] = seed_figures(run, out / "data", out / "corpus" / "saga")
+        print(f"seed {seed} ({time.perf_counter() - t:.0f} s):", flush=True)
+        for k, v in per_seed[seed].items():
+            print(f"  {k}: {v:.3f}", flush=True)
+    keys = list(next(iter(per_seed.values())))
+    summary = {}
+    print(f"median over seeds {args.seeds} [min, max]:")
+    for k in keys:
+        vals = np.array([per_seed[s][k] for s in args.seeds if k in per_seed[s]])
+        summary[k] = {
+            "median": float(np.median(vals)),
+            "min": float(vals.min()),
+            "max": float(vals.max()),
+            "n": int(len(vals)),
+        }
+        print(f"  {k}: {np.median(vals):.3f} [{vals.min():.3f}, {vals.max():.3f}]")
+    atomic_write_json(
+        out / "control_seeds.json",
+        {"seeds": args.seeds, "quick": args.quick, "per_seed": per_seed, "summary": summary},
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
