@@ -17,6 +17,7 @@ max over seeds) of every figure; writes everything to ``OUT/control_seeds.json``
 Usage::
 
     python benchmarks/control_seeds.py --out /tmp/control_seeds [--seeds 0 1 2] [--quick]
+        [--from-demo demo_out]
 
 ``--quick`` uses the demo's ``--quick`` corpus sizes (a smoke run, not the reported figures).
 About 10 minutes per seed on 2 CPU cores at the demo's sizes.
@@ -36,6 +37,7 @@ from gesturegen.data.prepare import prepare_dataset
 from gesturegen.evaluation.counterfactual import hand_groups
 from gesturegen.evaluation.evaluate import evaluate
 from gesturegen.evaluation.steering import handedness, shape_contrast
+from gesturegen.experiments.demo import DEMO_SIZES, QUICK_SIZES
 from gesturegen.io.corpus_folder import read_clip, read_splits
 from gesturegen.labels import load_schema
 from gesturegen.pipeline import GesturePipeline
@@ -77,10 +79,22 @@ def main() -> int:
     ap.add_argument("--out", type=Path, required=True, help="working folder")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--quick", action="store_true", help="the demo's --quick corpus sizes")
+    ap.add_argument(
+        "--from-demo",
+        type=Path,
+        metavar="DIR",
+        help="a finished `gesturegen demo --out DIR` (not --quick): its corpus, data and run "
+        "serve as seed 0",
+    )
     args = ap.parse_args()
     out: Path = args.out
     cfg = load_config(packaged_config_path("tiny"))
-    sizes = dict(annotated_clips=6, unannotated_clips=12, seconds=12.0) if args.quick else {}
+    sizes = QUICK_SIZES if args.quick else DEMO_SIZES
+    if args.from_demo is not None:  # seed 0 is the demo's own run (train.seed 0)
+        out.mkdir(parents=True, exist_ok=True)
+        for name, target in (("corpus", "corpus"), ("data", "data"), ("seed_0", "run")):
+            if not (out / name).exists():
+                (out / name).symlink_to((args.from_demo / target).resolve())
     if not (out / "data" / "manifest.json").is_file():
         synthesize_corpora(out / "corpus", seed=0, progress=False, **sizes)
         corpora = [("saga", out / "corpus" / "saga"), ("bige", out / "corpus" / "bige")]

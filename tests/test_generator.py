@@ -437,3 +437,22 @@ def test_pretrained_feature_dims_name_the_inputs_read(generator: GestureGenerato
     assert g(inputs).motion.shape == (2, t, DIMS.n_joints, 3)
     with pytest.raises(ValueError, match="speech features"):
         g(dataclasses.replace(inputs, speech_features=None))
+
+
+@pytest.mark.parametrize("seed_fingers", [False, True])
+def test_seed_fingers_switch_decides_whether_seed_fingers_matter(seed_fingers: bool) -> None:
+    from gesturegen.models.builders import finger_joints
+
+    # without the aPN: the aPN reads the seed through the codec and keeps seeing the fingers
+    g = _build(_model_cfg(seed_fingers=seed_fingers, use_apn=False)).eval()
+    x = _inputs(b=1)
+    fingers = list(finger_joints(DIMS.n_joints))
+    assert len(fingers) == 42 and fingers[0] == 11 and fingers[-1] == 52
+    y = dataclasses.replace(x, seed=x.seed.clone())
+    y.seed[:, :, fingers] += 1.0  # other finger shapes in the seed only
+    z = dataclasses.replace(x, seed=x.seed.clone())
+    z.seed[:, :, 7] += 1.0  # another left wrist in the seed
+    with torch.no_grad():
+        base, fing, wrist = g(x).motion, g(y).motion, g(z).motion
+    assert not torch.allclose(base, wrist)  # the body of the seed always counts
+    assert torch.allclose(base, fing) != seed_fingers

@@ -221,7 +221,7 @@ class LossConfig:
     hand_distance: float = 0.004  # left-right hand keypoint offsets
     gan: float = 2.0  # generator WGAN term
     speaker_kl: float = 0.004
-    label_kl: float = 0.004
+    label_kl: float = 0.0  # KL of the label latents (0: none, as the reference; see decisions)
     speaker_contrastive: float = 0.0002
     contrastive_temperature: float = 0.1
     onset: float = 1.0  # onset encoder target
@@ -269,6 +269,7 @@ class GeneratorConfig:
     gru_layers: int = 4  # G2
     ff_mult: int = 2  # transformer feed-forward width = ff_mult * hidden
     seed_dim: int = 64  # seed-pose embedding per frame
+    seed_fingers: bool = False  # the seed-pose condition sees the finger joints too
     onset_dim: int = 128  # onset/beat embedding per frame
     onset_channels: int = 64  # audio-rate conv channels of the onset encoder
     onset_kernel: int = 5  # temporal kernel (audio frames) of the onset encoder

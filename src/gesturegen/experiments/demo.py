@@ -24,6 +24,11 @@ from gesturegen.skeleton import LEFT_WRIST, RIGHT_WRIST, resample
 
 log = logging.getLogger(__name__)
 
+# The demo's corpora: 32 annotated clips (the synth default is 16) so that the recogniser sees
+# enough annotated motion for a ceiling near 0.9 and the generator enough label combinations;
+# the unannotated corpus keeps the synth default of 48 clips of 20 s.
+DEMO_SIZES = {"annotated_clips": 32}
+QUICK_SIZES = {"annotated_clips": 6, "unannotated_clips": 12, "seconds": 12.0}
 FEATURE_INTERVAL_S = 2.5  # feature-variance intervals: 8 per 20 s clip, >= 12 on the test split
 
 
@@ -75,7 +80,7 @@ def run_demo(
     out.mkdir(parents=True, exist_ok=True)
     rep = DemoReport(out)
     cfg: ExperimentConfig = load_config(cfg_path or packaged_config_path("tiny"), list(overrides))
-    sizes = dict(annotated_clips=6, unannotated_clips=12, seconds=12.0) if quick else {}
+    sizes = QUICK_SIZES if quick else DEMO_SIZES
 
     t = time.perf_counter()
     summary = synthesize_corpora(out / "corpus", seed=cfg.train.seed, **sizes)

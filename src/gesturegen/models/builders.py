@@ -48,12 +48,21 @@ from gesturegen.models.speaker import SpeakerDecision, SpeakerEncoder
 from gesturegen.models.speech_encoder import FrameProjection, SpeechEncoder
 from gesturegen.models.text_encoder import TextEncoder
 from gesturegen.modules.activations import ActivationFactory, StableMish
+from gesturegen.skeleton import UPPER_BODY
 
 CRITIC_ACTIVATION_FACTORIES: dict[str, ActivationFactory] = {
     "stable_mish": StableMish,
     "mish": nn.Mish,
 }
 """``critic.activation`` (one of ``config.CRITIC_ACTIVATIONS``) -> the activation factory."""
+
+
+def finger_joints(n_joints: int) -> tuple[int, ...]:
+    """The hand joints of the project skeleton (none for another joint count)."""
+    if n_joints != UPPER_BODY.n_joints:
+        return ()
+    parts = UPPER_BODY.parts
+    return tuple(j for name in ("left_hand", "right_hand") for j in range(53)[parts[name]])
 
 
 def build_codec(cfg: ExperimentConfig, dims: ModelDims) -> MotionCodec:
@@ -162,7 +171,10 @@ def build_conditions(
             f"({codec.window}) for the label predictor path"
         )
     conditions: dict[str, Condition] = {
-        SEED: SeedPoseCondition(SeedPoseEncoder(dims.n_joints, m.hidden, m.seed_dim, p)),
+        SEED: SeedPoseCondition(
+            SeedPoseEncoder(dims.n_joints, m.hidden, m.seed_dim, p),
+            hidden_joints=() if m.seed_fingers else finger_joints(dims.n_joints),
+        ),
         ONSETS: OnsetCondition(
             OnsetEncoder(
                 dims.audio_feature_dim,

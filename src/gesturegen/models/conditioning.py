@@ -27,7 +27,7 @@ Shapes: B batch, T frames, M seed frames, J joints, F audio feature channels, G 
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -177,11 +177,28 @@ class Condition(nn.Module):
 
 
 class SeedPoseCondition(Condition):
-    """The seed pose over the window (:class:`SeedPoseEncoder`)."""
+    """The seed pose over the window (:class:`SeedPoseEncoder`).
 
-    def __init__(self, encoder: SeedPoseEncoder, skip: bool = False) -> None:
+    Args:
+        encoder: the seed-pose encoder.
+        hidden_joints: joints whose seed vectors are set to 0 (the dataset mean in model space)
+            before encoding, in training and inference alike (``generator.seed_fingers =
+            false`` hides the 42 finger joints, so the fingers of a new chunk come from its
+            labels and speech rather than from a copy of the previous chunk's).
+        skip: whether the features also join the backbone output.
+    """
+
+    def __init__(
+        self,
+        encoder: SeedPoseEncoder,
+        hidden_joints: Sequence[int] = (),
+        skip: bool = False,
+    ) -> None:
         super().__init__(encoder.out_dim, skip)
         self.encoder = encoder
+        keep = torch.ones(encoder.n_joints, 1)
+        keep[list(hidden_joints)] = 0.0
+        self.register_buffer("keep", keep, persistent=False)
 
     @property
     def n_joints(self) -> int:
@@ -190,7 +207,7 @@ class SeedPoseCondition(Condition):
 
     def forward(self, inputs: GeneratorInputs) -> Tensor:
         """``(B, T, out_dim)``: seed rows with the constraint bit, zeros after the seed."""
-        return self.encoder(inputs.seed, inputs.n_frames)
+        return self.encoder(inputs.seed * self.keep, inputs.n_frames)
 
 
 class OnsetCondition(Condition):

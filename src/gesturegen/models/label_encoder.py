@@ -30,6 +30,9 @@ from torch import Tensor, nn
 from gesturegen.labels import UNANNOTATED, LabelGroup
 from gesturegen.modules.gaussian import gaussian_kl, reparameterise
 
+LOGVAR_INIT = -6.0
+"""Initial log-variance of every group's latent (see :class:`_GroupEncoder`)."""
+
 
 def drop_all_labels(
     labels: Tensor, drop_prob: float, generator: torch.Generator | None = None
@@ -107,6 +110,10 @@ class _GroupEncoder(nn.Module):
         )
         self.mu = nn.Linear(dim, dim)
         self.logvar = nn.Linear(dim, dim)
+        # Start nearly deterministic (sd = exp(LOGVAR_INIT / 2) = 0.05): with the default
+        # init (sd ~ 1) the sampling noise buries the groups that move little of the motion.
+        nn.init.normal_(self.logvar.weight, std=0.01)
+        nn.init.constant_(self.logvar.bias, LOGVAR_INIT)
 
     def forward(self, values: Tensor, annotated: Tensor) -> tuple[Tensor, Tensor]:
         """``values``/``annotated`` ``(B, T)`` -> ``mu``, ``logvar`` ``(B, T, e)``."""
