@@ -13,19 +13,34 @@ pytestmark = pytest.mark.xdist_group("tiny_run")
 
 
 def test_requested_wrist_moves_more(tiny_run):
+    """Median over the held-out annotated clips: the asked wrist moves >= 1.5x the other."""
     corpus, _, run = tiny_run
     pipe = GesturePipeline.from_checkpoint(run)
     saga = corpus / "saga"
-    clip_id = sorted(c for c, s in read_splits(saga).items() if s == "test")[0]
-    clip = read_clip(saga / clip_id)
-    result = handedness(pipe, clip, STROKE_INTERVALS)
-    assert result.intervals == STROKE_INTERVALS
-    speeds = result.speeds
-    assert result.ratio("right") >= 1.5, speeds
-    assert result.ratio("left") >= 1.5, speeds
+    clips = [read_clip(saga / c) for c, s in sorted(read_splits(saga).items()) if s == "test"]
+    results = [handedness(pipe, clip, STROKE_INTERVALS) for clip in clips]
+    assert len(results) >= 2 and all(r.intervals == STROKE_INTERVALS for r in results)
+    speeds = [r.speeds for r in results]
+    assert np.median([r.ratio("right") for r in results]) >= 1.5, speeds
+    assert np.median([r.ratio("left") for r in results]) >= 1.5, speeds
     # and the same hand moves more when asked than when the other hand is asked
-    assert speeds["right"]["right"] > speeds["left"]["right"]
-    assert speeds["left"]["left"] > speeds["right"]["left"]
+    assert np.median([s["right"]["right"] - s["left"]["right"] for s in speeds]) > 0
+    assert np.median([s["left"]["left"] - s["right"]["left"] for s in speeds]) > 0
+
+
+def test_requested_hand_shape_shapes_the_fingers(tiny_run):
+    """A right-hand stroke asked with shape G (index extended) vs B (flat hand), median over
+    the held-out annotated clips: fingertip ratio >= 1.5 vs <= 1.2 (ground truth ~2 vs ~1)."""
+    from gesturegen.evaluation.steering import shape_contrast
+
+    corpus, _, run = tiny_run
+    pipe = GesturePipeline.from_checkpoint(run)
+    saga = corpus / "saga"
+    clips = [read_clip(saga / c) for c, s in sorted(read_splits(saga).items()) if s == "test"]
+    ratios = [shape_contrast(pipe, clip, "right") for clip in clips]
+    g = float(np.median([r["G"] for r in ratios]))
+    b = float(np.median([r["B"] for r in ratios]))
+    assert g >= 1.5 and b <= 1.2, ratios
 
 
 def test_stroke_table_and_wrist_speed_closed_form():

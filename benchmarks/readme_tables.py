@@ -1,0 +1,165 @@
+"""Regenerate the measured tables of README.md from the JSON the runs wrote (never copied).
+
+Every block between ``<!-- table:NAME -->`` and ``<!-- /table:NAME -->`` in the README is
+replaced by the table made from its source:
+
+* ``demo-training``, ``demo-handedness``, ``demo-features``: ``DEMO/demo_numbers.json``;
+* ``demo-evaluation``, ``demo-counterfactual``: ``DEMO/evaluation/report.json``;
+* ``control-seeds``: ``SEEDS/control_seeds.json`` (``benchmarks/control_seeds.py``);
+* ``ablation``: ``ABLATION/ablation.md`` (``gesturegen ablate``), its tables as written.
+
+A block whose source is not given (or missing) is left as it is. Usage::
+
+    python benchmarks/readme_tables.py --demo demo_out [--seeds DIR] [--ablation DIR]
+        [--readme README.md] [--check]
+
+``--check`` only reports which blocks would change (exit 1 if any).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from pathlib import Path
+
+from gesturegen.evaluation.report import (
+    counterfactual_table,
+    evaluation_table,
+    fmt,
+    markdown_table,
+)
+from gesturegen.runtime import atomic_write_text
+
+_BLOCK = re.compile(r"(<!-- table:([\w-]+) -->\n)(.*?)(<!-- /table:\2 -->)", re.S)
+
+SEED_KEYS = (
+    ("handedness_right", "right hand asked: right/left wrist speed"),
+    ("handedness_left", "left hand asked: left/right wrist speed"),
+    ("fingertip_right_G", "right fingertip ratio, G asked"),
+    ("fingertip_right_B", "right fingertip ratio, B asked"),
+    ("fingertip_left_G", "left fingertip ratio, G asked"),
+    ("fingertip_left_B", "left fingertip ratio, B asked"),
+    ("counterfactual_hand_groups", "counterfactual accuracy, hand groups"),
+    ("moved_hand_groups", "edited frames moved to the requested class"),
+)
+
+
+def training_table(numbers: dict) -> str:
+    rows = [
+        [
+            k,
+            str(v["steps"]),
+            str(v["best_epoch"]),
+            fmt(v["first_val_loss"], 4),
+            fmt(v["best_val_loss"], 4),
+        ]
+        for k, v in numbers["training"].items()
+    ]
+    header = ["stage", "steps", "best epoch", "val loss after epoch 1", "best val loss"]
+    return markdown_table(header, rows)
+
+
+def handedness_table(numbers: dict) -> str:
+    hand = numbers["handedness"]
+    keys = [
+        ("right", "right asked: right/left"),
+        ("left", "left asked: left/right"),
+        ("right_G", "right G"),
+        ("right_B", "right B"),
+        ("left_G", "left G"),
+        ("left_B", "left B"),
+    ]
+    rows = [[cid] + [str(r.get(k, "-")) for k, _ in keys] for cid, r in hand["clips"].items()]
+    rows.append(["median"] + [str(hand["median"].get(k, "-")) for k, _ in keys])
+    return markdown_table(["clip"] + [t for _, t in keys], rows)
+
+
+def seeds_table(result: dict) -> str:
+    summary = result["summary"]
+    rows = []
+    for key, title in SEED_KEYS:
+        s = summary.get(key)
+        if s:
+            rows.append([title, fmt(s["median"], 3), f"{fmt(s['min'], 3)} - {fmt(s['max'], 3)}"])
+    groups = sorted(
+        k[len("counterfactual_over_ceiling_") :]
+        for k in summary
+        if k.startswith("counterfactual_over_ceiling_")
+    )
+    for g in groups:
+        c, r = summary.get(f"ceiling_{g}"), summary[f"counterfactual_over_ceiling_{g}"]
+        rows.append(
+            [
+                f"{g}: counterfactual / ceiling (ceiling {fmt(c['median'], 3)})",
+                fmt(r["median"], 2),
+                f"{fmt(r['min'], 2)} - {fmt(r['max'], 2)}",
+            ]
+        )
+    seeds = ", ".join(str(s) for s in result["seeds"])
+    return markdown_table(
+        [f"figure (median over clips; seeds {seeds})", "median", "min - max"], rows
+    )
+
+
+def ablation_tables(md: str) -> str:
+    keep = [ln for ln in md.splitlines() if not ln.startswith("# ")]
+    return "\n".join(keep).strip()
+
+
+def tables(demo: Path | None, seeds: Path | None, ablation: Path | None) -> dict[str, str]:
+    out: dict[str, str] = {}
+    if demo is not None and (demo / "demo_numbers.json").is_file():
+        numbers = json.loads((demo / "demo_numbers.json").read_text())
+        out["demo-training"] = training_table(numbers)
+        if numbers.get("handedness", {}).get("clips"):
+            out["demo-handedness"] = handedness_table(numbers)
+        if numbers.get("feature_table"):
+            out["demo-features"] = numbers["feature_table"]
+    if demo is not None and (demo / "evaluation" / "report.json").is_file():
+        report = json.loads((demo / "evaluation" / "report.json").read_text())
+        out["demo-evaluation"] = evaluation_table(report, "tiny demo model")
+        out["demo-counterfactual"] = counterfactual_table(report)
+    if seeds is not None and (seeds / "control_seeds.json").is_file():
+        out["control-seeds"] = seeds_table(json.loads((seeds / "control_seeds.json").read_text()))
+    if ablation is not None and (ablation / "ablation.md").is_file():
+        out["ablation"] = ablation_tables((ablation / "ablation.md").read_text())
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--demo", type=Path)
+    ap.add_argument("--seeds", type=Path)
+    ap.add_argument("--ablation", type=Path)
+    ap.add_argument(
+        "--readme", type=Path, default=Path(__file__).resolve().parents[1] / "README.md"
+    )
+    ap.add_argument("--check", action="store_true")
+    args = ap.parse_args()
+    made = tables(args.demo, args.seeds, args.ablation)
+    text = args.readme.read_text()
+    changed = []
+
+    def fill(m: re.Match) -> str:
+        name = m.group(2)
+        if name not in made:
+            return m.group(0)
+        body = made[name].rstrip() + "\n"
+        if body != m.group(3):
+            changed.append(name)
+        return m.group(1) + body + m.group(4)
+
+    new = _BLOCK.sub(fill, text)
+    for name in changed:
+        print(f"{'would change' if args.check else 'updated'}: {name}")
+    if args.check:
+        return 1 if changed else 0
+    if changed:
+        atomic_write_text(args.readme, new)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
