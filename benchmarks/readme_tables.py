@@ -104,6 +104,7 @@ def seeds_table(result: dict) -> str:
 
 
 def ablation_tables(md: str) -> str:
+    """A Markdown text without its top-level heading lines."""
     keep = [ln for ln in md.splitlines() if not ln.startswith("# ")]
     return "\n".join(keep).strip()
 
@@ -116,7 +117,7 @@ def tables(demo: Path | None, seeds: Path | None, ablation: Path | None) -> dict
         if numbers.get("handedness", {}).get("clips"):
             out["demo-handedness"] = handedness_table(numbers)
         if numbers.get("feature_table"):
-            out["demo-features"] = numbers["feature_table"]
+            out["demo-features"] = ablation_tables(numbers["feature_table"])  # no heading
     if demo is not None and (demo / "evaluation" / "report.json").is_file():
         report = json.loads((demo / "evaluation" / "report.json").read_text())
         out["demo-evaluation"] = evaluation_table(report, "tiny demo model")

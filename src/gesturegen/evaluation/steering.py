@@ -68,6 +68,21 @@ class Handedness:
         return self.speeds[hand][hand] / max(self.speeds[hand][other], 1e-12)
 
 
+def _setting(
+    pipe: GesturePipeline, clip: Clip, intervals: Sequence[tuple[float, float]]
+) -> tuple[tuple[tuple[float, float], ...], int, str | None]:
+    """The intervals inside ``clip``, its frame count and the speaker the run knows (or None).
+
+    Raises:
+        ValueError: no interval lies inside the clip.
+    """
+    inside = tuple((s, e) for s, e in intervals if e <= clip.duration)
+    if not inside:
+        raise ValueError(f"clip {clip.clip_id}: no stroke interval inside {clip.duration:.1f} s")
+    n = pipe.frames_for_samples(len(clip.audio), clip.sample_rate)
+    return inside, n, clip.speaker if pipe.knows_speaker(clip.speaker) else None
+
+
 def handedness(
     pipe: GesturePipeline,
     clip: Clip,
@@ -79,11 +94,7 @@ def handedness(
     Raises:
         ValueError: no interval lies inside the clip.
     """
-    inside = tuple((s, e) for s, e in intervals if e <= clip.duration)
-    if not inside:
-        raise ValueError(f"clip {clip.clip_id}: no stroke interval inside {clip.duration:.1f} s")
-    n = pipe.frames_for_samples(len(clip.audio), clip.sample_rate)
-    speaker = clip.speaker if pipe.knows_speaker(clip.speaker) else None
+    inside, n, speaker = _setting(pipe, clip, intervals)
     speeds: dict[str, dict[str, float]] = {}
     for hand in ("right", "left"):
         got = {side: [] for side in _WRISTS}
@@ -155,11 +166,7 @@ def shape_contrast(
     Raises:
         ValueError: no interval lies inside the clip.
     """
-    inside = tuple((s, e) for s, e in intervals if e <= clip.duration)
-    if not inside:
-        raise ValueError(f"clip {clip.clip_id}: no stroke interval inside {clip.duration:.1f} s")
-    n = pipe.frames_for_samples(len(clip.audio), clip.sample_rate)
-    speaker = clip.speaker if pipe.knows_speaker(clip.speaker) else None
+    inside, n, speaker = _setting(pipe, clip, intervals)
     request = GenerationRequest(clip.audio, clip.sample_rate, clip.words, None, speaker, seed)
     prepared = pipe.prepare(request)
     out = {}
