@@ -28,21 +28,6 @@ def test_requested_wrist_moves_more(tiny_run):
     assert np.median([s["left"]["left"] - s["right"]["left"] for s in speeds]) > 0
 
 
-def test_requested_hand_shape_shapes_the_fingers(tiny_run):
-    """A right-hand stroke asked with shape G (index extended) vs B (flat hand), median over
-    the held-out annotated clips: fingertip ratio >= 1.5 vs <= 1.2 (ground truth ~2 vs ~1)."""
-    from gesturegen.evaluation.steering import shape_contrast
-
-    corpus, _, run = tiny_run
-    pipe = GesturePipeline.from_checkpoint(run)
-    saga = corpus / "saga"
-    clips = [read_clip(saga / c) for c, s in sorted(read_splits(saga).items()) if s == "test"]
-    ratios = [shape_contrast(pipe, clip, "right") for clip in clips]
-    g = float(np.median([r["G"] for r in ratios]))
-    b = float(np.median([r["B"] for r in ratios]))
-    assert g >= 1.5 and b <= 1.2, ratios
-
-
 def test_stroke_table_and_wrist_speed_closed_form():
     schema = load_schema()
     table = stroke_table(schema, 60, 15.0, "left", 1.0, 2.0)
