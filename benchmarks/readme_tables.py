@@ -103,7 +103,7 @@ def seeds_table(result: dict) -> str:
     )
 
 
-def ablation_tables(md: str) -> str:
+def without_headings(md: str) -> str:
     """A Markdown text without its top-level heading lines."""
     keep = [ln for ln in md.splitlines() if not ln.startswith("# ")]
     return "\n".join(keep).strip()
@@ -117,7 +117,7 @@ def tables(demo: Path | None, seeds: Path | None, ablation: Path | None) -> dict
         if numbers.get("handedness", {}).get("clips"):
             out["demo-handedness"] = handedness_table(numbers)
         if numbers.get("feature_table"):
-            out["demo-features"] = ablation_tables(numbers["feature_table"])  # no heading
+            out["demo-features"] = without_headings(numbers["feature_table"])  # no heading
     if demo is not None and (demo / "evaluation" / "report.json").is_file():
         report = json.loads((demo / "evaluation" / "report.json").read_text())
         out["demo-evaluation"] = evaluation_table(report, "tiny demo model")
@@ -125,7 +125,7 @@ def tables(demo: Path | None, seeds: Path | None, ablation: Path | None) -> dict
     if seeds is not None and (seeds / "control_seeds.json").is_file():
         out["control-seeds"] = seeds_table(json.loads((seeds / "control_seeds.json").read_text()))
     if ablation is not None and (ablation / "ablation.md").is_file():
-        out["ablation"] = ablation_tables((ablation / "ablation.md").read_text())
+        out["ablation"] = without_headings((ablation / "ablation.md").read_text())
     return out
 
 

@@ -11,6 +11,19 @@ ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = Path(os.environ.get("GESTUREGEN_FIXTURES", ROOT.parent / "shared" / "fixtures"))
 
 
+# Overrides for an embedder stage of one step (the FGD network is not what such a test checks).
+ONE_STEP_EMBEDDER = (
+    "embedder.latent=8",
+    "embedder.channels=[8,8]",
+    "embedder.norm_groups=4",
+    "embedder.fc_hidden=16",
+    "embedder.decoder_hidden=8",
+    "embedder.decoder_layers=1",
+    "train.embedder.epochs=1",
+    "train.embedder.steps_per_epoch=1",
+)
+
+
 def fixture_path(*parts: str) -> Path:
     """Path inside the shared real-data fixtures; skips the test when it is absent."""
     p = FIXTURES.joinpath(*parts)

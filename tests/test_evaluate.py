@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 import torch
 
+from conftest import ONE_STEP_EMBEDDER
 from gesturegen.checkpoint import RunDir
 from gesturegen.cli import main
 from gesturegen.config import load_config
@@ -112,17 +113,7 @@ def test_embedder_stage_skips_recognizer_without_annotated_corpus(tiny_run, tmp_
     corpus, _, _ = tiny_run
     cfg = load_config(
         None,
-        [
-            "embedder.latent=8",
-            "embedder.channels=[8,8]",
-            "embedder.norm_groups=4",
-            "embedder.fc_hidden=16",
-            "embedder.decoder_hidden=8",
-            "embedder.decoder_layers=1",
-            "train.embedder.epochs=1",
-            "train.embedder.steps_per_epoch=1",
-            "train.embedder.batch_size=8",
-        ],
+        [*ONE_STEP_EMBEDDER, "train.embedder.batch_size=8"],
     )
     prepare_dataset(tmp_path / "data", [("bige", corpus / "bige")], cfg, progress=False)
     caplog.set_level("INFO")

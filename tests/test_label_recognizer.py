@@ -9,6 +9,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from conftest import ONE_STEP_EMBEDDER
 from gesturegen.config import ConfigError, RecognizerConfig, load_config
 from gesturegen.labels import load_schema
 from gesturegen.losses.recognizer import recognizer_loss
@@ -154,14 +155,7 @@ def _recognizer_weights(corpus, data, tmp, overrides):
     from gesturegen.training.run import train
 
     base = [
-        "embedder.latent=8",
-        "embedder.channels=[8,8]",
-        "embedder.norm_groups=4",
-        "embedder.fc_hidden=16",
-        "embedder.decoder_hidden=8",
-        "embedder.decoder_layers=1",
-        "train.embedder.epochs=1",
-        "train.embedder.steps_per_epoch=1",
+        *ONE_STEP_EMBEDDER,
         "recognizer.channels=8",
         "recognizer.res_channels=8",
         "recognizer.n_blocks=1",

@@ -62,6 +62,7 @@ The report is deterministic: the same checkpoint, data, split and seed give iden
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -418,15 +419,7 @@ def evaluate(
             a.recognised["model"].append(recognise(recognizer, gen_dirs, schema))
             a.recognised["ground_truth"].append(recognise(recognizer, gt_dirs, schema))
             if counterfactual_draws:
-                plain = GenerationRequest(
-                    request.audio,
-                    request.sample_rate,
-                    request.words,
-                    None,
-                    request.speaker,
-                    request.seed,
-                    request.temperature,
-                )
+                plain = dataclasses.replace(request, timeline=None)
                 a.edit_sources.append((plain, clip.labels))
 
     corpora = {

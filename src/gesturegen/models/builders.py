@@ -62,7 +62,7 @@ def finger_joints(n_joints: int) -> tuple[int, ...]:
     if n_joints != UPPER_BODY.n_joints:
         return ()
     parts = UPPER_BODY.parts
-    return tuple(j for name in ("left_hand", "right_hand") for j in range(53)[parts[name]])
+    return tuple(j for name in ("left_hand", "right_hand") for j in range(n_joints)[parts[name]])
 
 
 def build_codec(cfg: ExperimentConfig, dims: ModelDims) -> MotionCodec:

@@ -47,11 +47,7 @@ def drop_all_labels(
     Returns:
         ``(B, G, T)`` labels (a new tensor; the input is not modified).
     """
-    if drop_prob <= 0.0:
-        return labels
-    u = torch.rand(labels.shape[0], generator=generator, device=labels.device)
-    dropped = (u < drop_prob)[:, None, None]
-    return torch.where(dropped, torch.full_like(labels, float(UNANNOTATED)), labels)
+    return _drop(labels, drop_prob, 1, generator)
 
 
 def drop_label_groups(
@@ -67,10 +63,18 @@ def drop_label_groups(
     Returns:
         ``(B, G, T)`` labels (a new tensor; the input is not modified).
     """
+    return _drop(labels, drop_prob, 2, generator)
+
+
+def _drop(
+    labels: Tensor, drop_prob: float, draw_dims: int, generator: torch.Generator | None
+) -> Tensor:
+    """Set entries to ``-1`` where one uniform draw per index of the first ``draw_dims`` axes
+    of ``(B, G, T)`` labels falls below ``drop_prob`` (the draw covers the remaining axes)."""
     if drop_prob <= 0.0:
         return labels
-    u = torch.rand(labels.shape[:2], generator=generator, device=labels.device)
-    dropped = (u < drop_prob)[:, :, None]
+    u = torch.rand(labels.shape[:draw_dims], generator=generator, device=labels.device)
+    dropped = (u < drop_prob).reshape(*u.shape, *([1] * (labels.dim() - draw_dims)))
     return torch.where(dropped, torch.full_like(labels, float(UNANNOTATED)), labels)
 
 
