@@ -4,7 +4,7 @@ import numpy as np
 import torch
 
 from gesturegen.labels import load_schema
-from gesturegen.modules.motion_space import MotionMirror
+from gesturegen.modules.motion_space import MotionMirror, MotionSpaceModule
 from gesturegen.skeleton import (
     LEFT_WRIST,
     RIGHT_WRIST,
@@ -44,7 +44,7 @@ def test_motion_mirror_module_matches_numpy_and_swaps_label_rows():
     rng = np.random.default_rng(1)
     mean = rng.normal(0, 0.01, (53, 3)).astype(np.float32)
     std = rng.uniform(0.5, 2.0, (53, 3)).astype(np.float32)
-    mirror = MotionMirror(mean, std, UPPER_BODY, schema.mirror_order)
+    mirror = MotionMirror(MotionSpaceModule(mean, std, UPPER_BODY), schema.mirror_order)
     motion = torch.randn(2, 5, 53, 3)
     labels = torch.arange(2 * schema.n_groups * 5, dtype=torch.float32).reshape(2, -1, 5)
     m, lab = mirror(motion, labels)

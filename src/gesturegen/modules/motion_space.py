@@ -83,26 +83,20 @@ class MotionMirror(torch.nn.Module):
     """Left-right mirror of model-space motion and its label rows (training augmentation).
 
     ``forward(motion, labels)``: ``motion (B, T, J, 3)`` normalised directions -> those of the
-    mirror image (:func:`gesturegen.skeleton.mirror_directions` between denormalise and
-    normalise); ``labels (B, G, T)`` -> rows permuted by ``label_order`` (left/right groups
-    exchanged).
+    mirror image (:func:`gesturegen.skeleton.mirror_directions` between ``space``'s
+    denormalise and normalise); ``labels (B, G, T)`` -> rows permuted by ``label_order``
+    (left/right groups exchanged).
     """
 
-    mean: torch.Tensor
-    std: torch.Tensor
     label_order: torch.Tensor
 
-    def __init__(
-        self, mean: np.ndarray, std: np.ndarray, skeleton: Skeleton, label_order: np.ndarray
-    ) -> None:
+    def __init__(self, space: MotionSpaceModule, label_order: np.ndarray) -> None:
         super().__init__()
-        self.skeleton = skeleton
-        self.register_buffer("mean", torch.as_tensor(mean, dtype=torch.float32), False)
-        self.register_buffer("std", torch.as_tensor(std, dtype=torch.float32), False)
+        self.space = space
         self.register_buffer("label_order", torch.as_tensor(label_order, dtype=torch.long), False)
 
     def forward(
         self, motion: torch.Tensor, labels: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        raw = mirror_directions(motion * self.std + self.mean, self.skeleton)
-        return (raw - self.mean) / self.std, labels[:, self.label_order]
+        raw = mirror_directions(self.space.denormalize(motion), self.space.skeleton)
+        return self.space.normalize(raw), labels[:, self.label_order]

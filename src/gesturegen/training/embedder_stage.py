@@ -36,6 +36,7 @@ from torch import Tensor, nn
 from gesturegen.config import ExperimentConfig
 from gesturegen.data import dataset as ds
 from gesturegen.data.batch import GestureBatch
+from gesturegen.data.motion_space import MotionSpace
 from gesturegen.labels import load_schema
 from gesturegen.losses.embedder import embedder_loss
 from gesturegen.losses.recognizer import recognizer_loss
@@ -119,8 +120,8 @@ class RecognizerStage(Stage):
         self._optimizers = {RECOGNIZER: make_optimizer(self.recognizer.parameters(), self.config)}
         self.mirror = None
         if cfg.recognizer.mirror:
-            norm = ds.load_normalizer(data.root)
-            self.mirror = MotionMirror(norm.mean, norm.std, UPPER_BODY, schema.mirror_order)
+            space = MotionSpace(ds.load_normalizer(data.root), UPPER_BODY).as_module()
+            self.mirror = MotionMirror(space, schema.mirror_order)
 
     def _augmented(self, batch: GestureBatch) -> tuple[Tensor, Tensor]:
         """``(motion, labels)`` of the batch, followed by its mirror image when enabled."""
