@@ -121,7 +121,7 @@ class RecognizerStage(Stage):
         self.mirror = None
         if cfg.recognizer.mirror:
             space = MotionSpace(ds.load_normalizer(data.root), UPPER_BODY).as_module()
-            self.mirror = MotionMirror(space, schema.mirror_order)
+            self.mirror = MotionMirror(space, schema.mirror_order).to(fabric.device)
 
     def _augmented(self, batch: GestureBatch) -> tuple[Tensor, Tensor]:
         """``(motion, labels)`` of the batch, followed by its mirror image when enabled."""
