@@ -54,7 +54,7 @@ from gesturegen.labels import LabelSchema, load_schema
 from gesturegen.losses.recognizer import recognizer_loss
 from gesturegen.models.builders import build_recognizer
 from gesturegen.models.label_recognizer import LabelRecognizer
-from gesturegen.modules.motion_space import MotionMirror
+from gesturegen.modules.motion_space import MotionMirror, MotionSpaceModule
 from gesturegen.skeleton import (
     UPPER_BODY,
     positions_to_directions,
@@ -294,7 +294,8 @@ def train_recognizer(
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, max(steps, 1))
     mirror = None
     if cfg.recognizer.mirror:
-        mirror = MotionMirror(normalizer.mean, normalizer.std, UPPER_BODY, schema.mirror_order)
+        space = MotionSpaceModule(normalizer.mean, normalizer.std, UPPER_BODY)
+        mirror = MotionMirror(space, schema.mirror_order)
     keep = torch.from_numpy(observed_mask()[:, None].astype(np.float32))
     lengths = np.array([x.shape[0] for x in xs], np.float64)
     crop = int(min(crop, lengths.min()))
