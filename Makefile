@@ -20,8 +20,10 @@ $(STAMP): $(PY) pyproject.toml
 	$(PY) -c "import torch; print('torch', torch.__version__)"
 	touch $(STAMP)
 
+# The tests run with every MIT extra installed (text, asr, tracking), in one environment:
+# MediaPipe 0.10.21 needs numpy < 2, which the tracking extra pins for all of them.
 $(DEVSTAMP): $(STAMP)
-	$(PIP) install -q -e ".[dev]"
+	$(PIP) install -q -e ".[dev,text,asr,tracking]"
 	touch $(DEVSTAMP)
 
 venv: $(STAMP)

@@ -1,0 +1,106 @@
+"""Does a trained model follow a real voice? The three figures of the real-speech issue.
+
+Runs ``GesturePipeline.generate`` of a trained run (default: ``demo_out/run``) on the shared
+real-speech fixture (``../shared/fixtures/speech/2_scott_0_2_2.wav``, BEAT2 speaker 2, with its
+Praat TextGrid words) and prints, by :func:`gesturegen.metrics.speech_following.speech_following`:
+
+* wrist speed while speaking over that in pauses (>= 0.5 s from any word); target >= 1.3
+  (the real mocap of such a take: 1.63);
+* the slower arm's mean wrist speed over the faster arm's; target >= 0.5 (real: 0.94);
+* the mean wrist speed, over the real 0.0118 units per frame (measured on a BEAT2 take in our
+  skeleton units; the fixture has no mocap); target >= 0.5.
+
+``--words none`` generates without words (as a user with only an audio file and no ASR), and
+``--words asr`` transcribes the audio first (extra ``asr``). ``--seeds`` repeats generation
+with several sampling seeds at ``--temperature``. Writes ``OUT`` (JSON) when given.
+
+Usage::
+
+    python benchmarks/real_speech.py --run demo_out/run [--words textgrid|asr|none]
+        [--audio WAV --textgrid TEXTGRID] [--out real_speech.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from gesturegen.data.features.audio import load_audio
+from gesturegen.io.word_timings import read_word_timings
+from gesturegen.metrics.speech_following import speech_following
+from gesturegen.pipeline import GenerationRequest, GesturePipeline
+
+FIXTURE = Path(__file__).resolve().parents[1].parent / "shared" / "fixtures" / "speech"
+REAL_WRIST_SPEED = 0.0118  # units per frame, a BEAT2 take's mocap in our skeleton units
+REAL = {"speaking_over_pause": 1.63, "slower_over_faster_arm": 0.94, "speed_over_real": 1.0}
+TARGET = {"speaking_over_pause": 1.3, "slower_over_faster_arm": 0.5, "speed_over_real": 0.5}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--run", default="demo_out/run", help="trained run directory")
+    p.add_argument("--audio", default=str(FIXTURE / "2_scott_0_2_2.wav"))
+    p.add_argument("--textgrid", default=str(FIXTURE / "2_scott_0_2_2.TextGrid"))
+    p.add_argument("--words", choices=("textgrid", "asr", "none"), default="textgrid")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0])
+    p.add_argument("--temperature", type=float, default=0.0)
+    p.add_argument("--out", help="write the figures as JSON here")
+    args = p.parse_args(argv)
+    if not Path(args.audio).is_file():
+        print(f"{args.audio}: no such audio file (the shared fixtures are missing?)")
+        return 2
+    pipe = GesturePipeline.from_checkpoint(args.run)
+    audio = load_audio(args.audio, pipe.cfg.data)
+    reference = read_word_timings(args.textgrid)
+    if args.words == "textgrid":
+        words = reference
+    elif args.words == "asr":
+        from gesturegen.data.transcription import transcribe
+
+        words = transcribe(audio, pipe.sample_rate).words
+    else:
+        words = []
+    rows = []
+    for seed in args.seeds:
+        t0 = time.perf_counter()
+        result = pipe.generate(
+            GenerationRequest(
+                audio, pipe.sample_rate, words, seed=seed, temperature=args.temperature
+            )
+        )
+        seconds = time.perf_counter() - t0
+        # speaking and pauses always come from the reference words (what was really said)
+        fig = speech_following(result.positions, reference, result.fps)
+        fig["speed_over_real"] = fig["mean_wrist_speed"] / REAL_WRIST_SPEED
+        fig["real_time_factor"] = len(audio) / pipe.sample_rate / seconds
+        rows.append(fig)
+    keys = ("speaking_over_pause", "slower_over_faster_arm", "speed_over_real")
+    summary = {k: float(np.median([r[k] for r in rows])) for k in keys}
+    print(
+        f"run {args.run}, words: {args.words}, audio {len(audio) / pipe.sample_rate:.1f} s, "
+        f"seeds {args.seeds}, temperature {args.temperature}"
+    )
+    print(f"{'figure':<28}{'model':>9}{'real':>8}{'target':>8}  met")
+    for k in keys:
+        ok = summary[k] >= TARGET[k]
+        print(f"{k:<28}{summary[k]:>9.3f}{REAL[k]:>8.2f}{TARGET[k]:>8.2f}  {'yes' if ok else 'no'}")
+    print(
+        f"mean wrist speed {np.median([r['mean_wrist_speed'] for r in rows]):.4f} units/frame "
+        f"(real {REAL_WRIST_SPEED}); right {rows[0]['right_speed']:.4f}, left "
+        f"{rows[0]['left_speed']:.4f}; {np.median([r['real_time_factor'] for r in rows]):.1f}x "
+        "real time"
+    )
+    if args.out:
+        Path(args.out).write_text(
+            json.dumps({"summary": summary, "per_seed": rows, "args": vars(args)}, indent=2)
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
