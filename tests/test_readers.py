@@ -343,16 +343,29 @@ def test_saga_import_gives_hand_computed_frame_labels(tmp_path):
     out = tmp_path / "out"
     report = import_saga(src, out, progress=False, split_seed=3)
     assert sorted(report.written) == ["V1K1", "V2K2", "V3K3"]
-    # 5 semantic intervals per recording; the third spoken one is a tie (Treppe/Fenster, and
-    # "weg" has no class) -> 4 of 5 classified
-    assert report.stats["semantic_intervals"] == 15 and report.stats["semantic_classified"] == 12
-    assert report.stats["semantic_ties"] == 3 and report.stats["unknown_values"] == 3
-    assert any("12 of 15 (80.0%" in n for n in report.notes)
+    # per recording: 3 spoken Entity intervals, looked up in the entity lexicon only (Kirche;
+    # Kirche/Turm and Treppe/Fenster are ties), 1 gesture RelPos (daneben) and 1 gesture Shape,
+    # which gives no label (review H3) -> 2 of 4 classified, 1 other feature
+    assert report.stats["semantic_intervals"] == 12 and report.stats["semantic_classified"] == 6
+    assert report.stats["semantic_ties"] == 6 and report.stats["semantic_other"] == 3
+    assert report.stats["spoken_entity_intervals"] == 9
+    assert report.stats["spoken_entity_classified"] == 3
+    assert report.stats["spoken_position_intervals"] == 0
+    assert report.stats["gesture_position_intervals"] == 3
+    assert report.stats["gesture_position_classified"] == 3
+    assert report.stats["unknown_values"] == 3
+    summary = next(n for n in report.notes if "semantic features" in n)
+    assert "6 of 12 (50.0%" in summary and "spoken entity 3 of 9 (33.3%)" in summary
+    assert "gesture relative position 3 of 3 (100.0%)" in summary and "'Shape' x3" in summary
     assert any("unclear-thing" in n for n in report.notes)
     assert sorted(read_splits(out).values()) == ["test", "train", "val"]
 
     clip = read_clip(out / "V1K1")  # validates
     assert clip.positions.shape == (151, 53, 3) and clip.fps == 15.0
+    kinds = clip.extra_meta["semantic_kinds"]
+    assert kinds["spoken_entity"] == {"intervals": 3, "classified": 1, "ties": 2}
+    assert kinds["gesture_position"] == {"intervals": 1, "classified": 1, "ties": 0}
+    assert clip.extra_meta["semantic_other"] == {"Shape": 1}
     assert clip.language == "en" and clip.extra_meta["transcripts"] == ["de", "en"]
     assert [w.word for w in clip.words][:3] == ["the", "church", "is"]
     german = read_words(out / "V1K1" / "words.de.tsv")
@@ -360,7 +373,7 @@ def test_saga_import_gives_hand_computed_frame_labels(tmp_path):
     assert german[1].start == pytest.approx(0.9) and german[1].end == pytest.approx(1.4)
 
     schema = load_schema()
-    frames = rasterise(clip.labels, clip.words, 151, 15.0, schema)
+    frames = rasterise(clip.labels, clip.words, 151, 15.0, schema, clip.annotated_groups)
     g = {name: frames[schema.group(name).index] for name in schema.names}
     # frame k sits at k/15 s; an interval [a, b) covers frames ceil(15 a) .. ceil(15 b) - 1
     expect_phase_r = _frames(15, 21, 1) + _frames(21, 30, 2) + _frames(30, 39, 3)
@@ -372,13 +385,17 @@ def test_saga_import_gives_hand_computed_frame_labels(tmp_path):
     np.testing.assert_array_equal(g["extent_right"], _frames(21, 30, 3))  # MEDIUM
     np.testing.assert_array_equal(g["practice_right"], _frames(21, 30, 4))  # shaping-modelling
     np.testing.assert_array_equal(g["spoken_entity"], _frames(15, 23, 5))  # Kirche; 2nd: tie
-    np.testing.assert_array_equal(
-        g["spoken_position"], _frames(15, 23, 1) + _frames(60, 68, 7)
-    )  # links, daneben
-    np.testing.assert_array_equal(g["gesture_position_right"], _frames(29, 36, 1))  # links
+    # Entity intervals never go to the position lexicon, and the right hand's Shape interval
+    # gives no position ("links" is near it): both groups are annotated and hold nothing
+    np.testing.assert_array_equal(g["spoken_position"], _frames(0, 0, 0))
+    np.testing.assert_array_equal(g["gesture_position_right"], _frames(0, 0, 0))
     np.testing.assert_array_equal(g["gesture_position_left"], _frames(69, 75, 7))  # daneben
-    for name in ("phrase_right", "hand_shape_left", "practice_left"):
-        assert not g[name].any()
+    # groups the recording has no tier for are not given (-1), not "nothing" (review L4)
+    missing = ("phrase_right", "hand_shape_left", "wrist_distance_left", "extent_left")
+    not_listed = set(schema.names) - set(clip.annotated_groups)
+    assert not_listed == set(missing) | {"practice_left", "entity_occurrence"}  # ramp: derived
+    for name in (*missing, "practice_left"):
+        assert (g[name] == -1).all()
     occ = g["entity_occurrence"]
     assert (occ[15:23] == 1).all() and occ[0] == pytest.approx(0.5)  # 2 s rise before 1.0 s
     assert occ[90] == pytest.approx(0.5) and occ[120] == 0  # 2 s fall after 5.0 s

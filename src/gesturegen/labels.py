@@ -275,6 +275,7 @@ def rasterise(
     n_frames: int,
     fps: float,
     schema: LabelSchema,
+    groups: Sequence[str] | None = None,
 ) -> np.ndarray:
     """The one rasteriser: labels in time -> the per-frame label table ``(G, T)`` float32.
 
@@ -284,13 +285,17 @@ def rasterise(
     Args:
         source: ``None`` (all ``-1``: unannotated); a ``(G, T)`` array (checked, returned as
             float32); a clip's :class:`~gesturegen.records.LabelInterval` list (an annotated
-            clip: every group is annotated, ``0`` where no interval says otherwise; values
-            are encoded here); or a :class:`~gesturegen.records.Timeline` (only the groups it
-            mentions are annotated).
+            clip: the groups in ``groups`` are annotated, ``0`` where no interval says
+            otherwise; values are encoded here); or a :class:`~gesturegen.records.Timeline`
+            (only the groups it mentions are annotated).
         words: the transcript with times; a timeline's word entries are looked up in it.
         n_frames: ``T``.
         fps: frame rate; frame ``k`` sits at time ``k / fps``.
         schema: the label schema that gives rows and class ids.
+        groups: for an interval list, the groups the clip annotates
+            (:attr:`~gesturegen.records.Clip.annotated_groups`); ``None``: every group. A
+            group outside it (and without an interval) is not given: ``-1`` (review L4).
+            Ignored for other sources.
 
     Rules, the same for training and inference:
 
@@ -325,25 +330,38 @@ def rasterise(
                 f"label table must be ({schema.n_groups}, {n_frames}), got {source.shape}"
             )
         return source.astype(np.float32)
-    timeline = source if isinstance(source, Timeline) else _clip_timeline(source, schema)
+    if isinstance(source, Timeline):
+        timeline = source
+    else:
+        timeline = _clip_timeline(source, schema, groups)
     return _rasterise_timeline(timeline, words, n_frames, fps, schema)
 
 
-def _clip_timeline(intervals: Iterable[LabelInterval], schema: LabelSchema) -> Timeline:
-    """A clip's intervals as a timeline: every group annotated, values encoded.
+def _clip_timeline(
+    intervals: Iterable[LabelInterval],
+    schema: LabelSchema,
+    groups: Sequence[str] | None = None,
+) -> Timeline:
+    """A clip's intervals as a timeline: the clip's groups annotated, values encoded.
 
-    ``entity_occurrence`` counts as annotated only when an interval gives it explicitly;
-    otherwise :func:`rasterise` derives it.
+    ``groups`` (default: all) are the groups the clip annotates; a group with an interval is
+    annotated as well. ``entity_occurrence`` counts as annotated only when an interval gives it
+    explicitly; otherwise :func:`rasterise` derives it from the source groups.
     """
-    spans, explicit_occurrence = [], False
+    spans, with_intervals = [], set()
     for i, iv in enumerate(intervals):
         g = schema.group(iv.group)
         spans.append(
             TimelineSpan(g.name, schema.encode(g.name, iv.value), iv.start, iv.end, f"labels[{i}]")
         )
-        explicit_occurrence |= g.name == OCCURRENCE
-    groups = tuple(n for n in schema.names if n != OCCURRENCE or explicit_occurrence)
-    return Timeline(source="clip labels", intervals=tuple(spans), groups=groups)
+        with_intervals.add(g.name)
+    given = set(schema.names) if groups is None else {schema.group(n).name for n in groups}
+    given = (given - {OCCURRENCE}) | with_intervals
+    return Timeline(
+        source="clip labels",
+        intervals=tuple(spans),
+        groups=tuple(n for n in schema.names if n in given),
+    )
 
 
 def _rasterise_timeline(

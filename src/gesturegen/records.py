@@ -39,6 +39,9 @@ class Clip:
     language: str = "en"
     confidence: np.ndarray | None = None  # (T, 53) in [0, 1]
     extra_meta: dict = field(default_factory=dict)
+    # the label groups an annotated clip annotates; None: all of them. A group left out is not
+    # given (-1 in every frame), e.g. a SaGA recording without that tier (review L4)
+    annotated_groups: tuple[str, ...] | None = None
 
     @property
     def annotated(self) -> bool:

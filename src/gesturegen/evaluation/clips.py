@@ -96,7 +96,9 @@ def load_eval_clip(
     labels = None
     if clip.annotated:
         try:
-            labels = rasterise(clip.labels or [], clip.words, n_frames, d.fps, schema)
+            labels = rasterise(
+                clip.labels or [], clip.words, n_frames, d.fps, schema, clip.annotated_groups
+            )
         except LabelError as exc:
             raise UserError(f"{folder / 'labels.tsv'}: {exc}") from None
     gt15 = resample(np.asarray(clip.positions, np.float32), clip.fps, d.fps)

@@ -287,18 +287,41 @@ class _Tokens:
             raise self.error(f"expected {word!r}, got {got!r}")
 
     def number(self) -> float:
+        """The next token as a finite number (NaN, inf and overflowing numbers are errors)."""
         tok = self.next()
         try:
-            return float(tok)
+            value = float(tok)
         except ValueError:
             self.i -= 1
-            raise self.error(f"expected a number, got {tok!r}") from None
+            raise self.error(f"expected a number, got {tok[:40]!r}") from None
+        if not np.isfinite(value):
+            self.i -= 1
+            raise self.error(f"expected a finite number, got {tok[:40]!r}")
+        return value
+
+    def count(self, what: str) -> int:
+        """The next token as a whole number ``>= 0`` (a count)."""
+        value = self.number()
+        if value < 0 or value != int(value):
+            self.i -= 1
+            raise self.error(f"{what} must be a whole number >= 0, got {value:g}")
+        return int(value)
 
 
 _CHANNELS = {f"{a}{k}" for a in "XYZ" for k in ("position", "rotation")}
+MIN_FRAME_TIME = 1e-5  # 100 kHz
+MAX_FRAME_TIME = 10.0
 
 
-def _parse_joint(tok: _Tokens, name: str, parent: int, joints: list[BvhJoint], n_ch: int) -> int:
+MAX_DEPTH = 200
+"""Deepest joint nesting read (real skeletons are far shallower; deeper is a broken file)."""
+
+
+def _parse_joint(
+    tok: _Tokens, name: str, parent: int, joints: list[BvhJoint], n_ch: int, depth: int = 0
+) -> int:
+    if depth > MAX_DEPTH:
+        raise tok.error(f"joints nested more than {MAX_DEPTH} deep")
     tok.expect("{")
     index = len(joints)
     tok.expect("OFFSET")
@@ -306,7 +329,9 @@ def _parse_joint(tok: _Tokens, name: str, parent: int, joints: list[BvhJoint], n
     channels: list[str] = []
     if tok.peek().upper() == "CHANNELS":
         tok.next()
-        count = int(tok.number())
+        count = tok.count("CHANNELS")
+        if count > len(_CHANNELS):
+            raise tok.error(f"joint {name!r} has {count} channels (at most {len(_CHANNELS)})")
         for _ in range(count):
             ch = tok.next()
             key = ch[0].upper() + ch[1:].lower()
@@ -321,7 +346,7 @@ def _parse_joint(tok: _Tokens, name: str, parent: int, joints: list[BvhJoint], n
         if word == "}":
             return n_ch
         if word.upper() == "JOINT":
-            n_ch = _parse_joint(tok, tok.next(), index, joints, n_ch)
+            n_ch = _parse_joint(tok, tok.next(), index, joints, n_ch, depth + 1)
         elif word.upper() == "END":
             tok.expect("Site")
             tok.expect("{")
@@ -379,17 +404,21 @@ def read_bvh(path: str | Path) -> tuple[np.ndarray, float, list[str], np.ndarray
         raise tok.error("no ROOT joint")
     tok.expect("MOTION")
     tok.expect("Frames:")
-    n_frames = int(tok.number())
+    n_frames = tok.count("Frames")
     tok.expect("Frame")
     tok.expect("Time:")
     frame_time = tok.number()
-    if frame_time <= 0 or n_frames < 0:
-        raise tok.error(f"invalid Frames ({n_frames}) or Frame Time ({frame_time})")
+    if not MIN_FRAME_TIME <= frame_time <= MAX_FRAME_TIME:
+        raise tok.error(
+            f"Frame Time must be {MIN_FRAME_TIME:g} to {MAX_FRAME_TIME:g} s, got {frame_time:g}"
+        )
     start = tok.i
     try:
         data = np.array([float(t) for t, _ in tok.items[start:]], np.float64)
     except ValueError:
         raise UserError(f"{path}: motion data contains a non-number") from None
+    if not np.isfinite(data).all():
+        raise UserError(f"{path}: motion data contains NaN or inf")
     if data.size != n_frames * n_ch:
         raise UserError(
             f"{path}: motion data has {data.size} values, expected "
@@ -415,5 +444,7 @@ def read_bvh(path: str | Path) -> tuple[np.ndarray, float, list[str], np.ndarray
             p = joint.parent
             positions[:, j] = positions[:, p] + np.einsum("tij,tj->ti", world[:, p], trans)
             world[:, j] = world[:, p] @ rot
+    if not np.isfinite(positions).all():
+        raise UserError(f"{path}: motion values too large (joint positions overflow)")
     parents = np.array([jt.parent for jt in joints], np.int64)
     return positions, 1.0 / frame_time, [jt.name for jt in joints], parents

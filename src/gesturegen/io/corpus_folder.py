@@ -9,7 +9,12 @@ Layout of a corpus directory::
         audio.wav                 16 kHz mono
         words.tsv                 start<TAB>end<TAB>word   (seconds)
         labels.tsv                group<TAB>start<TAB>end<TAB>value   (annotated clips only)
-        meta.json                 {"speaker", "corpus", "language", "annotated", ...}
+        meta.json                 {"speaker", "corpus", "language", "annotated",
+                                   ["annotated_groups"], ...}
+
+An annotated clip annotates every label group unless ``meta.json`` lists
+``annotated_groups``: the groups it has annotations for (e.g. the tiers a SaGA recording has).
+Any other group is *not given* (``-1`` in every frame), not "nothing" (``0``).
 
 Writers go through a temporary name and rename, so a half-written clip never looks complete.
 """
@@ -25,6 +30,8 @@ from pathlib import Path
 import numpy as np
 import soundfile as sf
 
+from gesturegen.errors import UserError, one_line
+from gesturegen.io.npz import numbers, read_npz, scalar
 from gesturegen.labels import LabelError, load_schema
 from gesturegen.records import Clip, LabelInterval, WordTiming
 from gesturegen.skeleton import UPPER_BODY
@@ -70,6 +77,8 @@ def write_clip(corpus_dir: str | Path, clip: Clip) -> Path:
         "annotated": clip.annotated,
         **clip.extra_meta,
     }
+    if clip.annotated and clip.annotated_groups is not None:
+        meta["annotated_groups"] = list(clip.annotated_groups)
     (tmp / "meta.json").write_text(json.dumps(meta, indent=1, sort_keys=True), "utf-8")
     if final.exists():
         shutil.rmtree(final)
@@ -102,38 +111,115 @@ def list_clips(corpus_dir: str | Path) -> list[str]:
     return sorted(p.name for p in root.iterdir() if p.is_dir() and not p.name.startswith("."))
 
 
-class ClipError(ValueError):
-    """A clip that fails validation; the message names the file and the problem."""
+class ClipError(UserError, ValueError):
+    """A clip that fails validation; the message names the file and the problem (one line).
+
+    A :class:`~gesturegen.errors.UserError` (the command line ends with exit code 2) and a
+    ``ValueError`` (what callers have always caught).
+    """
+
+
+MAX_FPS = 10000.0
+"""A motion frame rate above this is a corrupt number."""
+
+
+def _read_lines(path: Path) -> list[str]:
+    """The lines of a UTF-8 text file of the clip (a BOM is allowed)."""
+    try:
+        return path.read_bytes().decode("utf-8-sig").splitlines()
+    except UnicodeDecodeError as exc:
+        raise ClipError(f"{path}: not UTF-8 text (byte {exc.start})") from None
+    except OSError as exc:
+        raise ClipError(f"{path}: cannot read ({exc.strerror or exc})") from None
+
+
+def _seconds(path: Path, n: int, parts: list[str]) -> tuple[float, float]:
+    try:
+        start, end = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise ClipError(f"{path}:{n}: start/end are not numbers") from None
+    if not (np.isfinite(start) and np.isfinite(end)):
+        raise ClipError(
+            f"{path}:{n}: start/end must be finite seconds, got {parts[0]!r}, {parts[1]!r}"
+        )
+    return start, end
+
+
+def read_meta(path: Path) -> dict:
+    """A clip's ``meta.json`` as a dict (UTF-8 JSON object).
+
+    Raises:
+        ClipError: undecodable, not valid JSON, or not an object (naming the file).
+    """
+    try:
+        meta = json.loads("\n".join(_read_lines(path)))
+    except json.JSONDecodeError as exc:
+        raise ClipError(f"{path}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
+    except RecursionError:
+        raise ClipError(f"{path}: JSON nested too deeply") from None
+    if not isinstance(meta, dict):
+        raise ClipError(f"{path}: not a JSON object")
+    return meta
 
 
 def read_words(path: Path) -> list[WordTiming]:
     words = []
-    for n, line in enumerate(path.read_text("utf-8").splitlines(), 1):
+    for n, line in enumerate(_read_lines(path), 1):
         if not line.strip():
             continue
         parts = line.split("\t")
         if len(parts) < 3:
             raise ClipError(f"{path}:{n}: expected start<TAB>end<TAB>word")
-        try:
-            words.append(WordTiming(float(parts[0]), float(parts[1]), parts[2].strip()))
-        except ValueError:
-            raise ClipError(f"{path}:{n}: start/end are not numbers") from None
+        start, end = _seconds(path, n, parts)
+        if end < start:
+            raise ClipError(f"{path}:{n}: word ends before it starts")
+        words.append(WordTiming(start, end, parts[2].strip()))
     return words
 
 
 def read_label_intervals(path: Path) -> list[LabelInterval]:
     out = []
-    for n, line in enumerate(path.read_text("utf-8").splitlines(), 1):
+    for n, line in enumerate(_read_lines(path), 1):
         if not line.strip():
             continue
         parts = line.split("\t")
         if len(parts) < 4:
             raise ClipError(f"{path}:{n}: expected group<TAB>start<TAB>end<TAB>value")
-        try:
-            out.append(LabelInterval(parts[0].strip(), float(parts[1]), float(parts[2]), parts[3]))
-        except ValueError:
-            raise ClipError(f"{path}:{n}: start/end are not numbers") from None
+        start, end = _seconds(path, n, parts[1:3])
+        if end < start:
+            raise ClipError(f"{path}:{n}: interval ends before it starts")
+        if start < -0.05:
+            raise ClipError(f"{path}:{n}: interval starts before the clip ({start:.6g} s)")
+        out.append(LabelInterval(parts[0].strip(), start, end, parts[3]))
     return out
+
+
+def motion_arrays(
+    path: Path, arrays: dict[str, np.ndarray]
+) -> tuple[np.ndarray, float, np.ndarray | None]:
+    """``(positions float32, fps, confidence float32 | None)`` from the arrays of a motion
+    ``.npz`` (:func:`gesturegen.io.npz.read_npz`), checked: numeric, finite, a plausible fps.
+
+    Raises:
+        ClipError: a missing array, a non-numeric or non-finite array, a bad frame rate.
+    """
+    for key in ("positions", "fps"):
+        if key not in arrays:
+            raise ClipError(f"{path}: no {key!r} array")
+    raw = arrays["positions"]
+    if raw.dtype.kind in "biuf" and not np.isfinite(raw).all():
+        raise ClipError(f"{path}: positions contain NaN or inf")
+    try:
+        positions = numbers(path, "positions", raw).astype(np.float32)
+        fps = scalar(path, "fps", arrays["fps"], 0.0, MAX_FPS)
+        conf = None
+        if "confidence" in arrays:
+            conf = numbers(path, "confidence", arrays["confidence"]).astype(np.float32)
+    except UserError as exc:
+        raise ClipError(str(exc)) from None
+    if not np.isfinite(positions).all():  # finite float64 that overflows float32
+        raise ClipError(f"{path}: positions too large for float32")
+    return positions, fps, conf
 
 
 def read_clip(clip_dir: str | Path, validate: bool = True) -> Clip:
@@ -142,31 +228,27 @@ def read_clip(clip_dir: str | Path, validate: bool = True) -> Clip:
     for name in ("motion.npz", "audio.wav", "words.tsv", "meta.json"):
         if not (d / name).is_file():
             raise ClipError(f"{d / name}: missing")
+    meta = read_meta(d / "meta.json")
     try:
-        meta = json.loads((d / "meta.json").read_text("utf-8"))
-    except json.JSONDecodeError as exc:
-        raise ClipError(f"{d / 'meta.json'}: not valid JSON ({exc.msg})") from None
-    try:
-        with np.load(d / "motion.npz", allow_pickle=False) as z:
-            positions = np.asarray(z["positions"], np.float32)
-            fps = float(z["fps"])
-            confidence = np.asarray(z["confidence"], np.float32) if "confidence" in z else None
-    except (KeyError, ValueError, OSError) as exc:
-        raise ClipError(f"{d / 'motion.npz'}: unreadable ({exc})") from None
+        arrays = read_npz(d / "motion.npz", ("positions", "fps"), ("confidence",))
+    except UserError as exc:
+        raise ClipError(str(exc)) from None
+    positions, fps, confidence = motion_arrays(d / "motion.npz", arrays)
     try:
         audio, sr = sf.read(d / "audio.wav", dtype="float32", always_2d=True)
     except Exception as exc:  # soundfile raises its own LibsndfileError
-        raise ClipError(f"{d / 'audio.wav'}: unreadable audio ({exc})") from None
+        raise ClipError(f"{d / 'audio.wav'}: unreadable audio ({one_line(exc, 120)})") from None
     audio = audio.mean(axis=1)
+    if not np.isfinite(audio).all():
+        raise ClipError(f"{d / 'audio.wav'}: audio contains NaN or inf samples")
     words = read_words(d / "words.tsv")
     labels = None
     if (d / "labels.tsv").is_file():
         labels = read_label_intervals(d / "labels.tsv")
     elif meta.get("annotated"):
         raise ClipError(f"{d / 'labels.tsv'}: missing although meta.json says annotated")
-    extra = {
-        k: v for k, v in meta.items() if k not in ("speaker", "corpus", "language", "annotated")
-    }
+    groups = read_annotated_groups(meta, d / "meta.json") if labels is not None else None
+    extra = {k: v for k, v in meta.items() if k not in META_KEYS}
     clip = Clip(
         clip_id=d.name,
         positions=positions,
@@ -180,10 +262,30 @@ def read_clip(clip_dir: str | Path, validate: bool = True) -> Clip:
         language=str(meta.get("language", "en")),
         confidence=confidence,
         extra_meta=extra,
+        annotated_groups=groups,
     )
     if validate:
         validate_clip(clip, d)
     return clip
+
+
+META_KEYS = ("speaker", "corpus", "language", "annotated", "annotated_groups")
+"""``meta.json`` keys that are :class:`~gesturegen.records.Clip` fields (not ``extra_meta``)."""
+
+
+def read_annotated_groups(meta: dict, where: Path) -> tuple[str, ...] | None:
+    """``meta.json``'s ``annotated_groups`` as schema group names, or None (all groups)."""
+    raw = meta.get("annotated_groups")
+    if raw is None:
+        return None
+    if not isinstance(raw, list) or not all(isinstance(g, str) for g in raw):
+        raise ClipError(f"{where}: annotated_groups must be a list of label group names")
+    schema = load_schema()
+    try:
+        names = {schema.group(g).name for g in raw}
+    except LabelError as exc:
+        raise ClipError(f"{where}: annotated_groups: {exc}") from None
+    return tuple(n for n in schema.names if n in names)
 
 
 def validate_clip(clip: Clip, where: str | Path = "") -> None:
@@ -212,14 +314,23 @@ def validate_clip(clip: Clip, where: str | Path = "") -> None:
         )
     limit = max(clip.duration, motion_s) + 0.05
     for w in clip.words:
+        if not (np.isfinite(w.start) and np.isfinite(w.end)):
+            raise ClipError(f"{d / 'words.tsv'}: word {w.word!r} has a NaN or inf time")
         if w.start < -0.05 or w.end > limit or w.end < w.start:
             raise ClipError(
-                f"{d / 'words.tsv'}: word {w.word!r} at {w.start:.2f}-{w.end:.2f} s "
+                f"{d / 'words.tsv'}: word {w.word[:40]!r} at {w.start:.6g}-{w.end:.6g} s "
                 f"is outside the clip (0-{clip.duration:.2f} s)"
             )
     if clip.labels is not None:
         schema = load_schema()
         for iv in clip.labels:
+            if not (np.isfinite(iv.start) and np.isfinite(iv.end)):
+                raise ClipError(f"{d / 'labels.tsv'}: interval {iv.group} has a NaN or inf time")
+            if iv.start < -0.05:
+                raise ClipError(
+                    f"{d / 'labels.tsv'}: interval {iv.group} starts before the clip "
+                    f"({iv.start:.6g} s)"
+                )
             try:
                 schema.encode(iv.group, iv.value)
             except LabelError as exc:

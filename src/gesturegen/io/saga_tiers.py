@@ -1,8 +1,9 @@
 """The SaGA ELAN layout: which tier is which, and how a label tier's intervals are read.
 
-One resolver for ``gesturegen import saga`` (:mod:`gesturegen.corpora.readers.saga`) and for
-``generate --labels file.eaf`` (:mod:`gesturegen.io.timeline`), so the same file maps the same
-way in both.
+The one ELAN tier resolver (:func:`resolve_tiers`, review L3) for ``gesturegen import saga``
+(:mod:`gesturegen.corpora.readers.saga`) and for ``generate --labels file.eaf``
+(:mod:`gesturegen.io.timeline`), so the same file maps the same way in both: no other code
+matches tier names.
 
 Tier names are compared by :func:`tier_key` (casefolded, letters and digits only), so
 ``R.G.Right.Phase``, ``R.G.Right Phase`` and ``r.g.right.phase`` are one tier. Roles:
@@ -15,11 +16,14 @@ Tier names are compared by :func:`tier_key` (casefolded, letters and digits only
 * semantic-feature tiers: spoken ``R.S.Semantic Feature`` and gesture ``R.G.{Left,Right}
   Semantic`` (also the SaGA typos "Sematic", "Semantik", ...). Their values name a feature
   type ("Entity", "Shape", "RelPos"), not a label: the entity and position labels come from the
-  words around each interval and the lexicons, which only ``import saga`` applies.
+  words around each interval and the lexicons, which only ``import saga`` applies;
+* group tiers: a tier named after a label group or its title (``phase_right``,
+  ``Spoken Entity``), holding that group's values directly.
 
 A label tier is read the same way everywhere (:func:`label_tier`): aligned intervals sorted by
-start, values through the schema, empty and "nothing" values skipped, values the schema does
-not know counted and dropped.
+start, values through the schema, empty and "nothing" values skipped. Values the schema does
+not know are counted and dropped in a SaGA tier (real annotations hold typos and private
+tags) and are an error in a group tier (written for gesturegen, so a typo is a mistake).
 """
 
 from __future__ import annotations
@@ -27,11 +31,11 @@ from __future__ import annotations
 import re
 from collections import Counter
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from gesturegen.errors import UserError
-from gesturegen.labels import LabelError, LabelSchema
+from gesturegen.labels import LabelError, LabelSchema, canonical_string
 from gesturegen.records import LabelInterval
 
 HAND_TIERS: dict[str, tuple[str, ...]] = {
@@ -65,6 +69,8 @@ class SagaTiers:
     english: str | None  # an English tier parallel to R.S.Form
     spoken_semantic: tuple[str, ...]  # R.S.Semantic Feature (and typos)
     gesture_semantic: dict[str, tuple[str, ...]]  # "left"/"right" -> R.G.<hand> Semantic
+    groups: dict[str, str] = field(default_factory=dict)  # group tier name -> group
+    order: tuple[str, ...] = ()  # every tier name, in file order
 
     @property
     def semantic(self) -> tuple[str, ...]:
@@ -73,16 +79,52 @@ class SagaTiers:
 
     @property
     def found(self) -> bool:
-        """Whether the file has any SaGA label or semantic-feature tier."""
-        return bool(self.labels or self.semantic)
+        """Whether the file has any SaGA label, semantic-feature or group tier."""
+        return bool(self.labels or self.semantic or self.groups)
+
+    def label_tiers(self) -> list[tuple[str, str, bool]]:
+        """``(tier, group, strict)`` for every label tier in file order; ``strict`` for group
+        tiers (unknown values are errors), not for SaGA tiers (they are dropped)."""
+        saga = {tier: group for group, tier in self.labels.items()}
+        out = []
+        for name in self.order:
+            if name in saga:
+                out.append((name, saga[name], False))
+            elif name in self.groups:
+                out.append((name, self.groups[name], True))
+        return out
+
+    @property
+    def annotated(self) -> tuple[str, ...]:
+        """The groups with a label tier (SaGA or group tier), in file order, unique."""
+        return tuple(dict.fromkeys(group for _, group, _ in self.label_tiers()))
+
+    @property
+    def unused(self) -> tuple[str, ...]:
+        """Tiers of no role (words, translations and other tiers are read by ``import saga``
+        only, so they count as unused for a timeline)."""
+        used = {t for t, _, _ in self.label_tiers()} | set(self.semantic)
+        return tuple(n for n in self.order if n not in used)
 
 
-def resolve_tiers(names: Sequence[str]) -> SagaTiers:
+def schema_group(schema: LabelSchema, name: str) -> str | None:
+    """The label group ``name`` means (a group name such as ``phase_right``, any case and
+    ``-``/space spelling, or a group title such as ``Spoken Entity``), else None."""
+    try:
+        return schema.group(name).name
+    except LabelError:
+        key = canonical_string(name)
+        return next((g.name for g in schema.groups if canonical_string(g.title) == key), None)
+
+
+def resolve_tiers(names: Sequence[str], schema: LabelSchema | None = None) -> SagaTiers:
     """Find the SaGA tiers among ``names`` (exact SaGA names, spacing variants, typos).
 
     For a group with several candidate tiers the first ending of :data:`HAND_TIERS` wins
-    (``HandShapeShape`` before ``HandShape``).
+    (``HandShapeShape`` before ``HandShape``). With a ``schema``, tiers named after a label
+    group or its title (:func:`schema_group`) are group tiers (``SagaTiers.groups``).
     """
+    names = [str(n) for n in names]
     keys = {tier_key(n): n for n in names}
     labels: dict[str, str] = {}
     for hand in HANDS:
@@ -100,7 +142,14 @@ def resolve_tiers(names: Sequence[str]) -> SagaTiers:
         )
         for h in HANDS
     }
-    return SagaTiers(labels, words, english, spoken, gesture)
+    roles = set(labels.values()) | {words, english} | set(spoken)
+    roles |= {n for hand in gesture.values() for n in hand}
+    groups = {}
+    if schema is not None:
+        for n in names:
+            if n not in roles and (group := schema_group(schema, n)) is not None:
+                groups[n] = group
+    return SagaTiers(labels, words, english, spoken, gesture, groups, tuple(names))
 
 
 def open_eaf(path: str | Path):
@@ -131,27 +180,40 @@ def tier_intervals(eaf, tier: str) -> list[tuple[float, float, str]]:
 
 
 def label_tier(
-    eaf, tier: str, group: str, schema: LabelSchema
+    eaf,
+    tier: str,
+    group: str,
+    schema: LabelSchema,
+    strict: bool = False,
+    source: str = "",
 ) -> tuple[list[LabelInterval], Counter[str]]:
-    """The label intervals of one SaGA label tier, read as ``import saga`` reads them.
+    """The label intervals of one label tier, read alike by ``import saga`` and ``--labels``.
 
     Args:
         eaf: the open ELAN file.
         tier: the tier name (as in the file).
         group: the schema group it annotates (``phase_right``, ...).
         schema: the label schema.
+        strict: an unknown value is an error (group tiers) instead of dropped (SaGA tiers).
+        source: the file, for error messages.
 
     Returns:
         ``(intervals, unknown)``: intervals sorted by start with the value's canonical class
         name (empty, "nothing" and zero-length intervals skipped), and the count of each
         stripped value the schema does not know (dropped).
+
+    Raises:
+        UserError: with ``strict``, a value the schema does not know (file, tier, interval).
     """
     out: list[LabelInterval] = []
     unknown: Counter[str] = Counter()
-    for start, end, value in tier_intervals(eaf, tier):
+    for k, (start, end, value) in enumerate(tier_intervals(eaf, tier), 1):
         try:
             cid = schema.encode(group, value)
-        except LabelError:
+        except (LabelError, ValueError) as exc:
+            if strict:
+                msg = str(exc).removeprefix(f"{group}: ")
+                raise UserError(f"{source}: tier {tier!r} interval {k}: {msg}") from None
             unknown[value.strip()] += 1
             continue
         if cid > 0 and end > start:

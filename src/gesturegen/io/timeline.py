@@ -43,20 +43,20 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 import yaml
 
-from gesturegen.errors import UserError
-from gesturegen.io.saga_tiers import label_tier, open_eaf, resolve_tiers
+from gesturegen.errors import UserError, one_line
+from gesturegen.io.saga_tiers import label_tier, open_eaf, resolve_tiers, schema_group
 from gesturegen.labels import (
     OCCURRENCE,
     UNANNOTATED,
     LabelError,
     LabelSchema,
-    canonical_string,
     load_schema,
 )
 from gesturegen.records import Timeline, TimelineSpan, WordEntry, WordTiming
@@ -74,14 +74,10 @@ _WORD_KEYS = ("word", "occurrence", "labels", "pad_before", "pad_after")
 
 
 def _resolve_group(schema: LabelSchema, name: str) -> str:
-    try:
-        return schema.group(name).name
-    except LabelError:
-        key = canonical_string(name)
-        for g in schema.groups:
-            if canonical_string(g.title) == key:
-                return g.name
-        raise
+    group = schema_group(schema, name)
+    if group is None:
+        schema.group(name)  # raises the LabelError that names the known groups
+    return str(group)
 
 
 def _label_error(exc: LabelError, group: str) -> str:
@@ -117,7 +113,7 @@ class _Parser:
                 raise self.fail(at, f"value must be a string or number, got {value!r}")
             try:
                 encoded = self.schema.encode(name, "" if value is None else value)
-            except (LabelError, ValueError) as exc:
+            except (LabelError, ValueError, OverflowError) as exc:
                 raise self.fail(at, _label_error(exc, name)) from None
             self.annotated.add(name)
             out.append((name, float(encoded)))
@@ -131,7 +127,14 @@ class _Parser:
         value = entry[key]
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(f"{where}.{key}", f"must be a number (seconds), got {value!r}")
-        return float(value)
+        try:
+            seconds = float(value)
+        except OverflowError:
+            seconds = float("inf")
+        if not math.isfinite(seconds):  # JSON NaN/Infinity and YAML .nan/.inf parse as floats
+            shown = value if isinstance(value, float) else f"{str(value)[:12]}..."
+            raise self.fail(f"{where}.{key}", f"must be a finite number (seconds), got {shown}")
+        return seconds
 
     @staticmethod
     def check_keys(entry: Mapping, known: Sequence[str]) -> str | None:
@@ -200,7 +203,8 @@ def _parse_text(path: Path, text: str) -> object:
         except yaml.YAMLError as exc:
             mark = getattr(exc, "problem_mark", None)
             at = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
-            raise UserError(f"{path}: not valid YAML{at}: {getattr(exc, 'problem', exc)}") from None
+            problem = one_line(getattr(exc, "problem", None) or exc)
+            raise UserError(f"{path}: not valid YAML{at}: {problem}") from None
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
@@ -228,79 +232,61 @@ def load_timeline(path: str | Path, schema: LabelSchema | None = None) -> Timeli
     if path.suffix.lower() == ".eaf":
         return _load_eaf(path, schema)
     try:
-        text = path.read_text("utf-8-sig")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(f"{path}: cannot read ({exc})") from None
-    return _Parser(str(path), schema).parse(_parse_text(path, text))
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise UserError(f"{path}: cannot read ({one_line(exc.strerror or exc)})") from None
+    try:
+        utf16 = raw.startswith((b"\xff\xfe", b"\xfe\xff"))
+        text = raw.decode("utf-16") if utf16 else raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise UserError(
+            f"{path}: not UTF-8 text (byte {exc.start}); save the timeline as UTF-8"
+        ) from None
+    try:
+        data = _parse_text(path, text)
+    except RecursionError:
+        raise UserError(f"{path}: nested too deeply to be a label timeline") from None
+    return _Parser(str(path), schema).parse(data)
 
 
 # ----------------------------------------------------------------------------- ELAN
 
 
 def _load_eaf(path: Path, schema: LabelSchema) -> Timeline:
-    """An ELAN file -> timeline: SaGA label tiers as ``import saga`` reads them, group tiers."""
+    """An ELAN file -> timeline: its label tiers as :func:`~gesturegen.io.saga_tiers.resolve_tiers`
+    finds them for ``import saga`` too (SaGA tiers and group tiers), read by ``label_tier``."""
     eaf = open_eaf(path)
-    names = list(eaf.get_tier_names())
-    saga = resolve_tiers(names)
-    saga_label_tiers = {tier: group for group, tier in saga.labels.items()}
+    tiers = resolve_tiers(list(eaf.get_tier_names()), schema)
     spans: list[TimelineSpan] = []
-    annotated: set[str] = set()
-    ignored = []
-    for tier in names:  # file order: a later tier of the same group wins where they overlap
-        if tier in saga_label_tiers:
-            group = saga_label_tiers[tier]
-            intervals, unknown = label_tier(eaf, tier, group, schema)
-            where = f"tier {tier!r}"
-            spans += [
-                TimelineSpan(group, schema.encode(group, iv.value), iv.start, iv.end, where)
-                for iv in intervals
-            ]
-            if unknown:
-                log.warning(
-                    "%s: tier %r: %d value(s) not in the schema dropped: %s",
-                    path,
-                    tier,
-                    sum(unknown.values()),
-                    ", ".join(sorted(unknown)[:8]),
-                )
-        elif tier in saga.semantic:
+    for tier, group, strict in tiers.label_tiers():  # file order: a later tier wins on overlap
+        intervals, unknown = label_tier(eaf, tier, group, schema, strict, str(path))
+        where = f"tier {tier!r}"
+        spans += [
+            TimelineSpan(group, schema.encode(group, iv.value), iv.start, iv.end, where)
+            for iv in intervals
+        ]
+        if unknown:
             log.warning(
-                "%s: SaGA semantic-feature tier %r not used: entity and position labels are "
-                "derived from it only by `gesturegen import saga` (words + lexicons)",
+                "%s: tier %r: %d value(s) not in the schema dropped: %s",
                 path,
                 tier,
+                sum(unknown.values()),
+                ", ".join(sorted(unknown)[:8]),
             )
-            continue
-        else:
-            try:
-                group = _resolve_group(schema, tier)
-            except LabelError:
-                ignored.append(tier)
-                continue
-            spans += _group_tier(eaf, path, tier, group, schema)
-        annotated.add(group)
-    if ignored:
-        log.info("%s: ignored ELAN tiers without a label group: %s", path, ", ".join(ignored))
+    for tier in tiers.semantic:
+        log.warning(
+            "%s: SaGA semantic-feature tier %r not used: entity and position labels are "
+            "derived from it only by `gesturegen import saga` (words + lexicons)",
+            path,
+            tier,
+        )
+    if tiers.unused:
+        log.info("%s: ignored ELAN tiers without a label group: %s", path, ", ".join(tiers.unused))
     return Timeline(
-        source=str(path), intervals=tuple(spans), groups=_in_schema_order(schema, annotated)
+        source=str(path),
+        intervals=tuple(spans),
+        groups=_in_schema_order(schema, set(tiers.annotated)),
     )
-
-
-def _group_tier(eaf, path: Path, tier: str, group: str, schema: LabelSchema) -> list[TimelineSpan]:
-    """A tier named after a group: every value must be known to the schema."""
-    out = []
-    for k, ann in enumerate(eaf.get_annotation_data_for_tier(tier)):
-        if ann[0] is None or ann[1] is None:
-            continue  # not time-aligned
-        start, end, value = ann[0] / 1000.0, ann[1] / 1000.0, str(ann[2] or "")
-        where = f"tier {tier!r} annotation {k + 1}"
-        try:
-            encoded = schema.encode(group, value)
-        except (LabelError, ValueError) as exc:
-            raise UserError(f"{path}: {where}: {_label_error(exc, group)}") from None
-        if end > start:
-            out.append(TimelineSpan(group, float(encoded), start, end, where))
-    return out
 
 
 # ----------------------------------------------------------------------------- explain

@@ -1,5 +1,11 @@
-# German entity lexicon for SaGA-style route descriptions (AQ-GT-A paper, section 3: "we first
-# manually classified all nouns relevant to entities ... into 18 distinct groups").
+# German entity lexicon for SaGA-style route descriptions. RECONSTRUCTED: the AQ-GT-A paper
+# (section 3: "we first manually classified all nouns relevant to entities ... into 18 distinct
+# groups") never published its word lists. Sources of this reconstruction: the 18 group names
+# and their order are the entity classes of the reference implementation's label vocabulary
+# (docs/decisions.md, "Lexicons"); the few example words it shows (Kirche: kirche, kapelle,
+# moschee; Treppe: treppe, wendeltreppe, leiter) all match here; every other word was chosen by us
+# from the SaGA route domain (a town tour: buildings, streets, fountain, sculptures) and common
+# German inflections and compounds. Treat the word lists as a best effort, not the paper's.
 # Keys are class names of the label schema's `entity` vocabulary (gesturegen labels); values are
 # words. Entries are compared after gesturegen.data.features.text.normalize_word (lowercase, accents
 # stripped: "Tür" and "tur" are the same entry). A leading "*" matches word endings (German

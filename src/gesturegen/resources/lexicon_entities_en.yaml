@@ -1,5 +1,6 @@
 # English entity lexicon (translation of lexicon_entities_de.yaml) for translated SaGA-style
-# transcripts. Format and matching rules as in the German file.
+# transcripts. RECONSTRUCTED, like the German file (the paper published no word lists): our own
+# translation of the German groups. Format and matching rules as in the German file.
 language: en
 vocabulary: entity
 groups:

@@ -1,6 +1,11 @@
-# German relative-position lexicon (AQ-GT-A paper, section 3: "all adjectives and adverbs
-# relevant to position ... into 13 distinct groups"). Keys are class names of the label
-# schema's `position` vocabulary. Format and matching rules as in lexicon_entities_de.yaml.
+# German relative-position lexicon. RECONSTRUCTED: the AQ-GT-A paper (section 3: "all adjectives
+# and adverbs relevant to position ... into 13 distinct groups") never published its word lists.
+# Sources: the 13 group names (and "weg" without a class) are the position classes of the
+# reference implementation's label vocabulary; the words under each group are our choice.
+# Debatable choices, kept on purpose and open to correction: "dort" under `hier` (both deictic
+# "there/here"), "über" under `drauf`, "gegenüber" under `davor`, "entlang" under `hin`.
+# Keys are class names of the label schema's `position` vocabulary. Format and matching rules as
+# in lexicon_entities_de.yaml.
 # "weg" (away) is recognised but has no class (the reference maps it to 0): it is listed under
 # `_none` and votes for "no label". Common prepositions (auf, in, an, vor) are left out on
 # purpose: they occur in almost every sentence and would drown the real position words.

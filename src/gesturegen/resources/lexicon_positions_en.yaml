@@ -1,5 +1,7 @@
-# English relative-position lexicon (translation of lexicon_positions_de.yaml). Format and
-# matching rules as in lexicon_entities_de.yaml; "away" has no class (German "weg").
+# English relative-position lexicon (translation of lexicon_positions_de.yaml). RECONSTRUCTED,
+# like the German file (the paper published no word lists): our own translation of the German
+# groups. Format and matching rules as in lexicon_entities_de.yaml; "away" has no class (German
+# "weg").
 language: en
 vocabulary: position
 groups:

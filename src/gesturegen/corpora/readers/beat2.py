@@ -31,9 +31,11 @@ from gesturegen.corpora.readers.common import (
 from gesturegen.corpora.readers.joint_maps import SMPLX, SMPLX_JOINT_NAMES, map_to_upper_body
 from gesturegen.corpora.readers.smplx_template import smplx_forward_kinematics
 from gesturegen.errors import UserError
+from gesturegen.io.npz import numbers, read_npz, scalar
 from gesturegen.skeleton import resample
 
 DEFAULT_MOCAP_FPS = 30.0
+MAX_MOCAP_FPS = 10000.0  # a higher mocap_frame_rate is a corrupt number
 _BEAT_NAME = re.compile(r"^\d+_([A-Za-z]+)_")
 
 
@@ -52,15 +54,12 @@ def load_smplx_motion(
         UserError: unreadable file, missing ``poses`` or a bad shape.
     """
     path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            if "poses" not in z:
-                raise UserError(f"{path}: no 'poses' array (keys: {', '.join(z.files)})")
-            poses = np.asarray(z["poses"], np.float64)
-            trans = np.asarray(z["trans"], np.float64) if "trans" in z else None
-            fps = float(z["mocap_frame_rate"]) if "mocap_frame_rate" in z else DEFAULT_MOCAP_FPS
-    except (OSError, ValueError) as exc:
-        raise UserError(f"{path}: unreadable npz ({exc})") from None
+    arrays = read_npz(path, ("poses",), ("trans", "mocap_frame_rate"))
+    poses = numbers(path, "poses", arrays["poses"])
+    trans = numbers(path, "trans", arrays["trans"]) if "trans" in arrays else None
+    fps = DEFAULT_MOCAP_FPS
+    if "mocap_frame_rate" in arrays:
+        fps = scalar(path, "mocap_frame_rate", arrays["mocap_frame_rate"], 0.0, MAX_MOCAP_FPS)
     n_joints = len(SMPLX_JOINT_NAMES)
     if poses.ndim != 2 or poses.shape[1] % 3 or poses.shape[1] // 3 > n_joints:
         raise UserError(f"{path}: poses must be (T, 3 * J) with J <= {n_joints}, got {poses.shape}")
@@ -68,13 +67,17 @@ def load_smplx_motion(
         raise UserError(f"{path}: fewer than 2 frames")
     if trans is not None and trans.shape != (poses.shape[0], 3):
         raise UserError(f"{path}: trans must be ({poses.shape[0]}, 3), got {trans.shape}")
-    if not (np.isfinite(poses).all() and fps > 0):
-        raise UserError(f"{path}: poses contain NaN/inf or the frame rate is not positive")
-    positions = smplx_forward_kinematics(poses, trans)
+    with np.errstate(over="ignore", invalid="ignore"):
+        positions = smplx_forward_kinematics(poses, trans)
+    if not np.isfinite(positions).all():
+        raise UserError(f"{path}: poses or trans too large (joint positions overflow)")
     if fps_out:
         positions = resample(positions, fps, fps_out)
         fps = float(fps_out)
-    ours, conf = map_to_upper_body(positions, SMPLX_JOINT_NAMES, SMPLX, facing=facing)
+    with np.errstate(over="ignore", invalid="ignore"):
+        ours, conf = map_to_upper_body(positions, SMPLX_JOINT_NAMES, SMPLX, facing=facing)
+    if not np.isfinite(ours).all():
+        raise UserError(f"{path}: poses or trans too large (joint positions overflow)")
     return ours, conf, fps
 
 

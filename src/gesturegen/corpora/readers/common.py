@@ -28,7 +28,7 @@ import numpy as np
 import soundfile as sf
 from tqdm import tqdm
 
-from gesturegen.data.features.audio import resample_audio
+from gesturegen.data.features.audio import checked_resample, read_audio_file
 from gesturegen.errors import UserError
 from gesturegen.io.corpus_folder import SPLITS, read_splits, validate_clip, write_clip, write_splits
 from gesturegen.records import Clip, WordTiming
@@ -134,17 +134,13 @@ def load_audio_file(path: str | Path, sample_rate: int = SAMPLE_RATE) -> np.ndar
         raise UserError(f"{path}: audio file not found")
     if path.suffix.lower() in VIDEO_EXTS:
         audio, sr = _ffmpeg_audio(path, sample_rate), sample_rate
+        if audio.size == 0:
+            raise UserError(f"{path}: empty audio (no samples)")
+        if not np.isfinite(audio).all():
+            raise UserError(f"{path}: audio contains NaN or inf samples")
     else:
-        try:
-            data, sr = sf.read(path, dtype="float32", always_2d=True)
-        except Exception as exc:  # soundfile raises its own LibsndfileError
-            raise UserError(f"{path}: unreadable audio ({exc})") from None
-        audio = data.mean(axis=1)
-    if audio.size == 0:
-        raise UserError(f"{path}: empty audio (no samples)")
-    if not np.isfinite(audio).all():
-        raise UserError(f"{path}: audio contains NaN or inf samples")
-    return resample_audio(audio, int(sr), sample_rate)
+        audio, sr = read_audio_file(path)
+    return checked_resample(path, audio, sr, sample_rate)
 
 
 def fit_audio(

@@ -1,8 +1,11 @@
-"""Entity and relative-position lexicons (German, English) and the majority-vote lookup.
+"""Entity and relative-position lexicons (German, English), semantic-feature kinds, the vote.
 
 The AQ-GT-A paper derives its "Spoken Entity", "Spoken Relative Position" and "Gesture
 Relative Position" labels from hand-made word groups: 18 noun groups for entities and 13
-adverb/adjective groups for relative positions. They ship as data
+adverb/adjective groups for relative positions. The paper never published those word lists, so
+the lexicons shipped here are **reconstructed** (each file's header names its sources: the
+class names of the reference implementation's vocabularies, its few example words, and our own
+word choices; ``docs/decisions.md``, "Lexicons"). They ship as data
 (``resources/lexicon_{entities,positions}_{de,en}.yaml``); this module loads them and looks
 words up:
 
@@ -13,6 +16,10 @@ words up:
 
 :func:`vote` counts the classes found among the words of a window: the most frequent class
 wins; a tie (or a win of ``_none``) gives no label.
+
+:func:`semantic_kinds` says which lexicon a SaGA semantic-feature value calls for
+(``resources/saga_semantic_features.yaml``): ``Entity`` -> ``entities``, ``RelPos`` ->
+``positions``, any other feature (``Shape``, ``Size``, ...) -> none.
 """
 
 from __future__ import annotations
@@ -25,11 +32,14 @@ from importlib import resources
 
 import yaml
 
+from gesturegen.io.saga_tiers import tier_key
 from gesturegen.labels import load_schema
 from gesturegen.records import normalize_word
 
 NONE_GROUP = "_none"
-KINDS = ("entities", "positions")
+ENTITIES = "entities"
+POSITIONS = "positions"
+KINDS = (ENTITIES, POSITIONS)
 LANGUAGES = ("de", "en")
 _VOCAB = {"entities": "entity", "positions": "position"}
 
@@ -142,3 +152,48 @@ def vote(found: Sequence[str]) -> str | None:
         return None
     best = counts[0][0]
     return None if best == NONE_GROUP else best
+
+
+@cache
+def _semantic_table() -> tuple[dict[str, str], str]:
+    text = resources.files("gesturegen").joinpath("resources/saga_semantic_features.yaml")
+    raw = yaml.safe_load(text.read_text("utf-8"))
+    table: dict[str, str] = {}
+    for kind, values in raw["kinds"].items():
+        if kind not in KINDS:
+            raise ValueError(f"saga_semantic_features.yaml: unknown lexicon kind {kind!r}")
+        for value in values:
+            key = _feature_key(value)
+            if table.get(key, kind) != kind:
+                raise ValueError(f"saga_semantic_features.yaml: {value!r} in two kinds")
+            table[key] = kind
+    return table, str(raw.get("separators", ","))
+
+
+def _feature_key(value: str) -> str:
+    """Casefolded, accents stripped, letters and digits only (``Rel. Pos`` -> ``relpos``)."""
+    return tier_key(normalize_word(str(value)))
+
+
+def semantic_kinds(value: str) -> frozenset[str]:
+    """The lexicon kinds a SaGA semantic-feature value calls for (review H3).
+
+    ``"Entity"`` -> ``{"entities"}``, ``"RelPos"`` / ``"Relative Position"`` ->
+    ``{"positions"}``, ``"Shape, RelPos"`` -> ``{"positions"}``, ``"Shape"`` or ``""`` -> the
+    empty set. Spelling variants and separators are in ``resources/saga_semantic_features.yaml``.
+    """
+    table, separators = _semantic_table()
+    whole = _feature_key(value)
+    if whole in table:
+        return frozenset({table[whole]})
+    kinds = set()
+    parts = [str(value)]
+    for sep in separators:
+        parts = [q for p in parts for q in p.split(sep)]
+    for part in parts:
+        key = _feature_key(part)
+        if key in table:
+            kinds.add(table[key])
+            continue
+        kinds.update(table[k] for k in map(_feature_key, part.split()) if k in table)
+    return frozenset(kinds)

@@ -17,9 +17,10 @@ Times in the sentence file are seconds or milliseconds (``sentence_units``; ``au
 milliseconds when the largest end time cannot be seconds of this recording, i.e. exceeds
 1.2 x its duration + 5). Each sentence's time is spread over its words by letter count.
 
-Tiers (resolved by :mod:`gesturegen.io.saga_tiers`, the resolver ``generate --labels
-file.eaf`` shares: names compared case-insensitively without spaces/dots, so
-``R.G.Right.Phase`` and ``R.G.Right Phase`` are the same; known typos accepted):
+Tiers (resolved by :func:`gesturegen.io.saga_tiers.resolve_tiers`, the one resolver
+``generate --labels file.eaf`` uses too: names compared case-insensitively without
+spaces/dots, so ``R.G.Right.Phase`` and ``R.G.Right Phase`` are the same; known typos
+accepted):
 
 * ``R.G.{Left,Right}.Phase``, ``.Phrase``, ``.HandShapeShape``, ``.WristDistance``,
   ``.Extent``, ``.Practice`` -> phase, phrase, hand shape, wrist distance, extent, practice;
@@ -28,16 +29,33 @@ file.eaf`` shares: names compared case-insensitively without spaces/dots, so
 * ``R.S.Semantic Feature`` (also "Sematic"): spoken semantic features;
 * ``R.G.Left Semantic`` / ``R.G.Right Semantic`` (also "Sematic", dotted forms);
 * an English word or sentence tier parallel to R.S.Form: a name containing "english" /
-  "englisch" or ending in ``.en`` / ``_en`` (e.g. ``R.S.Form.en``).
+  "englisch" or ending in ``.en`` / ``_en`` (e.g. ``R.S.Form.en``);
+* a tier named after a label group (``phase_right``, ``Spoken Entity``): that group's values
+  (an unknown value is an error there).
 
-Derived labels (the paper, section 3): for every semantic interval, the words of R.S.Form
-within one second before and after it (``window_s``) are looked up in the lexicons
-(:mod:`~gesturegen.corpora.readers.lexicons`): spoken semantic intervals give ``spoken_entity``
-(entity lexicon) and ``spoken_position`` (position lexicon); left/right gesture semantic
-intervals give ``gesture_position_left/right``. The majority class labels the interval; a tie
-gives no label. Intervals that get no label are dropped; the share classified is logged (the
-paper reached 96%). Every other label value goes through the schema (``load_schema().encode``);
+Derived labels (the paper, section 3, "given the presence of an entity, relative position, or
+gesture relative position label"): a semantic interval's *value* names its feature kind
+(:func:`~gesturegen.corpora.readers.lexicons.semantic_kinds`). For an interval of a lexicon
+kind, the words of R.S.Form within one second before and after it (``window_s``) are looked up
+in that lexicon only (:mod:`~gesturegen.corpora.readers.lexicons`):
+
+* spoken ``Entity`` -> ``spoken_entity`` (entity lexicon);
+* spoken ``RelPos`` -> ``spoken_position`` (position lexicon);
+* gesture ``RelPos`` (left / right) -> ``gesture_position_left`` / ``_right``;
+* any other feature (``Shape``, ``Size``, ``Direction``, ..., and ``Entity`` on a gesture tier)
+  gives no label; such intervals are counted per value.
+
+The majority class labels the interval; a tie gives no label. Intervals that get no label are
+dropped. The share classified is counted per kind and reported in the import summary and in
+each clip's ``meta.json`` (``semantic_kinds``); the paper reached 96% over its entity and
+position intervals. Every other label value goes through the schema (``load_schema().encode``);
 unknown values are counted, reported and dropped.
+
+Annotated groups (review L4): a clip annotates only the groups it has a tier for (the hand
+label tiers found; ``spoken_entity``/``spoken_position`` when there is a spoken semantic tier
+and a transcript; ``gesture_position_<hand>`` when there is that hand's semantic tier). Every
+other group is ``-1`` (not given) in training, not ``0`` (nothing); ``meta.json`` lists the
+annotated groups (``annotated_groups``).
 
 Transcript: the German words are kept. An English translation comes from a parallel tier, the
 sentence file, or the ``translator`` hook (a callable German sentence -> English sentence; none
@@ -71,9 +89,16 @@ from gesturegen.corpora.readers.common import (
     load_audio_file,
     sanitize_id,
 )
-from gesturegen.corpora.readers.lexicons import load_lexicon, vote
-from gesturegen.errors import UserError
-from gesturegen.io.corpus_folder import validate_clip, write_clip
+from gesturegen.corpora.readers.lexicons import (
+    ENTITIES,
+    POSITIONS,
+    load_lexicon,
+    semantic_kinds,
+    vote,
+)
+from gesturegen.errors import UserError, one_line
+from gesturegen.io.corpus_folder import motion_arrays, validate_clip, write_clip
+from gesturegen.io.npz import numbers, read_npz
 from gesturegen.io.saga_tiers import (
     SagaTiers,
     label_tier,
@@ -92,24 +117,90 @@ Translator = Callable[[str], str]
 PAPER_CLASSIFIED_SHARE = 0.96
 
 
-@dataclass
-class SagaStats:
-    """Lexicon coverage and dropped values of one or more recordings."""
+SEMANTIC_KINDS = ("spoken_entity", "spoken_position", "gesture_position")
+"""The counted kinds of semantic interval: (tier, lexicon) pairs that give a label group."""
 
-    semantic: int = 0
+KIND_TITLES = {
+    "spoken_entity": "spoken entity",
+    "spoken_position": "spoken relative position",
+    "gesture_position": "gesture relative position",
+}
+
+
+@dataclass
+class KindCount:
+    """Semantic intervals of one kind: how many, how many the lexicon classified, ties."""
+
+    intervals: int = 0
     classified: int = 0
     ties: int = 0
-    unknown: Counter = field(default_factory=Counter)  # (group, value) -> count
 
     @property
     def share(self) -> float:
+        return self.classified / self.intervals if self.intervals else float("nan")
+
+
+@dataclass
+class SagaStats:
+    """Lexicon coverage per semantic kind, other semantic features, dropped label values."""
+
+    kinds: dict[str, KindCount] = field(
+        default_factory=lambda: {k: KindCount() for k in SEMANTIC_KINDS}
+    )
+    other: Counter = field(default_factory=Counter)  # value of a feature of no lexicon kind
+    unknown: Counter = field(default_factory=Counter)  # (group, value) -> count
+
+    @property
+    def semantic(self) -> int:
+        """Entity and relative-position intervals (one per kind an interval names)."""
+        return sum(k.intervals for k in self.kinds.values())
+
+    @property
+    def classified(self) -> int:
+        return sum(k.classified for k in self.kinds.values())
+
+    @property
+    def ties(self) -> int:
+        return sum(k.ties for k in self.kinds.values())
+
+    @property
+    def share(self) -> float:
+        """Classified share over the entity and relative-position intervals (the paper: 96%)."""
         return self.classified / self.semantic if self.semantic else float("nan")
 
     def add(self, other: SagaStats) -> None:
-        self.semantic += other.semantic
-        self.classified += other.classified
-        self.ties += other.ties
+        for name, count in other.kinds.items():
+            mine = self.kinds.setdefault(name, KindCount())
+            mine.intervals += count.intervals
+            mine.classified += count.classified
+            mine.ties += count.ties
+        self.other.update(other.other)
         self.unknown.update(other.unknown)
+
+    def to_json(self) -> dict:
+        """Per kind ``{intervals, classified, ties}`` (for ``meta.json``)."""
+        return {
+            name: {"intervals": c.intervals, "classified": c.classified, "ties": c.ties}
+            for name, c in self.kinds.items()
+        }
+
+    def summary(self) -> str:
+        """One line: the classified share per kind, the overall share, the other features."""
+        parts = [
+            f"{KIND_TITLES.get(name, name)} {c.classified} of {c.intervals} ({100 * c.share:.1f}%)"
+            for name, c in self.kinds.items()
+            if c.intervals
+        ]
+        text = (
+            f"semantic features classified by the lexicons: {self.classified} of "
+            f"{self.semantic} ({100 * self.share:.1f}%; the paper: "
+            f"{100 * PAPER_CLASSIFIED_SHARE:.0f}%): " + ", ".join(parts)
+        )
+        text += f"; {self.ties} tie(s); the rest dropped"
+        if self.other:
+            values = ", ".join(f"{v!r} x{n}" for v, n in self.other.most_common(6))
+            text += f"; {sum(self.other.values())} interval(s) of other features give no label ({values})"
+        return text
 
 
 def _spread_interval(text: str, start: float, end: float) -> list[WordTiming]:
@@ -144,7 +235,11 @@ def read_sentence_file(
     """
     path = Path(path)
     rows = []
-    for n, line in enumerate(path.read_text("utf-8-sig").splitlines(), 1):
+    try:
+        text = path.read_bytes().decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise UserError(f"{path}: not UTF-8 text (byte {exc.start})") from None
+    for n, line in enumerate(text.splitlines(), 1):
         if not line.strip() or line.lstrip().startswith("#"):
             continue
         parts = line.split(";")
@@ -158,6 +253,8 @@ def read_sentence_file(
             start, end = float(parts[0]), float(parts[1])
         except ValueError:
             raise UserError(f"{path}:{n}: start/end are not numbers") from None
+        if not (np.isfinite(start) and np.isfinite(end) and start >= 0):
+            raise UserError(f"{path}:{n}: start/end must be finite times >= 0")
         if end < start:
             raise UserError(f"{path}:{n}: sentence ends before it starts")
         rows.append((start, end, ";".join(parts[2:]).strip()))
@@ -199,6 +296,11 @@ def derive_semantic_labels(
 ) -> tuple[list[LabelInterval], SagaStats]:
     """Entity / relative-position labels from semantic intervals and the words around them.
 
+    Each interval's value names its feature kind (:func:`semantic_kinds`): a spoken entity
+    interval is looked up in the entity lexicon only (``spoken_entity``), a spoken relative
+    position in the position lexicon only (``spoken_position``), a gesture relative position
+    in the position lexicon (``gesture_position_<hand>``); other features give no label.
+
     Args:
         words: the transcript the lexicons are applied to (sorted by start).
         spoken: ``(start, end, value)`` spoken semantic-feature intervals.
@@ -207,9 +309,10 @@ def derive_semantic_labels(
         window_s: words overlapping ``[start - window_s, end + window_s]`` are looked up.
 
     Returns:
-        The label intervals (spanning each classified semantic interval) and the counts.
+        The label intervals (spanning each classified semantic interval) and the counts per
+        kind.
     """
-    ent, pos = load_lexicon("entities", language), load_lexicon("positions", language)
+    lexicons = {kind: load_lexicon(kind, language) for kind in (ENTITIES, POSITIONS)}
     stats = SagaStats()
 
     def window(start: float, end: float) -> list[str]:
@@ -222,39 +325,67 @@ def derive_semantic_labels(
         tie = len(counts) == 2 and counts[0][1] == counts[1][1]
         return label, tie
 
+    # (intervals, {lexicon kind: (counted kind, label group)}) per tier side
+    sides = [(spoken, {ENTITIES: ("spoken_entity",) * 2, POSITIONS: ("spoken_position",) * 2})]
+    sides += [
+        (items, {POSITIONS: ("gesture_position", f"gesture_position_{hand}")})
+        for hand, items in gesture.items()
+    ]
     out: list[LabelInterval] = []
-    jobs = [(s, e, v, ("spoken_entity", ent), ("spoken_position", pos)) for s, e, v in spoken]
-    for hand, items in gesture.items():
-        jobs += [(s, e, v, (f"gesture_position_{hand}", pos)) for s, e, v in items]
-    for start, end, value, *targets in jobs:
-        if not value.strip():
-            continue
-        stats.semantic += 1
-        ctx = window(start, end)
-        got, tied = False, False
-        for group, lex in targets:
-            label, tie = classify(lex.match(ctx))
-            tied |= tie
-            if label is not None:
-                out.append(LabelInterval(group, start, end, label))
-                got = True
-        stats.classified += got
-        stats.ties += tied and not got
+    for items, targets in sides:
+        for start, end, value in items:
+            if not value.strip():
+                continue
+            named = semantic_kinds(value)
+            kinds = [k for k in (ENTITIES, POSITIONS) if k in named and k in targets]
+            if not kinds:
+                stats.other[value.strip()] += 1
+                continue
+            ctx = window(start, end)
+            for lexicon_kind in kinds:
+                counted, group = targets[lexicon_kind]
+                count = stats.kinds[counted]
+                count.intervals += 1
+                label, tie = classify(lexicons[lexicon_kind].match(ctx))
+                if label is not None:
+                    out.append(LabelInterval(group, start, end, label))
+                    count.classified += 1
+                elif tie:
+                    count.ties += 1
     return out, stats
 
 
-def encode_tier_labels(eaf, tiers: SagaTiers, stats: SagaStats) -> list[LabelInterval]:
-    """Label intervals of the hand tiers (:func:`gesturegen.io.saga_tiers.label_tier`).
+def encode_tier_labels(
+    eaf, tiers: SagaTiers, stats: SagaStats, source: str = ""
+) -> list[LabelInterval]:
+    """Label intervals of the label tiers (:func:`gesturegen.io.saga_tiers.label_tier`).
 
-    Unknown values are counted in ``stats.unknown`` and dropped; empty values are skipped.
+    SaGA hand tiers: unknown values are counted in ``stats.unknown`` and dropped. Group tiers
+    (named after a label group): an unknown value is an error. Empty values are skipped.
     """
     schema = load_schema()
     out = []
-    for group, tier in tiers.labels.items():
-        intervals, unknown = label_tier(eaf, tier, group, schema)
+    for tier, group, strict in tiers.label_tiers():
+        intervals, unknown = label_tier(eaf, tier, group, schema, strict, source)
         out += intervals
         stats.unknown.update({(group, value): n for value, n in unknown.items()})
     return out
+
+
+def annotated_groups(tiers: SagaTiers, has_transcript: bool) -> tuple[str, ...]:
+    """The label groups a recording with these tiers annotates, in schema order (review L4).
+
+    A hand label group needs its tier; the spoken entity and position groups need a spoken
+    semantic tier and a transcript to look words up in; a gesture position group needs that
+    hand's semantic tier and a transcript. ``entity_occurrence`` is derived from them. Every
+    other group is not given (``-1``).
+    """
+    groups = set(tiers.annotated)
+    if has_transcript and tiers.spoken_semantic:
+        groups |= {"spoken_entity", "spoken_position"}
+    if has_transcript:
+        groups |= {f"gesture_position_{h}" for h, names in tiers.gesture_semantic.items() if names}
+    return tuple(n for n in load_schema().names if n in groups)
 
 
 def _load_motion(rec: Path, stem: str, tracking_fps: float | None):
@@ -262,14 +393,11 @@ def _load_motion(rec: Path, stem: str, tracking_fps: float | None):
     npy = rec.parent / f"{stem}.npy"
     conf = None
     if npz.is_file():
-        try:
-            with np.load(npz, allow_pickle=False) as z:
-                positions = np.asarray(z["positions"], np.float32)
-                fps = float(z["fps"])
-                conf = np.asarray(z["confidence"], np.float32) if "confidence" in z else None
-                names = tuple(str(n) for n in z["joint_names"]) if "joint_names" in z else None
-        except (KeyError, OSError, ValueError) as exc:
-            raise UserError(f"{npz}: unreadable motion ({exc})") from None
+        arrays = read_npz(npz, ("positions", "fps"), ("confidence", "joint_names"))
+        positions, fps, conf = motion_arrays(npz, arrays)
+        names = None
+        if "joint_names" in arrays:
+            names = tuple(str(n) for n in np.asarray(arrays["joint_names"]).reshape(-1))
         if names is not None and names != UPPER_BODY.names:
             raise UserError(f"{npz}: joint_names differ from the 53-joint layout")
         where = npz
@@ -277,9 +405,13 @@ def _load_motion(rec: Path, stem: str, tracking_fps: float | None):
         if not tracking_fps:
             raise UserError(f"{npy}: a tracking .npy needs its frame rate (--tracking-fps)")
         try:
-            positions = np.asarray(np.load(npy, allow_pickle=False), np.float32)
-        except (OSError, ValueError) as exc:
-            raise UserError(f"{npy}: unreadable tracking array ({exc})") from None
+            tracked = np.load(npy, allow_pickle=False)
+        except Exception as exc:  # EOFError, ValueError (pickle), OSError, ...
+            raise UserError(f"{npy}: unreadable tracking array ({one_line(exc, 120)})") from None
+        if not isinstance(tracked, np.ndarray):
+            tracked.close()
+            raise UserError(f"{npy}: an .npz archive, not a tracking array")
+        positions = numbers(npy, "tracking array", tracked).astype(np.float32)
         fps, where = float(tracking_fps), npy
     else:
         raise UserError(
@@ -340,7 +472,7 @@ def read_saga_recording(
     eaf_path = Path(eaf_path)
     stem = eaf_path.name[: -len(".eaf")] if eaf_path.name.endswith(".eaf") else eaf_path.stem
     eaf = open_eaf(eaf_path)
-    tiers = resolve_tiers(list(eaf.get_tier_names()))
+    tiers = resolve_tiers(list(eaf.get_tier_names()), load_schema())
     if not tiers.found:
         raise UserError(
             f"{eaf_path}: no SaGA tiers found (tiers: {', '.join(eaf.get_tier_names())})"
@@ -391,7 +523,7 @@ def read_saga_recording(
 
     # labels
     stats = SagaStats()
-    labels = encode_tier_labels(eaf, tiers, stats)
+    labels = encode_tier_labels(eaf, tiers, stats, str(eaf_path))
     lex_lang = "de" if "de" in transcripts else "en"
     spoken = [iv for t in tiers.spoken_semantic for iv in tier_intervals(eaf, t)]
     gesture = {
@@ -402,10 +534,11 @@ def read_saga_recording(
         transcripts.get(lex_lang, []), spoken, gesture, lex_lang, window_s
     )
     stats.add(sem)
-    labels = [
-        LabelInterval(iv.group, iv.start, min(iv.end, limit), iv.value)
+    annotated = annotated_groups(tiers, has_transcript=bool(transcripts))
+    labels = [  # cut to the clip, as its words are
+        LabelInterval(iv.group, max(iv.start, 0.0), min(iv.end, limit), iv.value)
         for iv in labels + derived
-        if iv.start < limit
+        if iv.start < limit and iv.end > 0
     ]
     labels.sort(key=lambda iv: (iv.group, iv.start))
 
@@ -416,6 +549,8 @@ def read_saga_recording(
         "english_source": english_source,
         "semantic_intervals": stats.semantic,
         "semantic_classified": stats.classified,
+        "semantic_kinds": stats.to_json(),
+        "semantic_other": dict(stats.other.most_common()),
     }
     clip = Clip(
         clip_id=sanitize_id(stem),
@@ -430,6 +565,7 @@ def read_saga_recording(
         language=language,
         confidence=conf,
         extra_meta=meta,
+        annotated_groups=annotated,
     )
     others = {k: v for k, v in transcripts.items() if k != language}
     return clip, others, stats
@@ -462,8 +598,10 @@ def import_saga(
     are those of :func:`read_saga_recording`, plus ``split_seed`` for the split by recording.
 
     Returns:
-        The report; ``stats`` holds ``semantic_intervals``, ``semantic_classified``,
-        ``semantic_ties`` and ``unknown_values``.
+        The report; ``stats`` holds ``semantic_intervals`` and ``semantic_classified`` (entity
+        and relative-position intervals), ``semantic_ties``, ``semantic_other`` (intervals of
+        other features), per kind ``<kind>_intervals`` / ``<kind>_classified`` (kinds:
+        :data:`SEMANTIC_KINDS`) and ``unknown_values``.
     """
     src, out = Path(src), Path(out)
     if not src.exists():
@@ -498,13 +636,8 @@ def import_saga(
         total.add(stats)
         report.written.append(clip.clip_id)
         recordings[clip.clip_id] = clip.clip_id
-    if total.semantic:
-        report.note(
-            f"semantic features classified by the lexicons: {total.classified} of "
-            f"{total.semantic} ({100 * total.share:.1f}%; the paper: "
-            f"{100 * PAPER_CLASSIFIED_SHARE:.0f}%); {total.ties} tie(s); the rest "
-            f"dropped"
-        )
+    if total.semantic or total.other:
+        report.note(total.summary())
     if total.unknown:
         items = ", ".join(f"{g}={v!r} x{n}" for (g, v), n in total.unknown.most_common())
         report.note(f"unknown label values dropped: {items}")
@@ -513,9 +646,13 @@ def import_saga(
             "semantic_intervals": float(total.semantic),
             "semantic_classified": float(total.classified),
             "semantic_ties": float(total.ties),
+            "semantic_other": float(sum(total.other.values())),
             "unknown_values": float(sum(total.unknown.values())),
         }
     )
+    for name, count in total.kinds.items():
+        report.stats[f"{name}_intervals"] = float(count.intervals)
+        report.stats[f"{name}_classified"] = float(count.classified)
     if recordings:
         assign_splits(out, recordings, split_seed, report=report)
     return report
