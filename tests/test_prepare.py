@@ -18,6 +18,7 @@ from gesturegen.cli import main
 from gesturegen.config import DataConfig, load_config
 from gesturegen.data import dataset as ds
 from gesturegen.data import prepare as prep
+from gesturegen.data.features.loudness import LoudnessSettings, normalize_loudness
 from gesturegen.data.features.text import Vocabulary, words_to_frames
 from gesturegen.data.normalization import Normalizer, NormalizerAccumulator, clip_directions
 from gesturegen.data.windows import gather_windows, n_windows, window_starts
@@ -164,7 +165,8 @@ def test_window_audio_matches_the_clip(prepared):
     start = int(load(prepared, "train", "start_frame")[w])
     s0 = int(round(start / 15 * clip.sample_rate))
     audio = load(prepared, "train", "audio")[w].astype(np.float32)
-    np.testing.assert_allclose(audio[:1000], clip.audio[s0 : s0 + 1000], atol=2e-3)
+    level = normalize_loudness(clip.audio, clip.sample_rate, LoudnessSettings.from_config(CFG.data))
+    np.testing.assert_allclose(audio[:1000], level[s0 : s0 + 1000], atol=2e-3)
 
 
 # -- train-only statistics, determinism ----------------------------------------------------------

@@ -6,6 +6,7 @@ Layout::
       config.yaml            resolved ExperimentConfig
       meta.json              package version, per-stage step/epoch/best metrics, dims
       normalizer.npz         copied from the prepared dataset
+      audio_stats.npz        copied from the prepared dataset (absent for older datasets)
       vocab.json             copied from the prepared dataset
       labels.json            label schema used for training
       manifest.json          the dataset manifest (for provenance)
@@ -29,13 +30,14 @@ from safetensors.torch import load_file, save_file
 from gesturegen import __version__
 from gesturegen.config import ExperimentConfig, config_to_dict, load_config, save_config
 from gesturegen.data.features.text import Vocabulary
-from gesturegen.data.normalization import Normalizer
+from gesturegen.data.normalization import AUDIO_STATS, AudioStats, Normalizer
 from gesturegen.dims import ModelDims
 from gesturegen.errors import UserError
 from gesturegen.labels import LabelSchema, load_schema, schema_difference
 from gesturegen.runtime import atomic_write_json, portable_path
 
-DATASET_FILES = ("normalizer.npz", "vocab.json", "labels.json", "manifest.json")
+# the first three are required (check_files); the audio statistics are absent for older runs
+DATASET_FILES = ("normalizer.npz", "vocab.json", "labels.json", "manifest.json", AUDIO_STATS)
 _REUSABLE_SECTIONS = ("train", "name", "tracking")  # may change on --resume
 
 
@@ -203,6 +205,11 @@ class RunDir:
         if not p.is_file():
             raise UserError(f"{p}: missing from checkpoint directory")
         return Normalizer.load(p)
+
+    def audio_stats(self) -> AudioStats | None:
+        """The dataset's loudness rule and audio-feature statistics copied into the run; None
+        (with a log line) for a run whose dataset was prepared before they were stored."""
+        return AudioStats.load_or_none(self.root, note=True)
 
     def manifest(self) -> dict:
         """The dataset manifest copied into the run (empty when absent)."""

@@ -39,12 +39,22 @@ class DataConfig:
     pitch_fmin: float = 60.0  # lowest pitch searched (Hz); sets the pitch analysis frame length
     pitch_fmax: float = 500.0  # highest pitch searched (Hz)
     onset_delta: float = 0.07  # onset peak height above the local mean (envelope in [0, 1])
+    # waveform loudness before features and audio-codec windows (data/features/loudness.py):
+    # clip (one gain per clip), window (causal, for streaming) or none
+    loudness: str = "clip"
+    loudness_target_db: float = -23.0  # gated active-speech level reached (dB re full scale)
+    loudness_max_gain_db: float = 30.0  # largest gain (noise-only audio is not blown up)
+    loudness_window_s: float = 10.0  # look-back of the window mode (seconds)
 
     def __post_init__(self) -> None:
         if self.seed_frames < 1 or self.gen_frames < 1:
             raise ConfigError("data.seed_frames and data.gen_frames must be positive")
         if not 0.0 <= self.annotated_ratio <= 1.0:
             raise ConfigError("data.annotated_ratio must be in [0, 1]")
+        if self.loudness not in ("clip", "window", "none"):
+            raise ConfigError(f"data.loudness must be clip, window or none, got {self.loudness!r}")
+        if not self.loudness_max_gain_db >= 0.0 or not self.loudness_window_s > 0.0:
+            raise ConfigError("data.loudness_max_gain_db must be >= 0, data.loudness_window_s > 0")
 
     @property
     def window_frames(self) -> int:
@@ -538,8 +548,9 @@ def _coerce(hint, value, where: str):
     return value
 
 
-PACKAGED_CONFIGS = ("tiny", "paper")
-"""Configs shipped as package data (``gesturegen/resources/configs/<name>.yaml``)."""
+PACKAGED_CONFIGS = ("tiny", "paper", "tiny_pretrained", "paper_pretrained")
+"""Configs shipped as package data (``gesturegen/resources/configs/<name>.yaml``); the
+``*_pretrained`` ones add the bundled Whisper tiny.en speech encoder and MiniLM text encoder."""
 
 
 def packaged_config_path(name: str) -> Path:

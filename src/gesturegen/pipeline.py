@@ -29,6 +29,7 @@ import torch
 from gesturegen.checkpoint import RunDir
 from gesturegen.config import ExperimentConfig
 from gesturegen.data.features.audio import compute_audio_features, resample_audio
+from gesturegen.data.features.loudness import LoudnessSettings, normalize_loudness
 from gesturegen.data.features.pretrained_cache import (
     SPEECH_FIELD,
     TEXT_FIELD,
@@ -37,7 +38,7 @@ from gesturegen.data.features.pretrained_cache import (
 )
 from gesturegen.data.features.text import Vocabulary, words_to_frames
 from gesturegen.data.motion_space import MotionSpace
-from gesturegen.data.normalization import Normalizer
+from gesturegen.data.normalization import AudioStats, Normalizer
 from gesturegen.data.speakers import speaker_index
 from gesturegen.data.windows import ChunkPlan, WindowLayout, gather_windows
 from gesturegen.errors import UserError
@@ -187,9 +188,11 @@ class PreparedRequest:
     Attributes:
         request: the request.
         plan: the chunk grid of its ``n_out`` frames.
-        audio_features: ``(total * A, F)`` frame-aligned audio features.
+        audio_features: ``(total * A, F)`` frame-aligned audio features of the
+            loudness-normalised audio, standardised with the run's statistics.
         word_ids: ``(total,)`` int64 word id per frame.
-        chunk_audio: ``(K, S_w)`` float32 waveform of every chunk (zero past the end).
+        chunk_audio: ``(K, S_w)`` float32 loudness-normalised waveform of every chunk (zero
+            past the end).
         pretrained: ``{field: (total, D)}`` float32 pretrained features the generator takes.
         labels: ``(G, n_out)`` the request's rasterised label table.
         speaker_id: resolved speaker id.
@@ -225,6 +228,8 @@ class GesturePipeline:
         device: torch device string.
         pretrained: extractors of the pretrained features the generator takes (None: none).
         schema: the label schema of the run (default: the package's).
+        audio_stats: the run's loudness rule and audio-feature statistics (``audio_stats.npz``);
+            None: audio and features go in unchanged (a run prepared before them).
     """
 
     def __init__(
@@ -237,6 +242,7 @@ class GesturePipeline:
         device: str = "cpu",
         pretrained: PretrainedFeatures | None = None,
         schema: LabelSchema | None = None,
+        audio_stats: AudioStats | None = None,
     ):
         self.cfg = cfg
         self.generator = generator.to(device).eval()
@@ -249,6 +255,7 @@ class GesturePipeline:
         self.schema = schema if schema is not None else load_schema()
         self.layout = WindowLayout.from_config(cfg.data)
         self.pretrained = pretrained
+        self.audio_stats = audio_stats
         if self.required_features():
             log.debug("generator uses pretrained features %s", self.required_features())
 
@@ -277,6 +284,13 @@ class GesturePipeline:
     def normalizer(self) -> Normalizer:
         """The dataset's direction-vector normaliser (of :attr:`motion_space`)."""
         return self.motion_space.normalizer
+
+    @property
+    def loudness(self) -> LoudnessSettings:
+        """The loudness rule requests go through: the run's (``none`` for a run without it)."""
+        if self.audio_stats is None:
+            return LoudnessSettings(mode="none")
+        return self.audio_stats.loudness
 
     def n_frames_for(self, duration_s: float) -> int:
         """Output frames for ``duration_s`` seconds of audio: ``max(1, round(d * fps))``."""
@@ -316,6 +330,7 @@ class GesturePipeline:
             device,
             pretrained,
             schema,
+            run.audio_stats(),
         )
 
     # -- inputs ---------------------------------------------------------------------------
@@ -366,9 +381,12 @@ class GesturePipeline:
         audio = resample_audio(audio, int(request.sample_rate), lay.sample_rate)
         plan = ChunkPlan.for_frames(self.n_frames_for(len(audio) / lay.sample_rate), lay)
         r = lay.audio_frames_per_motion_frame
+        level = normalize_loudness(audio, lay.sample_rate, self.loudness)  # as prepare did
         feats = compute_audio_features(
-            audio, lay.sample_rate, self.cfg.data, n_frames=plan.total * r
+            level, lay.sample_rate, self.cfg.data, n_frames=plan.total * r
         )
+        if self.audio_stats is not None:
+            feats = self.audio_stats.standardize(feats)
         words = list(request.words)
         spk_id, spk_name = self.speaker_id(request.speaker)
         return PreparedRequest(
@@ -377,7 +395,7 @@ class GesturePipeline:
             audio_features=feats,
             word_ids=words_to_frames(words, plan.total, lay.fps, self.vocab),
             chunk_audio=gather_windows(
-                audio, lay.sample_offsets(plan.starts), lay.audio_samples
+                level, lay.sample_offsets(plan.starts), lay.audio_samples
             ).astype(np.float32),
             pretrained=self._pretrained_features(audio, words, plan.total),
             labels=self.label_table(request, plan.n_out),
@@ -388,7 +406,13 @@ class GesturePipeline:
     def _pretrained_features(
         self, audio: np.ndarray, words: Sequence[WordTiming], total: int
     ) -> dict[str, np.ndarray]:
-        """``{field: (total, D) float32}`` the generator needs (``audio`` at the model rate)."""
+        """``{field: (total, D) float32}`` the generator needs (``audio`` at the model rate).
+
+        Text features are computed per clip (the words are known up front). Speech features are
+        computed chunk by chunk with context (:meth:`PretrainedFeatures.speech_range`): pieces
+        of whole chunks (starts every ``N`` frames), each within one core of the encoder's
+        window grid, so they equal the features ``prepare`` stored for the same audio.
+        """
         needed = self.required_features()
         if not needed:
             return {}
@@ -400,7 +424,10 @@ class GesturePipeline:
                 "pipeline has no extractor for them (load it with "
                 "GesturePipeline.from_checkpoint)"
             )
-        out = self.pretrained.clip_features(list(words), audio, self.sample_rate, total, self.fps)
+        pieces = self.pretrained.speech_pieces(range(0, total, self.gen_frames), total, self.fps)
+        out = self.pretrained.clip_features(
+            list(words), audio, self.sample_rate, total, self.fps, speech_pieces=pieces
+        )
         return {f: np.asarray(out[f], np.float32) for f in needed}
 
     # -- generation -----------------------------------------------------------------------

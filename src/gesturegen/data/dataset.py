@@ -19,7 +19,7 @@ from torch.utils.data import DataLoader, Dataset, Sampler
 
 from gesturegen.config import DataConfig
 from gesturegen.data.batch import ARRAY_FIELDS, OPTIONAL_FIELDS, GestureBatch
-from gesturegen.data.normalization import Normalizer
+from gesturegen.data.normalization import AudioStats, Normalizer
 from gesturegen.errors import UserError
 from gesturegen.io.corpus_folder import SPLITS
 from gesturegen.io.prepared import DatasetManifest, read_manifest
@@ -99,7 +99,9 @@ class PreparedDataset(Dataset):
 
     ``dataset[i]`` is a dict of numpy arrays, one per field (``ITEM_FIELDS`` plus any optional
     pretrained-feature field present): ``motion (T, J, 3) float32``, ``audio (S,) float16``,
-    ``audio_features (Ta, F) float16``, ``onsets (Ta,) uint8``, ``words (T,) int32``,
+    ``audio_features (Ta, F)`` (float32, standardised with the dataset's ``audio_stats.npz``:
+    the one place training data is standardised; float16 as stored for a dataset prepared
+    without it), ``onsets (Ta,) uint8``, ``words (T,) int32``,
     ``labels (G, T) float32``, scalars ``speaker``, ``corpus``, ``annotated``, ``clip_index``,
     ``start_frame``; when prepared with pretrained encoders also ``text_features (T, Dt)`` /
     ``speech_features (T, Ds)`` float16 (:func:`collate` makes them float32).
@@ -111,6 +113,7 @@ class PreparedDataset(Dataset):
 
     Attributes:
         info: the dataset's typed :class:`~gesturegen.io.prepared.DatasetManifest`.
+        audio_stats: the dataset's audio statistics (None: prepared before they were stored).
     """
 
     def __init__(self, root: str | Path, split: str, corpus: str | None = None) -> None:
@@ -125,6 +128,7 @@ class PreparedDataset(Dataset):
         missing = [f for f in required if f not in self.fields]
         if missing:
             raise UserError(f"{folder}: missing arrays {', '.join(missing)}")
+        self.audio_stats = AudioStats.load_or_none(self.root)
         self.corpus = corpus
         self.index: np.ndarray | None = None
         if corpus is not None:
@@ -158,7 +162,10 @@ class PreparedDataset(Dataset):
         if not -n <= i < n:
             raise IndexError(f"window {i} out of range for {n} windows")
         j = int(i % n) if self.index is None else int(self.index[i])
-        return {f: np.array(a[j]) for f, a in self._open().items()}
+        item = {f: np.array(a[j]) for f, a in self._open().items()}
+        if self.audio_stats is not None:
+            item["audio_features"] = self.audio_stats.standardize(item["audio_features"])
+        return item
 
     def annotated_mask(self) -> np.ndarray:
         """``(len(self),)`` bool: whether each window comes from an annotated clip."""

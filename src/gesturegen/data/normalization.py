@@ -1,22 +1,36 @@
-"""Model-space motion: neck-centred, reboned direction vectors, standardised per joint and axis.
+"""Standardisation fitted on the training split: motion directions and audio features.
 
 ``clip_directions`` turns positions into direction vectors with template bone lengths;
 :class:`Normalizer` holds the mean and std ``(J, 3)`` fitted on the training split only
 (streaming, float64 sums) and is saved as ``normalizer.npz`` (plain arrays, no pickle).
+
+:class:`AudioStats` is the audio counterpart, saved as ``audio_stats.npz`` beside it: the
+loudness rule the waveform went through (:mod:`gesturegen.data.features.loudness`) and the
+per-channel mean and std ``(F,)`` of the audio features of the training split, so that the
+model sees features near N(0, 1) in training batches and at inference alike.
 """
 
 from __future__ import annotations
 
+import logging
 import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from gesturegen.data.features.loudness import LoudnessSettings
 from gesturegen.errors import UserError
 from gesturegen.skeleton import NECK, UPPER_BODY, Skeleton, positions_to_directions, rescale_bones
 
+log = logging.getLogger(__name__)
+
 STD_FLOOR = 1e-4  # std of (near-)constant coordinates, e.g. fixed-length bones along one axis
+# std of a (near-)constant audio feature channel, in feature units (log power: 0.1 = 0.43 dB),
+# so a channel that never moved in training (a mel band above a band-limited corpus) is not
+# blown up by orders of magnitude when it moves at inference
+FEATURE_STD_FLOOR = 0.1
+AUDIO_STATS = "audio_stats.npz"
 
 
 def clip_directions(positions: np.ndarray, skeleton: Skeleton = UPPER_BODY) -> np.ndarray:
@@ -141,3 +155,122 @@ class NormalizerAccumulator:
         unit_var = (self.m2 / self.count) / np.maximum(lengths, 1e-12) ** 2
         scale = float(np.sqrt(max(unit_var.mean(), 1e-12)))
         return Normalizer(self.mean, np.broadcast_to(scale * lengths, self.mean.shape).copy())
+
+
+class AudioStats:
+    """How a dataset's audio reaches the model: its loudness rule and feature standardisation.
+
+    Args:
+        loudness: the rule the waveform went through before features and codec windows.
+        mean: ``(F,)`` per-channel mean of the training split's audio features.
+        std: ``(F,)`` per-channel standard deviation, floored at :data:`FEATURE_STD_FLOOR`.
+    """
+
+    def __init__(self, loudness: LoudnessSettings, mean: np.ndarray, std: np.ndarray) -> None:
+        mean = np.asarray(mean, np.float64).reshape(-1)
+        std = np.asarray(std, np.float64).reshape(-1)
+        if std.shape != mean.shape:
+            raise ValueError(f"mean/std must be (F,), got {mean.shape} and {std.shape}")
+        self.loudness = loudness
+        self.mean = mean.astype(np.float32)
+        self.std = np.maximum(std, FEATURE_STD_FLOOR).astype(np.float32)
+
+    @property
+    def n_channels(self) -> int:
+        """F."""
+        return self.mean.shape[0]
+
+    def standardize(self, features: np.ndarray) -> np.ndarray:
+        """Audio features ``(..., F)`` -> ``(x - mean) / std`` float32.
+
+        Raises:
+            ValueError: the last axis is not F wide.
+        """
+        x = np.asarray(features, np.float32)
+        if x.shape[-1] != self.n_channels:
+            raise ValueError(f"expected (..., {self.n_channels}) features, got {x.shape}")
+        return (x - self.mean) / self.std
+
+    def save(self, path: str | Path) -> None:
+        """Write ``audio_stats.npz`` atomically (plain arrays and scalars, no pickle)."""
+        path = Path(path)
+        tmp = path.with_name(f".{path.name}.tmp{os.getpid()}.npz")
+        s = self.loudness
+        np.savez(
+            tmp,
+            mean=self.mean,
+            std=self.std,
+            loudness=np.array(s.mode),
+            loudness_target_db=np.float64(s.target_db),
+            loudness_max_gain_db=np.float64(s.max_gain_db),
+            loudness_window_s=np.float64(s.window_s),
+        )
+        os.replace(tmp, path)
+
+    @classmethod
+    def load(cls, path: str | Path) -> AudioStats:
+        """Read an ``audio_stats.npz``; :class:`UserError` naming the file when unusable."""
+        path = Path(path)
+        if not path.is_file():
+            raise UserError(f"{path}: audio statistics file not found")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                loudness = LoudnessSettings(
+                    mode=str(z["loudness"]),
+                    target_db=float(z["loudness_target_db"]),
+                    max_gain_db=float(z["loudness_max_gain_db"]),
+                    window_s=float(z["loudness_window_s"]),
+                )
+                return cls(loudness, z["mean"], z["std"])
+        except (KeyError, ValueError, OSError) as exc:
+            raise UserError(f"{path}: not an audio statistics file ({exc})") from None
+
+    @classmethod
+    def load_or_none(cls, folder: str | Path, note: bool = False) -> AudioStats | None:
+        """``folder/audio_stats.npz``, or None for a dataset or run prepared before loudness
+        normalisation and feature standardisation: its audio then goes in unchanged and its
+        features unstandardised, as it was trained.
+
+        Args:
+            folder: a prepared dataset or a run directory.
+            note: log one line (info) when the file is absent.
+        """
+        path = Path(folder) / AUDIO_STATS
+        if path.is_file():
+            return cls.load(path)
+        (log.info if note else log.debug)(
+            "%s: no %s (prepared before loudness normalisation): audio and audio features "
+            "go in as they are",
+            folder,
+            AUDIO_STATS,
+        )
+        return None
+
+
+class FeatureStatsAccumulator:
+    """Streaming per-channel mean/std of feature frames ``(..., F)`` (Chan et al., float64)."""
+
+    def __init__(self, n_channels: int) -> None:
+        self.count = 0
+        self.mean = np.zeros(n_channels, np.float64)
+        self.m2 = np.zeros(n_channels, np.float64)
+
+    def update(self, features: np.ndarray) -> None:
+        """Add feature frames ``(..., F)``."""
+        x = np.asarray(features, np.float64).reshape(-1, self.mean.shape[0])
+        n = x.shape[0]
+        if n == 0:
+            return
+        mean_b = x.mean(axis=0)
+        m2_b = ((x - mean_b) ** 2).sum(axis=0)
+        total = self.count + n
+        delta = mean_b - self.mean
+        self.mean = self.mean + delta * (n / total)
+        self.m2 = self.m2 + m2_b + delta**2 * (self.count * n / total)
+        self.count = total
+
+    def finalize(self, loudness: LoudnessSettings) -> AudioStats:
+        """The fitted :class:`AudioStats` (population std per channel)."""
+        if self.count == 0:
+            raise ValueError("no feature frames to fit the audio statistics on")
+        return AudioStats(loudness, self.mean, np.sqrt(self.m2 / self.count))

@@ -6,6 +6,8 @@ Layout of ``OUT`` (one ``.npy`` per field, first axis = window)::
       manifest.json      shapes, dtypes, rates, window sizes, corpora, source hashes, version
                          (:class:`gesturegen.io.prepared.DatasetManifest`)
       normalizer.npz     mean/std (J, 3) of the train-split direction vectors
+      audio_stats.npz    the loudness rule and mean/std (F,) of the train-split audio features
+                         (:class:`gesturegen.data.normalization.AudioStats`)
       vocab.json         {"words": [...], "speakers": [...], "corpora": [...]}
       labels.json        the label schema (``load_schema().to_json()``)
       config.yaml        the resolved experiment config
@@ -15,8 +17,8 @@ Layout of ``OUT`` (one ``.npy`` per field, first axis = window)::
                          [text_features.npy speech_features.npy]  (T, D) float16 per window
 
 The optional pretrained fields exist only when ``data.text_encoder_path`` (a local BERT-family
-folder, or ``default`` for the MiniLM bundle) / ``data.speech_encoder_path`` (a local wav2vec
-2.0 folder) is set: per-frame features at ``data.fps`` computed once per clip
+folder, or ``default`` for the MiniLM bundle) / ``data.speech_encoder_path`` (a CTranslate2
+Whisper folder, ``whisper-tiny.en`` for the bundled one, or a local wav2vec 2.0 folder) is set: per-frame features at ``data.fps`` computed once per clip
 (:mod:`gesturegen.data.features.pretrained_cache`); the manifest then records ``text_feature_dim`` /
 ``speech_feature_dim`` and, under ``pretrained``, each model's folder and file fingerprint.
 
@@ -25,6 +27,13 @@ detectors (EMAGE mean joint speed, HA2G mean angle change;
 :func:`gesturegen.metrics.beat_normalisers`), fitted on the training split's ground truth in
 the representation ``evaluate`` scores (resampled to ``fps``, neck-centred, template bone
 lengths), so the evaluation never takes statistics from the split it scores.
+
+Audio: every clip's waveform is loudness-normalised (``data.loudness``:
+:func:`gesturegen.data.features.loudness.normalize_loudness`, the rule inference repeats)
+before its features, onset targets and stored waveform windows are computed. The stored
+features are the raw :func:`compute_audio_features` output; ``audio_stats.npz`` holds the
+statistics the dataset reader standardises them with. Pretrained speech encoders read the
+clip's original waveform.
 
 It streams: pass 1 validates every clip, counts its windows and accumulates the normaliser
 (train split), word and speaker counts; pass 2 recomputes each clip's streams and appends its
@@ -57,6 +66,7 @@ from gesturegen.data.features.audio import (
     n_audio_frames,
     resample_audio,
 )
+from gesturegen.data.features.loudness import LoudnessSettings, normalize_loudness
 from gesturegen.data.features.pretrained_cache import (
     SPEECH_FIELD,
     TEXT_FIELD,
@@ -65,7 +75,13 @@ from gesturegen.data.features.pretrained_cache import (
 )
 from gesturegen.data.features.text import Vocabulary, count_words, words_to_frames
 from gesturegen.data.motion_space import MotionSpace
-from gesturegen.data.normalization import Normalizer, NormalizerAccumulator, clip_directions
+from gesturegen.data.normalization import (
+    AUDIO_STATS,
+    FeatureStatsAccumulator,
+    Normalizer,
+    NormalizerAccumulator,
+    clip_directions,
+)
 from gesturegen.data.speakers import speaker_index, speaker_table
 from gesturegen.data.windows import (
     gather_windows,
@@ -166,10 +182,12 @@ def parse_corpus_arg(text: str) -> CorpusSpec:
 def check_pretrained_features(cfg: DataConfig) -> dict[str, int]:
     """Validate ``data.text_encoder_path`` / ``data.speech_encoder_path``: field name -> dim.
 
-    Reads only each folder's ``config.json`` (no model is loaded); ``{}`` when both are empty.
+    Reads only each folder's ``config.json`` (a CTranslate2 Whisper folder: the header of its
+    ``model.bin``); no model is loaded. ``{}`` when both are empty.
 
     Raises:
-        UserError: a configured folder that is missing or not a Hugging Face model folder.
+        UserError: a configured folder that is missing or neither a Hugging Face nor a
+            CTranslate2 Whisper model folder; ``whisper-tiny.en`` without the ``asr`` extra.
     """
     return configured_dims(cfg)
 
@@ -438,6 +456,7 @@ def _prepare_into(
         specs_by_field.update(features.field_specs(t_win))
     writers: dict[str, dict[str, _NpyWriter]] = {}
     clip_lists: dict[str, list[dict]] = {s: [] for s in SPLITS}
+    audio_acc = FeatureStatsAccumulator(feature_dim(data))  # train-split audio features
     try:
         for s in SPLITS:
             (tmp / s).mkdir()
@@ -458,6 +477,7 @@ def _prepare_into(
                     data,
                     schema,
                     features,
+                    audio_acc if rec.split == "train" else None,
                 )
                 bar.update(1)
     finally:
@@ -470,6 +490,7 @@ def _prepare_into(
 
     # -- metadata (manifest last: it marks the dataset complete) -----------------------------
     normalizer.save(tmp / "normalizer.npz")
+    audio_acc.finalize(LoudnessSettings.from_config(data)).save(tmp / AUDIO_STATS)
     _write_json(
         tmp / "vocab.json",
         {**vocab.to_json(), "speakers": speakers, "corpora": [s.name for s in specs]},
@@ -590,8 +611,12 @@ def _write_clip(
     data: DataConfig,
     schema,
     features: PretrainedFeatures | None = None,
+    audio_stats: FeatureStatsAccumulator | None = None,
 ) -> None:
-    """Compute one clip's streams at 15 fps / 60 Hz / 16 kHz and append its windows."""
+    """Compute one clip's streams at 15 fps / 60 Hz / 16 kHz and append its windows.
+
+    ``audio_stats`` (train clips) accumulates every audio feature frame of the clip.
+    """
     try:
         clip = read_clip(rec.path)
     except _CLIP_ERRORS as exc:
@@ -603,11 +628,16 @@ def _write_clip(
     t_win = data.window_frames
     motion = MotionSpace(normalizer).encode(pos)  # (K, J, 3) model space
     audio = resample_audio(clip.audio, clip.sample_rate, data.sample_rate)  # (S,)
+    audio = normalize_loudness(audio, data.sample_rate, LoudnessSettings.from_config(data))
     feats = compute_audio_features(audio, data.sample_rate, data, n_frames=rec.n_frames * a)
+    if audio_stats is not None:
+        audio_stats.update(feats)
     onsets = detect_onsets(audio, data, data.sample_rate, rec.n_frames * a)  # (K * A,)
     words = words_to_frames(clip.words, rec.n_frames, data.fps, vocab)  # (K,)
     try:
-        labels = rasterise(clip.labels, clip.words, rec.n_frames, data.fps, schema)  # (G, K)
+        labels = rasterise(  # (G, K); groups without a tier stay -1
+            clip.labels, clip.words, rec.n_frames, data.fps, schema, clip.annotated_groups
+        )
     except LabelError as exc:
         raise UserError(f"{rec.path / 'labels.tsv'}: {exc}") from None
     extra = (

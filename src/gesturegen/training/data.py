@@ -15,6 +15,7 @@ from torch.utils.data import DataLoader
 from gesturegen.config import ExperimentConfig, StageConfig
 from gesturegen.data import dataset as ds
 from gesturegen.data.batch import GestureBatch
+from gesturegen.data.normalization import AudioStats
 from gesturegen.dims import ModelDims
 from gesturegen.errors import UserError
 from gesturegen.io.prepared import CorpusInfo, DatasetManifest, read_manifest
@@ -73,6 +74,8 @@ class TrainingData:
         root = Path(root)
         if not (root / "manifest.json").is_file():
             raise UserError(f"{root / 'manifest.json'}: missing (run `gesturegen prepare` first)")
+        if rank == 0:
+            AudioStats.load_or_none(root, note=True)  # one line for a dataset without them
         return cls(root, cfg, read_manifest(root), ds.load_vocab(root), rank, world_size, record)
 
     def reset_consumed(self) -> None:
