@@ -29,6 +29,7 @@ COMMANDS = (
     "demo",
     "import_data",
     "track",
+    "transcribe",
     "config",
 )
 

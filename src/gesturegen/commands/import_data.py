@@ -48,6 +48,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default="auto",
         help="time units of <rec>.en.txt start;end;sentence files",
     )
+    g = p.add_argument_group("folder")
+    g.add_argument(
+        "--asr-model",
+        metavar="DIR",
+        help="clips with audio but no words file are transcribed offline (extra asr); this names "
+        "a local faster-whisper (CTranslate2) model folder instead of the bundled Whisper tiny.en",
+    )
+    g.add_argument(
+        "--no-transcribe",
+        action="store_true",
+        help="leave clips without a words file without words",
+    )
     g = p.add_argument_group("bvh / beat")
     g.add_argument(
         "--facing",
@@ -76,6 +88,8 @@ def run(args: argparse.Namespace) -> int:
         )
     elif args.source in ("bvh", "beat"):
         kwargs["facing"] = args.facing
+    elif args.source == "folder":
+        kwargs.update(transcribe=not args.no_transcribe, asr_model=args.asr_model)
     report = reader(args.src, args.out, **kwargs)
     for line in report.lines():
         print(line)

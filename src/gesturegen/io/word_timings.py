@@ -4,11 +4,18 @@ Every reader returns ``list[WordTiming]`` (seconds from the start of the audio, 
 and sends each word through one normalisation function (:func:`normalize`; it uses
 ``gesturegen.data.features.text.normalize_word`` when that module exists, otherwise it only trims
 whitespace). Words that normalise to the empty string (silence marks, pure punctuation) are
-dropped. Bad files raise :class:`~gesturegen.errors.UserError` naming the file and line.
+dropped. Bad files raise :class:`~gesturegen.errors.UserError` naming the file and line, in one
+line: malformed or truncated files, undecodable bytes, and times that are not finite, negative,
+beyond :data:`MAX_TIME_S` or that end before they start. Text is UTF-8 (a BOM is allowed), UTF-16
+with a BOM, or else Latin-1.
 
 :func:`spread_text` distributes a plain transcript over the voiced parts of the audio in
 proportion to letter counts (the fallback of ``generate --text`` when no aligner is installed);
 :func:`voiced_intervals` is the simple energy-based voice activity detector it uses.
+
+Word timings out (``gesturegen transcribe``): :func:`write_word_timings` writes TSV, a Praat
+TextGrid (tier ``words``) or Gentle-style JSON by suffix, atomically; each reads back through
+:func:`read_word_timings` with the same words and times to the millisecond.
 """
 
 from __future__ import annotations
@@ -36,7 +43,25 @@ __all__ = [
     "read_word_timings",
     "spread_text",
     "voiced_intervals",
+    "write_gentle_json",
+    "write_textgrid",
+    "write_tsv",
+    "write_word_timings",
 ]
+
+
+MAX_TIME_S = 1e6
+"""Word times past this (11.6 days) are corrupt numbers, not times in a recording."""
+
+
+def check_times(where: str, start: float, end: float) -> None:
+    """Raise :class:`UserError` (``where``: file and line) unless ``0 <= start <= end`` are
+    finite seconds below :data:`MAX_TIME_S`."""
+    for name, t in (("start", start), ("end", end)):
+        if not (0.0 <= t <= MAX_TIME_S):  # False for NaN
+            raise UserError(f"{where}: {name} time {t!r} is not a time in seconds (0 to 1e6)")
+    if end < start:
+        raise UserError(f"{where}: word ends before it starts ({start:g} > {end:g})")
 
 
 def normalize(word: str) -> str:
@@ -62,7 +87,12 @@ def _read_text(path: Path) -> str:
     except OSError as exc:
         raise UserError(f"{path}: cannot read ({exc.strerror})") from None
     if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
-        return raw.decode("utf-16")
+        try:
+            return raw.decode("utf-16")
+        except UnicodeDecodeError:
+            raise UserError(
+                f"{path}: not valid UTF-16 text (its byte-order mark says UTF-16)"
+            ) from None
     try:
         return raw.decode("utf-8-sig")
     except UnicodeDecodeError:
@@ -123,6 +153,12 @@ def read_textgrid(path: str | Path, tier: str = "words") -> list[WordTiming]:
         i += 1
         return v, ln
 
+    def count(what: str) -> int:
+        value, ln = take("num", what)
+        if not (0 <= value <= len(tokens)) or value != int(value):  # False for NaN
+            raise UserError(f"{path}:{ln}: malformed TextGrid ({what} is {value!r})")
+        return int(value)
+
     header, _ = take("str", "'ooTextFile'")
     kind_name, ln = take("str", "'TextGrid'")
     if not str(header).startswith("ooTextFile") or kind_name != "TextGrid":
@@ -133,18 +169,18 @@ def read_textgrid(path: str | Path, tier: str = "words") -> list[WordTiming]:
         if tokens[i][1] != "<exists>":
             return []
         i += 1
-    n_tiers, _ = take("num", "number of tiers")
+    n_tiers = count("number of tiers")
     names = []
-    for _ in range(int(n_tiers)):
+    for _ in range(n_tiers):
         tier_class, _ = take("str", "tier class")
         name, tier_line = take("str", "tier name")
         names.append(str(name))
         take("num", "tier xmin")
         take("num", "tier xmax")
-        n, _ = take("num", "number of intervals")
+        n = count("number of intervals")
         wanted = str(name).strip().casefold() == tier.strip().casefold()
         words = []
-        for _ in range(int(n)):
+        for _ in range(n):
             if tier_class == "IntervalTier":
                 start, ln = take("num", "interval xmin")
                 end, _ = take("num", "interval xmax")
@@ -153,8 +189,7 @@ def read_textgrid(path: str | Path, tier: str = "words") -> list[WordTiming]:
                 end = start
             label, _ = take("str", "interval text")
             if wanted:
-                if end < start:
-                    raise UserError(f"{path}:{ln}: interval ends before it starts")
+                check_times(f"{path}:{ln}", float(start), float(end))
                 words.append(WordTiming(float(start), float(end), str(label)))
         if wanted:
             if tier_class != "IntervalTier":
@@ -186,10 +221,9 @@ def read_gentle_json(path: str | Path) -> list[WordTiming]:
             continue
         try:
             start, end = float(w["start"]), float(w["end"])
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise UserError(f"{path}: words[{k}]: start/end are not numbers") from None
-        if end < start:
-            raise UserError(f"{path}: words[{k}]: ends before it starts")
+        check_times(f"{path}: words[{k}]", start, end)
         out.append(WordTiming(start, end, str(w.get("word", w.get("alignedWord", "")))))
     if skipped:
         log.info("%s: %d word(s) not aligned by Gentle were skipped", path, skipped)
@@ -202,7 +236,7 @@ def read_gentle_json(path: str | Path) -> list[WordTiming]:
 def _is_number(s: str) -> bool:
     try:
         float(s)
-    except ValueError:
+    except (ValueError, OverflowError):
         return False
     return True
 
@@ -224,8 +258,7 @@ def read_tsv(path: str | Path) -> list[WordTiming]:
                 continue  # header line such as "start end word"
             raise UserError(f"{path}:{n}: expected 'start end word' (seconds), got {line!r}")
         start, end = float(parts[0]), float(parts[1])
-        if end < start:
-            raise UserError(f"{path}:{n}: word ends before it starts ({start} > {end})")
+        check_times(f"{path}:{n}", start, end)
         out.append(WordTiming(start, end, " ".join(parts[2:])))
     return _finish(out)
 
@@ -282,6 +315,7 @@ def read_webvtt(path: str | Path) -> list[WordTiming]:
         start, end = _vtt_seconds(*g[:4]), _vtt_seconds(*g[4:])
         if end < start:
             raise UserError(f"{path}:{k + 1}: cue ends before it starts")
+        check_times(f"{path}:{k + 1}", start, end)
         text, line_no = [], k + 1
         k += 1
         while k < len(lines) and lines[k].strip():
@@ -429,3 +463,157 @@ def spread_text(
         b = np.clip(w.end, offsets[k], offsets[k + 1]) - offsets[k] + spans[k][0]
         out.append(WordTiming(float(a), float(b), w.word))
     return _finish(out)
+
+
+# ----------------------------------------------------------------------------- writers
+#
+# Each writer goes through a temporary name and a rename (gesturegen.runtime), and what it
+# writes reads back through read_word_timings with the same words and times (to the
+# millisecond).
+
+
+def _one_line(word: str) -> str:
+    return " ".join(str(word).split())
+
+
+def _atomic_write(path: Path, text: str) -> Path:
+    from gesturegen.runtime import atomic_write_text
+
+    try:
+        atomic_write_text(path, text)
+    except OSError as exc:
+        raise UserError(f"{path}: cannot write ({exc.strerror or exc})") from None
+    return path
+
+
+def write_tsv(path: str | Path, words: Sequence[WordTiming]) -> Path:
+    """Write ``start<TAB>end<TAB>word`` lines (seconds, 3 decimals), as ``read_tsv`` reads them.
+
+    Returns:
+        The written path.
+    """
+    lines = [f"{w.start:.3f}\t{w.end:.3f}\t{_one_line(w.word)}\n" for w in words]
+    return _atomic_write(Path(path), "".join(lines))
+
+
+def _textgrid_intervals(words: Sequence[WordTiming], xmax: float) -> list[tuple[float, float, str]]:
+    """Contiguous, non-overlapping ``(xmin, xmax, text)`` covering ``[0, xmax]``.
+
+    Gaps become empty intervals; a word that starts before the previous one ends starts at
+    that end instead (an interval tier cannot overlap); zero-length words are dropped.
+    """
+    out: list[tuple[float, float, str]] = []
+    t = 0.0
+    for w in sorted(words, key=lambda w: (w.start, w.end)):
+        start = round(max(float(w.start), t), 3)
+        end = round(min(max(float(w.end), start), xmax), 3)
+        if end <= start:
+            continue
+        if start > t:
+            out.append((t, start, ""))
+        out.append((start, end, _one_line(w.word)))
+        t = end
+    if xmax > t or not out:
+        out.append((t, xmax, ""))
+    return out
+
+
+def write_textgrid(
+    path: str | Path, words: Sequence[WordTiming], duration: float | None = None
+) -> Path:
+    """Write a Praat TextGrid (long text format) with one interval tier ``words``.
+
+    Args:
+        path: the ``.TextGrid`` file.
+        words: the words (seconds).
+        duration: the audio length (the tier's end); default: the last word's end.
+
+    Returns:
+        The written path.
+    """
+    last = max((float(w.end) for w in words), default=0.0)
+    xmax = round(max(float(duration or 0.0), last), 3) or 0.001
+    intervals = _textgrid_intervals(words, xmax)
+    lines = [
+        'File type = "ooTextFile"',
+        'Object class = "TextGrid"',
+        "",
+        "xmin = 0",
+        f"xmax = {xmax:.3f}",
+        "tiers? <exists>",
+        "size = 1",
+        "item []:",
+        "    item [1]:",
+        '        class = "IntervalTier"',
+        '        name = "words"',
+        "        xmin = 0",
+        f"        xmax = {xmax:.3f}",
+        f"        intervals: size = {len(intervals)}",
+    ]
+    for k, (a, b, text) in enumerate(intervals, 1):
+        quoted = text.replace('"', '""')
+        lines += [
+            f"        intervals [{k}]:",
+            f"            xmin = {a:.3f}",
+            f"            xmax = {b:.3f}",
+            f'            text = "{quoted}"',
+        ]
+    return _atomic_write(Path(path), "\n".join(lines) + "\n")
+
+
+def write_gentle_json(path: str | Path, words: Sequence[WordTiming]) -> Path:
+    """Write a Gentle-style alignment JSON (``transcript`` + ``words`` with character offsets).
+
+    Every word has ``case: "success"``, ``word``, ``alignedWord``, ``start``, ``end``,
+    ``startOffset`` and ``endOffset`` (into ``transcript``, the words joined by spaces).
+
+    Returns:
+        The written path.
+    """
+    items, offset, texts = [], 0, []
+    for w in words:
+        text = _one_line(w.word)
+        items.append(
+            {
+                "alignedWord": text,
+                "case": "success",
+                "end": round(float(w.end), 3),
+                "endOffset": offset + len(text),
+                "start": round(float(w.start), 3),
+                "startOffset": offset,
+                "word": text,
+            }
+        )
+        texts.append(text)
+        offset += len(text) + 1
+    data = {"transcript": " ".join(texts), "words": items}
+    return _atomic_write(Path(path), json.dumps(data, indent=1, ensure_ascii=False) + "\n")
+
+
+WORD_FILE_SUFFIXES = (".tsv", ".textgrid", ".json")
+
+
+def write_word_timings(
+    path: str | Path, words: Sequence[WordTiming], duration: float | None = None
+) -> Path:
+    """Write words in the format the suffix names: ``.tsv``, ``.TextGrid`` or ``.json`` (Gentle).
+
+    Args:
+        path: the output file.
+        words: the words (seconds).
+        duration: the audio length (used by the TextGrid's tier end).
+
+    Raises:
+        UserError: another suffix.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix == ".tsv":
+        return write_tsv(path, words)
+    if suffix == ".textgrid":
+        return write_textgrid(path, words, duration)
+    if suffix == ".json":
+        return write_gentle_json(path, words)
+    raise UserError(
+        f"{path}: unknown word file type {path.suffix!r} (use .tsv, .TextGrid or .json)"
+    )

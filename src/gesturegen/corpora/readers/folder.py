@@ -18,8 +18,10 @@ Two layouts are accepted:
 
    A motion ``.npz`` is either ours (``positions (T, 53, 3)``, ``fps``, [``confidence``]) or
    SMPL-X (``poses (T, 165)``; read as BEAT2); a ``.bvh`` goes through the BVH joint maps.
-   Without audio the clip gets silence; without a words file no words. Splits are drawn by
-   ``meta.json`` ``recording`` (else by clip).
+   Without audio the clip gets silence. A clip with audio but no words file is transcribed
+   offline (:mod:`gesturegen.data.transcription`, extra ``asr``; ``meta.json`` then says
+   ``"words_from": "transcribed (<model>)"``); without the extra, or with ``transcribe=False``,
+   it gets no words. Splits are drawn by ``meta.json`` ``recording`` (else by clip).
 """
 
 from __future__ import annotations
@@ -45,15 +47,20 @@ from gesturegen.corpora.readers.common import (
 )
 from gesturegen.errors import UserError
 from gesturegen.io.corpus_folder import (
+    META_KEYS,
     ClipError,
     list_clips,
+    motion_arrays,
+    read_annotated_groups,
     read_clip,
     read_label_intervals,
+    read_meta,
     read_splits,
     validate_clip,
     write_clip,
 )
-from gesturegen.records import Clip
+from gesturegen.io.npz import read_npz
+from gesturegen.records import Clip, WordTiming
 from gesturegen.skeleton import UPPER_BODY, resample
 
 _WORD_EXTS = (".textgrid", ".json", ".tsv", ".vtt")
@@ -132,22 +139,12 @@ def _load_motion(path: Path, fps_out: float | None):
 
         positions, conf, fps, _ = load_bvh_motion(path, fps_out)
         return positions, conf, fps
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            keys = set(z.files)
-            if "poses" in keys and "positions" not in keys:
-                smplx = True
-            else:
-                smplx = False
-                positions = np.asarray(z["positions"], np.float32)
-                fps = float(z["fps"])
-                conf = np.asarray(z["confidence"], np.float32) if "confidence" in keys else None
-    except (KeyError, OSError, ValueError) as exc:
-        raise UserError(f"{path}: unreadable motion ({exc})") from None
-    if smplx:
+    arrays = read_npz(path, (), ("positions", "fps", "confidence", "poses"))
+    if "poses" in arrays and "positions" not in arrays:
         from gesturegen.corpora.readers.beat2 import load_smplx_motion
 
         return load_smplx_motion(path, fps_out)
+    positions, fps, conf = motion_arrays(path, arrays)
     if positions.ndim != 3 or positions.shape[1:] != (UPPER_BODY.n_joints, 3):
         raise UserError(
             f"{path}: positions must be (T, {UPPER_BODY.n_joints}, 3), got {positions.shape}"
@@ -159,10 +156,56 @@ def _load_motion(path: Path, fps_out: float | None):
     return positions, conf, fps
 
 
-def _import_generic(src, out, fps_out, speaker, split_seed, corpus, progress) -> ImportReport:
+class _ClipTranscriber:
+    """Transcribes clips without a words file, or says once why it cannot (extra missing)."""
+
+    def __init__(self, enabled: bool, model_dir: str | Path | None, report: ImportReport):
+        from gesturegen.data.transcription import asr_available, check_model_dir
+
+        self.report = report
+        self.model_dir = check_model_dir(model_dir) if enabled and model_dir else None
+        self.enabled = enabled and (self.model_dir is not None or asr_available())
+        self.missing_said = not enabled
+        self.clips = self.words = 0
+        self.seconds = 0.0
+        self.model = ""
+
+    def __call__(self, audio: np.ndarray) -> list[WordTiming] | None:
+        """The words of ``(S,)`` audio at ``SAMPLE_RATE``; ``None`` when not transcribing."""
+        if not self.enabled:
+            if not self.missing_said:
+                from gesturegen.data.transcription import INSTALL_HINT
+
+                self.report.note(
+                    "clips without a words file get no words: transcribing them needs the asr "
+                    f"extra ({INSTALL_HINT})"
+                )
+                self.missing_said = True
+            return None
+        from gesturegen.data.transcription import transcribe
+
+        transcript = transcribe(audio, SAMPLE_RATE, self.model_dir)
+        self.clips += 1
+        self.words += len(transcript.words)
+        self.seconds += transcript.seconds
+        self.model = transcript.model_name
+        return transcript.words
+
+    def finish(self) -> None:
+        if self.clips:
+            self.report.note(
+                f"transcribed {self.clips} clip(s) without a words file: {self.words} words "
+                f"with {self.model} in {self.seconds:.1f} s"
+            )
+
+
+def _import_generic(
+    src, out, fps_out, speaker, split_seed, corpus, progress, transcribe, asr_model
+) -> ImportReport:
     from gesturegen.io.word_timings import read_word_timings
 
     report = ImportReport()
+    transcriber = _ClipTranscriber(transcribe, asr_model, report)
     recordings: dict[str, str] = {}
     for name, files in tqdm(
         _generic_items(src), desc="import folder", unit="clip", disable=not progress
@@ -177,26 +220,25 @@ def _import_generic(src, out, fps_out, speaker, split_seed, corpus, progress) ->
             continue
         try:
             positions, conf, fps = _load_motion(motion, fps_out)
-            meta = json.loads(meta_file.read_text("utf-8")) if meta_file else {}
-            if not isinstance(meta, dict):
-                raise UserError(f"{meta_file}: not a JSON object")
+            meta = read_meta(meta_file) if meta_file else {}
             audio_file = _pick(files, AUDIO_EXTS + VIDEO_EXTS)
             audio = load_audio_file(audio_file) if audio_file else None
             audio = fit_audio(audio, len(positions), fps, SAMPLE_RATE, report, cid)
             words_file = _pick(words_files, _WORD_EXTS)
             words = read_word_timings(words_file) if words_file else []
+            labels = read_label_intervals(labels_file) if labels_file else None
+            groups = read_annotated_groups(meta, meta_file) if labels is not None else None
+            heard = transcriber(audio) if words_file is None and audio_file else None  # last
+            words = heard if heard is not None else words
             words = clip_words(
                 words, max(len(audio) / SAMPLE_RATE, (len(positions) - 1) / fps), report, cid
             )
-            labels = read_label_intervals(labels_file) if labels_file else None
-            extra = {
-                k: v
-                for k, v in meta.items()
-                if k not in ("speaker", "corpus", "language", "annotated")
-            }
+            extra = {k: v for k, v in meta.items() if k not in META_KEYS}
             extra.update(
                 {"source": motion.name, "audio": audio_file.name if audio_file else "silence"}
             )
+            if heard is not None:
+                extra["words_from"] = f"transcribed ({transcriber.model})"
             clip = Clip(
                 clip_id=cid,
                 positions=positions,
@@ -210,6 +252,7 @@ def _import_generic(src, out, fps_out, speaker, split_seed, corpus, progress) ->
                 language=str(meta.get("language", "en")),
                 confidence=conf,
                 extra_meta=extra,
+                annotated_groups=groups,
             )
             validate_clip(clip, out / cid)
         except (ClipError, UserError, ValueError, json.JSONDecodeError) as exc:
@@ -220,6 +263,7 @@ def _import_generic(src, out, fps_out, speaker, split_seed, corpus, progress) ->
         recordings[cid] = str(meta.get("recording", cid))
         if audio_file is None:
             report.note(f"{cid}: no audio file; wrote silence")
+    transcriber.finish()
     if recordings:
         assign_splits(out, recordings, split_seed, report=report)
     return report
@@ -234,6 +278,8 @@ def import_folder(
     split_seed: int = 0,
     corpus: str = "folder",
     progress: bool = True,
+    transcribe: bool = True,
+    asr_model: str | Path | None = None,
 ) -> ImportReport:
     """Re-validate and copy a corpus folder, or import generic clip folders (see module doc).
 
@@ -245,6 +291,9 @@ def import_folder(
         split_seed: seed of the split draw for clips without a split.
         corpus: ``corpus`` field for generic clips without one.
         progress: show a tqdm bar.
+        transcribe: transcribe generic clips that have audio but no words file (when the
+            ``asr`` extra is installed; otherwise one note says it is missing).
+        asr_model: a local faster-whisper model folder (default: the bundled Whisper tiny.en).
     """
     src, out = Path(src), Path(out)
     if not src.is_dir():
@@ -253,4 +302,6 @@ def import_folder(
         raise UserError(f"{out}: output must differ from the source folder")
     if is_corpus_folder(src):
         return _import_corpus(src, out, fps_out, split_seed, progress)
-    return _import_generic(src, out, fps_out, speaker, split_seed, corpus, progress)
+    return _import_generic(
+        src, out, fps_out, speaker, split_seed, corpus, progress, transcribe, asr_model
+    )
