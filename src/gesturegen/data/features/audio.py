@@ -33,7 +33,7 @@ import scipy.signal
 import soundfile as sf
 
 from gesturegen.config import DataConfig
-from gesturegen.errors import UserError
+from gesturegen.errors import UserError, one_line
 
 MEL_FLOOR = 1e-6  # added to mel power before the log
 RMS_FLOOR = 1e-5  # log RMS floor (about -100 dBFS)
@@ -111,19 +111,50 @@ def load_audio(path: str | Path, cfg: DataConfig) -> np.ndarray:
     path = Path(path)
     if not path.is_file():
         raise UserError(f"{path}: audio file not found")
+    audio, sr = read_audio_file(path)
+    return checked_resample(path, audio, sr, cfg.sample_rate)
+
+
+MIN_SAMPLE_RATE = 1000
+MAX_SAMPLE_RATE = 768000
+"""Sample rates outside ``[MIN_SAMPLE_RATE, MAX_SAMPLE_RATE]`` Hz are corrupt headers."""
+
+
+def read_audio_file(path: str | Path) -> tuple[np.ndarray, int]:
+    """``(mono float32 (S,), sample rate)`` of an audio file soundfile reads (wav, flac, ...).
+
+    Raises:
+        UserError: unreadable (truncated, corrupt, not audio), empty, a sample rate outside
+            ``[MIN_SAMPLE_RATE, MAX_SAMPLE_RATE]`` or NaN / inf samples; one line naming the file.
+    """
     try:
         audio, sr = sf.read(path, dtype="float32", always_2d=True)
     except Exception as exc:  # soundfile raises its own LibsndfileError / RuntimeError
-        raise UserError(f"{path}: unreadable audio ({exc})") from None
+        raise UserError(f"{path}: unreadable audio ({one_line(exc, 160)})") from None
+    if not MIN_SAMPLE_RATE <= sr <= MAX_SAMPLE_RATE:
+        raise UserError(
+            f"{path}: sample rate {sr} Hz is outside {MIN_SAMPLE_RATE}-{MAX_SAMPLE_RATE} Hz "
+            "(a corrupt header?)"
+        )
     if audio.shape[0] == 0:
         raise UserError(f"{path}: empty audio (no samples)")
     audio = audio.mean(axis=1)
     if not np.isfinite(audio).all():
         raise UserError(f"{path}: audio contains NaN or inf samples")
+    return audio, int(sr)
+
+
+def checked_resample(path: str | Path, audio: np.ndarray, sr: int, target_sr: int) -> np.ndarray:
+    """:func:`resample_audio` that says which file could not be resampled, or ended empty."""
     try:
-        return resample_audio(audio, int(sr), cfg.sample_rate)
-    except ValueError as exc:
-        raise UserError(f"{path}: cannot resample from {sr} Hz ({exc})") from None
+        out = resample_audio(audio, int(sr), target_sr)
+    except (ValueError, RuntimeError) as exc:
+        raise UserError(f"{path}: cannot resample from {sr} Hz ({one_line(exc, 120)})") from None
+    if out.size == 0:
+        raise UserError(f"{path}: too short to resample ({len(audio)} samples at {sr} Hz)")
+    if not np.isfinite(out).all():
+        raise UserError(f"{path}: audio too loud to resample (samples overflow)")
+    return out
 
 
 # -- features --------------------------------------------------------------------------------

@@ -84,13 +84,59 @@ def count_words(words: Iterable[WordTiming], counts: Counter | None = None) -> C
     return counts
 
 
+def words_to_frame_index(words: Sequence[WordTiming], n_frames: int, fps: float) -> np.ndarray:
+    """Per frame the index into ``words`` of the word sounding there, else ``-1``: ``(T,)`` int64.
+
+    The one word -> frame rule (token ids, pretrained word vectors). Frame ``k`` sits at time
+    ``k / fps`` and belongs to the word whose ``[start, end)`` holds it; where words overlap the
+    later one in ``words`` wins. A word that holds no frame time (shorter than a frame, between
+    two frames) still owns one frame, as a label span does (:func:`gesturegen.labels.rasterise`):
+    the frame nearest to its midpoint, or the other frame beside the midpoint when the nearest
+    one is the only frame of another word. A word that misses the clip owns nothing.
+
+    Args:
+        words: word timings in seconds from the clip start.
+        n_frames: T.
+        fps: frame rate of the output.
+    """
+    out = np.full(max(n_frames, 0), -1, np.int64)
+    if n_frames <= 0 or not len(words):
+        return out
+    times = np.arange(n_frames) / float(fps)
+    short = []
+    for i, w in enumerate(words):
+        lo = int(np.searchsorted(times, w.start, side="left"))
+        hi = int(np.searchsorted(times, w.end, side="left"))
+        if hi > lo:
+            out[lo:hi] = i
+        elif w.end >= w.start and w.start <= times[-1] and w.end >= 0:
+            short.append(i)
+    if short:
+        owned = np.bincount(out[out >= 0], minlength=len(words))
+        for i in short:
+            mid = 0.5 * (words[i].start + words[i].end)
+            right = int(np.clip(np.searchsorted(times, mid, side="left"), 0, n_frames - 1))
+            left = max(right - 1, 0)
+            by_distance = sorted({left, right}, key=lambda k: (abs(times[k] - mid), k))
+            for k in by_distance:
+                holder = out[k]
+                if holder < 0 or owned[holder] > 1:
+                    if holder >= 0:
+                        owned[holder] -= 1
+                    out[k] = i
+                    owned[i] += 1
+                    break
+    return out
+
+
 def words_to_frames(
     words: Sequence[WordTiming], n_frames: int, fps: float, vocab: Vocabulary
 ) -> np.ndarray:
-    """Per-frame token ids ``(T,)`` int64.
+    """Per-frame token ids ``(T,)`` int64 (``0`` where no word sounds).
 
-    Frame ``k`` sits at time ``k / fps`` and gets the id of the word whose ``[start, end)``
-    contains it (a later word wins where words overlap); frames outside every word get ``0``.
+    Frames follow :func:`words_to_frame_index`: frame ``k`` at ``k / fps`` gets the id of the
+    word whose ``[start, end)`` holds it (a later word wins where words overlap), and a word
+    shorter than a frame still owns the frame nearest to its midpoint.
 
     Args:
         words: word timings in seconds from the clip start.
@@ -98,13 +144,6 @@ def words_to_frames(
         fps: frame rate of the output.
         vocab: the vocabulary that encodes each word.
     """
-    out = np.zeros(n_frames, np.int64)
-    if n_frames <= 0:
-        return out
-    times = np.arange(n_frames) / float(fps)
-    for w in words:
-        lo = int(np.searchsorted(times, w.start, side="left"))
-        hi = int(np.searchsorted(times, w.end, side="left"))
-        if hi > lo:
-            out[lo:hi] = vocab.encode(w.word)
-    return out
+    index = words_to_frame_index(words, n_frames, fps)
+    ids = np.array([PAD] + [vocab.encode(w.word) for w in words], np.int64)
+    return ids[index + 1]
