@@ -83,7 +83,11 @@ def run_demo(
     sizes = QUICK_SIZES if quick else DEMO_SIZES
 
     t = time.perf_counter()
-    summary = synthesize_corpora(out / "corpus", seed=cfg.train.seed, **sizes)
+    # the neural voice of the tts extra speaks the transcripts when it is installed
+    from gesturegen.corpora.synthetic.tts import resolve_voice, speech_line
+
+    log.info("%s", speech_line(resolve_voice("auto")))
+    summary = synthesize_corpora(out / "corpus", seed=cfg.train.seed, voice="auto", **sizes)
     rep.timings["synth"] = time.perf_counter() - t
     summary["out_dir"] = Path(summary["out_dir"]).relative_to(out).as_posix()  # as in README
     for c in summary["corpora"].values():
@@ -119,7 +123,9 @@ def run_demo(
     gen_dir = out / "generated"
     gen_dir.mkdir(exist_ok=True)
     n_frames = pipe.frames_for_samples(len(audio), sr)
-    original = rasterise(clip.labels or [], clip.words, n_frames, pipe.fps, pipe.schema)
+    original = rasterise(
+        clip.labels or [], clip.words, n_frames, pipe.fps, pipe.schema, clip.annotated_groups
+    )
 
     gt = resample(clip.positions, clip.fps, pipe.fps)[:n_frames]
     save_motion_npz(
@@ -350,6 +356,8 @@ def _write_readme(rep: DemoReport, clip_id: str, timelines: dict[str, Path]) -> 
         "",
         "Everything here was made by `gesturegen demo` from the embedded synthetic corpora "
         "with the packaged tiny config, on this machine.",
+        "",
+        f"{rep.numbers['corpus']['speech']}.",
         "",
         "## Files",
         "",

@@ -5,6 +5,9 @@ unannotated BiGe-like one (``OUT/bige``) in the corpus folder format. Lower-leve
 ``synthesize_clip`` (one clip), ``motion_from_labels`` (render motion for given label
 intervals, e.g. to make test data with a known gesture), ``generate_utterance`` (words and
 syllables), ``synthesize_speech`` (audio) and ``speaker_style`` (speaker styles).
+``synthesize_corpora(OUT, voice="tts")`` has the transcripts spoken by a neural voice (extra
+``tts``; :mod:`~gesturegen.corpora.synthetic.tts`, :mod:`~gesturegen.corpora.synthetic.spoken`)
+and times the words and gestures by it.
 """
 
 from gesturegen.corpora.synthetic.corpus import (

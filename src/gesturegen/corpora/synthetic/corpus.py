@@ -8,10 +8,16 @@ monologue with its own landmarks and a slightly different tempo); a recording is
 clips with ids ``sSS_rRR_cCCC``. ``splits.json`` puts whole recordings into train/val/test
 (about 80/10/10, held-out recordings taken from speakers that keep train recordings).
 
+Speech: the built-in speech-like audio (``voice="synthetic"``, the default), or the
+transcript spoken by a neural voice (``voice="tts"``, extra ``tts``; ``"auto"`` takes it when
+installed): then the voice decides when every word is, and the gestures are planned on those
+times (:mod:`gesturegen.corpora.synthetic.spoken`).
+
 Randomness: every clip draws from its own ``numpy`` generator seeded by
 ``(seed, corpus, speaker, recording, clip)``, split into independent streams for words,
 gestures, motion, audio and label noise. Nothing depends on time, hashing or set order, so a
-seed gives byte-identical files on any machine, and clips can be made one at a time.
+seed gives byte-identical files on any machine, and clips can be made one at a time (with the
+neural voice: on one machine; see :mod:`gesturegen.corpora.synthetic.tts`).
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ import shutil
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from tqdm import tqdm
@@ -35,6 +42,9 @@ from gesturegen.corpora.synthetic.style import SpeakerStyle, speaker_style
 from gesturegen.errors import UserError
 from gesturegen.io.corpus_folder import validate_clip, write_clip, write_splits
 from gesturegen.records import Clip, LabelInterval, WordTiming
+
+if TYPE_CHECKING:
+    from gesturegen.corpora.synthetic.tts import NeuralVoice
 
 logger = logging.getLogger(__name__)
 
@@ -168,28 +178,45 @@ def _rounded(intervals: list[LabelInterval]) -> list[LabelInterval]:
 
 
 def synthesize_clip(
-    spec: ClipSpec, style: SpeakerStyle, seed: int = 0, label_noise: float = 0.0
+    spec: ClipSpec,
+    style: SpeakerStyle,
+    seed: int = 0,
+    label_noise: float = 0.0,
+    voice: NeuralVoice | None = None,
 ) -> Clip:
     """Generate one clip: words, labels, motion at 30 fps and 16 kHz audio.
 
     Labels are computed for unannotated clips too (they drive the motion) but not attached.
-    ``label_noise`` only changes the attached labels, never the motion.
+    ``label_noise`` only changes the attached labels, never the motion. With a ``voice``
+    (:func:`gesturegen.corpora.synthetic.tts.load_voice`) the transcript is spoken by it and
+    the words, labels and motion follow its timing; without, the built-in speech-like audio.
     """
     words_rng, plan_rng, motion_rng, audio_rng, noise_rng = _streams(seed, spec, 5)
     topic, tempo = _recording_setup(seed, spec)
-    utterance = generate_utterance(spec.seconds, style.speaking_rate * tempo, words_rng, topic)
+    if voice is None:
+        utterance = generate_utterance(spec.seconds, style.speaking_rate * tempo, words_rng, topic)
+        audio = synthesize_speech(utterance, style, audio_rng, SAMPLE_RATE)
+    else:
+        from gesturegen.corpora.synthetic.spoken import speak_utterance
+
+        utterance, audio = speak_utterance(
+            spec.seconds, style, tempo, words_rng, audio_rng, voice, topic, SAMPLE_RATE
+        )
     words = [
         WordTiming(round(w.start, 3), round(w.end, 3), w.word) for w in utterance.word_timings()
     ]
     labels = _rounded(plan_labels(utterance, style, plan_rng))
     positions = motion_from_labels(labels, words, spec.seconds, SOURCE_FPS, style, motion_rng)
-    audio = synthesize_speech(utterance, style, audio_rng, SAMPLE_RATE)
     written = None
     if spec.annotated:
         written = _rounded(add_label_noise(labels, label_noise, spec.seconds, noise_rng))
     meta = {"recording": spec.recording_id, "generator": "gesturegen synth", "seed": seed}
     if spec.annotated:
         meta["label_noise"] = label_noise
+    if voice is not None:
+        from gesturegen.corpora.synthetic.tts import ENGINE, VOICE
+
+        meta["speech"] = f"{ENGINE}:{VOICE}"
     return Clip(
         clip_id=spec.clip_id,
         positions=positions,
@@ -212,8 +239,11 @@ def synthesize_corpus(
     seed: int = 0,
     label_noise: float = 0.0,
     progress: tqdm | None = None,
+    voice: NeuralVoice | None = None,
 ) -> dict:
     """Write the clips of ``specs`` and ``splits.json`` into ``corpus_dir``, one clip at a time.
+
+    ``voice``: the neural voice that speaks the clips (``None``: built-in speech-like audio).
 
     The corpus is built in a hidden temporary folder next to ``corpus_dir`` and renamed when
     complete, so an interrupted run never leaves a corpus that looks whole.
@@ -230,7 +260,7 @@ def synthesize_corpus(
     try:
         seconds = 0.0
         for spec in specs:
-            clip = synthesize_clip(spec, styles[spec.speaker], seed, label_noise)
+            clip = synthesize_clip(spec, styles[spec.speaker], seed, label_noise, voice)
             validate_clip(clip, tmp / clip.clip_id)
             write_clip(tmp, clip)
             seconds += clip.duration
@@ -268,6 +298,7 @@ def synthesize_corpora(
     seed: int = 0,
     label_noise: float = 0.0,
     progress: bool = True,
+    voice: str = "synthetic",
 ) -> dict:
     """Write the annotated corpus to ``OUT/saga`` and the unannotated one to ``OUT/bige``.
 
@@ -281,19 +312,28 @@ def synthesize_corpora(
         seed: run seed; the same seed gives byte-identical files.
         label_noise: probability per label interval of a wrong value or shifted times.
         progress: show a tqdm progress bar on stderr.
+        voice: ``"synthetic"`` (built-in speech-like audio), ``"tts"`` (the transcript spoken
+            by the neural voice of the ``tts`` extra) or ``"auto"`` (``tts`` when installed).
 
     Returns:
-        ``{"out_dir", "clips", "seconds", "corpora": {"saga": {...}, "bige": {...}}}`` with
-        the per-corpus summaries of :func:`synthesize_corpus` (skipped corpora absent).
+        ``{"out_dir", "clips", "seconds", "voice", "speech", "corpora": {"saga": {...},
+        "bige": {...}}}`` with the per-corpus summaries of :func:`synthesize_corpus`
+        (skipped corpora absent); ``voice`` is ``"tts"`` or ``"synthetic"`` (what was used),
+        ``speech`` the line of :func:`~gesturegen.corpora.synthetic.tts.speech_line`.
 
     Raises:
-        UserError: a count, length, seed or noise level out of range, or ``out_dir`` is a file.
+        UserError: a count, length, seed or noise level out of range, ``out_dir`` is a file,
+            an unknown voice, or ``voice="tts"`` without the extra.
     """
+    from gesturegen.corpora.synthetic.tts import load_voice, resolve_voice, speech_line
+
     _check(annotated_clips, unannotated_clips, speakers, seconds, seed, label_noise)
+    use_tts = resolve_voice(voice)
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise UserError(f"{out}: exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
+    neural = load_voice() if use_tts else None
     styles = {i: speaker_style(i, seed) for i in range(1, speakers + 1)}
     annotated_spk, all_spk = corpus_speakers(speakers)
     jobs = [
@@ -317,13 +357,15 @@ def synthesize_corpora(
         for folder, specs in jobs:
             if specs:
                 corpora[folder] = synthesize_corpus(
-                    out / folder, specs, styles, seed, label_noise, bar
+                    out / folder, specs, styles, seed, label_noise, bar, neural
                 )
                 logger.debug("synth: wrote %s", corpora[folder])
     return {
         "out_dir": str(out),
         "clips": sum(c["clips"] for c in corpora.values()),
         "seconds": round(sum(c["seconds"] for c in corpora.values()), 3),
+        "voice": "tts" if use_tts else "synthetic",
+        "speech": speech_line(use_tts),
         "corpora": corpora,
     }
 

@@ -12,7 +12,8 @@ hedges and connectors carry a weaker accent (the beat candidates).
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from functools import cache, lru_cache
 
 import numpy as np
@@ -204,7 +205,7 @@ _VOWEL_CLASS = {"a": "a", "e": "e", "i": "i", "o": "o", "u": "u", "y": "i"}
 
 
 @dataclass
-class _Slot:
+class Slot:
     """A template token expanded to words before timing."""
 
     kind: str
@@ -215,7 +216,29 @@ class _Slot:
     size: str = ""
 
 
-_TimedSlot = tuple[_Slot, list[tuple[str, list[Syllable]]]]  # a slot with its words' syllables
+_TimedSlot = tuple[Slot, list[tuple[str, list[Syllable]]]]  # a slot with its words' syllables
+
+
+@dataclass
+class TimedSentence:
+    """One sentence with a time span for every syllable, as a sentence timer returns it.
+
+    Attributes:
+        slots: every slot of the sentence with its words and their syllables.
+        phrases: ``(start, end)`` of every phrase in seconds.
+        end: end of the last word (s).
+        audio: speech for the sentence as ``(start_s, samples (N,) float32)`` pieces, when
+            the timer speaks it (the text-to-speech timer); empty for the grammar's timer.
+    """
+
+    slots: list[_TimedSlot]
+    phrases: list[tuple[float, float]]
+    end: float
+    audio: list[tuple[float, np.ndarray]] = field(default_factory=list)
+
+
+# ``timer(phrases, t0, phrase0, rng) -> TimedSentence``: times a sentence that starts at ``t0``.
+SentenceTimer = Callable[[list[list[Slot]], float, int, np.random.Generator], TimedSentence]
 
 
 def _options(token: str) -> list[str] | None:
@@ -233,7 +256,7 @@ def _plural(gloss: str) -> str:
 
 def _expand_template(
     template: str, rng: np.random.Generator, topic: tuple[str, ...] | None = None
-) -> list[list[_Slot]]:
+) -> list[list[Slot]]:
     """Fill a template with words: a list of phrases, each a list of slots.
 
     Entities in one sentence are distinct. ``topic`` entities are preferred (70%).
@@ -249,7 +272,7 @@ def _expand_template(
         used.append(e)
         return e
 
-    phrases: list[list[_Slot]] = [[]]
+    phrases: list[list[Slot]] = [[]]
     pending_size = ""
     pending_count = 0
     for token in template.split():
@@ -260,40 +283,40 @@ def _expand_template(
         if token == "C":
             if rng.random() < 0.6:
                 c = _pick(rng, CONNECTORS)
-                slots.append(_Slot(CONNECTOR, c, c.split(), ACCENT_WORD.get(c, 0)))
+                slots.append(Slot(CONNECTOR, c, c.split(), ACCENT_WORD.get(c, 0)))
         elif token == "H":
             h = _pick(rng, HEDGES)
-            slots.append(_Slot(HEDGE, h, h.split(), ACCENT_WORD.get(h, 0)))
+            slots.append(Slot(HEDGE, h, h.split(), ACCENT_WORD.get(h, 0)))
         elif token == "A":
             if rng.random() < 0.5:
                 a = _pick(rng, ADJECTIVES)
                 pending_size = (
                     "large" if a in LARGE_ADJECTIVES else "small" if a in SMALL_ADJECTIVES else ""
                 )
-                slots.append(_Slot(ADJECTIVE, a, [a], 0))
+                slots.append(Slot(ADJECTIVE, a, [a], 0))
         elif token == "N":
             n = _pick(rng, tuple(NUMBERS))
             pending_count = NUMBERS[n]
-            slots.append(_Slot(NUMBER, n, [n], 0))
+            slots.append(Slot(NUMBER, n, [n], 0))
         elif token.startswith("E*"):
             e = entity([c for c in COUNTABLE if c in lex[ENTITY]])
             words = _plural(e).split()
-            slots.append(_Slot(ENTITY, e, words, ACCENT_WORD.get(e, 0), count=pending_count))
+            slots.append(Slot(ENTITY, e, words, ACCENT_WORD.get(e, 0), count=pending_count))
             pending_count = 0
         elif token.startswith("E"):
             e = entity(_options(token))
-            slots.append(_Slot(ENTITY, e, e.split(), ACCENT_WORD.get(e, 0), size=pending_size))
+            slots.append(Slot(ENTITY, e, e.split(), ACCENT_WORD.get(e, 0), size=pending_size))
             pending_size = ""
         elif token.startswith("P"):
             p = _pick(rng, _options(token) or list(lex[POSITION]))
-            slots.append(_Slot(POSITION, p, p.split(), ACCENT_WORD.get(p, 0)))
+            slots.append(Slot(POSITION, p, p.split(), ACCENT_WORD.get(p, 0)))
         elif token.startswith("V"):
             v = _pick(rng, _options(token) or ["go"])
-            slots.append(_Slot(VERB, v, [v], 0))
+            slots.append(Slot(VERB, v, [v], 0))
         elif token.startswith("~"):
-            slots.append(_Slot(CONTENT, token[1:], [token[1:]], 0))
+            slots.append(Slot(CONTENT, token[1:], [token[1:]], 0))
         else:
-            slots.append(_Slot(FUNCTION, token, [token], None))
+            slots.append(Slot(FUNCTION, token, [token], None))
     # "a" -> "an" before a vowel
     flat = [s for p in phrases for s in p]
     for s, nxt in zip(flat, flat[1:]):
@@ -303,17 +326,29 @@ def _expand_template(
     return [p for p in phrases if p]
 
 
+def accent_level(slot: Slot, word_index: int) -> int:
+    """Accent level of the stressed syllable of word ``word_index`` of ``slot`` (the other
+    syllables are :data:`UNSTRESSED`): entity and position words are :data:`ACCENTED`, the
+    accent word of other accented items :data:`STRESSED`, every other word unstressed."""
+    if slot.accent_word is None or word_index != slot.accent_word:
+        return UNSTRESSED
+    return ACCENTED if slot.kind in ACCENTED_KINDS else STRESSED
+
+
+def stress_syllable(word: str, n_syllables: int) -> int:
+    """Index of the stressed syllable of ``word`` when it has ``n_syllables``."""
+    return STRESS_SYLLABLE.get(word.lower(), 0) % max(n_syllables, 1)
+
+
 def _time_sentence(
-    phrases: list[list[_Slot]],
+    phrases: list[list[Slot]],
     t0: float,
     rate: float,
     phrase0: int,
     rng: np.random.Generator,
-) -> tuple[list[_TimedSlot], list[tuple[float, float]], float]:
-    """Give every syllable of a sentence a time span starting at ``t0``.
-
-    Returns ``(slots with their words' syllables, phrase spans, end time)``.
-    """
+) -> TimedSentence:
+    """Give every syllable of a sentence a time span starting at ``t0`` (the grammar's own
+    timing at ``rate`` syllables per second)."""
     base = 1.0 / rate
     t = t0
     out = []
@@ -325,13 +360,10 @@ def _time_sentence(
             words = []
             for wi, word in enumerate(slot.words):
                 parts = _syllable_parts(word)
-                stress_at = STRESS_SYLLABLE.get(word.lower(), 0) % len(parts)
+                stress_at = stress_syllable(word, len(parts))
                 sylls = []
                 for pi, (onset, vowel) in enumerate(parts):
-                    level = UNSTRESSED
-                    if slot.accent_word is not None and pi == stress_at:
-                        if wi == slot.accent_word:
-                            level = ACCENTED if slot.kind in ACCENTED_KINDS else STRESSED
+                    level = accent_level(slot, wi) if pi == stress_at else UNSTRESSED
                     factor = (0.8, 1.1, 1.35)[level]
                     factor *= float(np.exp(rng.normal(0.0, 0.1)))
                     last = si == n_slots - 1 and wi == len(slot.words) - 1 and pi == len(parts) - 1
@@ -354,8 +386,13 @@ def _time_sentence(
             out.append((slot, words))
         spans.append((p_start, t))
         if k < len(phrases) - 1:
-            t += float(rng.uniform(0.2, 0.45))  # pause between phrases of a sentence
-    return out, spans, t
+            t += phrase_pause(rng)
+    return TimedSentence(out, spans, t)
+
+
+def phrase_pause(rng: np.random.Generator) -> float:
+    """A pause between two phrases of one sentence: 0.2-0.45 s."""
+    return float(rng.uniform(0.2, 0.45))
 
 
 def generate_utterance(
@@ -369,6 +406,35 @@ def generate_utterance(
     Sentences are drawn from :data:`TEMPLATES` until the next one no longer fits (the clip
     ends with silence then). Leading silence is 0.2-0.6 s, sentence pauses 0.45-0.9 s.
     """
+
+    def timer(slots, t0, phrase0, r):
+        return _time_sentence(slots, t0, rate, phrase0, r)
+
+    return compose_utterance(duration, rng, timer, topic)[0]
+
+
+def sentence_pause(rng: np.random.Generator) -> float:
+    """A pause between two sentences: 0.45-0.9 s."""
+    return float(rng.uniform(0.45, 0.9))
+
+
+def compose_utterance(
+    duration: float,
+    rng: np.random.Generator,
+    timer: SentenceTimer,
+    topic: tuple[str, ...] | None = None,
+    pause: Callable[[np.random.Generator], float] = sentence_pause,
+) -> tuple[Utterance, list[TimedSentence]]:
+    """Like :func:`generate_utterance`, with the syllable times given by ``timer`` and the
+    pauses between sentences drawn by ``pause``.
+
+    A timer that speaks the sentences (text-to-speech) decides the times of the words; the
+    sentences, the pauses between phrases and the fitting rule stay the grammar's.
+
+    Returns:
+        ``(utterance, the timed sentences that were kept, in time order)``.
+    """
+    kept: list[TimedSentence] = []
     words: list[SpokenWord] = []
     items: list[SpokenItem] = []
     sylls: list[Syllable] = []
@@ -378,10 +444,12 @@ def generate_utterance(
     while failures < 8:
         template = _pick(rng, TEMPLATES)
         slots = _expand_template(template, rng, topic)
-        timed, spans, end = _time_sentence(slots, t, rate, len(phrases), rng)
+        sentence = timer(slots, t, len(phrases), rng)
+        timed, spans, end = sentence.slots, sentence.phrases, sentence.end
         if end > duration - 0.2:
             failures += 1
             continue
+        kept.append(sentence)
         phrase_of = {id(s): k for k, p in enumerate(slots) for s in p}
         for slot, slot_words in timed:
             first = len(words)
@@ -406,5 +474,6 @@ def generate_utterance(
                 )
             )
         phrases.extend(spans)
-        t = end + float(rng.uniform(0.45, 0.9))
-    return Utterance(tuple(words), tuple(items), tuple(sylls), tuple(phrases), float(duration))
+        t = end + pause(rng)
+    utterance = Utterance(tuple(words), tuple(items), tuple(sylls), tuple(phrases), float(duration))
+    return utterance, kept

@@ -36,6 +36,10 @@ class SpeakerStyle:
         breathing_hz: breathing rate in Hz.
         head: head-nod amplitude in radians.
         rest_offset: offset of the resting wrists ``(3,)`` from the template pose.
+        voice_noise: variation of the neural voice's sound (its ``noise_scale``; text-to-speech
+            only, see :mod:`gesturegen.corpora.synthetic.tts`).
+        timing_noise: variation of the neural voice's phoneme durations (its ``noise_w``).
+        gain_db: recording level of the speaker's speech in dB relative to the corpus peak.
     """
 
     speaker: str
@@ -55,6 +59,9 @@ class SpeakerStyle:
     breathing_hz: float = 0.25
     head: float = 0.05
     rest_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    voice_noise: float = 0.667
+    timing_noise: float = 0.8
+    gain_db: float = 0.0
 
     def to_json(self) -> dict:
         """The style as a plain JSON-serialisable dict (floats rounded to 4 digits)."""
@@ -80,7 +87,8 @@ def speaker_style(index: int, seed: int = 0) -> SpeakerStyle:
     """Draw the style of 1-based speaker ``index`` for run ``seed`` (deterministic).
 
     Speakers differ in speaking rate, pitch, gesture and beat rate, amplitude, handedness
-    (roughly one in four prefers the left hand), reach and idle behaviour.
+    (roughly one in four prefers the left hand), reach, idle behaviour and (for the neural
+    voice) voice variation and recording level.
     """
     rng = np.random.default_rng(np.random.SeedSequence([seed, _STYLE_STREAM, index]))
     low_voice = rng.random() < 0.5
@@ -105,4 +113,8 @@ def speaker_style(index: int, seed: int = 0) -> SpeakerStyle:
         breathing_hz=float(rng.uniform(0.2, 0.32)),
         head=float(rng.uniform(0.03, 0.08)),
         rest_offset=tuple(float(v) for v in rng.uniform(-0.008, 0.008, 3)),
+        # drawn last, so the traits above keep the values they had before voices had these
+        voice_noise=float(rng.uniform(0.45, 0.8)),
+        timing_noise=float(rng.uniform(0.5, 1.0)),
+        gain_db=float(rng.uniform(-9.0, 0.0)),
     )
