@@ -108,6 +108,9 @@ ZONES: dict[str, dict[str, float]] = {
     "move": {"D-KO": 1},
 }
 _ZONE_RANK = {"D-KO": -2, "D-CE": -1, "D-C": 0, "0": 0, "D-EK": 1, "D-O": 2}
+# share of beats made with both hands (times the speaker's two_handed); speakers beat with both
+# hands often, and a corpus of one-handed beats trains a model that keeps the other arm still
+BEAT_TWO_HANDED = 0.4
 TWO_HANDED_PROB = {
     "sizing": 0.85,
     "shaping-sizing": 0.85,
@@ -366,7 +369,7 @@ def plan_gestures(
             wrist_distance=_zone("beat", style, rng),
             extent=_extent("beat", "", style, rng),
         )
-        st.hands = BOTH if rng.random() < 0.15 * style.two_handed else (_dominant(style, rng),)
+        st.hands = BOTH if rng.random() < BEAT_TWO_HANDED * style.two_handed else (_dominant(style, rng),)
         unit = PlannedUnit(st.hands, [st], float(rng.uniform(0.25, 0.4)), "beat")
         if st.prep_start < 0.05 or unit.end > limit:
             continue
