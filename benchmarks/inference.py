@@ -1,33 +1,52 @@
 """Inference speed: real-time factor and first-chunk latency on 60 s of audio.
 
-For the tiny and the paper config (random weights: speed does not depend on training), it
-prints the pipeline's chunk loop alone (``GesturePipeline.stream_prepared`` on inputs already
-computed by ``prepare``: generator, joins, decoding to positions) and the whole ``generate``
-path (audio feature extraction, word and label tables, the same chunk loop), plus the
-first-chunk latency of the streaming API and the peak memory of the process.
+For the tiny config, the paper config *without pretrained encoders* (``paper``: learned word
+embeddings and the project's audio features only) and the paper variant *with pretrained
+encoders* (``paper_pretrained``: the bundled Whisper tiny.en encoder for wav2vec 2.0 and MiniLM
+for BERT; extras ``asr`` and ``text``), with random generator weights (speed does not depend on
+training; the encoders are the real bundled models), it prints the pipeline's chunk loop alone
+(``GesturePipeline.stream_prepared`` on inputs already computed by ``prepare``: generator, joins,
+decoding to positions) and the whole ``generate`` path (audio, pretrained speech and text
+features, word and label tables, the same chunk loop), plus the first-chunk latency of the
+streaming API and the peak memory of the process. For a config with a speech encoder it also
+prints the cost of the speech features of one streaming chunk (``speech_range``: 2 s of frames
+from audio 4 s before to 2 s after them). Figures that this script does not measure are printed
+under ``quoted``.
 
-    .venv/bin/python benchmarks/inference.py [--seconds 60] [--threads 2]
+    .venv/bin/python benchmarks/inference.py [--seconds 60] [--threads 2] [--configs ...]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import resource
 import time
 
-import numpy as np
-import torch
+# Before torch loads OpenMP: threads that spin while waiting made the paper config 4-5x slower
+# on a shared machine, but not while a CTranslate2 (Whisper) model was loaded in the process,
+# so the configs were not measured alike. Passive waiting treats every config the same.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-from gesturegen.config import load_config
-from gesturegen.data.features.audio import feature_dim
-from gesturegen.data.features.text import Vocabulary
-from gesturegen.data.motion_space import MotionSpace
-from gesturegen.data.normalization import Normalizer
-from gesturegen.dims import ModelDims
-from gesturegen.models import builders
-from gesturegen.models.builders import count_parameters
-from gesturegen.pipeline import GenerationRequest, GesturePipeline
-from gesturegen.records import WordTiming
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from gesturegen.config import load_config  # noqa: E402
+from gesturegen.data.features.audio import feature_dim  # noqa: E402
+from gesturegen.data.features.pretrained_cache import (  # noqa: E402
+    DEFAULT_TEXT_MODEL,
+    SPEECH_FIELD,
+    TEXT_FIELD,
+    PretrainedFeatures,
+)
+from gesturegen.data.features.text import Vocabulary  # noqa: E402
+from gesturegen.data.motion_space import MotionSpace  # noqa: E402
+from gesturegen.data.normalization import Normalizer  # noqa: E402
+from gesturegen.dims import ModelDims  # noqa: E402
+from gesturegen.models import builders  # noqa: E402
+from gesturegen.models.builders import count_parameters  # noqa: E402
+from gesturegen.pipeline import GenerationRequest, GesturePipeline  # noqa: E402
+from gesturegen.records import WordTiming  # noqa: E402
 
 
 def speech_like(seconds: float, sr: int = 16000) -> np.ndarray:
@@ -39,12 +58,44 @@ def speech_like(seconds: float, sr: int = 16000) -> np.ndarray:
     return (0.3 * voiced + 0.01 * rng.standard_normal(len(t))).astype(np.float32)
 
 
+QUOTED = (
+    "reference implementation's generator (84.5 M parameters, 14.9 GFLOPs per 2 s chunk, 35 "
+    "sequential codec decodes per chunk): 7.6-11x real time, its whole per-chunk pipeline 2.6x "
+    "(measured once in an earlier session on this machine, no script here reproduces it)",
+)
+
+
+def encoders_label(pretrained: PretrainedFeatures | None) -> str:
+    """``without pretrained encoders`` or ``with pretrained encoders (...)``."""
+    if pretrained is None:
+        return "without pretrained encoders"
+    names = []
+    for field in (SPEECH_FIELD, TEXT_FIELD):
+        src = pretrained.sources.get(field)
+        if src is None:
+            continue
+        if field == SPEECH_FIELD and src.config_value == "whisper-tiny.en":
+            names.append("Whisper tiny.en encoder")
+        elif field == TEXT_FIELD and src.config_value == DEFAULT_TEXT_MODEL:
+            names.append("MiniLM")
+        else:
+            names.append(f"{src.backend} {src.path.name}")
+    return f"with pretrained encoders ({' + '.join(names)})"
+
+
 def build(name: str) -> GesturePipeline:
-    cfg = load_config(name)  # a packaged config: "tiny" or "paper"
+    cfg = load_config(name)  # a packaged config: "tiny", "paper", "paper_pretrained"
     words = ("go", "left", "at", "the", "church", "then", "right")
     vocab = Vocabulary(("<pad>", "<unk>", *words))
+    pretrained = PretrainedFeatures.from_config(cfg.data, use_cache=False)
+    widths = pretrained.dims if pretrained is not None else {}
     dims = ModelDims.from_config(
-        cfg, audio_feature_dim=feature_dim(cfg.data), vocab_size=len(vocab), n_speakers=4
+        cfg,
+        audio_feature_dim=feature_dim(cfg.data),
+        vocab_size=len(vocab),
+        n_speakers=4,
+        text_feature_dim=widths.get(TEXT_FIELD, 0),
+        speech_feature_dim=widths.get(SPEECH_FIELD, 0),
     )
     torch.manual_seed(0)
     codec = builders.build_codec(cfg, dims)
@@ -54,11 +105,13 @@ def build(name: str) -> GesturePipeline:
     j = dims.n_joints
     space = MotionSpace(Normalizer(np.zeros((j, 3)), np.full((j, 3), 0.05)))
     params = count_parameters(gen)
+    print(f"{name}: {encoders_label(pretrained)}")
     print(
         f"{name} generator: {params['trainable'] / 1e6:.1f} M trainable parameters "
         f"({params['total'] / 1e6:.1f} M with the frozen codec, aPN and audio codec)"
     )
-    return GesturePipeline(cfg, gen, space, vocab, ["unknown", "spk01", "spk02", "spk03"])
+    speakers = ["unknown", "spk01", "spk02", "spk03"]
+    return GesturePipeline(cfg, gen, space, vocab, speakers, pretrained=pretrained)
 
 
 def words_for(seconds: float) -> list[WordTiming]:
@@ -68,25 +121,29 @@ def words_for(seconds: float) -> list[WordTiming]:
     ]
 
 
-def bench(name: str, seconds: float) -> None:
+def best_of(repeats: int, fn) -> tuple[float, object]:
+    """The shortest wall time of ``repeats`` calls of ``fn`` and the last result."""
+    times, out = [], None
+    for _ in range(max(1, repeats)):
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+    return min(times), out
+
+
+def bench(name: str, seconds: float, repeats: int = 1) -> None:
     pipe = build(name)
     audio = speech_like(seconds)
     words = words_for(seconds)
     request = GenerationRequest(audio, 16000, words)
     pipe.generate(GenerationRequest(audio[:32000], 16000, words[:5]))  # warm-up
     # whole generate path
-    t = time.perf_counter()
-    res = pipe.generate(request)
-    whole = time.perf_counter() - t
+    whole, res = best_of(repeats, lambda: pipe.generate(request))
     # the chunk loop alone, on inputs prepared beforehand
     prepared = pipe.prepare(request)
-    t = time.perf_counter()
-    chunks = list(pipe.stream_prepared(prepared))
-    loop_time = time.perf_counter() - t
+    loop_time, chunks = best_of(repeats, lambda: list(pipe.stream_prepared(prepared)))
     assert sum(len(c.positions) for c in chunks) == len(res.positions)
-    t = time.perf_counter()
-    first = next(iter(pipe.stream(request)))
-    latency = time.perf_counter() - t
+    latency, first = best_of(repeats, lambda: next(iter(pipe.stream(request))))
     print(
         f"{name} chunk loop: {seconds / loop_time:.1f}x real time "
         f"({1000 * loop_time / len(res.chunk_starts):.0f} ms per {pipe.seed_frames}+"
@@ -97,20 +154,37 @@ def bench(name: str, seconds: float) -> None:
         f"in {whole:.2f} s, features included)"
     )
     print(f"{name} first chunk: {latency:.3f} s ({len(first.positions)} frames)")
+    if pipe.pretrained is not None and SPEECH_FIELD in pipe.pretrained.sources:
+        n = pipe.gen_frames
+        a = int(20 * pipe.fps)  # a chunk 20 s into the audio
+        cut = audio[: int(((a + n) / pipe.fps + 2.0) * 16000)]
+        t = time.perf_counter()
+        pipe.pretrained.speech_range(cut, 16000, a, a + n, pipe.fps, past_s=4.0, future_s=2.0)
+        chunk = time.perf_counter() - t
+        print(
+            f"{name} streaming speech features: {1000 * chunk:.0f} ms per {n}-frame chunk "
+            f"({n / pipe.fps:.0f} s; audio 4 s before to 2 s after it)"
+        )
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--configs", nargs="+", default=["tiny", "paper"])
+    ap.add_argument("--configs", nargs="+", default=["tiny", "paper", "paper_pretrained"])
+    ap.add_argument("--repeats", type=int, default=1, help="best of this many runs per figure")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    print(f"torch {torch.__version__}, {args.threads} threads, {args.seconds:.0f} s of audio")
+    print(
+        f"torch {torch.__version__}, {args.threads} threads, {args.seconds:.0f} s of audio, "
+        f"best of {args.repeats}, OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY')}"
+    )
     for name in args.configs:
-        bench(name, args.seconds)
+        bench(name, args.seconds, args.repeats)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak memory: {peak:.0f} MB")
+    for line in QUOTED:
+        print(f"quoted (not measured here): {line}")
 
 
 if __name__ == "__main__":

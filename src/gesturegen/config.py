@@ -33,8 +33,11 @@ class DataConfig:
     n_mels: int = 40  # log-mel bands
     max_vocab: int = 4000  # word vocabulary size cap (train split), ids 0 pad, 1 unknown
     annotated_ratio: float = 0.2  # share of annotated-corpus samples per batch (paper: 1 of 5)
-    speech_encoder_path: str = ""  # optional local wav2vec2/whisper folder (features cached)
-    text_encoder_path: str = ""  # optional local BERT-family folder (features cached)
+    # optional pretrained encoders (features cached by prepare): speech a local CTranslate2
+    # Whisper or HF wav2vec2 folder, or whisper-tiny.en (bundled, extra asr); text a local
+    # BERT-family folder, or default (the bundled MiniLM, extra text); "" = none
+    speech_encoder_path: str = ""
+    text_encoder_path: str = ""
     audio_window: int = 512  # samples per analysis frame for log-mel, onset strength, energy
     pitch_fmin: float = 60.0  # lowest pitch searched (Hz); sets the pitch analysis frame length
     pitch_fmax: float = 500.0  # highest pitch searched (Hz)

@@ -10,15 +10,22 @@ from gesturegen.errors import UserError
 from gesturegen.runtime import atomic_write_text
 
 NAME = "config"
-HELP = "print a packaged experiment config (tiny, paper) or write a copy of it to edit"
+HELP = (
+    f"print a packaged experiment config ({', '.join(PACKAGED_CONFIGS)}) or write a copy of "
+    "it to edit"
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     sub = p.add_subparsers(dest="config_action", metavar="ACTION", required=True)
     show = sub.add_parser("show", help="print the packaged config NAME (YAML)")
-    show.add_argument("name", choices=PACKAGED_CONFIGS, metavar="NAME", help="tiny or paper")
+    show.add_argument(
+        "name", choices=PACKAGED_CONFIGS, metavar="NAME", help=" | ".join(PACKAGED_CONFIGS)
+    )
     write = sub.add_parser("write", help="write the packaged config NAME to OUT.yaml")
-    write.add_argument("name", choices=PACKAGED_CONFIGS, metavar="NAME", help="tiny or paper")
+    write.add_argument(
+        "name", choices=PACKAGED_CONFIGS, metavar="NAME", help=" | ".join(PACKAGED_CONFIGS)
+    )
     write.add_argument("out", type=Path, metavar="OUT.yaml", help="file to write")
     write.add_argument("--force", action="store_true", help="overwrite OUT.yaml if it exists")
 

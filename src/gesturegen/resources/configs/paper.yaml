@@ -1,6 +1,11 @@
 # The paper's values (AQ-GT-A, section 4.3): batch 190, lr 2e-5, regression weight 20, GAN
 # weight 2, S = 15 fps, N = 30, M = 4, hidden 500, dropout +0.05 every 25 epochs up to 0.3,
 # the annotated corpus sampled as 1 of 5 samples.
+# Encoders: none. The paper feeds BERT word vectors and wav2vec 2.0 speech features; this config
+# uses learned word embeddings and the project's own audio features (log-mel, pitch, energy,
+# onsets, the VQ_A audio codec) only, so it runs without any pretrained model.
+# paper_pretrained.yaml is the same with the offline stand-ins: the Whisper tiny.en encoder for
+# wav2vec 2.0 and MiniLM (a BERT-family model) for BERT (docs/decisions.md).
 name: paper
 data:
   fps: 15
@@ -8,6 +13,8 @@ data:
   gen_frames: 30
   stride: 8
   annotated_ratio: 0.2
+  speech_encoder_path: ""  # no pretrained speech encoder
+  text_encoder_path: ""  # no pretrained text encoder
 generator:
   hidden: 500
   dropout: 0.1

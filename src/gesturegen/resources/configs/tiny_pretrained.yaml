@@ -1,0 +1,45 @@
+# Smoke / test configuration: every stage trains on the demo corpus in a few minutes on 2 CPU
+# cores. Same architecture as paper.yaml, narrow widths.
+# With the pretrained encoders of paper_pretrained.yaml: the bundled Whisper tiny.en encoder
+# (extra asr) and MiniLM (extra text). Otherwise identical to tiny.yaml.
+name: tiny_pretrained
+# Half the samples come from the annotated corpus (the paper: 1 of 5), so that label control
+# is learned from the small demo corpus within minutes.
+data: {annotated_ratio: 0.5, speech_encoder_path: whisper-tiny.en, text_encoder_path: default}
+codec: {channels: 32, res_channels: 16, n_res_blocks: 1, codebook_size: 64, code_dim: 4,
+        top_tokens: 4, bottom_tokens: 8}
+audio_codec: {channels: 16, res_channels: 8, n_res_blocks: 1, codebook_size: 32, code_dim: 4,
+              strides: [10, 10, 5]}
+apn: {embed_dim: 8, hidden: 16, head_hidden: 32, dropout: 0.1}
+critic: {channels: 32, res_channels: 16, n_blocks: 2, label_hidden: 16, head_hidden: 32}
+embedder: {latent: 16, channels: [16, 32, 32], norm_groups: 4, fc_hidden: 64, decoder_hidden: 32,
+           decoder_layers: 1}
+recognizer: {channels: 32, res_channels: 32, n_blocks: 3}
+generator:
+  hidden: 64
+  heads: 4
+  first_transformer_layers: 1
+  transformer_layers: 1
+  first_gru_layers: 1
+  gru_layers: 1
+  ff_mult: 2
+  seed_dim: 16
+  onset_dim: 32
+  onset_channels: 16
+  audio_codec_dim: 16
+  text_dim: 32
+  speaker_dim: 8
+  label_group_dim: 8
+  label_dim: 32
+  apn_dim: 16
+  speaker_proj_dim: 16
+  speaker_channels: 16
+  label_group_drop_prob: 0.15  # per (sample, group); trains partial timelines
+train:
+  codec: {epochs: 6, batch_size: 64, lr: 2.0e-3, patience: 0, checkpoint_every: 200}
+  apn: {epochs: 4, batch_size: 64, lr: 2.0e-3, patience: 0, checkpoint_every: 200}
+  embedder: {epochs: 6, batch_size: 64, lr: 2.0e-3, patience: 0, checkpoint_every: 200}
+  recognizer: {epochs: 40, batch_size: 64, lr: 2.0e-3, patience: 0, checkpoint_every: 400}
+  generator: {epochs: 24, batch_size: 32, lr: 1.0e-3, patience: 0, checkpoint_every: 200}
+  gan_warmup_epochs: 16
+  dropout_every: 8
