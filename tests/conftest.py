@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import os
+import tempfile
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = Path(os.environ.get("GESTUREGEN_FIXTURES", ROOT.parent / "shared" / "fixtures"))
+# pretrained-feature cache of the tests: a fresh folder per session, never the user's home
+os.environ.setdefault("GESTUREGEN_CACHE_DIR", tempfile.mkdtemp(prefix="gesturegen-test-cache-"))
 
 
 # Overrides for an embedder stage of one step (the FGD network is not what such a test checks).
