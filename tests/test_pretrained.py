@@ -129,7 +129,9 @@ def test_speech_features_resampled_to_frames(tiny_wav2vec):
     states, times = ex.hidden_states(audio)
     assert states.shape[1] == 16 and abs(len(states) - 2.0 * 16000 / ex.hop) <= 2
     assert np.all(np.diff(times) > 0)
-    chunked = SpeechFeatureExtractor(tiny_wav2vec, chunk_s=0.5).frame_features(audio, 30)
+    chunked = SpeechFeatureExtractor(tiny_wav2vec, chunk_s=0.5, context_s=0.1).frame_features(
+        audio, 30
+    )
     assert chunked.shape == (30, 16)
 
 
