@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
@@ -14,7 +15,7 @@ from gesturegen.config import ConfigError, RecognizerConfig, load_config
 from gesturegen.labels import load_schema
 from gesturegen.losses.recognizer import recognizer_loss
 from gesturegen.models.apn import categorical_class_counts
-from gesturegen.models.label_recognizer import LabelRecognizer, frame_velocity
+from gesturegen.models.label_recognizer import GestureFeatures, LabelRecognizer, frame_velocity
 from gesturegen.skeleton import RIGHT_WRIST, UPPER_BODY
 
 SCHEMA = load_schema()
@@ -184,3 +185,96 @@ def test_recognizer_stage_reads_its_own_schedule_and_the_mirror_switch(tiny_run,
     assert all(torch.equal(ref[k], same[k]) for k in ref)  # deterministic
     assert not torch.equal(ref[key], longer[key])
     assert any(not torch.equal(ref[k], plain[k]) for k in ref)  # the mirrored half counts
+
+
+# -- gesture features ------------------------------------------------------------------------
+
+
+def _template_directions() -> torch.Tensor:
+    from gesturegen.skeleton import positions_to_directions, template_pose
+
+    return torch.from_numpy(positions_to_directions(template_pose()[None])[0]).float()
+
+
+def _yaw(angle: float) -> torch.Tensor:
+    c, s = math.cos(angle), math.sin(angle)
+    return torch.tensor([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _hand_motion(shape: str, angles: list[float]) -> torch.Tensor:
+    """Raw directions ``(1, len(angles), J, 3)``: the template body whose right hand takes the
+    synthetic finger configuration ``shape``, the hand pointing along ``angles`` (yaw)."""
+    from gesturegen.corpora.synthetic.hands import (
+        finger_directions,
+        hand_joint_indices,
+        hand_shape_params,
+    )
+
+    base = _template_directions()
+    frames = []
+    for a in angles:
+        r = _yaw(a).numpy().astype(np.float64)
+        hand_dir, palm = r @ np.array([0.0, 0.25, 1.0]), r @ np.array([0.3, -1.0, 0.0])
+        hand_dir /= np.linalg.norm(hand_dir)
+        palm = palm - (palm @ hand_dir) * hand_dir
+        palm /= np.linalg.norm(palm)
+        d = finger_directions(hand_shape_params(shape)[None], hand_dir[None], palm[None], "right")
+        x = base.clone()
+        x[hand_joint_indices("right")] = torch.from_numpy(d[0]).float()
+        frames.append(x)
+    return torch.stack(frames)[None]
+
+
+def test_gesture_features_see_the_hand_shape_wherever_the_hand_points() -> None:
+    feats = GestureFeatures()  # identity normaliser: the input is taken as raw directions
+    hand = slice(feats.per_hand, feats.per_hand + 3 * 21)  # right hand, keypoints in its frame
+    g = feats(_hand_motion("G", [0.0, 0.7, -0.5]))[0, :, hand]
+    b = feats(_hand_motion("B", [0.0, 0.7, -0.5]))[0, :, hand]
+    torch.testing.assert_close(g[1], g[0], atol=1e-5, rtol=0)  # turning the hand changes nothing
+    torch.testing.assert_close(g[2], g[0], atol=1e-5, rtol=0)
+    assert (g - b).abs().max() > 0.3  # curled vs flat fingers: far apart (hand units)
+    raw = _hand_motion("G", [0.0, 0.7])  # ... while the directions themselves differ
+    assert (raw[0, 1] - raw[0, 0]).abs().max() > 0.1
+
+
+def test_gesture_features_wrist_offset_speed_and_range_closed_form() -> None:
+    from gesturegen.skeleton import NECK, UPPER_BODY, template_pose
+
+    feats = GestureFeatures()
+    x = _template_directions()[None, None].repeat(1, 5, 1, 1)  # (1, 5, J, 3), standing still
+    f = feats.raw_features(x)[0]
+    pose = template_pose() - template_pose()[NECK]
+    centre = 0.5 * (pose[UPPER_BODY.index("neck")] + pose[UPPER_BODY.index("spine")])
+    off = slice(3 * 21, 3 * 21 + 3)
+    expect = (pose[UPPER_BODY.index("left_wrist")] - centre) / feats.arm_unit
+    torch.testing.assert_close(f[:, off], torch.from_numpy(expect).float().expand(5, 3))
+    tail = f[:, 3 * 21 + 4 : feats.per_hand]  # speeds and ranges of a still pose are zero
+    assert tail.abs().max() < 1e-6 and f[:, feats.dim // 2 :].abs().max() < 1e-6
+
+
+def test_gesture_features_fit_standardises_and_travels_with_the_weights() -> None:
+    gen = torch.Generator().manual_seed(0)
+    motion = 0.1 * torch.randn(6, T, J, 3, generator=gen) + _template_directions()
+    mean, std = np.full((J, 3), 0.01, np.float32), np.full((J, 3), 2.0, np.float32)
+    model = make(cfg=RecognizerConfig(channels=8, res_channels=8, n_blocks=1))
+    model.features.fit(mean, std, (motion - torch.from_numpy(mean)) / torch.from_numpy(std))
+    out = model.features((motion - torch.from_numpy(mean)) / torch.from_numpy(std))
+    assert out.mean(dim=(0, 1)).abs().max() < 1e-3  # centred on the fitting windows
+    assert torch.equal(model.features.direction_std, torch.from_numpy(std))
+    state = model.state_dict()
+    for key in ("direction_mean", "direction_std", "feature_mean", "feature_std"):
+        assert f"features.{key}" in state
+    fresh = make(5, cfg=RecognizerConfig(channels=8, res_channels=8, n_blocks=1))
+    fresh.load_state_dict(state)
+    torch.testing.assert_close(fresh.features(motion), model.features(motion))
+
+
+def test_features_switch_changes_the_input() -> None:
+    with_f = make(cfg=RecognizerConfig(channels=8, res_channels=8, n_blocks=1))
+    plain = make(cfg=RecognizerConfig(channels=8, res_channels=8, n_blocks=1, features=False))
+    assert plain.features is None and with_f.features is not None
+    assert plain.input_proj.in_channels == 6 * J
+    assert with_f.input_proj.in_channels == 6 * J + with_f.features.dim
+    with pytest.raises(ValueError, match="skeleton"):
+        LabelRecognizer(RecognizerConfig(), J - 1, COUNTS)
+    assert LabelRecognizer(RecognizerConfig(features=False), J - 1, COUNTS).features is None

@@ -208,6 +208,9 @@ class RecognizerConfig:
     kernel_size: int = 3  # odd temporal kernel
     dropout: float = 0.1
     mirror: bool = True  # training: every batch also seen left-right mirrored (labels swapped)
+    # per-hand gesture features beside the directions (fingers in the hand's frame, wrist
+    # offset from the body centre, speeds, range of movement); see models/label_recognizer.py
+    features: bool = True
 
     def __post_init__(self) -> None:
         if self.channels < 1 or self.res_channels < 1 or self.n_blocks < 0:

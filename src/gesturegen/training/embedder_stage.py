@@ -10,7 +10,10 @@
   ground-truth windows of the **annotated** training split only (per-frame cross-entropy of
   every categorical group, unannotated frames ignored), with its own optimisation settings
   ``cfg.train.recognizer``; with ``recognizer.mirror`` every batch is also seen left-right
-  mirrored with its hand groups swapped (twice the data, both hands alike). Model selection: the validation
+  mirrored with its hand groups swapped (twice the data, both hands alike); with
+  ``recognizer.features`` its gesture features take the dataset's normaliser and are
+  standardised on annotated training windows (up to ``FEATURE_FIT_WINDOWS``) before the first
+  step, and the recogniser's weights carry both. Model selection: the validation
   cross-entropy of the annotated corpora. Saved as ``RUN/recognizer.safetensors``; without an
   annotated training corpus it is skipped with a logged note (control accuracy is then not
   available).
@@ -30,6 +33,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+import numpy as np
 import torch
 from torch import Tensor, nn
 
@@ -101,6 +105,19 @@ class EmbedderStage(Stage):
         return {**state.summary(), RECOGNIZER: None}
 
 
+FEATURE_FIT_WINDOWS = 512  # annotated training windows the gesture-feature statistics use
+
+
+def annotated_training_motion(root, limit: int = FEATURE_FIT_WINDOWS) -> Tensor:
+    """Motion ``(N, T, J, 3)`` of up to ``limit`` annotated training windows, evenly spaced
+    over the split (the recogniser's gesture features are standardised on them)."""
+    dataset = ds.PreparedDataset(root, "train")
+    index = np.flatnonzero(dataset.annotated_mask())
+    if len(index) > limit:
+        index = index[np.linspace(0, len(index) - 1, limit).round().astype(int)]
+    return torch.from_numpy(np.stack([dataset[int(i)]["motion"] for i in index]))
+
+
 class RecognizerStage(Stage):
     """The control label recogniser on the annotated training windows. Saves ``recognizer``.
 
@@ -117,10 +134,15 @@ class RecognizerStage(Stage):
         schema = load_schema()
         self.categorical_rows = [g.index for g in schema.categorical_groups]
         self.recognizer = build_recognizer(cfg, data.dims().n_joints, schema)
+        normalizer = ds.load_normalizer(data.root)
+        if self.recognizer.features is not None:
+            self.recognizer.features.fit(
+                normalizer.mean, normalizer.std, annotated_training_motion(data.root)
+            )
         self._optimizers = {RECOGNIZER: make_optimizer(self.recognizer.parameters(), self.config)}
         self.mirror = None
         if cfg.recognizer.mirror:
-            space = MotionSpace(ds.load_normalizer(data.root), UPPER_BODY).as_module()
+            space = MotionSpace(normalizer, UPPER_BODY).as_module()
             self.mirror = MotionMirror(space, schema.mirror_order).to(fabric.device)
 
     def _augmented(self, batch: GestureBatch) -> tuple[Tensor, Tensor]:

@@ -94,7 +94,9 @@ def speaker_style(index: int, seed: int = 0) -> SpeakerStyle:
     low_voice = rng.random() < 0.5
     f0 = rng.uniform(95.0, 140.0) if low_voice else rng.uniform(170.0, 240.0)
     left_handed = rng.random() < 0.25
-    right = rng.uniform(0.15, 0.35) if left_handed else rng.uniform(0.65, 0.9)
+    # real speakers use both arms nearly alike over a take (a BEAT2 take: slower arm 0.94 of
+    # the faster); a mild preference keeps the corpus's unknown speaker from freezing one arm
+    right = rng.uniform(0.3, 0.45) if left_handed else rng.uniform(0.55, 0.7)
     return SpeakerStyle(
         speaker=speaker_id(index),
         speaking_rate=float(rng.uniform(4.2, 6.0)),
@@ -104,7 +106,7 @@ def speaker_style(index: int, seed: int = 0) -> SpeakerStyle:
         beat_rate=float(rng.uniform(0.55, 0.95)),
         amplitude=float(rng.uniform(0.95, 1.4)),
         right_handed=float(right),
-        two_handed=float(rng.uniform(0.7, 1.3)),
+        two_handed=float(rng.uniform(1.0, 1.6)),
         hold_prob=float(rng.uniform(0.3, 0.7)),
         reach=float(rng.uniform(-0.8, 0.8)),
         looseness=float(rng.uniform(0.0, 0.7)),
