@@ -119,7 +119,7 @@ class GestureFeatures(nn.Module):
             self.register_buffer(f"{side}_hand", torch.as_tensor(hand), False)
         n_hand = len(np.arange(n)[skeleton.parts["right_hand"]])
         self.per_hand = 3 * n_hand + 4 + 2 + 3 * len(RANGE_WINDOWS)
-        self.dim = 2 * 2 * self.per_hand  # both hands, values and their velocities
+        self.dim = 2 * self.per_hand  # both hands
         self.register_buffer("direction_mean", torch.zeros(n, 3))
         self.register_buffer("direction_std", torch.ones(n, 3))
         self.register_buffer("feature_mean", torch.zeros(self.dim))
@@ -168,8 +168,7 @@ class GestureFeatures(nn.Module):
                 speed,
                 rearrange(torch.cat(ranges, 1), "b c t -> b t c"),
             ]
-        x = torch.cat(values, -1)  # (B, T, dim / 2)
-        return torch.cat([x, frame_velocity(x)], -1)
+        return torch.cat(values, -1)  # (B, T, dim)
 
     @torch.no_grad()
     def fit(
@@ -190,7 +189,9 @@ class GestureFeatures(nn.Module):
         self.direction_mean.copy_(torch.as_tensor(direction_mean, dtype=torch.float32))
         self.direction_std.copy_(torch.as_tensor(direction_std, dtype=torch.float32))
         motion = motion.to(self.direction_mean.device)
-        parts = [self.raw_features(motion[i : i + batch_size]) for i in range(0, len(motion), batch_size)]
+        parts = [
+            self.raw_features(motion[i : i + batch_size]) for i in range(0, len(motion), batch_size)
+        ]
         x = torch.cat(parts).flatten(0, 1)  # (N * T, dim)
         self.feature_mean.copy_(x.mean(0))
         # a floor, so nearly constant features (the knuckles in the hand frame) are not blown up

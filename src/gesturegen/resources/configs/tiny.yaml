@@ -12,7 +12,8 @@ apn: {embed_dim: 8, hidden: 16, head_hidden: 32, dropout: 0.1}
 critic: {channels: 32, res_channels: 16, n_blocks: 2, label_hidden: 16, head_hidden: 32}
 embedder: {latent: 16, channels: [16, 32, 32], norm_groups: 4, fc_hidden: 64, decoder_hidden: 32,
            decoder_layers: 1}
-recognizer: {channels: 32, res_channels: 32, n_blocks: 3}
+# the recogniser scores control; 32 channels underfit the form groups (decisions: Recogniser ceiling)
+recognizer: {channels: 64, res_channels: 64, n_blocks: 4}
 generator:
   hidden: 64
   heads: 4
