@@ -369,7 +369,9 @@ def plan_gestures(
             wrist_distance=_zone("beat", style, rng),
             extent=_extent("beat", "", style, rng),
         )
-        st.hands = BOTH if rng.random() < BEAT_TWO_HANDED * style.two_handed else (_dominant(style, rng),)
+        st.hands = (
+            BOTH if rng.random() < BEAT_TWO_HANDED * style.two_handed else (_dominant(style, rng),)
+        )
         unit = PlannedUnit(st.hands, [st], float(rng.uniform(0.25, 0.4)), "beat")
         if st.prep_start < 0.05 or unit.end > limit:
             continue
