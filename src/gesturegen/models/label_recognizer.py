@@ -119,7 +119,7 @@ class GestureFeatures(nn.Module):
             self.register_buffer(f"{side}_hand", torch.as_tensor(hand), False)
         n_hand = len(np.arange(n)[skeleton.parts["right_hand"]])
         self.per_hand = 3 * n_hand + 4 + 2 + 3 * len(RANGE_WINDOWS)
-        self.dim = 2 * self.per_hand  # both hands
+        self.dim = 2 * 2 * self.per_hand  # both hands, values and their velocities
         self.register_buffer("direction_mean", torch.zeros(n, 3))
         self.register_buffer("direction_std", torch.ones(n, 3))
         self.register_buffer("feature_mean", torch.zeros(self.dim))
@@ -168,7 +168,8 @@ class GestureFeatures(nn.Module):
                 speed,
                 rearrange(torch.cat(ranges, 1), "b c t -> b t c"),
             ]
-        return torch.cat(values, -1)  # (B, T, dim)
+        x = torch.cat(values, -1)  # (B, T, dim / 2)
+        return torch.cat([x, frame_velocity(x)], -1)
 
     @torch.no_grad()
     def fit(

@@ -31,6 +31,7 @@ on the ablation flags, so one trained pair serves every variant of an ablation.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -108,7 +109,7 @@ class EmbedderStage(Stage):
 FEATURE_FIT_WINDOWS = 512  # annotated training windows the gesture-feature statistics use
 
 
-def annotated_training_motion(root, limit: int = FEATURE_FIT_WINDOWS) -> Tensor:
+def annotated_training_motion(root: str | Path, limit: int = FEATURE_FIT_WINDOWS) -> Tensor:
     """Motion ``(N, T, J, 3)`` of up to ``limit`` annotated training windows, evenly spaced
     over the split (the recogniser's gesture features are standardised on them)."""
     dataset = ds.PreparedDataset(root, "train")
