@@ -21,6 +21,7 @@ import numpy as np
 
 from gesturegen.data.features.loudness import LoudnessSettings
 from gesturegen.errors import UserError
+from gesturegen.io.npz import read_npz
 from gesturegen.skeleton import NECK, UPPER_BODY, Skeleton, positions_to_directions, rescale_bones
 
 log = logging.getLogger(__name__)
@@ -31,6 +32,14 @@ STD_FLOOR = 1e-4  # std of (near-)constant coordinates, e.g. fixed-length bones 
 # blown up by orders of magnitude when it moves at inference
 FEATURE_STD_FLOOR = 0.1
 AUDIO_STATS = "audio_stats.npz"
+
+
+def _save_npz(path: str | Path, **arrays: np.ndarray) -> None:
+    """Write plain arrays to an ``.npz`` atomically (temp name in the same folder, then rename)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}.npz")
+    np.savez(tmp, **arrays)
+    os.replace(tmp, path)
 
 
 def clip_directions(positions: np.ndarray, skeleton: Skeleton = UPPER_BODY) -> np.ndarray:
@@ -99,10 +108,7 @@ class Normalizer:
 
     def save(self, path: str | Path) -> None:
         """Write ``mean`` and ``std`` to an ``.npz`` atomically (temp name, then rename)."""
-        path = Path(path)
-        tmp = path.with_name(f".{path.name}.tmp{os.getpid()}.npz")
-        np.savez(tmp, mean=self.mean, std=self.std)
-        os.replace(tmp, path)
+        _save_npz(path, mean=self.mean, std=self.std)
 
     @classmethod
     def load(cls, path: str | Path) -> Normalizer:
@@ -110,10 +116,10 @@ class Normalizer:
         path = Path(path)
         if not path.is_file():
             raise UserError(f"{path}: normaliser file not found")
+        z = read_npz(path, ("mean", "std"))
         try:
-            with np.load(path, allow_pickle=False) as z:
-                return cls(z["mean"], z["std"])
-        except (KeyError, ValueError, OSError) as exc:
+            return cls(z["mean"], z["std"])
+        except ValueError as exc:
             raise UserError(f"{path}: not a normaliser file ({exc})") from None
 
 
@@ -193,11 +199,9 @@ class AudioStats:
 
     def save(self, path: str | Path) -> None:
         """Write ``audio_stats.npz`` atomically (plain arrays and scalars, no pickle)."""
-        path = Path(path)
-        tmp = path.with_name(f".{path.name}.tmp{os.getpid()}.npz")
         s = self.loudness
-        np.savez(
-            tmp,
+        _save_npz(
+            path,
             mean=self.mean,
             std=self.std,
             loudness=np.array(s.mode),
@@ -205,7 +209,6 @@ class AudioStats:
             loudness_max_gain_db=np.float64(s.max_gain_db),
             loudness_window_s=np.float64(s.window_s),
         )
-        os.replace(tmp, path)
 
     @classmethod
     def load(cls, path: str | Path) -> AudioStats:
@@ -213,16 +216,17 @@ class AudioStats:
         path = Path(path)
         if not path.is_file():
             raise UserError(f"{path}: audio statistics file not found")
+        keys = ("mean", "std", "loudness", "loudness_target_db", "loudness_max_gain_db")
+        z = read_npz(path, (*keys, "loudness_window_s"))
         try:
-            with np.load(path, allow_pickle=False) as z:
-                loudness = LoudnessSettings(
-                    mode=str(z["loudness"]),
-                    target_db=float(z["loudness_target_db"]),
-                    max_gain_db=float(z["loudness_max_gain_db"]),
-                    window_s=float(z["loudness_window_s"]),
-                )
-                return cls(loudness, z["mean"], z["std"])
-        except (KeyError, ValueError, OSError) as exc:
+            loudness = LoudnessSettings(
+                mode=str(z["loudness"]),
+                target_db=float(z["loudness_target_db"]),
+                max_gain_db=float(z["loudness_max_gain_db"]),
+                window_s=float(z["loudness_window_s"]),
+            )
+            return cls(loudness, z["mean"], z["std"])
+        except ValueError as exc:
             raise UserError(f"{path}: not an audio statistics file ({exc})") from None
 
     @classmethod
