@@ -59,3 +59,43 @@ def test_motion_mirror_module_matches_numpy_and_swaps_label_rows():
     assert torch.equal(lab[:, spoken], labels[:, spoken])
     m2, lab2 = mirror(m, lab)
     assert torch.allclose(m2, motion, atol=1e-4) and torch.equal(lab2, labels)
+
+
+def test_generator_stage_mirrors_a_share_of_samples_as_the_unknown_speaker():
+    """``train.mirror_prob``: 0 leaves the batch alone; 1 mirrors every sample, swaps its hand
+    label rows and gives it the unknown speaker id 0 (audio and words stay)."""
+    from types import SimpleNamespace
+
+    from gesturegen.data.batch import GestureBatch
+    from gesturegen.training.generator_stage import GeneratorStage
+
+    schema = load_schema()
+    rng = np.random.default_rng(2)
+    mean = rng.normal(0, 0.01, (53, 3)).astype(np.float32)
+    std = rng.uniform(0.5, 2.0, (53, 3)).astype(np.float32)
+    mirror = MotionMirror(MotionSpaceModule(mean, std, UPPER_BODY), schema.mirror_order)
+    b, t = 4, 6
+    batch = GestureBatch(
+        motion=torch.randn(b, t, 53, 3),
+        audio=torch.randn(b, 100),
+        audio_features=torch.randn(b, t, 3),
+        onsets=torch.zeros(b, t),
+        words=torch.ones(b, t, dtype=torch.long),
+        labels=torch.randint(0, 3, (b, schema.n_groups, t)).float(),
+        speaker=torch.tensor([1, 2, 3, 1]),
+        corpus=torch.zeros(b, dtype=torch.long),
+        annotated=torch.ones(b, dtype=torch.bool),
+    )
+    off = GeneratorStage.mirrored(SimpleNamespace(mirror_prob=0.0, mirror=mirror), batch)
+    assert off is batch
+    on = GeneratorStage.mirrored(SimpleNamespace(mirror_prob=1.0, mirror=mirror), batch)
+    m, lab = mirror(batch.motion, batch.labels)
+    assert torch.allclose(on.motion, m) and torch.equal(on.labels, lab)
+    assert torch.equal(on.speaker, torch.zeros(b, dtype=torch.long))
+    assert torch.equal(on.audio, batch.audio) and torch.equal(on.words, batch.words)
+    torch.manual_seed(0)
+    half = GeneratorStage.mirrored(SimpleNamespace(mirror_prob=0.5, mirror=mirror), batch)
+    picked = half.speaker == 0
+    assert 0 < int(picked.sum()) < b  # seed 0 picks some, not all, of the four
+    assert torch.equal(half.motion[~picked], batch.motion[~picked])
+    assert torch.allclose(half.motion[picked], m[picked])

@@ -365,6 +365,14 @@ class TrainConfig:
     dropout_step: float = 0.05  # dropout increase every `dropout_every` epochs (paper)
     dropout_every: int = 25
     dropout_max: float = 0.3
+    # generator stage: share of training samples seen left-right mirrored (labels swapped) as
+    # the unknown speaker (id 0); with generator.speaker_drop_prob = d, d / (1 + d) makes half
+    # of the unknown speaker's samples mirrored, so "any speaker" uses both arms alike
+    mirror_prob: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.mirror_prob <= 1.0:
+            raise ConfigError("train.mirror_prob must be in [0, 1]")
 
 
 @dataclass(frozen=True)

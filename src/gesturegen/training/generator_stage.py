@@ -17,6 +17,7 @@ including the restored epoch).
 
 from __future__ import annotations
 
+import dataclasses
 from typing import TYPE_CHECKING
 
 import torch
@@ -28,6 +29,7 @@ from gesturegen.config import ExperimentConfig
 from gesturegen.data.batch import GestureBatch
 from gesturegen.data.dataset import load_normalizer
 from gesturegen.data.motion_space import MotionSpace, MotionSpaceModule
+from gesturegen.labels import load_schema
 from gesturegen.losses import (
     acceleration_loss,
     joint_huber,
@@ -39,6 +41,7 @@ from gesturegen.models import builders
 from gesturegen.models.critic import MotionCritic
 from gesturegen.models.generator import GeneratorInputs, GeneratorOutput, GestureGenerator
 from gesturegen.models.loaders import load_generator_parts
+from gesturegen.modules.motion_space import MotionMirror
 from gesturegen.skeleton import UPPER_BODY
 from gesturegen.training.adversarial import WGANDivCritic
 from gesturegen.training.common import OptimizerStep, make_optimizer
@@ -137,6 +140,8 @@ class GeneratorStage(Stage):
         self.config = cfg.train.generator
         self.generator, self.critic = generator, critic
         self.space = space.to(fabric.device)
+        self.mirror_prob = cfg.train.mirror_prob
+        self.mirror = MotionMirror(self.space, load_schema().mirror_order).to(fabric.device)
         self._optimizers = {
             "generator": make_optimizer(generator.trainable_parameters(), self.config),
             "critic": make_optimizer(critic.parameters(), self.config),
@@ -188,9 +193,28 @@ class GeneratorStage(Stage):
             and state.step % max(1, schedule.gan_every) == 0
         )
 
+    def mirrored(self, batch: GestureBatch) -> GestureBatch:
+        """``batch`` with a ``train.mirror_prob`` share of its samples mirrored left-right.
+
+        A mirrored sample gets the mirror image of its motion (and so of its seed), its label
+        rows with left and right exchanged, and the unknown speaker id 0 (a speaker's mirror
+        image is not that speaker), so the unknown speaker learns both handednesses alike.
+        Audio, words and onsets stay. Validation batches are never mirrored.
+        """
+        if self.mirror_prob <= 0.0:
+            return batch
+        pick = torch.rand(len(batch), device=batch.motion.device) < self.mirror_prob  # (B,)
+        if not bool(pick.any()):
+            return batch
+        motion, labels = self.mirror(batch.motion[pick], batch.labels[pick])
+        out = {"motion": batch.motion.clone(), "labels": batch.labels.clone()}
+        out["motion"][pick], out["labels"][pick] = motion, labels
+        out["speaker"] = torch.where(pick, torch.zeros_like(batch.speaker), batch.speaker)
+        return dataclasses.replace(batch, **out)
+
     def train_step(self, batch: GestureBatch, state: LoopState) -> dict[str, float]:
         adversarial = self.adversarial_on(state)
-        metrics = self.step(batch, adversarial)
+        metrics = self.step(self.mirrored(batch), adversarial)
         if adversarial:  # counted in the loop state: checkpointed, restored on resume
             state.counters[ADVERSARIAL_STEPS] = state.counters.get(ADVERSARIAL_STEPS, 0) + 1
         return metrics
