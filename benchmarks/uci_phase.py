@@ -283,6 +283,15 @@ def train_recognizer(
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     model = build_recognizer(cfg, UPPER_BODY.n_joints, schema)
+    lengths = np.array([x.shape[0] for x in xs], np.float64)
+    crop = int(min(crop, lengths.min()))
+    if model.features is not None:  # standardise the gesture features on training crops
+        fit = [
+            xs[i][s : s + crop]
+            for i in range(len(xs))
+            for s in range(0, xs[i].shape[0] - crop + 1, crop)
+        ][:256]
+        model.features.fit(normalizer.mean, normalizer.std, torch.from_numpy(np.stack(fit)))
     rows = [g.index for g in schema.categorical_groups]
     opt_cfg = cfg.train.recognizer
     opt = torch.optim.AdamW(
@@ -297,8 +306,6 @@ def train_recognizer(
         space = MotionSpaceModule(normalizer.mean, normalizer.std, UPPER_BODY)
         mirror = MotionMirror(space, schema.mirror_order)
     keep = torch.from_numpy(observed_mask()[:, None].astype(np.float32))
-    lengths = np.array([x.shape[0] for x in xs], np.float64)
-    crop = int(min(crop, lengths.min()))
     model.train()
     for _ in range(steps):
         bx, by = [], []
