@@ -37,7 +37,7 @@ generator:
   speaker_channels: 16
   label_group_drop_prob: 0.15  # per (sample, group); trains partial timelines
 train:
-  mirror_prob: 0.09  # generator: mirrored samples as the unknown speaker (both arms alike)
+  mirror_prob: 0.5  # generator: half the samples mirrored, as the unknown speaker (both arms alike)
   codec: {epochs: 6, batch_size: 64, lr: 2.0e-3, patience: 0, checkpoint_every: 200}
   apn: {epochs: 4, batch_size: 64, lr: 2.0e-3, patience: 0, checkpoint_every: 200}
   embedder: {epochs: 6, batch_size: 64, lr: 2.0e-3, patience: 0, checkpoint_every: 200}
