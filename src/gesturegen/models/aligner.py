@@ -22,6 +22,9 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor, nn
 
+from gesturegen.modules.packed_linear import PackedLinear, pack_linear
+from gesturegen.modules.weight_cache import WeightCache
+
 
 def window_offset(window: int) -> int:
     """Index ``c`` of the window frame that lands on the frame the window was predicted at."""
@@ -109,6 +112,52 @@ class TemporalAligner(nn.Module):
             nn.Linear(hidden, self.latent_dim),
         )
         self.residual = nn.Linear(self.latent_dim, n_joints * 3)
+        self._packed: WeightCache[list[PackedLinear]] = WeightCache()
+
+    def _pack(self) -> list[PackedLinear]:
+        """The latent MLP's three linears and the residual head, packed."""
+        linears = [m for m in self.latent_net if isinstance(m, nn.Linear)] + [self.residual]
+        return [pack_linear(m) for m in linears]
+
+    def infer(
+        self,
+        features: Tensor,
+        decode: Callable[[Tensor, Tensor], Tensor],
+        speaker: Tensor | None = None,
+    ) -> Tensor:
+        """Eval-mode :meth:`forward` that returns the motion alone (its linears packed,
+        :mod:`~gesturegen.modules.packed_linear`).
+
+        Args:
+            features: ``(B, T, H)`` backbone output.
+            decode: as in :meth:`forward`.
+            speaker: ``(B, Dz)`` speaker code; required iff ``speaker_dim > 0``.
+
+        Returns:
+            ``(B, T, J, 3)`` motion, equal to ``forward(...).motion`` up to float rounding.
+
+        Raises:
+            RuntimeError: the aligner is in training mode.
+        """
+        if self.training:
+            raise RuntimeError("TemporalAligner.infer is the eval-mode path; call .eval()")
+        if features.dim() != 3 or features.shape[-1] != self.in_dim:
+            raise ValueError(f"expected (B, T, {self.in_dim}), got {tuple(features.shape)}")
+        b, t, _ = features.shape
+        lin1, lin2, lin3, residual = self._packed.get(self, self._pack)
+        mish = nn.functional.mish
+        previous = torch.cat([torch.zeros_like(features[:, :1]), features[:, :-1]], dim=1)
+        parts = [features, previous]
+        if self.speaker_dim:
+            if speaker is None or speaker.shape != (b, self.speaker_dim):
+                raise ValueError(f"speaker code (B, {self.speaker_dim}) required")
+            parts.append(speaker[:, None, :].expand(b, t, self.speaker_dim))
+        latents = lin3(mish(lin2(mish(lin1(mish(torch.cat(parts, dim=-1)))))))  # (B, T, L)
+        flat = latents.reshape(b * t, self.top_tokens + self.bottom_tokens, self.code_dim)
+        decoded = decode(flat[:, : self.top_tokens], flat[:, self.top_tokens :])  # (N, w, J, 3)
+        windows = decoded.reshape(b, t, *decoded.shape[1:])
+        res = torch.tanh(residual(latents)).reshape(b, t, self.n_joints, 3)
+        return overlap_average(windows) + res
 
     def forward(
         self,

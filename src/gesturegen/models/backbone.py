@@ -21,7 +21,10 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
+from gesturegen.modules.packed_linear import PackedLinear, pack_linear
+from gesturegen.modules.recurrent import FastGRU
 from gesturegen.modules.transformer import TransformerStack
+from gesturegen.modules.weight_cache import WeightCache
 
 
 class _BiGRU(nn.Module):
@@ -39,9 +42,15 @@ class _BiGRU(nn.Module):
             dropout=dropout if n_layers > 1 else 0.0,
         )
         self.act = nn.Mish()
+        self._fast = FastGRU(self.gru)
 
     def forward(self, x: Tensor) -> Tensor:
         out, _ = self.gru(x)
+        return self.act(out[..., : self.hidden] + out[..., self.hidden :])
+
+    def infer(self, x: Tensor) -> Tensor:
+        """Eval-mode :meth:`forward` through :class:`FastGRU` (both directions per step)."""
+        out, _ = self._fast(x)
         return self.act(out[..., : self.hidden] + out[..., self.hidden :])
 
 
@@ -97,6 +106,12 @@ class GRUTransformer(nn.Module):
             nn.Linear(hidden, hidden),
             nn.Mish(),
         )
+        self._packed: WeightCache[list[PackedLinear]] = WeightCache()
+
+    def _pack(self) -> list[PackedLinear]:
+        """The input projection and the head's three linears, packed."""
+        linears = [self.input[1]] + [m for m in self.head if isinstance(m, nn.Linear)]
+        return [pack_linear(m) for m in linears]
 
     def forward(self, x: Tensor, skip: Tensor | None = None) -> Tensor:
         """Run the backbone.
@@ -122,3 +137,37 @@ class GRUTransformer(nn.Module):
                 raise ValueError(f"skip features (B, T, {self.skip_dim}) required, got {got}")
             parts.append(skip)
         return self.head(torch.cat(parts, dim=-1))
+
+    def infer(self, x: Tensor, skip: Tensor | None = None) -> Tensor:
+        """Eval-mode :meth:`forward` (dropout is off; the transformer stacks run their fused
+        :meth:`~gesturegen.modules.transformer.TransformerStack.infer`).
+
+        Args:
+            x: ``(B, T, Din)`` fused (normalised) per-frame features.
+            skip: ``(B, T, Ds)`` features joined at the output; required iff ``skip_dim > 0``.
+
+        Returns:
+            ``(B, T, H)``, equal to ``forward(x, skip)`` up to float rounding.
+
+        Raises:
+            RuntimeError: the backbone is in training mode.
+        """
+        if self.training:
+            raise RuntimeError("GRUTransformer.infer is the eval-mode path; call .eval()")
+        if x.dim() != 3 or x.shape[-1] != self.in_dim:
+            raise ValueError(f"expected (B, T, {self.in_dim}), got {tuple(x.shape)}")
+        proj, head1, head2, head3 = self._packed.get(self, self._pack)
+        mish = nn.functional.mish
+        h = mish(proj(x))
+        o1 = self.act(self.t1.infer(h))
+        g1 = self.g1.infer(h)
+        o2 = self.act(self.t2.infer(o1))
+        g2 = self.g2.infer(torch.cat([g1, o2], dim=-1))
+        parts = [g2, o1, o2, g1]
+        if self.skip_dim:
+            if skip is None or skip.shape[-1] != self.skip_dim:
+                got = None if skip is None else tuple(skip.shape)
+                raise ValueError(f"skip features (B, T, {self.skip_dim}) required, got {got}")
+            parts.append(skip)
+        y = self.head[1](torch.cat(parts, dim=-1))  # LayerNorm
+        return mish(head3(mish(head2(mish(head1(y))))))

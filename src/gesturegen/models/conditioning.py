@@ -171,6 +171,11 @@ class Condition(nn.Module):
         """``(B, T, out_dim)`` features of ``inputs`` (or a :class:`ConditionOutput`)."""
         raise NotImplementedError
 
+    def infer(self, inputs: GeneratorInputs) -> Tensor | ConditionOutput:
+        """Eval-mode fast path of :meth:`forward` (same features up to float rounding; a
+        :class:`ConditionOutput` may leave out what only training reads). Default: forward."""
+        return self(inputs)
+
     def pretrained_feature_dims(self) -> dict[str, int]:
         """Pretrained :class:`GeneratorInputs` fields this condition reads -> their widths."""
         return {}
@@ -315,6 +320,10 @@ class LabelCondition(Condition):
         out = self.encoder(inputs.labels, inputs.noise, inputs.temperature)
         return LabelConditionOutput(embedding=out.embedding, kl=out.kl, labels=out.labels)
 
+    def infer(self, inputs: GeneratorInputs) -> Tensor:
+        """``(B, T, out_dim)`` features (:meth:`LabelEncoder.infer`: table lookups)."""
+        return self.encoder.infer(inputs.labels, inputs.noise, inputs.temperature)
+
 
 class APNCondition(Condition):
     """The aPN's label probabilities of the seed, summarised and repeated over frames.
@@ -407,13 +416,25 @@ class ConditionFuser(nn.ModuleDict):
         Raises:
             ValueError: a condition gave features of the wrong shape, or its inputs are missing.
         """
+        return self._fuse(inputs, fast=False)
+
+    def infer(self, inputs: GeneratorInputs) -> FusedConditions:
+        """Eval-mode :meth:`forward`: every condition's :meth:`Condition.infer` (``outputs``
+        and ``kl`` hold only what those return).
+
+        Raises:
+            ValueError: as :meth:`forward`.
+        """
+        return self._fuse(inputs, fast=True)
+
+    def _fuse(self, inputs: GeneratorInputs, fast: bool) -> FusedConditions:
         b, t = inputs.words.shape
         outputs: dict[str, Tensor | ConditionOutput] = {}
         fused: list[Tensor] = []
         skip: list[Tensor] = []
         kl: dict[str, Tensor] = {}
         for name, condition in self.items():
-            out = condition(inputs)
+            out = condition.infer(inputs) if fast else condition(inputs)
             embedding = out if isinstance(out, Tensor) else out.embedding
             if embedding.shape != (b, t, condition.out_dim):
                 raise ValueError(

@@ -173,6 +173,39 @@ class GestureGenerator(nn.Module):
             labels=None if labels is None else labels.labels,
         )
 
+    def infer(self, inputs: GeneratorInputs) -> Tensor:
+        """The eval-mode fast path: ``forward(inputs).motion``, up to float rounding (<= 1e-4).
+
+        Runs under ``torch.inference_mode`` and skips what only training reads (KL terms,
+        onset logits, the speaker-decision embedding); the label encoder looks its groups up
+        in tables built once per set of weights, the GRUs advance both directions in one
+        step, and the transformer, backbone and aligner linears run through oneDNN with
+        weights reordered once (``docs/performance.md`` has the figures). Everything is
+        rebuilt when a weight changes; nothing enters the ``state_dict``. The latent noise at ``temperature > 0`` is
+        drawn from ``inputs.noise`` exactly as :meth:`forward` draws it. Training is
+        unaffected: it calls :meth:`forward`.
+
+        Args:
+            inputs: :class:`GeneratorInputs`, as for :meth:`forward`.
+
+        Returns:
+            ``(B, T, J, 3)`` generated motion, all T frames including the seed rows (no
+            autograd history).
+
+        Raises:
+            RuntimeError: the generator is in training mode.
+            ValueError: inconsistent input shapes or a missing required input.
+        """
+        if self.training:
+            raise RuntimeError("GestureGenerator.infer is the eval-mode path; call .eval()")
+        with torch.inference_mode():
+            self._check(inputs)
+            c = self.conditions.infer(inputs)
+            features = self.backbone.infer(self.fusion_norm(c.fused), c.skip)
+            speaker = c.outputs[SPEAKER].code
+            motion = self.aligner.infer(features, self.codec.decode_latents, speaker)
+        return motion.clone()  # a normal tensor: callers may edit it in place
+
     def critic_conditions(
         self, inputs: GeneratorInputs, output: GeneratorOutput | None = None
     ) -> CriticConditions:

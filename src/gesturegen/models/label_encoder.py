@@ -29,6 +29,7 @@ from torch import Tensor, nn
 
 from gesturegen.labels import UNANNOTATED, LabelGroup
 from gesturegen.modules.gaussian import gaussian_kl, reparameterise
+from gesturegen.modules.weight_cache import WeightCache
 
 LOGVAR_INIT = -6.0
 """Initial log-variance of every group's latent (see :class:`_GroupEncoder`)."""
@@ -76,6 +77,26 @@ def _drop(
     u = torch.rand(labels.shape[:draw_dims], generator=generator, device=labels.device)
     dropped = (u < drop_prob).reshape(*u.shape, *([1] * (labels.dim() - draw_dims)))
     return torch.where(dropped, torch.full_like(labels, float(UNANNOTATED)), labels)
+
+
+@dataclass
+class _EvalTables:
+    """Eval-mode outputs of the categorical groups for every class id (see
+    :meth:`LabelEncoder.infer`).
+
+    Attributes:
+        rows: ``(Gc,)`` int64 label-array rows of the categorical groups.
+        offsets: ``(Gc,)`` int64 first table row of each categorical group.
+        max_ids: ``(Gc,)`` float32 class count ``C_g`` of each categorical group.
+        mu: ``(sum(C_g + 1), e)`` ``mu`` of every (group, class id).
+        logvar: ``(sum(C_g + 1), e)`` ``logvar`` of every (group, class id).
+    """
+
+    rows: Tensor
+    offsets: Tensor
+    max_ids: Tensor
+    mu: Tensor
+    logvar: Tensor
 
 
 @dataclass
@@ -168,6 +189,7 @@ class LabelEncoder(nn.Module):
             nn.Mish(),
             nn.Linear(out_dim, out_dim, bias=False),
         )
+        self._eval_tables: WeightCache[_EvalTables] = WeightCache()
 
     def forward(
         self,
@@ -223,3 +245,86 @@ class LabelEncoder(nn.Module):
             kl=kl,
             labels=labels,
         )
+
+    # ------------------------------------------------------------ eval-mode fast path
+    def _build_tables(self) -> _EvalTables:
+        """Run every categorical group's lookup + MLP once on all its class ids."""
+        device = self.fuse[1].weight.device
+        rows, offsets, max_ids, mus, logvars = [], [], [], [], []
+        start = 0
+        for g, (group, encoder) in enumerate(zip(self.groups, self.encoders)):
+            if not group.categorical:
+                continue
+            ids = torch.arange(group.n_classes + 1, device=device)
+            mu, logvar = encoder(ids.float(), torch.ones_like(ids, dtype=torch.bool))
+            rows.append(g)
+            offsets.append(start)
+            max_ids.append(group.n_classes)
+            mus.append(mu)
+            logvars.append(logvar)
+            start += group.n_classes + 1
+        empty = torch.zeros(0, self.group_dim, device=device)
+        return _EvalTables(
+            rows=torch.tensor(rows, dtype=torch.long, device=device),
+            offsets=torch.tensor(offsets, dtype=torch.long, device=device),
+            max_ids=torch.tensor(max_ids, dtype=torch.float32, device=device),
+            mu=torch.cat(mus) if mus else empty,
+            logvar=torch.cat(logvars) if logvars else empty,
+        )
+
+    def infer(
+        self,
+        labels: Tensor,
+        generator: torch.Generator | None = None,
+        temperature: float = 0.0,
+    ) -> Tensor:
+        """Eval-mode embedding, equal to ``forward(...).embedding`` up to float rounding.
+
+        The categorical groups' ``mu``/``logvar`` are looked up in tables built once per set of
+        weights (an eval-mode group encoder is a function of the class id alone); the
+        continuous groups run their encoder. The latent noise at ``temperature > 0`` is drawn
+        exactly as :meth:`forward` draws it (same shape, same RNG), so both paths agree.
+
+        Args:
+            labels: ``(B, G, T)`` float labels (see :meth:`forward`).
+            generator: torch RNG of the latent noise.
+            temperature: scale of the latent noise (0: the means).
+
+        Returns:
+            ``(B, T, Dl)`` fused label embedding.
+
+        Raises:
+            RuntimeError: the encoder is in training mode.
+            ValueError: wrong shape or a class id above the group's class count.
+        """
+        if self.training:
+            raise RuntimeError("LabelEncoder.infer is the eval-mode path; call .eval() first")
+        if labels.dim() != 3 or labels.shape[1] != len(self.groups):
+            raise ValueError(
+                f"labels must be (B, {len(self.groups)}, T), got {tuple(labels.shape)}"
+            )
+        tables = self._eval_tables.get(self, self._build_tables)
+        values = labels.transpose(1, 2)  # (B, T, G)
+        annotated = values > UNANNOTATED + 0.5
+        b, t, n_groups = values.shape
+        mu = values.new_empty(b, t, n_groups, self.group_dim)
+        logvar = torch.empty_like(mu) if temperature > 0 else None
+        if tables.rows.numel():
+            v, a = values[..., tables.rows], annotated[..., tables.rows]  # (B, T, Gc)
+            too_high = (torch.where(a, v, 0.0) > tables.max_ids + 0.5).flatten(0, 1).any(0)
+            if bool(too_high.any()):
+                group = self.groups[int(tables.rows[too_high.nonzero()[0, 0]])]
+                raise ValueError(f"label group {group.name}: class id above {group.n_classes}")
+            index = torch.where(a, v.round().long(), 0) + tables.offsets  # (B, T, Gc)
+            mu[:, :, tables.rows] = tables.mu[index]
+            if logvar is not None:
+                logvar[:, :, tables.rows] = tables.logvar[index]
+        for g, (group, encoder) in enumerate(zip(self.groups, self.encoders)):
+            if not group.categorical:
+                mu_g, logvar_g = encoder(values[..., g], annotated[..., g])
+                mu[:, :, g] = mu_g
+                if logvar is not None:
+                    logvar[:, :, g] = logvar_g
+        z = mu if logvar is None else reparameterise(mu, logvar, True, None, temperature, generator)
+        group_vectors = torch.where(annotated[..., None], z, torch.zeros_like(z))
+        return self.fuse(group_vectors.flatten(2))

@@ -9,7 +9,11 @@ from __future__ import annotations
 import math
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
+
+from gesturegen.modules.packed_linear import PackedLinear, pack_linear, pack_weight
+from gesturegen.modules.weight_cache import WeightCache
 
 
 def sinusoidal_positions(
@@ -71,6 +75,19 @@ class TransformerStack(nn.Module):
             for _ in range(n_layers)
         )
         self.norm = nn.LayerNorm(dim)
+        self._packed: WeightCache[list[tuple[PackedLinear, ...]]] = WeightCache()
+
+    def _pack(self) -> list[tuple[PackedLinear, ...]]:
+        """Per layer: packed QKV, output, feed-forward in and out projections."""
+        return [
+            (
+                pack_weight(layer.self_attn.in_proj_weight, layer.self_attn.in_proj_bias),
+                pack_linear(layer.self_attn.out_proj),
+                pack_linear(layer.linear1),
+                pack_linear(layer.linear2),
+            )
+            for layer in self.layers
+        ]
 
     def forward(self, x: Tensor, padding_mask: Tensor | None = None) -> Tensor:
         """Encode a sequence.
@@ -87,4 +104,45 @@ class TransformerStack(nn.Module):
         h = self.input_dropout(x + sinusoidal_positions(x.shape[1], self.dim, x.device, x.dtype))
         for layer in self.layers:
             h = layer(h, src_key_padding_mask=padding_mask)
+        return self.norm(h)
+
+    def infer(self, x: Tensor) -> Tensor:
+        """Eval-mode :meth:`forward` without a padding mask, in plain functional ops.
+
+        ``nn.TransformerEncoderLayer`` has a fused eval path, but not for an odd head count
+        (the paper's 5 heads); its general path goes through ``nn.MultiheadAttention``'s
+        argument checks on every call. This runs the same pre-norm layer (fused QKV
+        projection, ``scaled_dot_product_attention``, GELU feed-forward) directly, its four
+        linears through oneDNN with weights reordered once
+        (:mod:`~gesturegen.modules.packed_linear`).
+
+        Args:
+            x: ``(B, T, D)`` input features.
+
+        Returns:
+            ``(B, T, D)``, equal to ``forward(x)`` up to float rounding.
+
+        Raises:
+            RuntimeError: the stack is in training mode.
+        """
+        if self.training:
+            raise RuntimeError("TransformerStack.infer is the eval-mode path; call .eval()")
+        if x.dim() != 3 or x.shape[-1] != self.dim:
+            raise ValueError(f"expected (B, T, {self.dim}), got {tuple(x.shape)}")
+        b, t, d = x.shape
+        packed = self._packed.get(self, self._pack)
+        h = x + sinusoidal_positions(t, d, x.device, x.dtype)
+        for layer, (qkv_proj, out_proj, ff_in, ff_out) in zip(self.layers, packed):
+            attn = layer.self_attn
+            if not (layer.norm_first and layer.activation is F.gelu and attn.batch_first):
+                h = layer(h)  # a layer this stack does not build: its own eval path
+                continue
+            heads = attn.num_heads
+            y = F.layer_norm(h, (d,), layer.norm1.weight, layer.norm1.bias, layer.norm1.eps)
+            qkv = qkv_proj(y)  # (B, T, 3D)
+            q, k, v = qkv.view(b, t, 3, heads, d // heads).permute(2, 0, 3, 1, 4)  # (B, nh, T, hd)
+            y = F.scaled_dot_product_attention(q, k, v).transpose(1, 2).reshape(b, t, d)
+            h = h + out_proj(y)
+            y = F.layer_norm(h, (d,), layer.norm2.weight, layer.norm2.bias, layer.norm2.eps)
+            h = h + ff_out(F.gelu(ff_in(y)))
         return self.norm(h)

@@ -1,0 +1,133 @@
+"""Eval-mode fast path of ``nn.GRU``: both directions of a layer advance in one batched step.
+
+``nn.GRU`` on the CPU runs a layer's forward direction over all T steps, then its reverse
+direction, each step a matrix-vector product with the recurrent weights plus a dozen small
+gate operations. At batch 1 those steps are latency-bound, not FLOP-bound. Here the two
+directions of a layer are stacked on a leading axis ``D``: the input projections of both run
+as one matrix product over all steps, and each of the T steps is one batched ``baddbmm`` for
+both directions followed by fused gate updates (``addcmul``, ``lerp``), so a bidirectional
+layer takes T steps of about ten operations instead of 2T steps of a dozen. The input
+projection runs through :mod:`~gesturegen.modules.packed_linear` (oneDNN, weights reordered
+once). At batch 1 this measured faster than ``nn.GRU``; at batch 8 the batched step was
+slower (``docs/performance.md``), so a batch of more than one sequence runs ``nn.GRU`` itself.
+
+The gate equations are PyTorch's (``r``, ``z``, ``n`` order; ``n = tanh(W_in x + b_in + r *
+(W_hn h + b_hn))``; ``h' = n + z * (h - n)``), so the result equals ``nn.GRU`` up to float
+rounding. The rearranged weights are cached per set of weights (:class:`WeightCache`).
+
+Shapes: B batch, T steps, I input width, H hidden width, D directions (1 or 2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor, nn
+
+from gesturegen.modules.packed_linear import PackedLinear, pack_weight
+from gesturegen.modules.weight_cache import WeightCache
+
+
+@dataclass
+class _LayerWeights:
+    """One layer, both directions stacked.
+
+    Attributes:
+        ih: input projection of the directions, concatenated: ``(..., I) -> (..., D * 3H)``.
+        w_hh: ``(D, H, 3H)`` recurrent weights, transposed for ``baddbmm``.
+        b_hh: ``(D, 1, 3H)`` recurrent biases.
+    """
+
+    ih: PackedLinear
+    w_hh: Tensor
+    b_hh: Tensor
+
+
+def _layer_weights(gru: nn.GRU) -> list[_LayerWeights]:
+    """The rearranged weights of every layer of ``gru`` (biases zero when it has none)."""
+    suffixes = ("", "_reverse") if gru.bidirectional else ("",)
+    h3 = 3 * gru.hidden_size
+    layers = []
+    for layer in range(gru.num_layers):
+        w_ih, b_ih, w_hh, b_hh = [], [], [], []
+        for s in suffixes:
+            wi = getattr(gru, f"weight_ih_l{layer}{s}")
+            wh = getattr(gru, f"weight_hh_l{layer}{s}")
+            zero = wi.new_zeros(h3)
+            w_ih.append(wi)
+            w_hh.append(wh.t())
+            b_ih.append(getattr(gru, f"bias_ih_l{layer}{s}") if gru.bias else zero)
+            b_hh.append(getattr(gru, f"bias_hh_l{layer}{s}") if gru.bias else zero)
+        layers.append(
+            _LayerWeights(
+                ih=pack_weight(torch.cat(w_ih).contiguous(), torch.cat(b_ih).contiguous()),
+                w_hh=torch.stack(w_hh).contiguous(),
+                b_hh=torch.stack(b_hh)[:, None].contiguous(),
+            )
+        )
+    return layers
+
+
+class FastGRU:
+    """Eval-mode runner of one ``nn.GRU`` (``batch_first``, no initial state), cached weights.
+
+    Args:
+        gru: the module to run; its weights are read at every call (rearranged once per set
+            of weights).
+    """
+
+    def __init__(self, gru: nn.GRU) -> None:
+        if not gru.batch_first:
+            raise ValueError("FastGRU runs batch_first GRUs")
+        if gru.proj_size:
+            raise ValueError("FastGRU does not run GRUs with a projection")
+        self.gru = gru
+        self._weights: WeightCache[list[_LayerWeights]] = WeightCache()
+
+    def __call__(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        """Run the GRU from a zero state (no autograd; call it in eval mode).
+
+        Args:
+            x: ``(B, T, I)`` input sequence.
+
+        Returns:
+            ``output (B, T, D * H)`` (the directions concatenated, as ``nn.GRU``) and the final
+            states ``h_n (layers * D, B, H)``.
+        """
+        gru = self.gru
+        if x.dim() != 3 or x.shape[-1] != gru.input_size:
+            raise ValueError(f"expected (B, T, {gru.input_size}), got {tuple(x.shape)}")
+        if x.shape[0] > 1:  # measured: batched steps beat nn.GRU at batch 1 only
+            return gru(x)
+        layers = self._weights.get(gru, lambda: _layer_weights(gru))
+        finals = []
+        for weights in layers:
+            x, h_n = _run_layer(x, weights, gru.hidden_size)
+            finals.append(h_n)
+        return x, torch.cat(finals)
+
+
+def _run_layer(x: Tensor, w: _LayerWeights, hidden: int) -> tuple[Tensor, Tensor]:
+    """One layer, all directions at once: ``(B, T, I)`` -> ``(B, T, D * H)``, ``(D, B, H)``."""
+    b, t, _ = x.shape
+    d, h3 = w.w_hh.shape[0], 3 * hidden
+    gates = w.ih(x).view(b, t, d, h3).permute(1, 2, 0, 3)  # (T, D, B, 3H)
+    if d == 2:  # the reverse direction reads the sequence back to front
+        gates = torch.stack([gates[:, 0], gates[:, 1].flip(0)], dim=1)
+    else:
+        gates = gates.contiguous()
+    gates_rz, gates_n = gates[..., : 2 * hidden], gates[..., 2 * hidden :]
+    state = x.new_zeros(d, b, hidden)
+    out = x.new_empty(t, d, b, hidden)
+    for step in range(t):
+        recurrent = torch.baddbmm(w.b_hh, state, w.w_hh)  # (D, B, 3H)
+        rz = recurrent[..., : 2 * hidden].add_(gates_rz[step]).sigmoid_()
+        n = torch.addcmul(gates_n[step], rz[..., :hidden], recurrent[..., 2 * hidden :]).tanh_()
+        state = torch.lerp(n, state, rz[..., hidden:])  # n + z * (h - n)
+        out[step] = state
+    if d == 2:
+        y = torch.cat([out[:, 0], out[:, 1].flip(0)], dim=-1)  # (T, B, 2H)
+    else:
+        y = out[:, 0]
+    return y.transpose(0, 1), state
