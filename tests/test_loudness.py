@@ -281,21 +281,26 @@ def _motion(pipe, audio: np.ndarray) -> np.ndarray:
 def test_same_speech_12_db_quieter_gives_the_same_motion(trained):
     """Real speech through a tiny trained run, at its level and 12 dB quieter.
 
-    Measured (max |position difference| over 20 s): 6.0e-8 with the run's loudness rule
-    (float rounding), 1.3e-3 with the same weights and the rule switched off, while the next
-    20 s of the take (other words) differ by 2.1e-3 from the first: without the rule the level
-    alone moves the motion more than half as much as other speech does.
+    Inference applies the causal ``window`` rule (``docs/streaming.md``): a moment's gain comes
+    from the speech heard so far, so near-silence before any speech has no level to be
+    normalised to (the take's first 1.45 s lie below the -70 dB gate; the first 0.2 s after
+    its first word still differ, measured 4.2e-4 over the motion). The take is cut to start
+    0.15 s into its first word; from there the gated level is scale-free, and the two levels
+    give the same motion up to float rounding, while the same weights with the rule switched
+    off differ by about 1e-3 and the next 20 s of the take (other words) by about 2e-3.
     """
     from gesturegen.pipeline import GesturePipeline
 
     speech_path = fixture_path("speech", "2_scott_0_2_2.wav")
     pipe = GesturePipeline.from_checkpoint(trained)
     assert pipe.loudness == LoudnessSettings.from_config(pipe.cfg.data)
-    x = load_audio(speech_path, pipe.cfg.data)[: 20 * SR]
+    take = load_audio(speech_path, pipe.cfg.data)
+    start = int(1.6 * SR)  # 0.15 s into the first word
+    x = take[start : start + 20 * SR]
     quiet = (x * QUIETER).astype(np.float32)
     base = _motion(pipe, x)
     same = np.abs(_motion(pipe, quiet) - base).max()
-    other = np.abs(_motion(pipe, load_audio(speech_path, pipe.cfg.data)[20 * SR : 40 * SR]) - base)
+    other = np.abs(_motion(pipe, take[start + 20 * SR : start + 40 * SR]) - base)
     # the same weights without the loudness rule (the features still standardised)
     stats = pipe.audio_stats
     pipe.audio_stats = AudioStats(LoudnessSettings(mode="none"), stats.mean, stats.std)

@@ -48,6 +48,9 @@ class DataConfig:
     loudness_target_db: float = -23.0  # gated active-speech level reached (dB re full scale)
     loudness_max_gain_db: float = 30.0  # largest gain (noise-only audio is not blown up)
     loudness_window_s: float = 10.0  # look-back of the window mode (seconds)
+    # inference: audio past a chunk's window end that the chunk's inputs may read (seconds);
+    # the streaming engine waits for it (data/chunk_inputs.py, docs/streaming.md)
+    stream_lookahead_s: float = 0.1
 
     def __post_init__(self) -> None:
         if self.seed_frames < 1 or self.gen_frames < 1:
@@ -58,6 +61,8 @@ class DataConfig:
             raise ConfigError(f"data.loudness must be clip, window or none, got {self.loudness!r}")
         if not self.loudness_max_gain_db >= 0.0 or not self.loudness_window_s > 0.0:
             raise ConfigError("data.loudness_max_gain_db must be >= 0, data.loudness_window_s > 0")
+        if not 0.0 <= self.stream_lookahead_s < float("inf"):
+            raise ConfigError("data.stream_lookahead_s must be a finite number >= 0")
 
     @property
     def window_frames(self) -> int:
@@ -365,9 +370,9 @@ class TrainConfig:
     dropout_step: float = 0.05  # dropout increase every `dropout_every` epochs (paper)
     dropout_every: int = 25
     dropout_max: float = 0.3
-    # generator stage: share of training samples seen left-right mirrored (labels swapped) as
-    # the unknown speaker (id 0); with generator.speaker_drop_prob = d, d / (1 + d) makes half
-    # of the unknown speaker's samples mirrored, so "any speaker" uses both arms alike
+    # generator stage: share of training samples seen left-right mirrored (labels swapped), as
+    # the unknown speaker id 0 (a mirror image is not that speaker): named speakers keep their
+    # handedness, the model without a speaker learns both arms alike (docs/decisions.md)
     mirror_prob: float = 0.0
 
     def __post_init__(self) -> None:

@@ -9,18 +9,26 @@ are seamless in position and velocity (:func:`continue_chunk`): the overlap keep
 chunk's frames, then the motion hands over smoothly to the new chunk. The output has
 ``round(duration * fps)`` frames.
 
-There is one chunk loop (:meth:`GesturePipeline._chunk_loop`) with a batch axis ``B``:
+Every path computes the generator's inputs chunk by chunk with one rule,
+:class:`~gesturegen.data.chunk_inputs.ChunkInputBuilder`: chunk ``k`` reads the audio up to
+its window end plus ``data.stream_lookahead_s`` and nothing later, through a bounded rolling
+buffer (the ``clip`` loudness rule becomes the causal ``window`` rule). Offline is that builder
+fed the whole audio at once; the streaming session (:mod:`gesturegen.streaming`) feeds it
+piece by piece, so both give the same motion (``docs/streaming.md``).
+
+There is one offline chunk loop (:meth:`GesturePipeline._chunk_loop`) with a batch axis ``B``:
 :meth:`~GesturePipeline.generate` and :meth:`~GesturePipeline.stream` run it with ``B = 1``,
 :meth:`~GesturePipeline.generate_variants` with one row per label table (the feature
-analysis), so every path receives the same inputs, pretrained text and speech features
-included.
+analysis); the join of a chunk to the motion so far is :func:`join_chunk`, shared with the
+session.
 """
 
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +36,7 @@ import torch
 
 from gesturegen.checkpoint import RunDir
 from gesturegen.config import ExperimentConfig
+from gesturegen.data.chunk_inputs import ChunkFeatures, ChunkInputBuilder, StreamResampler
 from gesturegen.data.features.audio import compute_audio_features, resample_audio
 from gesturegen.data.features.loudness import LoudnessSettings, normalize_loudness
 from gesturegen.data.features.pretrained_cache import (
@@ -181,38 +190,89 @@ class GenerationResult:
     raw_chunks: np.ndarray | None = None
 
 
-@dataclass
+@dataclass(eq=False)
 class PreparedRequest:
-    """A request's per-frame inputs on its chunk grid (everything but the label table rows).
+    """A request's per-chunk inputs (:class:`~gesturegen.data.chunk_inputs.ChunkFeatures`).
+
+    ``chunks`` is what the generator receives (the one input rule of
+    :mod:`gesturegen.data.chunk_inputs`, shared with the streaming session). The whole-clip
+    arrays below are the *reference*: the features as ``prepare`` computes them for training
+    (whole-clip loudness gain, every frame with its full context), computed on first access;
+    generation does not use them (``benchmarks/stream.py`` measures how far the per-chunk
+    inputs are from them).
 
     Attributes:
         request: the request.
         plan: the chunk grid of its ``n_out`` frames.
-        audio_features: ``(total * A, F)`` frame-aligned audio features of the
-            loudness-normalised audio, standardised with the run's statistics.
-        word_ids: ``(total,)`` int64 word id per frame.
-        chunk_audio: ``(K, S_w)`` float32 loudness-normalised waveform of every chunk (zero
-            past the end).
-        pretrained: ``{field: (total, D)}`` float32 pretrained features the generator takes.
-        labels: ``(G, n_out)`` the request's rasterised label table.
+        chunks: the inputs of every chunk, in order (labels included).
+        labels: ``(G, n_out)`` the label rows the generator received for each output frame.
         speaker_id: resolved speaker id.
         speaker: resolved speaker name.
     """
 
     request: GenerationRequest
     plan: ChunkPlan
-    audio_features: np.ndarray
-    word_ids: np.ndarray
-    chunk_audio: np.ndarray
-    pretrained: dict[str, np.ndarray]
+    chunks: list[ChunkFeatures]
     labels: np.ndarray
     speaker_id: int
     speaker: str
+    reference: Callable[[], dict] = field(repr=False, default=dict)
 
     @property
     def n_frames(self) -> int:
         """Output frames ``T``."""
         return self.plan.n_out
+
+    @cached_property
+    def _whole(self) -> dict:
+        return self.reference()
+
+    @property
+    def audio_features(self) -> np.ndarray:
+        """Reference ``(total * A, F)`` whole-clip audio features of the loudness-normalised
+        audio (the run's own rule, ``clip`` included), standardised."""
+        return self._whole["audio_features"]
+
+    @property
+    def word_ids(self) -> np.ndarray:
+        """Reference ``(total,)`` int64 word id per frame."""
+        return self._whole["word_ids"]
+
+    @property
+    def chunk_audio(self) -> np.ndarray:
+        """Reference ``(K, S_w)`` float32 waveform of every chunk (whole-clip loudness)."""
+        return self._whole["chunk_audio"]
+
+    @property
+    def pretrained(self) -> dict[str, np.ndarray]:
+        """Reference ``{field: (total, D)}`` whole-clip pretrained features."""
+        return self._whole["pretrained"]
+
+
+def join_chunk(
+    motion: torch.Tensor,
+    pending: torch.Tensor | None,
+    seed_frames: int,
+    gen_frames: int,
+    last: bool,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """One step of the chunk loop after the generator: the frames now final and the next seed.
+
+    Args:
+        motion: ``(B, M + N, J, 3)`` the generator's output for the chunk.
+        pending: ``(B, M, J, 3)`` the previous chunk's unemitted tail, or None (first chunk).
+        seed_frames: M.
+        gen_frames: N.
+        last: the chunk is the last of its grid (its tail is final too).
+
+    Returns:
+        ``(emit, pending)``: ``emit (B, N or M + N, J, 3)`` final frames from the chunk's
+        start on, and ``(B, M, J, 3)`` the tail that seeds the next chunk (not emitted yet
+        unless ``last``).
+    """
+    m, n = seed_frames, gen_frames
+    out = continue_chunk(motion, pending, m, n)  # (B, M + N, J, 3)
+    return (out if last else out[:, :n]), out[:, n : n + m]
 
 
 class GesturePipeline:
@@ -298,6 +358,8 @@ class GesturePipeline:
 
     def frames_for_samples(self, n_samples: int, sample_rate: int) -> int:
         """Frames generated for ``n_samples`` of audio at ``sample_rate`` (after resampling)."""
+        if int(sample_rate) == self.sample_rate:  # no resampling: no array to allocate
+            return self.n_frames_for(int(n_samples) / self.sample_rate)
         n = len(resample_audio(np.zeros(n_samples, np.float32), sample_rate, self.sample_rate))
         return self.n_frames_for(n / self.sample_rate)
 
@@ -365,21 +427,102 @@ class GesturePipeline:
         except LabelError as exc:
             raise UserError(str(exc)) from None
 
-    def prepare(self, request: GenerationRequest) -> PreparedRequest:
-        """Check the audio and compute every per-frame input of ``request`` on its chunk grid.
+    def chunk_builder(
+        self,
+        words: Sequence[WordTiming] = (),
+        timeline: Timeline | Sequence[LabelInterval] | np.ndarray | None = None,
+        lookahead_s: float | None = None,
+    ) -> ChunkInputBuilder:
+        """A fresh per-chunk input builder for this run (:mod:`gesturegen.data.chunk_inputs`).
+
+        Args:
+            words: the words known at the start.
+            timeline: the labels (a ``(G, n_out)`` table only for offline use).
+            lookahead_s: audio past a chunk's window it may read (default: the run's
+                ``data.stream_lookahead_s``).
 
         Raises:
-            UserError: empty or non-finite audio, a bad label table or timeline, an unknown
-                speaker, a missing pretrained-feature extractor.
+            UserError: a timeline that does not rasterise, a missing pretrained extractor.
         """
+        return ChunkInputBuilder(
+            self.cfg.data,
+            self.layout,
+            self.vocab,
+            self.schema,
+            audio_stats=self.audio_stats,
+            pretrained=self.pretrained,
+            needed=tuple(self.required_features()),
+            words=words,
+            timeline=timeline,
+            lookahead_s=lookahead_s,
+        )
+
+    def _checked_audio(self, request: GenerationRequest) -> np.ndarray:
         audio = np.asarray(request.audio, np.float32).reshape(-1)
         if audio.size == 0:
             raise UserError("audio is empty")
         if not np.isfinite(audio).all():
             raise UserError("audio contains NaN or inf samples")
+        return audio
+
+    def _request_builder(self, request: GenerationRequest) -> ChunkInputBuilder:
+        """The builder of ``request``, fed its whole audio and ended (the offline session)."""
+        audio = self._checked_audio(request)
+        builder = self.chunk_builder(request.words, request.timeline)
+        resampler = StreamResampler(int(request.sample_rate), self.sample_rate)
+        builder.feed(resampler(audio))
+        builder.feed(resampler.flush())
+        builder.end(self.frames_for_samples(len(audio), int(request.sample_rate)))
+        return builder
+
+    @staticmethod
+    def _chunks(builder: ChunkInputBuilder, with_labels: bool = True) -> Iterator[ChunkFeatures]:
+        """Every chunk of an ended builder, computed one at a time (the buffer trimmed after
+        each)."""
+        for k in range(builder.plan.n_chunks):
+            feats = builder.compute(k, with_labels)
+            builder.release(k)
+            yield feats
+
+    def prepare(self, request: GenerationRequest) -> PreparedRequest:
+        """Check the request and compute the inputs of every chunk (see
+        :class:`PreparedRequest`; reused by :meth:`generate_variants` over many tables).
+
+        Raises:
+            UserError: empty or non-finite audio, a bad label table or timeline, an unknown
+                speaker, a missing pretrained-feature extractor.
+        """
+        spk_id, spk_name = self.speaker_id(request.speaker)
+        builder = self._request_builder(request)
+        plan = builder.plan
+        chunks = list(self._chunks(builder))
+        labels = np.zeros((self.schema.n_groups, plan.n_out), np.float32)
+        for c in chunks:
+            _fill_labels(labels, c)
+        return PreparedRequest(
+            request=request,
+            plan=plan,
+            chunks=chunks,
+            labels=labels,
+            speaker_id=spk_id,
+            speaker=spk_name,
+            reference=lambda: self.whole_clip_features(request),
+        )
+
+    def whole_clip_features(self, request: GenerationRequest) -> dict:
+        """The reference inputs of ``request`` computed over the whole clip at once, as
+        ``prepare`` computes training windows (the run's loudness rule, ``clip`` included;
+        pretrained speech features core by core with full context).
+
+        Returns:
+            ``{"audio_features": (total * A, F), "word_ids": (total,), "chunk_audio": (K,
+            S_w), "pretrained": {field: (total, D)}}`` on the request's chunk grid.
+        """
+        audio = self._checked_audio(request)
         lay = self.layout
+        n_out = self.frames_for_samples(len(audio), int(request.sample_rate))
         audio = resample_audio(audio, int(request.sample_rate), lay.sample_rate)
-        plan = ChunkPlan.for_frames(self.n_frames_for(len(audio) / lay.sample_rate), lay)
+        plan = ChunkPlan.for_frames(n_out, lay)
         r = lay.audio_frames_per_motion_frame
         level = normalize_loudness(audio, lay.sample_rate, self.loudness)  # as prepare did
         feats = compute_audio_features(
@@ -388,61 +531,101 @@ class GesturePipeline:
         if self.audio_stats is not None:
             feats = self.audio_stats.standardize(feats)
         words = list(request.words)
-        spk_id, spk_name = self.speaker_id(request.speaker)
-        return PreparedRequest(
-            request=request,
-            plan=plan,
-            audio_features=feats,
-            word_ids=words_to_frames(words, plan.total, lay.fps, self.vocab),
-            chunk_audio=gather_windows(
+        return {
+            "audio_features": feats,
+            "word_ids": words_to_frames(words, plan.total, lay.fps, self.vocab),
+            "chunk_audio": gather_windows(
                 level, lay.sample_offsets(plan.starts), lay.audio_samples
             ).astype(np.float32),
-            pretrained=self._pretrained_features(audio, words, plan.total),
-            labels=self.label_table(request, plan.n_out),
-            speaker_id=spk_id,
-            speaker=spk_name,
-        )
+            "pretrained": self._pretrained_features(audio, words, plan.total),
+        }
 
     def _pretrained_features(
         self, audio: np.ndarray, words: Sequence[WordTiming], total: int
     ) -> dict[str, np.ndarray]:
-        """``{field: (total, D) float32}`` the generator needs (``audio`` at the model rate).
-
-        Text features are computed per clip (the words are known up front). Speech features are
-        computed chunk by chunk with context (:meth:`PretrainedFeatures.speech_range`): pieces
-        of whole chunks (starts every ``N`` frames), each within one core of the encoder's
-        window grid, so they equal the features ``prepare`` stored for the same audio.
-        """
+        """``{field: (total, D) float32}`` whole-clip reference features (``audio`` at the
+        model rate): text per clip, speech in pieces of whole cores of the encoder's grid
+        (:meth:`PretrainedFeatures.speech_pieces`), equal to what ``prepare`` stores."""
         needed = self.required_features()
-        if not needed:
+        if not needed or self.pretrained is None:
             return {}
-        have = {} if self.pretrained is None else self.pretrained.dims
-        lacking = [f for f in needed if f not in have]
-        if lacking:
-            raise UserError(
-                f"the generator takes pretrained {', '.join(lacking)} but the "
-                "pipeline has no extractor for them (load it with "
-                "GesturePipeline.from_checkpoint)"
-            )
         pieces = self.pretrained.speech_pieces(range(0, total, self.gen_frames), total, self.fps)
         out = self.pretrained.clip_features(
             list(words), audio, self.sample_rate, total, self.fps, speech_pieces=pieces
         )
         return {f: np.asarray(out[f], np.float32) for f in needed}
 
+    def generator_inputs(
+        self,
+        chunks: Sequence[ChunkFeatures],
+        seed: torch.Tensor,
+        speaker: torch.Tensor,
+        labels: torch.Tensor | None = None,
+        temperature: float = 0.0,
+        noise: torch.Generator | None = None,
+    ) -> GeneratorInputs:
+        """One generator call's inputs from per-chunk features (one row per chunk, or one
+        chunk shared by every row).
+
+        Args:
+            chunks: ``B`` chunks (or one, repeated over the ``B`` rows of ``seed``).
+            seed: ``(B, M, J, 3)`` model-space seed frames.
+            speaker: ``(B,)`` int64 speaker ids.
+            labels: ``(B, G, T)`` label rows; None: the chunks' own.
+            temperature: latent noise scale (0: the means).
+            noise: the RNG the noise is drawn from.
+        """
+        b, dev = seed.shape[0], self.device
+
+        def stack(arrays: list[np.ndarray], dtype: torch.dtype | None = None) -> torch.Tensor:
+            t = torch.from_numpy(np.ascontiguousarray(np.stack(arrays))).to(dev, dtype)
+            return t.expand(b, *t.shape[1:]).contiguous() if t.shape[0] != b else t
+
+        if labels is None:
+            labels = stack([c.labels for c in chunks], torch.float32)
+        pre = {f: stack([c.pretrained[f] for c in chunks]) for f in chunks[0].pretrained}
+        return GeneratorInputs(
+            seed=seed,
+            audio_features=stack([c.audio_features for c in chunks]),
+            words=stack([c.word_ids for c in chunks], torch.long),
+            labels=labels.to(dev, torch.float32),
+            speaker=speaker,
+            audio=stack([c.audio for c in chunks]),
+            text_features=pre.get(TEXT_FIELD),
+            speech_features=pre.get(SPEECH_FIELD),
+            temperature=temperature,
+            noise=noise,
+        )
+
     # -- generation -----------------------------------------------------------------------
     def stream(self, request: GenerationRequest) -> Iterator[MotionChunk]:
-        """Yield the motion chunk by chunk as soon as each is final."""
-        yield from self.stream_prepared(self.prepare(request))
+        """Yield the motion chunk by chunk as soon as each is final (inputs computed chunk
+        by chunk, the audio buffer trimmed as it goes)."""
+        spk_id, _ = self.speaker_id(request.speaker)
+        builder = self._request_builder(request)
+        loop = self._chunk_loop(
+            self._chunks(builder), builder.plan, spk_id, request.temperature, request.seed
+        )
+        for start, dirs in loop:
+            yield self.motion_chunk(start, dirs[0])
 
     def stream_prepared(
         self, prepared: PreparedRequest, raw: list[torch.Tensor] | None = None
     ) -> Iterator[MotionChunk]:
         """:meth:`stream` on inputs already computed by :meth:`prepare` (``raw``: see
         :meth:`_chunk_loop`)."""
-        tables = prepared.plan.extend(prepared.labels)[None]
-        for start, dirs in self._chunk_loop(prepared, tables, raw):
-            yield self._finish(start, dirs[0])
+        req = prepared.request
+        loop = self._chunk_loop(
+            prepared.chunks,
+            prepared.plan,
+            prepared.speaker_id,
+            req.temperature,
+            req.seed,
+            None,
+            raw,
+        )
+        for start, dirs in loop:
+            yield self.motion_chunk(start, dirs[0])
 
     def generate(
         self, request: GenerationRequest, keep_raw_chunks: bool = False
@@ -452,17 +635,29 @@ class GesturePipeline:
         With ``keep_raw_chunks`` the result also holds every chunk's unblended generator
         output (:attr:`GenerationResult.raw_chunks`); the motion itself is the same.
         """
-        prepared = self.prepare(request)
+        spk_id, spk_name = self.speaker_id(request.speaker)
+        builder = self._request_builder(request)
+        plan = builder.plan
+        labels = np.zeros((self.schema.n_groups, plan.n_out), np.float32)
+
+        def chunks() -> Iterator[ChunkFeatures]:
+            for c in self._chunks(builder):
+                _fill_labels(labels, c)
+                yield c
+
         raw: list[torch.Tensor] | None = [] if keep_raw_chunks else None
-        parts = list(self.stream_prepared(prepared, raw))
+        loop = self._chunk_loop(
+            chunks(), plan, spk_id, request.temperature, request.seed, None, raw
+        )
+        parts = [self.motion_chunk(start, dirs[0]) for start, dirs in loop]
         return GenerationResult(
             positions=np.concatenate([c.positions for c in parts]),
             directions=np.concatenate([c.directions for c in parts]),
-            labels=prepared.labels,
+            labels=labels,
             words=list(request.words),
             fps=self.fps,
-            speaker=prepared.speaker,
-            chunk_starts=prepared.plan.starts.tolist(),
+            speaker=spk_name,
+            chunk_starts=plan.starts.tolist(),
             raw_chunks=None if raw is None else torch.cat(raw).cpu().numpy(),
         )
 
@@ -497,22 +692,35 @@ class GesturePipeline:
             raise UserError(f"label tables must be (B, {shape[0]}, {shape[1]}), got {tables.shape}")
         b = tables.shape[0]
         out = np.zeros((b, prepared.n_frames, self.motion_space.n_joints, 3), np.float32)
-        for start, dirs in self._chunk_loop(prepared, prepared.plan.extend(tables)):
+        req = prepared.request
+        loop = self._chunk_loop(
+            prepared.chunks, prepared.plan, prepared.speaker_id, req.temperature, req.seed, tables
+        )
+        for start, dirs in loop:
             out[:, start : start + dirs.shape[1]] = dirs.cpu().numpy()
         return self.motion_space.decode(out, rebone=True)
 
     @torch.no_grad()
     def _chunk_loop(
         self,
-        prepared: PreparedRequest,
-        tables: np.ndarray,
+        chunks: Iterable[ChunkFeatures],
+        plan: ChunkPlan,
+        speaker_id: int,
+        temperature: float,
+        seed: int,
+        tables: np.ndarray | None = None,
         raw: list[torch.Tensor] | None = None,
     ) -> Iterator[tuple[int, torch.Tensor]]:
-        """The one chunk loop: ``(start, directions (B, n, J, 3))`` per final piece.
+        """The one offline chunk loop: ``(start, directions (B, n, J, 3))`` per final piece.
 
         Args:
-            prepared: the request's inputs on its chunk grid (shared by every row).
-            tables: ``(B, G, total)`` label table of every row, extended to the grid.
+            chunks: the inputs of every chunk in order (shared by every row).
+            plan: their chunk grid.
+            speaker_id: the speaker of every row.
+            temperature: latent noise scale; ``seed`` seeds its RNG.
+            seed: the noise seed.
+            tables: ``(B, G, n_out)`` label table of every row; None: one row, the chunks'
+                own label rows.
             raw: when given, the generator's output ``(B, M + N, J, 3)`` of every chunk,
                 before the join, is appended to it (the evaluation of the joins).
 
@@ -520,43 +728,27 @@ class GesturePipeline:
             The first output frame of the piece and its model-space frames; the pieces
             tile ``[0, n_out)`` in order.
         """
-        plan, lay = prepared.plan, self.layout
-        m, n = lay.seed_frames, lay.gen_frames
-        window, r = lay.window_frames, lay.audio_frames_per_motion_frame
-        b = tables.shape[0]
+        lay = self.layout
+        m, n, window = lay.seed_frames, lay.gen_frames, lay.window_frames
         dev = self.device
-
-        def rows(x: np.ndarray, dtype: torch.dtype | None = None) -> torch.Tensor:
-            t = torch.from_numpy(np.ascontiguousarray(x))[None].to(dev, dtype)
-            return t.expand(b, *t.shape[1:]).contiguous()
-
-        labels = torch.from_numpy(np.ascontiguousarray(tables, np.float32)).to(dev)
-        speaker = torch.full((b,), prepared.speaker_id, dtype=torch.long, device=dev)
-        temperature = float(prepared.request.temperature)
-        noise = torch.Generator(device=dev).manual_seed(int(prepared.request.seed))
-        seed = torch.zeros(b, m, self.motion_space.n_joints, 3, device=dev)  # the mean pose
+        b = 1 if tables is None else tables.shape[0]
+        ext = None
+        if tables is not None:
+            ext = torch.from_numpy(np.ascontiguousarray(plan.extend(tables), np.float32)).to(dev)
+        speaker = torch.full((b,), speaker_id, dtype=torch.long, device=dev)
+        noise = torch.Generator(device=dev).manual_seed(int(seed))
+        state = torch.zeros(b, m, self.motion_space.n_joints, 3, device=dev)  # the mean pose
         pending = None  # (B, M, J, 3) frames of the previous chunk not emitted yet (its tail)
-        for k, s in enumerate(int(s) for s in plan.starts):
-            pre = {f: rows(a[s : s + window]) for f, a in prepared.pretrained.items()}
-            inputs = GeneratorInputs(
-                seed=seed,
-                audio_features=rows(prepared.audio_features[s * r : (s + window) * r]),
-                words=rows(prepared.word_ids[s : s + window], torch.long),
-                labels=labels[:, :, s : s + window],
-                speaker=speaker,
-                audio=rows(prepared.chunk_audio[k]),
-                text_features=pre.get(TEXT_FIELD),
-                speech_features=pre.get(SPEECH_FIELD),
-                temperature=temperature,
-                noise=noise,
-            )
-            motion = self.generator(inputs).motion  # (B, M + N, J, 3) unblended
+        for feats in chunks:
+            s = feats.start
+            labels = None if ext is None else ext[:, :, s : s + window]
+            inputs = self.generator_inputs([feats], state, speaker, labels, temperature, noise)
+            motion = self.run_generator(inputs)  # (B, M + N, J, 3) unblended
             if raw is not None:
                 raw.append(motion)
-            out = continue_chunk(motion, pending, m, n)  # (B, M + N, J, 3)
-            last = k == plan.n_chunks - 1
-            emit = out if last else out[:, :n]
-            seed = pending = out[:, n : n + m]
+            last = feats.index == plan.n_chunks - 1
+            emit, pending = join_chunk(motion, pending, m, n, last)
+            state = pending
             stop = min(plan.n_out, s + emit.shape[1])
             if stop <= s:
                 break
@@ -564,7 +756,26 @@ class GesturePipeline:
             if stop >= plan.n_out:
                 break
 
-    def _finish(self, start: int, directions: torch.Tensor) -> MotionChunk:
+    def run_generator(self, inputs: GeneratorInputs) -> torch.Tensor:
+        """The generator's motion ``(B, M + N, J, 3)`` for one chunk's inputs (unblended).
+
+        In eval mode (as :meth:`from_checkpoint` loads it) the fast path
+        :meth:`GestureGenerator.infer` runs, equal to ``forward(inputs).motion`` up to float
+        rounding (``docs/performance.md``); a generator in training mode runs ``forward``.
+        """
+        if self.generator.training:
+            with torch.no_grad():
+                return self.generator(inputs).motion
+        return self.generator.infer(inputs)
+
+    def motion_chunk(self, start: int, directions: torch.Tensor) -> MotionChunk:
         """Model-space frames ``(n, J, 3)`` -> a :class:`MotionChunk` (reboned positions)."""
         dirs = directions.cpu().numpy().astype(np.float32)
         return MotionChunk(start=start, positions=self.motion_space.decode(dirs), directions=dirs)
+
+
+def _fill_labels(table: np.ndarray, chunk: ChunkFeatures) -> None:
+    """Write a chunk's label rows into the ``(G, n_out)`` table of what the generator received
+    (a later chunk overwrites the overlap it emits)."""
+    stop = min(table.shape[1], chunk.start + chunk.labels.shape[1])
+    table[:, chunk.start : stop] = chunk.labels[:, : stop - chunk.start]

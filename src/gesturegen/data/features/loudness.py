@@ -34,7 +34,14 @@ Modes (``data.loudness``):
   start of the audio, or a long silence); one with noise only gets the capped gain. Like a
   compressor, a falling gain applies at once to the whole hop (the hop that brings speech
   after noise is not blown up by the noise's gain) and a rising gain ramps linearly over the
-  hop. On long speech it comes close to the ``clip`` gain once the first window has passed;
+  hop. Unlike step 4 above, its relative gate is taken against the mean of *every* block of
+  the look-back, the absolute gate only deciding whether there is speech at all: over a short
+  look-back a near-silent block on either side of the absolute gate moved the threshold by
+  0.15 dB, enough to flip a block and make the gain depend on the input's scale (12 dB quieter
+  speech: 2.7e-3 waveform difference); now the gain is exactly scale-free. On long speech it
+  comes close to the ``clip`` gain once the first window has passed. Inference (the
+  pipeline and streaming alike) uses this rule for runs prepared with ``clip``
+  (``docs/streaming.md``);
 * ``none``: the waveform unchanged (datasets and runs prepared before this rule).
 """
 
@@ -158,9 +165,11 @@ def window_hop_gains(audio: np.ndarray, sr: int, settings: LoudnessSettings) -> 
         look = np.lib.stride_tricks.sliding_window_view(padded[lo : hi + w - 1], w)  # (r, w)
         loud = np.where(look > abs_gate, look, np.nan)  # NaN compares False
         with np.errstate(invalid="ignore", divide="ignore"):
-            n_loud = np.sum(~np.isnan(loud), axis=1)
-            mean1 = np.nansum(loud, axis=1) / np.maximum(n_loud, 1)
-            kept = np.where(loud > (mean1 * rel)[:, None], loud, np.nan)
+            n_loud = np.sum(~np.isnan(loud), axis=1)  # speech present at all
+            # the relative gate against every block of the look-back, so the gain is exactly
+            # scale-free (a block near the absolute gate cannot move the threshold)
+            mean1 = np.nansum(look, axis=1) / np.maximum(np.sum(~np.isnan(look), axis=1), 1)
+            kept = np.where(look > (mean1 * rel)[:, None], look, np.nan)
             n_kept = np.sum(~np.isnan(kept), axis=1)
             mean2 = np.where(n_kept > 0, np.nansum(kept, axis=1) / np.maximum(n_kept, 1), mean1)
             level = 10 * np.log10(np.where(n_loud > 0, mean2, 1.0))
