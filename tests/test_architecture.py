@@ -229,6 +229,7 @@ FLOORS = {
     "config": 0,
     "errors": 0,
     "runtime": 0,
+    "client": 0,  # the stream client: stdlib, numpy and websockets only (copied by integrators)
     "labels": 1,
     "modules": 1,
     "io": 2,
@@ -243,7 +244,9 @@ FLOORS = {
     "losses": 6,
     "training": 7,
     "evaluation": 7,
+    "streaming": 7,  # the incremental engine (StreamSession, step_batch) on the pipeline
     "experiments": 8,
+    "serving": 8,
     "commands": 9,
     "cli": 9,
     "__main__": 10,

@@ -30,6 +30,7 @@ COMMANDS = (
     "import_data",
     "track",
     "transcribe",
+    "serve",
     "config",
 )
 
