@@ -61,12 +61,27 @@ def _first_word(words, candidates: tuple[str, ...]):
     return None
 
 
-def demo_config() -> tuple[Path, str]:
-    """The packaged config the demo trains when none is given, and one line saying which.
+# The demo's schedule for tiny_pretrained, to keep `make demo` within 15 minutes on 2 cores:
+# its generator steps cost twice the tiny config's (384-d Whisper and MiniLM features), so
+# the demo halves the generator schedule (12 epochs, the GAN term after 8; the regression
+# loss of the full 24-epoch schedule reaches its plateau by epoch 8) and trains the
+# recogniser 30 epochs instead of 40. Measured in docs/decisions.md ("Demo budget").
+PRETRAINED_DEMO_SCHEDULE = (
+    "train.generator.epochs=12",
+    "train.gan_warmup_epochs=8",
+    "train.dropout_every=4",
+    "train.recognizer.epochs=30",
+)
+
+
+def demo_config() -> tuple[Path, str, tuple[str, ...]]:
+    """The packaged config the demo trains when none is given, one line saying which, and
+    the overrides the demo applies to it (before the user's ``--set``).
 
     ``tiny_pretrained`` (the bundled Whisper tiny.en encoder and MiniLM as speech and text
-    features) when both are installed (extras ``asr`` and ``text``): on real speech it is the
-    one that moves (``benchmarks/real_speech.py``, docs/decisions.md); otherwise ``tiny``.
+    features) with :data:`PRETRAINED_DEMO_SCHEDULE` when both are installed (extras ``asr``
+    and ``text``): on real speech it is the one that moves (``benchmarks/real_speech.py``,
+    docs/decisions.md); otherwise ``tiny``.
     """
     import importlib.util
 
@@ -75,12 +90,17 @@ def demo_config() -> tuple[Path, str]:
 
     have_ct2 = importlib.util.find_spec("ctranslate2") is not None
     if have_ct2 and bundled_whisper_dir() is not None and default_text_model_dir() is not None:
-        return packaged_config_path("tiny_pretrained"), (
-            "config: tiny_pretrained (Whisper tiny.en encoder + MiniLM features, installed)"
+        return (
+            packaged_config_path("tiny_pretrained"),
+            "config: tiny_pretrained (Whisper tiny.en encoder + MiniLM features, installed; "
+            "demo schedule: " + ", ".join(PRETRAINED_DEMO_SCHEDULE) + ")",
+            PRETRAINED_DEMO_SCHEDULE,
         )
-    return packaged_config_path("tiny"), (
+    return (
+        packaged_config_path("tiny"),
         "config: tiny (no pretrained encoders; pip install gesturegen[asr,text] for "
-        "tiny_pretrained, which follows real speech better)"
+        "tiny_pretrained, which follows real speech better)",
+        (),
     )
 
 
@@ -103,8 +123,9 @@ def run_demo(
     out.mkdir(parents=True, exist_ok=True)
     rep = DemoReport(out)
     if cfg_path is None:
-        cfg_path, line = demo_config()
+        cfg_path, line, schedule = demo_config()
         log.info("%s", line)
+        overrides = (*schedule, *overrides)  # the user's --set wins
     cfg: ExperimentConfig = load_config(cfg_path, list(overrides))
     sizes = QUICK_SIZES if quick else DEMO_SIZES
 
