@@ -13,8 +13,9 @@ def test_demo_schedule_is_applied_to_the_pretrained_config_only():
         pytest.skip("the asr and text extras are not installed: the demo trains tiny")
     assert overrides == PRETRAINED_DEMO_SCHEDULE and "demo schedule" in line
     base, demo = load_config(path), load_config(path, list(overrides))
-    assert demo.train.generator.epochs == 12 < base.train.generator.epochs
+    assert demo.train.generator.epochs == 10 < base.train.generator.epochs
     assert demo.train.gan_warmup_epochs < demo.train.generator.epochs
     assert demo.train.recognizer.epochs < base.train.recognizer.epochs
+    assert demo.train.codec.epochs < base.train.codec.epochs
     # everything else is the packaged config
     assert demo.data == base.data and demo.generator == base.generator

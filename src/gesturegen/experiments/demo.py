@@ -61,16 +61,17 @@ def _first_word(words, candidates: tuple[str, ...]):
     return None
 
 
-# The demo's schedule for tiny_pretrained, to keep `make demo` within 15 minutes on 2 cores:
+# The demo's schedule for tiny_pretrained, to keep `make demo` near 15 minutes on 2 cores:
 # its generator steps cost twice the tiny config's (384-d Whisper and MiniLM features), so
-# the demo halves the generator schedule (12 epochs, the GAN term after 8; the regression
-# loss of the full 24-epoch schedule reaches its plateau by epoch 8) and trains the
-# recogniser 30 epochs instead of 40. Measured in docs/decisions.md ("Demo budget").
+# the demo shortens the generator schedule (10 epochs, the GAN term after 7; the regression
+# loss of the full 24-epoch schedule is near its plateau by epoch 7), the codec (5 epochs)
+# and the recogniser (20 epochs). Measured in docs/decisions.md ("Demo budget").
 PRETRAINED_DEMO_SCHEDULE = (
-    "train.generator.epochs=12",
-    "train.gan_warmup_epochs=8",
+    "train.codec.epochs=5",
+    "train.generator.epochs=10",
+    "train.gan_warmup_epochs=7",
     "train.dropout_every=4",
-    "train.recognizer.epochs=30",
+    "train.recognizer.epochs=20",
 )
 
 

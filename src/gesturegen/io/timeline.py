@@ -249,6 +249,20 @@ def load_timeline(path: str | Path, schema: LabelSchema | None = None) -> Timeli
     return _Parser(str(path), schema).parse(data)
 
 
+def parse_timeline(data: object, source: str, schema: LabelSchema | None = None) -> Timeline:
+    """A timeline from an already decoded mapping (the JSON/YAML object of ``--labels``).
+
+    Args:
+        data: the decoded object (``{"intervals": [...], "words": [...], "defaults": {...}}``).
+        source: what to name in error messages (a file name, ``"start message"``).
+        schema: the label schema (default: the packaged one).
+
+    Raises:
+        UserError: one line naming ``source`` and the problem.
+    """
+    return _Parser(source, schema or load_schema()).parse(data)
+
+
 # ----------------------------------------------------------------------------- ELAN
 
 

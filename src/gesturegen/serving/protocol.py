@@ -39,7 +39,7 @@ import numpy as np
 
 from gesturegen.data.features.audio import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE
 from gesturegen.errors import UserError, one_line
-from gesturegen.io.timeline import _Parser as TimelineParser
+from gesturegen.io import timeline as timeline_io
 from gesturegen.labels import LabelSchema
 from gesturegen.records import Timeline, WordTiming
 
@@ -174,7 +174,7 @@ def parse_timeline(raw: object, where: str, schema: LabelSchema) -> Timeline | N
     if not isinstance(raw, Mapping):
         raise ProtocolError(f"{where} must be a timeline object or null, got {_shown(raw)}")
     try:
-        return TimelineParser(where, schema).parse(raw)
+        return timeline_io.parse_timeline(raw, where, schema)
     except UserError as exc:
         raise ProtocolError(str(exc)) from None
 

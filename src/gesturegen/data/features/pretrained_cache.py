@@ -26,6 +26,7 @@ import hashlib
 import json
 import logging
 import os
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,6 +40,7 @@ from gesturegen.records import WordTiming
 from gesturegen.runtime import file_sha1
 
 log = logging.getLogger(__name__)
+PIECE_MEMORY = 512  # remembered speech pieces per extractor (about 27 MB at 34 x 384)
 
 CACHE_ENV = "GESTUREGEN_CACHE_DIR"
 _CACHE_OFF = ("", "off", "none", "0")
@@ -304,8 +306,28 @@ class PretrainedFeatures:
         for src in self.sources.values():
             src.model_sha1 = model_fingerprint(src.path)
         self.cache = cache
+        # speech features of recent pieces, by the piece's audio and range: the same request
+        # generated again (evaluation, label variants, the demo's edits) encodes nothing twice
+        self._pieces: OrderedDict[str, np.ndarray] = OrderedDict()
         for name, src in self.sources.items():
             log.info("%s from %s (%s, dim %d)", name, src.path, src.backend, src.dim)
+
+    def _piece(self, ex, a16: np.ndarray, a: int, b: int, fps: float) -> np.ndarray:
+        """``ex.range_features(a16, a, b, fps)``, remembered for the last
+        :data:`PIECE_MEMORY` pieces (keyed by a digest of the audio it reads, the range and
+        fps; ``range_features`` is a pure function of those)."""
+        digest = hashlib.sha1(np.ascontiguousarray(a16, np.float32).tobytes())
+        digest.update(f"{a}:{b}:{fps}".encode())
+        key = digest.hexdigest()
+        hit = self._pieces.get(key)
+        if hit is not None:
+            self._pieces.move_to_end(key)
+            return hit
+        out = np.asarray(ex.range_features(a16, a, b, fps), np.float32)
+        self._pieces[key] = out
+        if len(self._pieces) > PIECE_MEMORY:
+            self._pieces.popitem(last=False)
+        return out
 
     @classmethod
     def from_config(
@@ -401,7 +423,7 @@ class PretrainedFeatures:
                 out[SPEECH_FIELD] = self._cached(SPEECH_FIELD, key, n_frames, compute)
             else:
                 a16 = resample_audio(audio, int(sample_rate), SPEECH_SAMPLE_RATE)
-                parts = [ex.range_features(a16, a, b, fps) for a, b in speech_pieces]
+                parts = [self._piece(ex, a16, a, b, fps) for a, b in speech_pieces]
                 out[SPEECH_FIELD] = np.concatenate(parts) if parts else np.zeros((0, ex.dim))
         for name, arr in out.items():
             want = (n_frames, self.sources[name].dim)
