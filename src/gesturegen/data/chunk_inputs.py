@@ -50,13 +50,12 @@ import numpy as np
 from gesturegen.config import DataConfig
 from gesturegen.data.features.audio import compute_audio_features, pitch_window
 from gesturegen.data.features.loudness import (
-    ABS_GATE_DB,
     BLOCK_HOPS,
     HOP_S,
-    REL_GATE_DB,
     LoudnessSettings,
     hop_powers,
     hop_samples,
+    look_back_gains,
 )
 from gesturegen.data.features.pretrained_cache import (
     SPEECH_FIELD,
@@ -265,21 +264,7 @@ class CausalLoudness:
             total[valid] += padded[idx[valid]]
         blocks = np.where(valid, total / np.clip(j + 1, 1, BLOCK_HOPS), np.nan)
         look = np.lib.stride_tricks.sliding_window_view(blocks, w)  # (b - a, w)
-        abs_gate = 10 ** (ABS_GATE_DB / 10)
-        rel = 10 ** (-REL_GATE_DB / 10)
-        loud = np.where(look > abs_gate, look, np.nan)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            n_loud = np.sum(~np.isnan(loud), axis=1)  # speech present at all
-            # the relative gate against every block of the look-back, so the gain is exactly
-            # scale-free (a block near the absolute gate cannot move the threshold)
-            mean1 = np.nansum(look, axis=1) / np.maximum(np.sum(~np.isnan(look), axis=1), 1)
-            kept = np.where(look > (mean1 * rel)[:, None], look, np.nan)
-            n_kept = np.sum(~np.isnan(kept), axis=1)
-            mean2 = np.where(n_kept > 0, np.nansum(kept, axis=1) / np.maximum(n_kept, 1), mean1)
-            level = 10 * np.log10(np.where(n_loud > 0, mean2, 1.0))
-        s = self.settings
-        gain_db = np.minimum(s.target_db - level, s.max_gain_db)
-        return np.where(n_loud > 0, 10 ** (gain_db / 20), 1.0)
+        return look_back_gains(look, self.settings)
 
     def gain(self, audio: RollingAudio, lo: int, end: int) -> np.ndarray:
         """Per-sample gain ``(end - lo,)`` float64 of ``raw[:end]`` at samples ``[lo, end)``.

@@ -158,24 +158,33 @@ def window_hop_gains(audio: np.ndarray, sr: int, settings: LoudnessSettings) -> 
     # row h of the look-back: blocks h - w + 1 .. h (NaN before the start)
     padded = np.concatenate([np.full(w - 1, np.nan), blocks])
     gains = np.ones(n)
-    abs_gate = 10 ** (ABS_GATE_DB / 10)
-    rel = 10 ** (-REL_GATE_DB / 10)
     for lo in range(0, n, _ROWS_PER_PASS):
         hi = min(n, lo + _ROWS_PER_PASS)
         look = np.lib.stride_tricks.sliding_window_view(padded[lo : hi + w - 1], w)  # (r, w)
-        loud = np.where(look > abs_gate, look, np.nan)  # NaN compares False
-        with np.errstate(invalid="ignore", divide="ignore"):
-            n_loud = np.sum(~np.isnan(loud), axis=1)  # speech present at all
-            # the relative gate against every block of the look-back, so the gain is exactly
-            # scale-free (a block near the absolute gate cannot move the threshold)
-            mean1 = np.nansum(look, axis=1) / np.maximum(np.sum(~np.isnan(look), axis=1), 1)
-            kept = np.where(look > (mean1 * rel)[:, None], look, np.nan)
-            n_kept = np.sum(~np.isnan(kept), axis=1)
-            mean2 = np.where(n_kept > 0, np.nansum(kept, axis=1) / np.maximum(n_kept, 1), mean1)
-            level = 10 * np.log10(np.where(n_loud > 0, mean2, 1.0))
-        gain_db = np.minimum(settings.target_db - level, settings.max_gain_db)
-        gains[lo:hi] = np.where(n_loud > 0, 10 ** (gain_db / 20), 1.0)
+        gains[lo:hi] = look_back_gains(look, settings)
     return gains
+
+
+def look_back_gains(look: np.ndarray, settings: LoudnessSettings) -> np.ndarray:
+    """The ``window`` mode's linear gain ``(R,)`` of hops whose look-backs are the rows of
+    ``look`` ``(R, W)`` (block powers, NaN before the start of the audio).
+
+    The relative gate is taken against the mean of every block of the row (module doc); the
+    absolute gate only decides whether there is speech at all (else gain 1).
+    """
+    abs_gate = 10 ** (ABS_GATE_DB / 10)
+    rel = 10 ** (-REL_GATE_DB / 10)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n_loud = np.sum(look > abs_gate, axis=1)  # speech present at all (NaN compares False)
+        # the relative gate against every block of the look-back, so the gain is exactly
+        # scale-free (a block near the absolute gate cannot move the threshold)
+        mean1 = np.nansum(look, axis=1) / np.maximum(np.sum(~np.isnan(look), axis=1), 1)
+        kept = np.where(look > (mean1 * rel)[:, None], look, np.nan)
+        n_kept = np.sum(~np.isnan(kept), axis=1)
+        mean2 = np.where(n_kept > 0, np.nansum(kept, axis=1) / np.maximum(n_kept, 1), mean1)
+        level = 10 * np.log10(np.where(n_loud > 0, mean2, 1.0))
+    gain_db = np.minimum(settings.target_db - level, settings.max_gain_db)
+    return np.where(n_loud > 0, 10 ** (gain_db / 20), 1.0)
 
 
 def window_gain(audio: np.ndarray, sr: int, settings: LoudnessSettings) -> np.ndarray:
