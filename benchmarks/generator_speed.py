@@ -79,10 +79,7 @@ def build(name: str, seed: int = 0) -> tuple[GestureGenerator, ExperimentConfig,
         **pretrained_widths(cfg),
     )
     torch.manual_seed(seed)
-    codec = builders.build_codec(cfg, dims)
-    audio_codec = builders.build_audio_codec(cfg, dims) if cfg.generator.use_audio_codec else None
-    predictor = builders.build_apn(cfg, dims, codec) if cfg.generator.use_apn else None
-    gen = builders.build_generator(cfg, dims, codec, predictor, audio_codec)
+    gen = builders.build_fresh_generator(cfg, dims)
     return gen.eval(), cfg, dims
 
 

@@ -72,10 +72,7 @@ def build_pipeline(name: str):
         cfg, audio_feature_dim=feature_dim(cfg.data), vocab_size=len(vocab), n_speakers=4
     )
     torch.manual_seed(0)
-    codec = builders.build_codec(cfg, dims)
-    audio_codec = builders.build_audio_codec(cfg, dims) if cfg.generator.use_audio_codec else None
-    apn = builders.build_apn(cfg, dims, codec) if cfg.generator.use_apn else None
-    gen = builders.build_generator(cfg, dims, codec, apn, audio_codec)
+    gen = builders.build_fresh_generator(cfg, dims)
     j = dims.n_joints
     space = MotionSpace(Normalizer(np.zeros((j, 3)), np.full((j, 3), 0.05)))
     speakers = ["unknown", "spk01", "spk02", "spk03"]

@@ -93,10 +93,7 @@ def build(name: str, pretrained: bool = False) -> GesturePipeline:
         speech_feature_dim=widths.get(SPEECH_FIELD, 0),
     )
     torch.manual_seed(0)
-    codec = builders.build_codec(cfg, dims)
-    audio_codec = builders.build_audio_codec(cfg, dims) if cfg.generator.use_audio_codec else None
-    predictor = builders.build_apn(cfg, dims, codec) if cfg.generator.use_apn else None
-    gen = builders.build_generator(cfg, dims, codec, predictor, audio_codec)
+    gen = builders.build_fresh_generator(cfg, dims)
     j = dims.n_joints
     space = MotionSpace(Normalizer(np.zeros((j, 3)), np.full((j, 3), 0.05)))
     f = feature_dim(cfg.data)

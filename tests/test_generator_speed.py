@@ -38,10 +38,7 @@ def _build(
         speech_feature_dim=SPEECH_DIM if pretrained else 0,
     )
     torch.manual_seed(seed)
-    codec = builders.build_codec(cfg, dims)
-    apn = builders.build_apn(cfg, dims, codec) if cfg.generator.use_apn else None
-    audio_codec = builders.build_audio_codec(cfg, dims) if cfg.generator.use_audio_codec else None
-    gen = builders.build_generator(cfg, dims, codec, apn, audio_codec)
+    gen = builders.build_fresh_generator(cfg, dims)
     # trained-looking label and speaker variances (the init is nearly deterministic)
     with torch.no_grad():
         for p in gen.parameters():

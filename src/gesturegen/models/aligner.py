@@ -119,6 +119,24 @@ class TemporalAligner(nn.Module):
         linears = [m for m in self.latent_net if isinstance(m, nn.Linear)] + [self.residual]
         return [pack_linear(m) for m in linears]
 
+    def _latent_input(self, features: Tensor, speaker: Tensor | None) -> Tensor:
+        """``(B, T, 2H + Dz)``: each frame's features, the previous frame's (zeros first) and
+        the speaker code (when ``speaker_dim > 0``), checked.
+
+        Raises:
+            ValueError: features not ``(B, T, H)``, or a missing or misshapen speaker code.
+        """
+        if features.dim() != 3 or features.shape[-1] != self.in_dim:
+            raise ValueError(f"expected (B, T, {self.in_dim}), got {tuple(features.shape)}")
+        b, t, _ = features.shape
+        previous = torch.cat([torch.zeros_like(features[:, :1]), features[:, :-1]], dim=1)
+        parts = [features, previous]
+        if self.speaker_dim:
+            if speaker is None or speaker.shape != (b, self.speaker_dim):
+                raise ValueError(f"speaker code (B, {self.speaker_dim}) required")
+            parts.append(speaker[:, None, :].expand(b, t, self.speaker_dim))
+        return torch.cat(parts, dim=-1)
+
     def infer(
         self,
         features: Tensor,
@@ -141,18 +159,11 @@ class TemporalAligner(nn.Module):
         """
         if self.training:
             raise RuntimeError("TemporalAligner.infer is the eval-mode path; call .eval()")
-        if features.dim() != 3 or features.shape[-1] != self.in_dim:
-            raise ValueError(f"expected (B, T, {self.in_dim}), got {tuple(features.shape)}")
-        b, t, _ = features.shape
+        x = self._latent_input(features, speaker)  # (B, T, 2H + Dz)
         lin1, lin2, lin3, residual = self._packed.get(self, self._pack)
         mish = nn.functional.mish
-        previous = torch.cat([torch.zeros_like(features[:, :1]), features[:, :-1]], dim=1)
-        parts = [features, previous]
-        if self.speaker_dim:
-            if speaker is None or speaker.shape != (b, self.speaker_dim):
-                raise ValueError(f"speaker code (B, {self.speaker_dim}) required")
-            parts.append(speaker[:, None, :].expand(b, t, self.speaker_dim))
-        latents = lin3(mish(lin2(mish(lin1(mish(torch.cat(parts, dim=-1)))))))  # (B, T, L)
+        latents = lin3(mish(lin2(mish(lin1(mish(x))))))  # (B, T, L)
+        b, t, _ = features.shape
         flat = latents.reshape(b * t, self.top_tokens + self.bottom_tokens, self.code_dim)
         decoded = decode(flat[:, : self.top_tokens], flat[:, self.top_tokens :])  # (N, w, J, 3)
         windows = decoded.reshape(b, t, *decoded.shape[1:])
@@ -176,16 +187,8 @@ class TemporalAligner(nn.Module):
         Returns:
             :class:`AlignerOutput`.
         """
-        if features.dim() != 3 or features.shape[-1] != self.in_dim:
-            raise ValueError(f"expected (B, T, {self.in_dim}), got {tuple(features.shape)}")
+        latents = self.latent_net(self._latent_input(features, speaker))  # (B, T, L)
         b, t, _ = features.shape
-        previous = torch.cat([torch.zeros_like(features[:, :1]), features[:, :-1]], dim=1)
-        parts = [features, previous]
-        if self.speaker_dim:
-            if speaker is None or speaker.shape != (b, self.speaker_dim):
-                raise ValueError(f"speaker code (B, {self.speaker_dim}) required")
-            parts.append(speaker[:, None, :].expand(b, t, self.speaker_dim))
-        latents = self.latent_net(torch.cat(parts, dim=-1))  # (B, T, L)
         flat = latents.reshape(b * t, self.top_tokens + self.bottom_tokens, self.code_dim)
         decoded = decode(flat[:, : self.top_tokens], flat[:, self.top_tokens :])  # (N, w, J, 3)
         if (

@@ -141,6 +141,16 @@ def build_generator(
     return GestureGenerator(conditions, backbone, aligner, codec, speaker_decision)
 
 
+def build_fresh_generator(cfg: ExperimentConfig, dims: ModelDims) -> GestureGenerator:
+    """A generator whose frozen parts are freshly initialised too: the motion codec, then the
+    audio codec and the aPN where the config switches them on (in that order, from the torch
+    RNG). For benchmarks and tests that need the architecture, not a trained run."""
+    codec = build_codec(cfg, dims)
+    audio_codec = build_audio_codec(cfg, dims) if cfg.generator.use_audio_codec else None
+    apn = build_apn(cfg, dims, codec) if cfg.generator.use_apn else None
+    return build_generator(cfg, dims, codec, apn, audio_codec)
+
+
 def build_conditions(
     cfg: ExperimentConfig,
     dims: ModelDims,
