@@ -20,10 +20,10 @@ $(STAMP): $(PY) pyproject.toml
 	$(PY) -c "import torch; print('torch', torch.__version__)"
 	touch $(STAMP)
 
-# The tests run with every extra installed (text, asr, tracking, tts, serve), in one environment:
+# The tests run with every extra installed (text, asr, tracking, tts, serve, studio), in one environment:
 # MediaPipe 0.10.21 needs numpy < 2, which the tracking extra pins for all of them.
 $(DEVSTAMP): $(STAMP)
-	$(PIP) install -q -e ".[dev,text,asr,tracking,tts,serve]"
+	$(PIP) install -q -e ".[dev,text,asr,tracking,tts,serve,studio]"
 	touch $(DEVSTAMP)
 
 venv: $(STAMP)

@@ -58,6 +58,10 @@ def tiny_run(tmp_path_factory):
     from gesturegen.data.prepare import prepare_dataset
     from gesturegen.training.run import train
 
+    cached = os.environ.get("GESTUREGEN_TEST_TINY_RUN")  # development only: reuse a built run
+    if cached and (Path(cached) / "run" / "meta.json").exists():
+        root = Path(cached)
+        return root / "corpus", root / "data", root / "run"
     root = tmp_path_factory.mktemp("tiny_run")
     synthesize_corpora(
         root / "corpus",
@@ -72,4 +76,8 @@ def tiny_run(tmp_path_factory):
     corpora = [("saga", root / "corpus" / "saga"), ("bige", root / "corpus" / "bige")]
     prepare_dataset(root / "data", corpora, cfg, progress=False)
     train(root / "run", root / "data", cfg, "all")
+    if cached and not Path(cached).exists():
+        import shutil
+
+        shutil.copytree(root, cached)
     return root / "corpus", root / "data", root / "run"

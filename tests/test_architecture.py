@@ -247,9 +247,11 @@ FLOORS = {
     "streaming": 7,  # the incremental engine (StreamSession, step_batch) on the pipeline
     "experiments": 8,
     "serving": 8,
-    "commands": 9,
-    "cli": 9,
-    "__main__": 10,
+    "study": 8,  # the human-evaluation kit: design, stimuli, rater server, simulation, analysis
+    "studio": 9,  # the score editor in the browser, on the serving machinery
+    "commands": 10,
+    "cli": 10,
+    "__main__": 11,
 }
 
 
