@@ -31,6 +31,8 @@ COMMANDS = (
     "track",
     "transcribe",
     "serve",
+    "studio",
+    "study",
     "config",
 )
 
