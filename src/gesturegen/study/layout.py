@@ -11,6 +11,8 @@ which the server never serves.
       study.json          public design: type, question, trials of every sequence (opaque ids)
       stimuli/S0001.mp4   one video per stimulus (same camera, audio muxed in)
       private/key.json    stimulus id -> condition, clip, audio clip, kind; attention-check rules
+      private/sources.json  where ``study make`` took each condition's motion and each clip's
+                          audio, the frame rate and length of every stimulus (provenance only)
       responses.sqlite    raters and responses (SQLite, WAL)
 
 Trials
@@ -48,6 +50,7 @@ STUDY_FILE = "study.json"
 KEY_FILE = "private/key.json"
 DB_FILE = "responses.sqlite"
 STIMULI_DIR = "stimuli"
+SOURCES_FILE = "private/sources.json"
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS raters (
@@ -235,9 +238,7 @@ def open_db(study_dir: str | Path) -> sqlite3.Connection:
 def add_rater(conn: sqlite3.Connection, rater_id: str, n_sequences: int, source: str) -> int:
     """Register ``rater_id`` (if new) and return its sequence index (round robin)."""
     with conn:
-        row = conn.execute(
-            "SELECT sequence FROM raters WHERE rater_id = ?", (rater_id,)
-        ).fetchone()
+        row = conn.execute("SELECT sequence FROM raters WHERE rater_id = ?", (rater_id,)).fetchone()
         if row is not None:
             return int(row[0])
         (count,) = conn.execute("SELECT COUNT(*) FROM raters").fetchone()
@@ -290,3 +291,61 @@ def read_responses(study_dir: str | Path) -> list[Response]:
     finally:
         conn.close()
     return [Response(*row) for row in rows]
+
+
+@dataclass(frozen=True)
+class RaterState:
+    """One row of ``raters`` plus the trials this rater has answered.
+
+    Attributes:
+        rater_id: the rater's token.
+        sequence: index into ``study.json`` ``sequences``.
+        source: ``human`` or ``simulated``.
+        started: unix time the rater started.
+        finished: unix time of the last answer of the sequence, None while open.
+        answered: trial id -> value of every stored answer.
+    """
+
+    rater_id: str
+    sequence: int
+    source: str
+    started: float
+    finished: float | None
+    answered: dict[str, float]
+
+
+def get_rater(conn: sqlite3.Connection, rater_id: str) -> RaterState | None:
+    """The state of ``rater_id``, or None when no such rater is registered."""
+    row = conn.execute(
+        "SELECT sequence, source, started, finished FROM raters WHERE rater_id = ?", (rater_id,)
+    ).fetchone()
+    if row is None:
+        return None
+    answers = conn.execute(
+        "SELECT trial_id, value FROM responses WHERE rater_id = ?", (rater_id,)
+    ).fetchall()
+    return RaterState(
+        rater_id,
+        int(row[0]),
+        str(row[1]),
+        float(row[2]),
+        None if row[3] is None else float(row[3]),
+        {str(t): float(v) for t, v in answers},
+    )
+
+
+def mark_finished(conn: sqlite3.Connection, rater_id: str, when: float | None = None) -> None:
+    """Set ``finished`` of ``rater_id`` (to ``when``, default now) unless it is set already."""
+    with conn:
+        conn.execute(
+            "UPDATE raters SET finished = ? WHERE rater_id = ? AND finished IS NULL",
+            (time.time() if when is None else float(when), rater_id),
+        )
+
+
+def rater_counts(conn: sqlite3.Connection) -> dict[str, tuple[int, int]]:
+    """Per rater source: ``(started, finished)`` numbers of raters."""
+    rows = conn.execute(
+        "SELECT source, COUNT(*), COUNT(finished) FROM raters GROUP BY source"
+    ).fetchall()
+    return {str(s): (int(n), int(f)) for s, n, f in rows}
