@@ -62,6 +62,22 @@ def test_frames_shape_and_left_right_placement():
     assert y1 < y0 - 10
 
 
+def test_a_shared_camera_films_the_same_pose_identically():
+    """``camera_poses``: the camera is fitted to the given poses, not to the drawn motion, so
+    one pose looks the same in every video that shares them (the study stimuli)."""
+    still = np.repeat(_motion()[:1], 3, axis=0)  # the first pose, held
+    moving = _motion().copy()  # the same first pose, then the figure walks to one side
+    moving[:, :, 0] += np.linspace(0, 0.5, T)[:, None]
+    first_alone = next(render_frames(still, FPS))
+    first_in_motion = next(render_frames(moving, FPS))
+    assert np.abs(first_alone.astype(int) - first_in_motion).max() > 0  # own fits differ
+    poses = np.concatenate([still, moving])
+    a = next(render_frames(still, FPS, camera_poses=poses))
+    b = next(render_frames(moving, FPS, camera_poses=poses))
+    body = slice(40, None)  # below the time stamp
+    assert np.array_equal(a[body], b[body])
+
+
 def test_side_by_side_and_captions():
     caps = frame_captions(T, FPS, WORDS, _labels())
     assert caps[5].startswith("church\n") and "R: stroke" in caps[5]

@@ -233,6 +233,7 @@ def render_frames(
     compare_title: str = "",
     style: RenderStyle | None = None,
     skeleton: Skeleton = UPPER_BODY,
+    camera_poses: np.ndarray | None = None,
 ) -> Iterator[np.ndarray]:
     """Yield RGB frames ``(H, W, 3)`` uint8 of a motion, optionally beside a second one.
 
@@ -245,6 +246,9 @@ def render_frames(
             shorter motion holds its last frame.
         compare_captions, compare_title: captions and title of the second panel.
         style: panel size and look (default 640x480 per panel).
+        camera_poses: ``(R, J, 3)`` poses the camera (body view and hand insets) is fitted to
+            instead of the drawn motions, so several videos share one camera exactly (the
+            stimuli of a study); default: fitted to the drawn motions.
 
     Yields:
         ``(H, W, 3)`` frames; ``W`` is twice the panel width with ``compare``.
@@ -254,7 +258,12 @@ def render_frames(
     motions = [positions]
     if compare is not None:
         motions.append(_check_positions(compare, skeleton, "compare"))
-    panel = _Panel(motions, style, skeleton)
+    fitted = (
+        motions
+        if camera_poses is None
+        else [_check_positions(camera_poses, skeleton, "camera_poses")]
+    )
+    panel = _Panel(fitted, style, skeleton)
     n = max(len(m) for m in motions)
     all_captions = [captions, compare_captions]
     titles = [title, compare_title]

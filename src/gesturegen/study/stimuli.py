@@ -9,7 +9,6 @@ camera would zoom in on a model that moves little, which tells the condition apa
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -27,17 +26,15 @@ STIMULUS_STYLE = RenderStyle(width=640, height=480)
 """Panel size and look of every stimulus (hand insets on: hand shapes stay readable)."""
 
 CAMERA_FRAMES = 4000  # poses kept to fit the shared camera (a subsample of every stimulus)
-CAMERA_WEIGHT = 20  # the camera poses outnumber a stimulus's own frames this many times
 
 
 @dataclass(frozen=True)
 class StudyCamera:
     """The poses the one camera of a study is fitted to.
 
-    The stick-figure renderer fits its camera (body view and hand insets) to the poses it is
-    given; passing these poses after a stimulus's own frames, many times over, makes the fit
-    the same for every stimulus (up to the stimulus's own small share), while only the
-    stimulus's frames are drawn.
+    The stick-figure renderer fits its camera (body view and hand insets) to these poses
+    (``render_frames(camera_poses=...)``) instead of the drawn frames, so every stimulus of a
+    study is filmed by exactly the same camera.
 
     Attributes:
         poses: ``(R, J, 3)`` joint positions drawn from every motion of the study.
@@ -106,10 +103,6 @@ def render_stimulus(
         shown = positions[:n]
         if len(shown) < n:
             shown = np.concatenate([shown, np.repeat(shown[-1:], n - len(shown), axis=0)])
-    drawn = shown
-    if camera is not None:
-        repeats = max(1, math.ceil(CAMERA_WEIGHT * n / len(camera.poses)))
-        drawn = np.concatenate([shown, np.tile(camera.poses, (repeats, 1, 1))])
-    # only the first n frames are drawn: the camera poses after them only shape the fit
-    frames = itertools.islice(render_frames(drawn, fps, None, title="", style=style), n)
+    poses = None if camera is None else camera.poses
+    frames = render_frames(shown, fps, None, title="", style=style, camera_poses=poses)
     return write_video(out, frames, fps, audio, n_frames=n)
