@@ -196,6 +196,8 @@ def test_clip_loads_audio_words_labels_and_ground_truth(pipe, saga, clip_id, tmp
         clip.words[0].word,
     ]
     assert state["ground_truth"] is True
+    # the model knows the clip's speaker (a training speaker): the settings take it
+    assert pipe.knows_speaker(clip.speaker) and state["settings"]["speaker"] == clip.speaker
     assert abs(len(state["peaks"]) - 50 * clip.duration) <= 1
     # the timeline rasterises to the table prepare trained on, one interval per label interval
     n = pipe.n_frames_for(clip.duration)
@@ -279,6 +281,8 @@ def test_words_from_a_file_or_a_text_and_transcription_without_the_extra(
         assert "one of" in error_of(both)
         bad = c.post("/api/words", files={"words": ("w.tsv", b"0.5\tx\tword\n", "text/plain")})
         assert "w.tsv" in error_of(bad)
+        empty = c.post("/api/words", files={"words": ("w.tsv", b"x\ty\n", "text/plain")})
+        assert error_of(empty) == "w.tsv: no word timings in the file"
         error_of(c.post("/api/words", data={"transcribe": "maybe"}))
         import gesturegen.data.transcription as transcription
 

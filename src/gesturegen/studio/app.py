@@ -276,6 +276,8 @@ def create_studio_app(
                 clip.words,
                 clip.timeline,
                 (clip.positions, clip.fps, clip.labels),
+                # generate as the clip's speaker when the model knows it
+                clip.speaker if pipe.knows_speaker(clip.speaker) else None,
             )
 
         await asyncio.to_thread(load)
@@ -338,6 +340,8 @@ def create_studio_app(
             if upload is not None:
                 try:
                     words = await asyncio.to_thread(read_word_timings, upload.path)
+                    if not words:
+                        raise UserError(f"{upload.path}: no word timings in the file")
                 except UserError as exc:
                     raise upload.rename_in(exc) from None
                 words_and_source = (words, "file")

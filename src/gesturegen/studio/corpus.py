@@ -53,6 +53,7 @@ class StudioClip:
     positions: np.ndarray  # (T, J, 3) float32 at fps
     fps: float
     labels: np.ndarray  # (G, T) the clip's label table at fps
+    speaker: str = "unknown"  # the clip's speaker (meta.json)
 
 
 class StudioCorpus:
@@ -141,4 +142,5 @@ class StudioCorpus:
             positions=positions.astype(np.float32),
             fps=float(fps),
             labels=labels,
+            speaker=clip.speaker,
         )

@@ -584,9 +584,11 @@ class StudioProject:
         words: Sequence[WordTiming],
         timeline: dict,
         ground_truth: tuple[np.ndarray, float, np.ndarray | None],
+        speaker: str | None = None,
     ) -> int:
         """Replace audio, words, timeline and ground truth by a corpus clip's (one change; the
-        timeline before it is kept as ``timeline.bak.json``).
+        timeline before it is kept as ``timeline.bak.json``); with ``speaker`` (the clip's
+        speaker, when the model knows it) the settings' speaker becomes it.
 
         Args:
             audio: ``(S,)`` mono samples at ``sample_rate``.
@@ -595,6 +597,7 @@ class StudioProject:
             words: its transcript.
             timeline: its labels as a timeline JSON object.
             ground_truth: ``(positions (T, J, 3), fps, labels (G, T) | None)`` of its motion.
+            speaker: the speaker to generate as, or None to keep the settings' speaker.
 
         Returns:
             The new revision.
@@ -610,6 +613,8 @@ class StudioProject:
             st.ground_truth = True
             st.words, st.words_from = list(words), "clip"
             self._store_timeline(timeline, backup=True)
+            if speaker is not None:
+                st.settings = replace(st.settings, speaker=speaker)
             return self._changed()
 
     def snapshot(self, name: str | None) -> GenerationInputs:
