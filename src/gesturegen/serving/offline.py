@@ -26,13 +26,12 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
-import re
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from starlette.datastructures import FormData, UploadFile
+from starlette.datastructures import FormData
 from starlette.exceptions import HTTPException
 from starlette.requests import Request
 from starlette.responses import JSONResponse, Response
@@ -42,24 +41,18 @@ from gesturegen.pipeline import GenerationRequest, GesturePipeline
 from gesturegen.serving.limits import ServeLimits
 from gesturegen.serving.protocol import ServerBusy, StartMessage
 from gesturegen.serving.scheduler import INTERNAL_ERROR, StreamScheduler
+from gesturegen.serving.uploads import form_text, save_upload
 
 log = logging.getLogger(__name__)
 
 FIELDS = ("audio", "words", "text", "labels", "speaker", "seed", "temperature", "format")
 MEDIA_TYPES = {"npz": "application/x-npz", "json": "application/json", "bvh": "application/x-bvh"}
-_SUFFIX = re.compile(r"^\.[A-Za-z0-9]{1,12}$")
 
 
 class _HttpError(Exception):
     def __init__(self, status: int, message: str):
         super().__init__(message)
         self.status = status
-
-
-@dataclass(frozen=True)
-class _Upload:
-    path: Path  # where it was saved
-    name: str  # the client's file name (for messages)
 
 
 def response_format(form_value: str | None, accept: str | None) -> str:
@@ -81,17 +74,8 @@ def response_format(form_value: str | None, accept: str | None) -> str:
     return "npz"
 
 
-def _text(form: FormData, key: str) -> str | None:
-    value = form.get(key)
-    if value is None:
-        return None
-    if not isinstance(value, str):
-        raise UserError(f"form field {key!r} must be text, not a file")
-    return value
-
-
 def _number(form: FormData, key: str, default: float, whole: bool) -> float | int:
-    raw = _text(form, key)
+    raw = form_text(form, key)
     if raw is None or not raw.strip():
         return default
     try:
@@ -102,23 +86,6 @@ def _number(form: FormData, key: str, default: float, whole: bool) -> float | in
     if not whole and (not math.isfinite(value) or value < 0):
         raise UserError(f"{key} must be a finite number >= 0, got {raw[:40]!r}")
     return value
-
-
-async def _save(form: FormData, key: str, folder: Path, required: bool = False) -> _Upload | None:
-    value = form.get(key)
-    if value is None:
-        if required:
-            raise UserError(f"missing file field {key!r}")
-        return None
-    if not isinstance(value, UploadFile):
-        raise UserError(f"form field {key!r} must be a file upload")
-    name = Path(value.filename or key).name
-    suffix = Path(name).suffix
-    path = folder / f"{key}{suffix if _SUFFIX.match(suffix) else ''}"
-    with path.open("wb") as f:
-        while block := await value.read(1 << 20):
-            f.write(block)
-    return _Upload(path, name or key)
 
 
 @dataclass
@@ -135,12 +102,6 @@ class _Inputs:
     temperature: float
 
 
-def _renamed(exc: UserError, upload: _Upload) -> UserError:
-    """The error with the server's temporary path replaced by the client's file name."""
-    msg = str(exc).replace(str(upload.path), upload.name)
-    return UserError(msg.replace(str(upload.path.parent), "<upload>"))
-
-
 async def _inputs(
     form: FormData, folder: Path, pipe: GesturePipeline, limits: ServeLimits
 ) -> _Inputs:
@@ -153,16 +114,16 @@ async def _inputs(
     for key in form:
         if key not in FIELDS:
             raise UserError(f"unknown form field {key!r} (known: {', '.join(FIELDS)})")
-    audio_file = await _save(form, "audio", folder, required=True)
-    words_file = await _save(form, "words", folder)
-    labels_file = await _save(form, "labels", folder)
-    text = _text(form, "text")
+    audio_file = await save_upload(form, "audio", folder, required=True)
+    words_file = await save_upload(form, "words", folder)
+    labels_file = await save_upload(form, "labels", folder)
+    text = form_text(form, "text")
     if words_file is not None and text:
         raise UserError("give words or text, not both")
     try:
         audio = await asyncio.to_thread(load_audio, audio_file.path, pipe.cfg.data)
     except UserError as exc:
-        raise _renamed(exc, audio_file) from None
+        raise audio_file.rename_in(exc) from None
     seconds = len(audio) / pipe.sample_rate
     if seconds > limits.max_audio_seconds:
         raise UserError(
@@ -175,7 +136,7 @@ async def _inputs(
         try:
             words, words_from = read_word_timings(words_file.path), "file"
         except UserError as exc:
-            raise _renamed(exc, words_file) from None
+            raise words_file.rename_in(exc) from None
     elif text:
         words, method = await asyncio.to_thread(align_or_spread, audio, pipe.sample_rate, text)
         words_from = f"text ({method})"
@@ -184,14 +145,14 @@ async def _inputs(
         try:
             timeline = load_timeline(labels_file.path, pipe.schema)
         except UserError as exc:
-            raise _renamed(exc, labels_file) from None
+            raise labels_file.rename_in(exc) from None
     return _Inputs(
         audio=audio,
         audio_name=audio_file.name,
         words=list(words),
         words_from=words_from,
         timeline=timeline,
-        speaker=_text(form, "speaker") or None,
+        speaker=form_text(form, "speaker") or None,
         seed=int(_number(form, "seed", 0, whole=True)),
         temperature=float(_number(form, "temperature", 0.0, whole=False)),
     )
@@ -244,7 +205,7 @@ async def _generate(
     with tempfile.TemporaryDirectory(prefix="gesturegen-serve-") as tmp:
         folder = Path(tmp)
         async with request.form(max_files=3, max_fields=len(FIELDS)) as form:
-            fmt = response_format(_text(form, "format"), request.headers.get("accept"))
+            fmt = response_format(form_text(form, "format"), request.headers.get("accept"))
             inp = await _inputs(form, folder, pipe, limits)
         speaker_name = pipe.speaker_id(inp.speaker)[1]  # an unknown speaker: 400 before any work
         start = StartMessage(

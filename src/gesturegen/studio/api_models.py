@@ -7,19 +7,13 @@ the problem (the app answers it with ``400 {"error": ...}``).
 from __future__ import annotations
 
 import json
-import re
 from collections.abc import Mapping
-from dataclasses import dataclass
-from pathlib import Path
 
-from starlette.datastructures import FormData, UploadFile
 from starlette.requests import Request
 
 from gesturegen.errors import UserError
 from gesturegen.pipeline import GesturePipeline, check_temperature
 from gesturegen.studio.project import Settings, check_name, check_seed
-
-_SUFFIX = re.compile(r"^\.[A-Za-z0-9]{1,12}$")
 
 
 async def json_body(request: Request, limit: int) -> dict:
@@ -60,61 +54,6 @@ def check_length(request: Request, limit: int) -> None:
     length = request.headers.get("content-length")
     if length is not None and length.isdigit() and int(length) > limit:
         raise UserError(f"upload of {length} bytes exceeds the limit of {limit} bytes")
-
-
-def form_text(form: FormData, key: str) -> str | None:
-    """A text field of a multipart form, or None when absent.
-
-    Raises:
-        UserError: the field is a file.
-    """
-    value = form.get(key)
-    if value is None:
-        return None
-    if not isinstance(value, str):
-        raise UserError(f"form field {key!r} must be text, not a file")
-    return value
-
-
-@dataclass(frozen=True)
-class SavedUpload:
-    """An uploaded file saved to a temporary folder."""
-
-    path: Path  # where it was saved (the client's suffix kept)
-    name: str  # the client's file name (for messages)
-
-    def rename_in(self, exc: UserError) -> UserError:
-        """``exc`` with the temporary path replaced by the client's file name."""
-        msg = str(exc).replace(str(self.path), self.name).replace(str(self.path.parent), "<upload>")
-        return type(exc)(msg)
-
-
-async def save_upload(
-    form: FormData, key: str, folder: Path, required: bool = True
-) -> SavedUpload | None:
-    """Save the file field ``key`` of ``form`` into ``folder``.
-
-    Raises:
-        UserError: a missing field (when ``required``), a text field, an empty file.
-    """
-    value = form.get(key)
-    if value is None:
-        if required:
-            raise UserError(f"missing file field {key!r}")
-        return None
-    if not isinstance(value, UploadFile):
-        raise UserError(f"form field {key!r} must be a file upload")
-    name = Path(value.filename or key).name or key
-    suffix = Path(name).suffix
-    path = folder / f"{key}{suffix if _SUFFIX.match(suffix) else ''}"
-    size = 0
-    with path.open("wb") as f:
-        while block := await value.read(1 << 20):
-            f.write(block)
-            size += len(block)
-    if size == 0:
-        raise UserError(f"{name}: the uploaded file is empty")
-    return SavedUpload(path, name)
 
 
 def parse_settings(data: Mapping, current: Settings, pipe: GesturePipeline) -> Settings:

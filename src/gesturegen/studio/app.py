@@ -31,6 +31,7 @@ from gesturegen.config import ConfigError
 from gesturegen.errors import UserError, one_line
 from gesturegen.labels import LabelError
 from gesturegen.pipeline import GesturePipeline
+from gesturegen.serving.uploads import form_text, save_upload
 from gesturegen.skeleton import LEFT_WRIST, RIGHT_WRIST, UPPER_BODY
 from gesturegen.studio import api_models as api
 from gesturegen.studio.corpus import StudioCorpus
@@ -293,7 +294,7 @@ def create_studio_app(
         with tempfile.TemporaryDirectory(prefix="gesturegen-studio-") as tmp:
             async with request.form(max_files=1, max_fields=4) as form:
                 api.known_keys(form, ("audio",), "form")
-                upload = await api.save_upload(form, "audio", Path(tmp))
+                upload = await save_upload(form, "audio", Path(tmp), required=True)
             assert upload is not None
             try:
                 audio = await asyncio.to_thread(load_audio, upload.path, pipe.cfg.data)
@@ -326,8 +327,8 @@ def create_studio_app(
         with tempfile.TemporaryDirectory(prefix="gesturegen-studio-") as tmp:
             async with request.form(max_files=1, max_fields=4) as form:
                 api.known_keys(form, ("words", "text", "transcribe"), "form")
-                text = api.form_text(form, "text")
-                flag = (api.form_text(form, "transcribe") or "").strip().lower()
+                text = form_text(form, "text")
+                flag = (form_text(form, "transcribe") or "").strip().lower()
                 transcribe = flag in ("1", "true", "yes", "on")
                 if flag and not transcribe and flag not in ("0", "false", "no", "off"):
                     raise UserError(f"transcribe must be 1 or 0, got {flag[:20]!r}")
@@ -336,7 +337,7 @@ def create_studio_app(
                 )
                 if given != 1:
                     raise UserError("give one of: a words file, a text, or transcribe=1")
-                upload = await api.save_upload(form, "words", Path(tmp), required=False)
+                upload = await save_upload(form, "words", Path(tmp), required=False)
             if upload is not None:
                 try:
                     words = await asyncio.to_thread(read_word_timings, upload.path)
@@ -375,7 +376,7 @@ def create_studio_app(
         with tempfile.TemporaryDirectory(prefix="gesturegen-studio-") as tmp:
             async with request.form(max_files=1, max_fields=2) as form:
                 api.known_keys(form, ("file",), "form")
-                upload = await api.save_upload(form, "file", Path(tmp))
+                upload = await save_upload(form, "file", Path(tmp), required=True)
             assert upload is not None
             if upload.path.suffix.lower() not in SUFFIXES:
                 raise UserError(
