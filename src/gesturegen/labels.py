@@ -398,9 +398,7 @@ def _rasterise_timeline(
         note(name, value, 0.0, n_frames / fps)
     for span in timeline.intervals:
         put(span.group, span.value, span.start, span.end)
-    keys = [_match_key(w.word) for w in words]
-    for entry in timeline.words:
-        start, end = _find_word(timeline.source, entry, words, keys)
+    for entry, (start, end) in zip(timeline.words, word_entry_spans(timeline, words)):
         for name, value in entry.labels:
             put(name, value, start - entry.pad_before, end + entry.pad_after)
     annotated = set(timeline.groups)
@@ -438,6 +436,18 @@ def _find_word(
         )
     i = hits[entry.occurrence - 1]
     return words[i].start, words[i + n - 1].end
+
+
+def word_entry_spans(timeline: Timeline, words: Sequence[WordTiming]) -> list[tuple[float, float]]:
+    """``(start, end)`` in seconds of every ``timeline.words`` entry in the transcript (its
+    ``occurrence``-th match, case and punctuation ignored), before the entry's padding.
+
+    Raises:
+        UserError: an entry whose word does not occur that often in ``words``.
+    """
+    words = list(words)
+    keys = [_match_key(w.word) for w in words]
+    return [_find_word(timeline.source, entry, words, keys) for entry in timeline.words]
 
 
 def schema_difference(recorded: dict, current: dict) -> str | None:

@@ -37,9 +37,8 @@ from gesturegen.io.timeline import parse_timeline
 from gesturegen.labels import (
     LabelError,
     LabelSchema,
-    _find_word,
-    _match_key,
     load_schema,
+    word_entry_spans,
 )
 from gesturegen.records import LabelInterval, Timeline, WordTiming
 
@@ -236,9 +235,7 @@ def flatten_timeline(
         segments[span.group] = _paint(
             segments.get(span.group, []), span.start, span.end, span.value
         )
-    keys = [_match_key(w.word) for w in words]
-    for entry in timeline.words:
-        start, end = _find_word(timeline.source, entry, list(words), keys)
+    for entry, (start, end) in zip(timeline.words, word_entry_spans(timeline, words)):
         a, b = max(0.0, start - entry.pad_before), end + entry.pad_after
         for group, value in entry.labels:
             segments[group] = _paint(segments.get(group, []), a, b, value)
