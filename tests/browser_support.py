@@ -39,7 +39,9 @@ FLAGS = (
 def chromium() -> Iterator:
     """A selenium ``WebDriver`` of headless Chromium; quits it afterwards."""
     if CHROMIUM is None or CHROMEDRIVER is None:
-        pytest.skip("Debian's chromium and chromium-driver are not installed (.ci/run installs them)")
+        pytest.skip(
+            "Debian's chromium and chromium-driver are not installed (.ci/run installs them)"
+        )
     webdriver = pytest.importorskip("selenium.webdriver", reason="selenium (dev extra) missing")
     from selenium.webdriver.chrome.service import Service
 
