@@ -470,7 +470,7 @@ class StudioProject:
             return {
                 "name": st.name,
                 "audio": None if st.audio is None else asdict(st.audio),
-                "peaks": np.round(self._peaks, 4).tolist(),
+                "peaks": np.round(self._peaks.astype(np.float64), 4).tolist(),
                 "words": words_json(st.words),
                 "words_from": st.words_from,
                 "timeline": self.timeline_json,
