@@ -11,8 +11,17 @@ with ``train.seed=SEED``; then, on every annotated test clip:
 * counterfactual control (``gesturegen evaluate``, ``rows.model.counterfactual_control``):
   accuracy against the edited requests per hand group, with the recogniser's ceiling.
 
+* real speech (``benchmarks/real_speech.py``'s three figures, when the shared fixture is
+  there): wrist speed speaking over pauses, slower over faster arm, mean wrist speed over real
+  mocap's, on the BEAT2 fixture with its TextGrid words.
+
 Prints, per seed, the median over clips; then the median over seeds and the spread (min and
 max over seeds) of every figure; writes everything to ``OUT/control_seeds.json``.
+
+With ``--from-demo DIR`` every seed trains the demo's own config and schedule (``DIR/run/
+config.yaml``: ``tiny_pretrained`` with the demo schedule when ``make demo`` installed its
+extras) on the demo's dataset, and the demo's run is seed 0; without it, the packaged ``tiny``
+config on freshly made corpora of the demo's sizes.
 
 Usage::
 
@@ -33,16 +42,38 @@ import numpy as np
 
 from gesturegen.config import load_config, packaged_config_path
 from gesturegen.corpora.synthetic import synthesize_corpora
+from gesturegen.data.features.audio import load_audio
 from gesturegen.data.prepare import prepare_dataset
 from gesturegen.evaluation.counterfactual import hand_groups
 from gesturegen.evaluation.evaluate import evaluate
 from gesturegen.evaluation.steering import handedness, shape_contrast
 from gesturegen.experiments.demo import DEMO_SIZES, QUICK_SIZES
 from gesturegen.io.corpus_folder import read_clip, read_splits
+from gesturegen.io.word_timings import read_word_timings
 from gesturegen.labels import load_schema
-from gesturegen.pipeline import GesturePipeline
+from gesturegen.metrics.speech_following import speech_following
+from gesturegen.pipeline import GenerationRequest, GesturePipeline
 from gesturegen.runtime import atomic_write_json
 from gesturegen.training.run import train
+
+SPEECH = Path(__file__).resolve().parents[1].parent / "shared" / "fixtures" / "speech"
+REAL_WRIST_SPEED = 0.0118  # units per frame, a BEAT2 take's mocap (benchmarks/real_speech.py)
+
+
+def real_speech_figures(pipe: GesturePipeline) -> dict[str, float]:
+    """``benchmarks/real_speech.py``'s figures of ``pipe`` on the fixture ({} without it)."""
+    wav, grid = SPEECH / "2_scott_0_2_2.wav", SPEECH / "2_scott_0_2_2.TextGrid"
+    if not wav.is_file() or not grid.is_file():
+        return {}
+    words = read_word_timings(grid)
+    audio = load_audio(wav, pipe.cfg.data)
+    result = pipe.generate(GenerationRequest(audio, pipe.sample_rate, words))
+    fig = speech_following(result.positions, words, result.fps)
+    return {
+        "real_speaking_over_pause": fig["speaking_over_pause"],
+        "real_slower_over_faster_arm": fig["slower_over_faster_arm"],
+        "real_speed_over_real": fig["mean_wrist_speed"] / REAL_WRIST_SPEED,
+    }
 
 
 def seed_figures(run: Path, data: Path, saga: Path) -> dict[str, float]:
@@ -71,6 +102,7 @@ def seed_figures(run: Path, data: Path, saga: Path) -> dict[str, float]:
             figures[f"moved_{group}"] = sc["changed_to_requested"]
     figures["counterfactual_hand_groups"] = cf["hand_groups"]["accuracy"]
     figures["moved_hand_groups"] = cf["hand_groups"]["changed_to_requested"]
+    figures.update(real_speech_figures(pipe))
     return figures
 
 
@@ -88,7 +120,10 @@ def main() -> int:
     )
     args = ap.parse_args()
     out: Path = args.out
-    cfg = load_config(packaged_config_path("tiny"))
+    base = packaged_config_path("tiny")
+    if args.from_demo is not None:  # the demo's own config and schedule
+        base = args.from_demo / "run" / "config.yaml"
+    cfg = load_config(base)
     sizes = QUICK_SIZES if args.quick else DEMO_SIZES
     if args.from_demo is not None:  # seed 0 is the demo's own run (train.seed 0)
         out.mkdir(parents=True, exist_ok=True)
@@ -103,7 +138,7 @@ def main() -> int:
     for seed in args.seeds:
         t = time.perf_counter()
         run = out / f"seed_{seed}"
-        seeded = load_config(packaged_config_path("tiny"), [f"train.seed={seed}"])
+        seeded = load_config(base, [f"train.seed={seed}"])
         if not (run / "generator.safetensors").is_file():
             train(run, out / "data", seeded, "all")
         per_seed[seed] = seed_figures(run, out / "data", out / "corpus" / "saga")

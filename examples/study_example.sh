@@ -4,7 +4,7 @@
 #   bash examples/study_example.sh [DEMO_OUT] [STUDY_DIR]
 #
 # DEMO_OUT is what `make demo` wrote (default demo_out). The script generates motion for the
-# demo corpus's five held-out clips (validation and test split) at temperature 0 ("model") and
+# demo corpus's held-out clips (validation and test split; five in the demo) at temperature 0 ("model") and
 # 1 ("model_t1"), renders a pairwise study of them against the clips' motion capture
 # ("mocap"), lets 48 simulated raters answer it (strengths mocap 1.0, model 0.3, model_t1 0 in
 # log-odds; 10% careless raters), and analyses the answers into STUDY_DIR/report. Simulated
@@ -15,8 +15,10 @@ set -euo pipefail
 DEMO=${1:-demo_out}
 STUDY=${2:-study_example}
 GG=${GESTUREGEN:-gesturegen}
-CLIPS=s01_r04_c001,s01_r04_c002,s01_r04_c003,s02_r04_c001,s02_r04_c002
 SAGA="$DEMO/corpus/saga"
+# the held-out clips of the demo corpus (validation and test split)
+CLIPS=$(python3 -c 'import json, sys; s = json.load(open(sys.argv[1]))
+print(",".join(sorted(c for c, v in s.items() if v != "train")))' "$SAGA/splits.json")
 MOTION="$STUDY.motion"
 rm -rf "$STUDY" "$MOTION"
 mkdir -p "$MOTION/model" "$MOTION/model_t1"
