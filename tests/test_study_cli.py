@@ -94,6 +94,8 @@ def test_bad_input_is_one_line_and_exit_2(made, tmp_path, capsys):
         assert "--port" in _error(capsys, ["study", "serve", str(made), "--port", "70000"])
     assert "--raters" in _error(capsys, ["study", "power", "--difference", "1", "--raters", "4,x"])
     assert "--power" in _error(capsys, ["study", "power", "--difference", "1", "--power", "1.5"])
+    one = ["study", "power", "--difference", "1", "--type", "rating", "--conditions", "1"]
+    assert "--conditions must be >= 2" in _error(capsys, one)
     empty = tmp_path / "empty"
     make = ["study", "make", str(empty), "--type", "rating", "--condition", f"a={made}"]
     assert "no motions in it" in _error(capsys, make)

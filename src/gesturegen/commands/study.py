@@ -276,8 +276,8 @@ def _power(args: argparse.Namespace) -> int:
     from gesturegen.study.power import raters_needed
 
     raters = _int_list(args.raters, "--raters")
-    if args.conditions < 1 or (args.study_type == "pairwise" and args.conditions < 2):
-        raise UserError(f"--conditions must be >= 2 for pairwise, got {args.conditions}")
+    if args.conditions < 2:  # power separates two conditions, whatever the study type
+        raise UserError(f"--conditions must be >= 2, got {args.conditions}")
     if args.clips < 1:
         raise UserError(f"--clips must be >= 1, got {args.clips}")
     if args.repeats < 1:
