@@ -26,7 +26,7 @@ config on freshly made corpora of the demo's sizes.
 Usage::
 
     python benchmarks/control_seeds.py --out /tmp/control_seeds [--seeds 0 1 2] [--quick]
-        [--from-demo demo_out]
+        [--from-demo demo_out] [--set train.generator.epochs=24 ...]
 
 ``--quick`` uses the demo's ``--quick`` corpus sizes (a smoke run, not the reported figures).
 About 10 minutes per seed on 2 CPU cores at the demo's sizes.
@@ -118,16 +118,27 @@ def main() -> int:
         help="a finished `gesturegen demo --out DIR` (not --quick): its corpus, data and run "
         "serve as seed 0",
     )
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="config override for every seed (repeat), e.g. train.generator.epochs=24; with "
+        "--from-demo the demo's run is then not reused as seed 0",
+    )
     args = ap.parse_args()
     out: Path = args.out
     base = packaged_config_path("tiny")
     if args.from_demo is not None:  # the demo's own config and schedule
         base = args.from_demo / "run" / "config.yaml"
-    cfg = load_config(base)
+    cfg = load_config(base, args.set)
     sizes = QUICK_SIZES if args.quick else DEMO_SIZES
     if args.from_demo is not None:  # seed 0 is the demo's own run (train.seed 0)
         out.mkdir(parents=True, exist_ok=True)
-        for name, target in (("corpus", "corpus"), ("data", "data"), ("seed_0", "run")):
+        links = [("corpus", "corpus"), ("data", "data")]
+        if not args.set:  # the demo's own run is seed 0 only when it is what would be trained
+            links.append(("seed_0", "run"))
+        for name, target in links:
             if not (out / name).exists():
                 (out / name).symlink_to((args.from_demo / target).resolve())
     if not (out / "data" / "manifest.json").is_file():
@@ -138,7 +149,7 @@ def main() -> int:
     for seed in args.seeds:
         t = time.perf_counter()
         run = out / f"seed_{seed}"
-        seeded = load_config(base, [f"train.seed={seed}"])
+        seeded = load_config(base, [*args.set, f"train.seed={seed}"])
         if not (run / "generator.safetensors").is_file():
             train(run, out / "data", seeded, "all")
         per_seed[seed] = seed_figures(run, out / "data", out / "corpus" / "saga")
@@ -159,7 +170,13 @@ def main() -> int:
         print(f"  {k}: {np.median(vals):.3f} [{vals.min():.3f}, {vals.max():.3f}]")
     atomic_write_json(
         out / "control_seeds.json",
-        {"seeds": args.seeds, "quick": args.quick, "per_seed": per_seed, "summary": summary},
+        {
+            "seeds": args.seeds,
+            "quick": args.quick,
+            "overrides": args.set,
+            "per_seed": per_seed,
+            "summary": summary,
+        },
     )
     return 0
 
