@@ -47,6 +47,9 @@ from gesturegen.models import builders  # noqa: E402
 from gesturegen.models.builders import count_parameters  # noqa: E402
 from gesturegen.pipeline import GenerationRequest, GesturePipeline  # noqa: E402
 from gesturegen.records import WordTiming  # noqa: E402
+from gesturegen.runtime import cpu_threads  # noqa: E402
+
+GENERATOR_THREADS: int | None = None  # --generator-threads (None: the pipeline's rule)
 
 
 def speech_like(seconds: float, sr: int = 16000) -> np.ndarray:
@@ -108,7 +111,10 @@ def build(name: str) -> GesturePipeline:
         f"({params['total'] / 1e6:.1f} M with the frozen codec, aPN and audio codec)"
     )
     speakers = ["unknown", "spk01", "spk02", "spk03"]
-    return GesturePipeline(cfg, gen, space, vocab, speakers, pretrained=pretrained)
+    pipe = GesturePipeline(cfg, gen, space, vocab, speakers, pretrained=pretrained)
+    if GENERATOR_THREADS is not None:
+        pipe.generator_threads = GENERATOR_THREADS
+    return pipe
 
 
 def words_for(seconds: float) -> list[WordTiming]:
@@ -168,12 +174,22 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument(
+        "--generator-threads",
+        type=int,
+        metavar="N",
+        help="torch threads of the generator calls (default: the pipeline's own rule, "
+        "runtime.cpu_threads: 1 on 2 cores)",
+    )
     ap.add_argument("--configs", nargs="+", default=["tiny", "paper", "paper_pretrained"])
     ap.add_argument("--repeats", type=int, default=1, help="best of this many runs per figure")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
+    global GENERATOR_THREADS
+    GENERATOR_THREADS = args.generator_threads
+    generator_threads = GENERATOR_THREADS or cpu_threads()
     print(
-        f"torch {torch.__version__}, {args.threads} threads, {args.seconds:.0f} s of audio, "
+        f"torch {torch.__version__}, {args.threads} threads ({generator_threads} in the generator), {args.seconds:.0f} s of audio, "
         f"best of {args.repeats}, OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY')}"
     )
     for name in args.configs:

@@ -54,7 +54,10 @@ from gesturegen.dims import ModelDims  # noqa: E402
 from gesturegen.models import builders  # noqa: E402
 from gesturegen.pipeline import GenerationRequest, GesturePipeline  # noqa: E402
 from gesturegen.records import WordTiming  # noqa: E402
+from gesturegen.runtime import cpu_threads  # noqa: E402
 from gesturegen.streaming import StreamSession  # noqa: E402
+
+GENERATOR_THREADS: int | None = None  # --generator-threads (None: the pipeline's rule)
 
 SR = 16000
 SPEECH = Path(__file__).resolve().parents[2] / "shared" / "fixtures" / "speech"
@@ -99,9 +102,12 @@ def build(name: str, pretrained: bool = False) -> GesturePipeline:
     f = feature_dim(cfg.data)
     stats = AudioStats(LoudnessSettings.from_config(cfg.data), np.zeros(f), np.ones(f))
     speakers = ["unknown", "spk01", "spk02", "spk03"]
-    return GesturePipeline(
+    pipe = GesturePipeline(
         cfg, gen, space, vocab, speakers, pretrained=extractors, audio_stats=stats
     )
+    if GENERATOR_THREADS is not None:
+        pipe.generator_threads = GENERATOR_THREADS
+    return pipe
 
 
 def rss_bytes() -> int:
@@ -309,6 +315,13 @@ def speech_request(seconds: float) -> tuple[GenerationRequest, str]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument(
+        "--generator-threads",
+        type=int,
+        metavar="N",
+        help="torch threads of the generator calls (default: the pipeline's own rule, "
+        "runtime.cpu_threads: 1 on 2 cores)",
+    )
     ap.add_argument("--seconds", type=float, nargs="+", default=[20.0, 60.0, 600.0])
     ap.add_argument("--configs", nargs="+", default=["tiny", "paper"])
     ap.add_argument("--checkpoint", type=Path, default=None, help="a trained run (motion gap)")
@@ -316,7 +329,12 @@ def main() -> None:
     ap.add_argument("--latency-only", action="store_true", help="first-chunk latencies only")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    print(f"torch {torch.__version__}, {args.threads} threads, pieces of 0.1 s")
+    global GENERATOR_THREADS
+    GENERATOR_THREADS = args.generator_threads
+    generator_threads = GENERATOR_THREADS or cpu_threads()
+    print(
+        f"torch {torch.__version__}, {args.threads} threads ({generator_threads} in the generator), pieces of 0.1 s"
+    )
     if args.latency_only:
         for name in args.configs:
             bench_latency(name, sorted(args.seconds))

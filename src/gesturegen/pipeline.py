@@ -55,6 +55,7 @@ from gesturegen.labels import LabelError, LabelSchema, load_schema, rasterise
 from gesturegen.models.generator import GeneratorInputs, GestureGenerator
 from gesturegen.models.loaders import load_generator
 from gesturegen.records import LabelInterval, Timeline, WordTiming
+from gesturegen.runtime import cpu_threads, torch_threads
 
 log = logging.getLogger(__name__)
 
@@ -316,6 +317,10 @@ class GesturePipeline:
         self.layout = WindowLayout.from_config(cfg.data)
         self.pretrained = pretrained
         self.audio_stats = audio_stats
+        # torch threads of every generator call (None: leave torch's count as it is); on a
+        # CPU, runtime.cpu_threads: 1 on machines with 2 or fewer cores, where a chunk runs
+        # 1.5-3x faster than with 2 threads (docs/performance.md)
+        self.generator_threads: int | None = cpu_threads() if device == "cpu" else None
         if self.required_features():
             log.debug("generator uses pretrained features %s", self.required_features())
 
@@ -763,10 +768,11 @@ class GesturePipeline:
         :meth:`GestureGenerator.infer` runs, equal to ``forward(inputs).motion`` up to float
         rounding (``docs/performance.md``); a generator in training mode runs ``forward``.
         """
-        if self.generator.training:
-            with torch.no_grad():
-                return self.generator(inputs).motion
-        return self.generator.infer(inputs)
+        with torch_threads(self.generator_threads):
+            if self.generator.training:
+                with torch.no_grad():
+                    return self.generator(inputs).motion
+            return self.generator.infer(inputs)
 
     def motion_chunk(self, start: int, directions: torch.Tensor) -> MotionChunk:
         """Model-space frames ``(n, J, 3)`` -> a :class:`MotionChunk` (reboned positions)."""

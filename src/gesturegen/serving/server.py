@@ -50,23 +50,24 @@ def run_server(
         pipeline: the loaded model.
         limits: the server's limits (default: :class:`ServeLimits`).
         host, port: where to listen (default: localhost only).
-        threads: torch intra-op threads of the engine worker (default: torch's choice).
+        threads: torch intra-op threads of the generator (default: the pipeline's
+            ``generator_threads``, :func:`gesturegen.runtime.cpu_threads`).
         engine: the incremental engine (default: :mod:`gesturegen.streaming`).
         name: the model name ``/health`` reports.
         log_level: uvicorn's log level.
     """
-    import torch
     import uvicorn
 
     if threads is not None:
-        torch.set_num_threads(threads)
+        pipeline.generator_threads = threads
     limits = limits or ServeLimits()
     app = create_app(pipeline, limits, engine=engine, name=name)
     log.info(
-        "serving %s on http://%s:%d (WS /stream, POST /generate, GET /health), %d torch threads",
+        "serving %s on http://%s:%d (WS /stream, POST /generate, GET /health), generator "
+        "threads %s",
         name or pipeline.cfg.name,
         host,
         port,
-        torch.get_num_threads(),
+        pipeline.generator_threads or "torch's default",
     )
     uvicorn.Server(uvicorn_config(app, host, port, limits, log_level)).run()

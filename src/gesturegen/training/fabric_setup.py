@@ -6,31 +6,11 @@ import logging
 import os
 
 from gesturegen.config import TrainConfig
+from gesturegen.runtime import THREADS_ENV, cpu_threads
+
+__all__ = ["THREADS_ENV", "cpu_threads", "make_fabric"]
 
 log = logging.getLogger(__name__)
-
-THREADS_ENV = "GESTUREGEN_THREADS"  # torch intra-op threads per training process (CPU)
-
-
-def cpu_threads(local_processes: int = 1) -> int:
-    """Intra-op threads for one CPU training process.
-
-    ``GESTUREGEN_THREADS`` wins when set; else an explicit ``OMP_NUM_THREADS`` is respected
-    (returns torch's current count); else ``cpu_count // local_processes``, except that 2 or
-    fewer cores per process give 1 thread. The small models of the CPU configs gain little from
-    intra-op parallelism, while OpenMP threads that share busy cores with other processes wait
-    for each other at every operator (measured: a tiny-config generator step 16x slower with 2
-    threads than with 1 on a loaded 2-core machine).
-    """
-    import torch
-
-    env = os.environ.get(THREADS_ENV, "").strip()
-    if env:
-        return max(1, int(env))
-    if os.environ.get("OMP_NUM_THREADS"):
-        return torch.get_num_threads()
-    per_process = (os.cpu_count() or 1) // max(1, local_processes)
-    return 1 if per_process <= 2 else per_process
 
 
 def make_fabric(cfg: TrainConfig):

@@ -1,0 +1,83 @@
+"""The CPU thread rule (``runtime.cpu_threads``) and its use around every generator call."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from gesturegen import runtime
+from gesturegen.runtime import THREADS_ENV, cpu_threads, torch_threads
+
+
+def test_torch_threads_sets_and_restores():
+    before = torch.get_num_threads()
+    other = 2 if before == 1 else 1
+    with torch_threads(other):
+        assert torch.get_num_threads() == other
+    assert torch.get_num_threads() == before
+    with torch_threads(None):
+        assert torch.get_num_threads() == before
+    with pytest.raises(RuntimeError), torch_threads(other):
+        raise RuntimeError("restored on errors too")
+    assert torch.get_num_threads() == before
+
+
+@pytest.mark.parametrize(
+    ("env", "omp", "cores", "processes", "expected"),
+    [
+        ("3", None, 2, 1, 3),  # GESTUREGEN_THREADS wins
+        (None, None, 2, 1, 1),  # 2 cores: one thread
+        (None, None, 1, 1, 1),
+        (None, None, 8, 1, 8),
+        (None, None, 8, 4, 1),  # 2 cores per process
+        (None, None, 16, 2, 8),
+    ],
+)
+def test_cpu_threads_rule(monkeypatch, env, omp, cores, processes, expected):
+    monkeypatch.delenv(THREADS_ENV, raising=False)
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    if env is not None:
+        monkeypatch.setenv(THREADS_ENV, env)
+    monkeypatch.setattr(runtime.os, "cpu_count", lambda: cores)
+    assert cpu_threads(processes) == expected
+
+
+def test_an_explicit_omp_num_threads_is_respected(monkeypatch):
+    monkeypatch.delenv(THREADS_ENV, raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    monkeypatch.setattr(runtime.os, "cpu_count", lambda: 16)
+    assert cpu_threads() == torch.get_num_threads()
+
+
+@pytest.mark.xdist_group("tiny_run")
+def test_every_generator_call_runs_with_the_pipelines_threads(tiny_run, monkeypatch):
+    """``generator_threads`` holds during each generator call and only then; the motion does
+    not depend on it."""
+    from gesturegen.io.corpus_folder import read_clip, read_splits
+    from gesturegen.pipeline import GenerationRequest, GesturePipeline
+
+    corpus, _, run = tiny_run
+    saga = corpus / "saga"
+    clip = read_clip(saga / sorted(c for c, s in read_splits(saga).items() if s == "test")[0])
+    pipe = GesturePipeline.from_checkpoint(run)
+    request = GenerationRequest(clip.audio[: 4 * clip.sample_rate], clip.sample_rate, clip.words)
+    outside = torch.get_num_threads()
+    inside = 2 if outside == 1 else 1
+    seen: list[int] = []
+    infer = pipe.generator.infer
+
+    def recording(inputs):
+        seen.append(torch.get_num_threads())
+        return infer(inputs)
+
+    monkeypatch.setattr(pipe.generator, "infer", recording)
+    pipe.generator_threads = None
+    plain = pipe.generate(request).positions
+    assert seen and set(seen) == {outside}
+    seen.clear()
+    pipe.generator_threads = inside
+    threaded = pipe.generate(request).positions
+    assert seen and set(seen) == {inside}
+    assert torch.get_num_threads() == outside
+    np.testing.assert_allclose(threaded, plain, atol=1e-5)
