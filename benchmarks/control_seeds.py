@@ -124,7 +124,8 @@ def main() -> int:
         default=[],
         metavar="KEY=VALUE",
         help="config override for every seed (repeat), e.g. train.generator.epochs=24; with "
-        "--from-demo the demo's run is then not reused as seed 0",
+        "--from-demo the demo's run is then not reused as seed 0, and a data.* override "
+        "prepares the demo's corpus anew",
     )
     args = ap.parse_args()
     out: Path = args.out
@@ -135,14 +136,17 @@ def main() -> int:
     sizes = QUICK_SIZES if args.quick else DEMO_SIZES
     if args.from_demo is not None:  # seed 0 is the demo's own run (train.seed 0)
         out.mkdir(parents=True, exist_ok=True)
-        links = [("corpus", "corpus"), ("data", "data")]
+        links = [("corpus", "corpus")]
+        if not any(o.startswith("data.") for o in args.set):  # else prepared anew below
+            links.append(("data", "data"))
         if not args.set:  # the demo's own run is seed 0 only when it is what would be trained
             links.append(("seed_0", "run"))
         for name, target in links:
             if not (out / name).exists():
                 (out / name).symlink_to((args.from_demo / target).resolve())
     if not (out / "data" / "manifest.json").is_file():
-        synthesize_corpora(out / "corpus", seed=0, progress=False, **sizes)
+        if not (out / "corpus").exists():
+            synthesize_corpora(out / "corpus", seed=0, progress=False, **sizes)
         corpora = [("saga", out / "corpus" / "saga"), ("bige", out / "corpus" / "bige")]
         prepare_dataset(out / "data", corpora, cfg, progress=False)
     per_seed: dict[int, dict[str, float]] = {}

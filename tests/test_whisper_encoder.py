@@ -134,6 +134,36 @@ def test_chunks_with_context_match_the_whole_clip(encoder):
     assert np.mean(rels) <= CHUNK_REL_ERROR_MAX and np.mean(coss) >= CHUNK_COSINE_MIN, (rels, coss)
 
 
+def test_a_shorter_window_changes_the_features_and_keeps_the_grid_rule(encoder):
+    """``data.speech_window_s``: a 10 s window gives 2 s cores (30 frames) between the same
+    4 s contexts; whole cores still equal the whole clip exactly, the features differ from the
+    30 s window's, and 2 s chunks with 4 s past and 0.1 s future still match the whole clip."""
+    import soundfile as sf
+
+    from gesturegen.config import ConfigError, DataConfig
+
+    audio, _ = sf.read(fixture_path("speech", "2_scott_0_2_2.wav"), dtype="float32")
+    audio = audio[: 14 * SR]
+    n = 14 * FPS
+    short = WhisperEncoderFeatures(bundled_whisper_dir(), window_s=10.0)
+    assert short.core_frames(FPS) == 30 and short.window == 10 * SR
+    whole = short.frame_features(audio, n, FPS)
+    np.testing.assert_array_equal(short.range_features(audio, 60, 90, FPS), whole[60:90])
+    assert np.abs(whole - encoder.frame_features(audio, n, FPS)).mean() > 0.05
+    coss = []
+    for a in (64, 124, 154):
+        cut = audio[: int(((a + 30) / FPS + 0.1) * SR)]
+        chunk = short.range_features(cut, a, a + 30, FPS, past_s=4.0, future_s=0.1)
+        coss.append(_rel_cos(chunk, whole[a : a + 30])[1])
+    assert np.mean(coss) >= 0.95, coss
+    # the feature cache keys the window, and the config checks its range
+    key = pc._speech_key(short, audio, SR, n, FPS)
+    assert key != pc._speech_key(encoder, audio, SR, n, FPS)
+    for bad in (8.0, 31.0):
+        with pytest.raises(ConfigError, match="speech_window_s"):
+            DataConfig(speech_window_s=bad)
+
+
 def test_pipeline_pieces_follow_chunks_and_cores(features):
     assert features.dims == {pc.SPEECH_FIELD: WIDTH}
     assert features.sources[pc.SPEECH_FIELD].backend == "whisper"

@@ -38,6 +38,10 @@ class DataConfig:
     # BERT-family folder, or default (the bundled MiniLM, extra text); "" = none
     speech_encoder_path: str = ""
     text_encoder_path: str = ""
+    # length of the Whisper encoder's windows (seconds, <= 30): each window yields a core of
+    # (window - 8 s) of features between 4 s of context on either side; a shorter window
+    # costs less per streaming chunk (benchmarks/whisper_window.py) but changes the features
+    speech_window_s: float = 30.0
     audio_window: int = 512  # samples per analysis frame for log-mel, onset strength, energy
     pitch_fmin: float = 60.0  # lowest pitch searched (Hz); sets the pitch analysis frame length
     pitch_fmax: float = 500.0  # highest pitch searched (Hz)
@@ -61,6 +65,11 @@ class DataConfig:
             raise ConfigError(f"data.loudness must be clip, window or none, got {self.loudness!r}")
         if not self.loudness_max_gain_db >= 0.0 or not self.loudness_window_s > 0.0:
             raise ConfigError("data.loudness_max_gain_db must be >= 0, data.loudness_window_s > 0")
+        if not 8.0 < self.speech_window_s <= 30.0:
+            raise ConfigError(
+                "data.speech_window_s must be above 8 (two 4 s contexts) and at most 30 seconds, "
+                f"got {self.speech_window_s}"
+            )
         if not 0.0 <= self.stream_lookahead_s < float("inf"):
             raise ConfigError("data.stream_lookahead_s must be a finite number >= 0")
 

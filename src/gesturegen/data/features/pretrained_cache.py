@@ -115,8 +115,11 @@ def speech_backend(path: Path) -> str:
     return "whisper" if is_whisper_dir(path) else "wav2vec2"
 
 
-def speech_extractor(path: Path, device: str = "cpu"):
+def speech_extractor(path: Path, device: str = "cpu", window_s: float = 30.0):
     """The speech-feature extractor of a model folder: the one place that picks the backend.
+
+    ``window_s`` (``data.speech_window_s``) is the Whisper encoder's window length; the
+    wav2vec 2.0 backend has no fixed window and ignores it.
 
     Returns:
         A :class:`~gesturegen.data.features.whisper_encoder.WhisperEncoderFeatures` or a
@@ -130,7 +133,7 @@ def speech_extractor(path: Path, device: str = "cpu"):
     if speech_backend(path) == "whisper":
         from gesturegen.data.features.whisper_encoder import WhisperEncoderFeatures
 
-        return WhisperEncoderFeatures(path, device=device)
+        return WhisperEncoderFeatures(path, device=device, window_s=window_s)
     from gesturegen.data.features.pretrained import SpeechFeatureExtractor
 
     _refuse_hf_whisper(path)
@@ -281,6 +284,7 @@ class PretrainedFeatures:
             or None.
         device: torch device string for the models.
         cache: per-clip feature cache used by :meth:`clip_features` (None: none).
+        speech_window_s: the Whisper encoder's window (``data.speech_window_s``).
 
     Raises:
         UserError: a model folder that cannot be loaded (names the folder).
@@ -292,6 +296,7 @@ class PretrainedFeatures:
         speech: tuple[Path, str] | None = None,
         device: str = "cpu",
         cache: FeatureCache | None = None,
+        speech_window_s: float = 30.0,
     ):
         from gesturegen.data.features.pretrained import TextFeatureExtractor
 
@@ -300,7 +305,7 @@ class PretrainedFeatures:
             ex = TextFeatureExtractor(text[0], device=device)
             self.sources[TEXT_FIELD] = _Source(Path(text[0]), text[1], ex, ex.dim, "text")
         if speech is not None:
-            ex = speech_extractor(Path(speech[0]), device=device)
+            ex = speech_extractor(Path(speech[0]), device=device, window_s=speech_window_s)
             backend = speech_backend(Path(speech[0]))
             self.sources[SPEECH_FIELD] = _Source(Path(speech[0]), speech[1], ex, ex.dim, backend)
         for src in self.sources.values():
@@ -350,7 +355,9 @@ class PretrainedFeatures:
             return None
         root = feature_cache_dir() if use_cache else None
         cache = FeatureCache(root) if root is not None else None
-        return cls(found.get(TEXT_FIELD), found.get(SPEECH_FIELD), device, cache)
+        return cls(
+            found.get(TEXT_FIELD), found.get(SPEECH_FIELD), device, cache, data.speech_window_s
+        )
 
     # -- description ----------------------------------------------------------------------
     @property
@@ -511,6 +518,11 @@ def _speech_key(extractor, audio: np.ndarray, sample_rate: int, n_frames: int, f
                 _CACHE_FORMAT,
                 type(extractor).__name__,
                 float(getattr(extractor, "context_s", 0.0)),
+                *(
+                    [float(extractor.window_s)]  # keys of the default 30 s window unchanged
+                    if getattr(extractor, "window_s", 30.0) != 30.0
+                    else []
+                ),
                 int(sample_rate),
                 n_frames,
                 float(fps),
@@ -550,7 +562,12 @@ def features_for_checkpoint(
         needed[name] = (path, value)
     if not needed:
         return None
-    feats = PretrainedFeatures(needed.get(TEXT_FIELD), needed.get(SPEECH_FIELD), device)
+    feats = PretrainedFeatures(
+        needed.get(TEXT_FIELD),
+        needed.get(SPEECH_FIELD),
+        device,
+        speech_window_s=data.speech_window_s,
+    )
     for name, d in feats.dims.items():
         if d != int(dims[name]):
             raise UserError(

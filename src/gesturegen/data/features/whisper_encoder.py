@@ -152,6 +152,9 @@ class WhisperEncoderFeatures:
         device: torch-style device string (``cpu``, ``cuda``, ``cuda:1``).
         context_s: seconds of audio on either side of a window's core (the grid above).
         batch_windows: windows encoded in one call.
+        window_s: window length in seconds (at most Whisper's 30; ``data.speech_window_s``):
+            the encoder takes shorter inputs at a lower cost, and the core shrinks to
+            ``window_s - 2 context_s``.
 
     Raises:
         UserError: faster-whisper / ctranslate2 missing, or a folder that does not load.
@@ -163,6 +166,7 @@ class WhisperEncoderFeatures:
         device: str = "cpu",
         context_s: float = SPEECH_CONTEXT_S,
         batch_windows: int = 4,
+        window_s: float = WINDOW_S,
     ):
         try:
             import ctranslate2
@@ -170,8 +174,10 @@ class WhisperEncoderFeatures:
         except ImportError:
             raise UserError(INSTALL_HINT) from None
         self.model_dir = Path(model_dir)
-        if not 0 <= context_s < WINDOW_S / 2:
-            raise ValueError(f"context_s must be in [0, {WINDOW_S / 2}), got {context_s}")
+        if not 0 < window_s <= WINDOW_S:
+            raise ValueError(f"window_s must be in (0, {WINDOW_S}], got {window_s}")
+        if not 0 <= context_s < window_s / 2:
+            raise ValueError(f"context_s must be in [0, {window_s / 2}), got {context_s}")
         kind, _, index = device.partition(":")
         import torch
 
@@ -190,7 +196,9 @@ class WhisperEncoderFeatures:
         self.mel = FeatureExtractor(feature_size=self.n_mels)
         self.context_s = float(context_s)
         self.batch_windows = max(1, int(batch_windows))
-        self.window = WINDOW_S * SPEECH_SAMPLE_RATE
+        self.window_s = float(window_s)
+        # whole mel hops of 2 states, so every state is centred on a sample of the window
+        self.window = int(round(self.window_s * SPEECH_SAMPLE_RATE / STATE_HOP)) * STATE_HOP
         # the states of a silent window, per position: subtracted from every window's states
         self.baseline = self.window_states(np.zeros((1, self.window), np.float32))[0]
         self._dim = int(self.baseline.shape[-1])
@@ -201,8 +209,8 @@ class WhisperEncoderFeatures:
         return self._dim
 
     def core_frames(self, fps: float) -> int:
-        """Frames per window core: ``int((30 - 2 context) * fps)`` (330 at 15 fps)."""
-        return max(1, int((WINDOW_S - 2 * self.context_s) * fps))
+        """Frames per window core: ``int((window - 2 context) * fps)`` (330 at 15 fps)."""
+        return max(1, int((self.window / SPEECH_SAMPLE_RATE - 2 * self.context_s) * fps))
 
     # -- the encoder ----------------------------------------------------------------------
     def _encode(self, mel: np.ndarray) -> np.ndarray:
@@ -211,11 +219,11 @@ class WhisperEncoderFeatures:
         return np.asarray(self.model.encode(view, to_cpu=True), np.float32)
 
     def _log_mel(self, window: np.ndarray) -> np.ndarray:
-        """``(W,)`` 30 s of audio -> ``(n_mels, 3000)`` Whisper log-mel."""
+        """``(W,)`` one window of audio -> ``(n_mels, W / 160)`` Whisper log-mel."""
         return self.mel(window, padding=MEL_HOP)[:, : self.window // MEL_HOP]
 
     def window_states(self, windows: np.ndarray) -> np.ndarray:
-        """``(B, W)`` 30 s windows at 16 kHz -> ``(B, 1500, D)`` encoder states."""
+        """``(B, W)`` windows at 16 kHz -> ``(B, W / 320, D)`` encoder states."""
         out = []
         for lo in range(0, len(windows), self.batch_windows):
             mel = np.stack([self._log_mel(w) for w in windows[lo : lo + self.batch_windows]])
@@ -278,7 +286,7 @@ class WhisperEncoderFeatures:
             if hi > lo:
                 windows[j, lo - w0 : hi - w0] = audio[lo:hi]
             starts.append(w0)
-        states = self.window_states(windows)  # (P, 1500, D)
+        states = self.window_states(windows)  # (P, W / 320, D)
         feats = np.zeros((hi_f - lo_f, self.dim), np.float32)
         for j, (a, b, _) in enumerate(pieces):
             feats[a - lo_f : b - lo_f] = _pool(states[j], self.baseline, starts[j], a, b, fps, n)
@@ -288,7 +296,7 @@ class WhisperEncoderFeatures:
 def _pool(
     states: np.ndarray, baseline: np.ndarray, w0: int, a: int, b: int, fps: float, n: int
 ) -> np.ndarray:
-    """Frames ``[a, b)`` ``(b - a, D)`` from the states ``(1500, D)`` of a window starting at
+    """Frames ``[a, b)`` ``(b - a, D)`` from the states ``(W / 320, D)`` of a window starting at
     sample ``w0``: the mean of ``states - baseline`` over the states centred within half a
     frame of each frame (and on the audio, ``< n``).
 
