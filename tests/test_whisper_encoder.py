@@ -289,3 +289,37 @@ def test_run_with_whisper_and_minilm_generates_evaluates_and_analyses(whisper_ru
     )
     assert result["config_card"]["n_variants"] > 0
     assert (root / "fa" / "distances.csv").stat().st_size > 0
+
+
+def test_a_short_window_generates_and_streams_like_offline(whisper_run):
+    """With 2 s cores (``data.speech_window_s`` 10) the per-chunk inputs still place every
+    chunk on the clip's window grid: generation runs, and the streaming session equals it."""
+    import dataclasses
+
+    from gesturegen.data.dataset import load_clips
+    from gesturegen.io.corpus_folder import read_clip
+    from gesturegen.pipeline import GenerationRequest, GesturePipeline
+    from gesturegen.streaming import StreamSession
+
+    root = whisper_run["root"]
+    pipe = GesturePipeline.from_checkpoint(root / "run")
+    src = pipe.pretrained.sources[pc.SPEECH_FIELD]
+    pipe.pretrained.sources[pc.SPEECH_FIELD] = dataclasses.replace(
+        src, extractor=WhisperEncoderFeatures(bundled_whisper_dir(), window_s=10.0)
+    )
+    clip = read_clip(load_clips(root / "data")["test"][0]["dir"])
+    request = GenerationRequest(clip.audio, clip.sample_rate, clip.words, None, clip.speaker, 0)
+    offline = pipe.generate(request).positions
+    assert np.isfinite(offline).all() and abs(len(offline) - clip.duration * FPS) <= 1
+    session = StreamSession(
+        pipe, sample_rate=clip.sample_rate, words=clip.words, speaker=clip.speaker
+    )
+    chunks = []
+    piece = clip.sample_rate // 10
+    for i in range(0, len(clip.audio), piece):
+        session.feed(clip.audio[i : i + piece])
+        chunks += session.poll()
+    session.end()
+    chunks += session.poll()
+    assert session.done
+    np.testing.assert_allclose(np.concatenate([c.positions for c in chunks]), offline, atol=1e-4)

@@ -554,6 +554,8 @@ class ChunkInputBuilder:
         # shift by whole cores, so the grid windows stay where the whole clip has them; one
         # core earlier than the chunk's, so no window that reads the chunk starts before 0
         q = max(0, s // core - 1)
+        # and not after the first sample held (short cores: data.speech_window_s < 30)
+        q = min(q, lo * fps // (core * SPEECH_RATE))
         while q > 0 and (q * core * SPEECH_RATE) % fps:
             q -= 1
         shift_f = q * core
