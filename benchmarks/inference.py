@@ -50,6 +50,7 @@ from gesturegen.records import WordTiming  # noqa: E402
 from gesturegen.runtime import cpu_threads  # noqa: E402
 
 GENERATOR_THREADS: int | None = None  # --generator-threads (None: the pipeline's rule)
+OVERRIDES: list[str] = []  # --set KEY=VALUE, for every config
 
 
 def speech_like(seconds: float, sr: int = 16000) -> np.ndarray:
@@ -87,7 +88,7 @@ def encoders_label(pretrained: PretrainedFeatures | None) -> str:
 
 
 def build(name: str) -> GesturePipeline:
-    cfg = load_config(name)  # a packaged config: "tiny", "paper", "paper_pretrained"
+    cfg = load_config(name, OVERRIDES)  # a packaged config: "tiny", "paper", "paper_pretrained"
     words = ("go", "left", "at", "the", "church", "then", "right")
     vocab = Vocabulary(("<pad>", "<unk>", *words))
     pretrained = PretrainedFeatures.from_config(cfg.data, use_cache=False)
@@ -183,7 +184,15 @@ def main() -> None:
     )
     ap.add_argument("--configs", nargs="+", default=["tiny", "paper", "paper_pretrained"])
     ap.add_argument("--repeats", type=int, default=1, help="best of this many runs per figure")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="config override for every config (repeat), e.g. data.speech_window_s=10",
+    )
     args = ap.parse_args()
+    OVERRIDES[:] = args.set
     torch.set_num_threads(args.threads)
     global GENERATOR_THREADS
     GENERATOR_THREADS = args.generator_threads
@@ -191,6 +200,7 @@ def main() -> None:
     print(
         f"torch {torch.__version__}, {args.threads} threads ({generator_threads} in the generator), {args.seconds:.0f} s of audio, "
         f"best of {args.repeats}, OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY')}"
+        + (f", overrides {' '.join(args.set)}" if args.set else "")
     )
     for name in args.configs:
         bench(name, args.seconds, args.repeats)
