@@ -138,3 +138,52 @@ def test_a_rater_answers_two_trials_in_the_browser_and_resumes(study, tmp_path):
         except BaseException:
             save_screenshot(driver, tmp_path / "study_page.png")
             raise
+
+
+@pytest.fixture(scope="module")
+def rating_study(study) -> Path:
+    """A rating study of the same two conditions (one video per trial, a 0-100 slider)."""
+    root = study.parent
+    conds = {"capture": root / "corpus", "generated": root / "generated"}
+    return make_study(root / "rating", "rating", conds, seed=2, progress=False).path
+
+
+def test_a_rater_answers_a_rating_trial_with_the_slider(rating_study, tmp_path):
+    """The slider starts unanswered, moves with the keyboard, and its value is what
+    ``responses.sqlite`` holds for that trial."""
+    from selenium.webdriver.common.keys import Keys
+
+    with _Served(rating_study) as url, chromium() as driver:
+        try:
+            driver.get(url)
+            wait_for(lambda: _state(driver) == "consent", 30, "the consent page")
+            driver.find_element(By.ID, "agree").click()
+            driver.find_element(By.ID, "start").click()
+            wait_for(lambda: _state(driver) == "trial", 30, "the first trial")
+            section = driver.find_element(By.ID, "trial")
+            trial_id = section.get_attribute("data-trial-id")
+            assert len(driver.find_elements(By.CSS_SELECTOR, "button.play")) == 1
+            slider = driver.find_element(By.ID, "slider")
+            assert slider.get_attribute("value") == "50"
+            next_button = driver.find_element(By.ID, "next")
+            for play in driver.find_elements(By.CSS_SELECTOR, "button.play"):
+                play.click()
+                wait_for(lambda play=play: play.text == "Play again", 30, "the video to end")
+            assert not next_button.is_enabled()  # watched, but the slider was not moved
+            slider.send_keys(*([Keys.ARROW_RIGHT] * 7))
+            assert slider.get_attribute("value") == "57"
+            wait_for(next_button.is_enabled, 10, "the Next button to unlock")
+            next_button.click()
+            wait_for(lambda: section.get_attribute("data-trial-id") != trial_id, 30, "trial 2")
+            rater = driver.execute_script(
+                "return new URLSearchParams(location.search).get('rater')"
+            )
+            conn = open_db(rating_study)
+            rows = conn.execute(
+                "SELECT trial_id, value FROM responses WHERE rater_id = ?", (rater,)
+            ).fetchall()
+            conn.close()
+            assert rows == [(trial_id, 57.0)]
+        except BaseException:
+            save_screenshot(driver, tmp_path / "rating_page.png")
+            raise
