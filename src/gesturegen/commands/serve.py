@@ -73,7 +73,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="S",
         help="close a stream that sends nothing for this long (default %(default)s)",
     )
-    p.add_argument("--threads", type=int, metavar="N", help="torch threads of the engine worker")
+    p.add_argument(
+        "--threads",
+        type=int,
+        metavar="N",
+        help="torch threads of every generator call (default: 1 on machines with 2 or fewer "
+        "cores, else all; GESTUREGEN_THREADS overrides)",
+    )
     p.add_argument("--device", default="cpu", help="cpu or cuda")
 
 
