@@ -11,7 +11,7 @@ Layout of a project folder (``docs/studio.md``)::
       versions/<id>.npz   every generated version (``gesturegen.io.motion_file`` format)
 
 Every change goes to disk before the call returns (each file through a temporary name and a
-rename, :mod:`gesturegen.studio.files`): the timeline on every ``PUT``, a version as soon as
+rename, :func:`gesturegen.runtime.atomic_write`): the timeline on every ``PUT``, a version as soon as
 it is generated. Opening the folder again restores all of it. Version ids (``v1``, ``v2``,
 ...) are never reused, also after a delete. Derived data (the waveform peaks) is computed
 when the project opens, not stored.
@@ -42,8 +42,8 @@ from gesturegen.io.timeline import parse_timeline
 from gesturegen.io.timeline_export import normalized_timeline_json
 from gesturegen.labels import LabelSchema
 from gesturegen.records import Timeline, WordTiming
+from gesturegen.runtime import atomic_write, atomic_write_bytes
 from gesturegen.studio.errors import NotFoundError
-from gesturegen.studio.files import atomic_write, atomic_write_json
 from gesturegen.studio.waveform import waveform_peaks
 
 log = logging.getLogger(__name__)
@@ -141,6 +141,12 @@ class ProjectState:
 def words_json(words: Sequence[WordTiming]) -> list[list]:
     """Word timings as ``[[start, end, word], ...]`` (seconds rounded to milliseconds)."""
     return [[round(float(w.start), 3), round(float(w.end), 3), w.word] for w in words]
+
+
+def atomic_write_json(path: Path, data: object) -> Path:
+    """Write ``data`` as strict UTF-8 JSON (no NaN, key order kept, a final newline) atomically."""
+    text = json.dumps(data, indent=1, ensure_ascii=False, allow_nan=False)
+    return atomic_write_bytes(path, (text + "\n").encode("utf-8"))
 
 
 def _state_to_json(state: ProjectState) -> dict:

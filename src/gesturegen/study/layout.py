@@ -35,14 +35,13 @@ rater answers: ``{"sign": -1}`` or ``{"sign": 1}`` (the preferred side, value mu
 from __future__ import annotations
 
 import json
-import os
 import sqlite3
-import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from gesturegen.errors import UserError
+from gesturegen.runtime import atomic_write_text
 
 VERSION = 1
 TYPES = ("pairwise", "rating", "match")
@@ -183,16 +182,7 @@ class StudyKey:
 
 def write_json_atomic(path: Path, data: dict) -> Path:
     """Write ``data`` as JSON at ``path`` through a temporary file and a rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            json.dump(data, f, indent=1, ensure_ascii=False)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_write_text(path, json.dumps(data, indent=1, ensure_ascii=False))
 
 
 def _read_json(path: Path) -> dict:

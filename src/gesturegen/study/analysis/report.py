@@ -8,8 +8,6 @@ writes ``report.json`` (atomic), ``report.md`` and ``ranking.png`` / ``ranking.s
 from __future__ import annotations
 
 import logging
-import os
-import tempfile
 import warnings
 from pathlib import Path
 
@@ -17,6 +15,7 @@ import numpy as np
 from tqdm import tqdm
 
 from gesturegen.errors import UserError, one_line
+from gesturegen.runtime import atomic_write_text
 from gesturegen.study.analysis.dunn import dunn_test, kruskal_wallis
 from gesturegen.study.analysis.exclusions import RULE, exclude_raters
 from gesturegen.study.analysis.glmm import (
@@ -273,17 +272,6 @@ def _dunn(data: StudyData) -> dict:
     }
 
 
-def _write_text_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def analyze_study(
     study_dir: str | Path,
     out_dir: str | Path,
@@ -323,6 +311,6 @@ def analyze_study(
     figures = plot_ranking(report["ranking"], AXIS_LABELS[design.type], title, out)
     md = out / "report.md"
     report["files"] = [str(out / "report.json"), str(md), *map(str, figures)]
-    _write_text_atomic(md, report_markdown(report))
+    atomic_write_text(md, report_markdown(report))
     write_json_atomic(out / "report.json", report)
     return report
