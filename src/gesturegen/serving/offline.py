@@ -120,10 +120,7 @@ async def _inputs(
     text = form_text(form, "text")
     if words_file is not None and text:
         raise UserError("give words or text, not both")
-    try:
-        audio = await asyncio.to_thread(load_audio, audio_file.path, pipe.cfg.data)
-    except UserError as exc:
-        raise audio_file.rename_in(exc) from None
+    audio = await audio_file.read(load_audio, pipe.cfg.data)
     seconds = len(audio) / pipe.sample_rate
     if seconds > limits.max_audio_seconds:
         raise UserError(
@@ -133,19 +130,13 @@ async def _inputs(
     words: list = []
     words_from = "none"
     if words_file is not None:
-        try:
-            words, words_from = read_word_timings(words_file.path), "file"
-        except UserError as exc:
-            raise words_file.rename_in(exc) from None
+        words, words_from = await words_file.read(read_word_timings), "file"
     elif text:
         words, method = await asyncio.to_thread(align_or_spread, audio, pipe.sample_rate, text)
         words_from = f"text ({method})"
     timeline = None
     if labels_file is not None:
-        try:
-            timeline = load_timeline(labels_file.path, pipe.schema)
-        except UserError as exc:
-            raise labels_file.rename_in(exc) from None
+        timeline = await labels_file.read(load_timeline, pipe.schema)
     return _Inputs(
         audio=audio,
         audio_name=audio_file.name,

@@ -6,15 +6,19 @@ routes, so every endpoint names a field, a file and a problem the same way.
 
 from __future__ import annotations
 
+import asyncio
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 from starlette.datastructures import FormData, UploadFile
 
 from gesturegen.errors import UserError
 
 _SUFFIX = re.compile(r"^\.[A-Za-z0-9]{1,12}$")
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -33,6 +37,17 @@ class SavedUpload:
         """``exc`` with the temporary path replaced by the client's file name."""
         msg = str(exc).replace(str(self.path), self.name).replace(str(self.path.parent), "<upload>")
         return type(exc)(msg)
+
+    async def read(self, reader: Callable[..., T], *args: object) -> T:
+        """``reader(path, *args)`` in a worker thread; its UserError names the client's file.
+
+        Raises:
+            UserError: the reader's, with the temporary path replaced (:meth:`rename_in`).
+        """
+        try:
+            return await asyncio.to_thread(reader, self.path, *args)
+        except UserError as exc:
+            raise self.rename_in(exc) from None
 
 
 def form_text(form: FormData, key: str) -> str | None:

@@ -296,10 +296,7 @@ def create_studio_app(
                 api.known_keys(form, ("audio",), "form")
                 upload = await save_upload(form, "audio", Path(tmp), required=True)
             assert upload is not None
-            try:
-                audio = await asyncio.to_thread(load_audio, upload.path, pipe.cfg.data)
-            except UserError as exc:
-                raise upload.rename_in(exc) from None
+            audio = await upload.read(load_audio, pipe.cfg.data)
         seconds = len(audio) / pipe.sample_rate
         if seconds > limits.max_audio_seconds:
             raise UserError(
@@ -321,8 +318,6 @@ def create_studio_app(
     @app.post("/api/words")
     async def set_words(request: Request) -> dict:
         """Multipart: a ``words`` file, a ``text`` to align, or ``transcribe=1``."""
-        from gesturegen.io.word_timings import read_word_timings
-
         api.check_length(request, limits.max_upload_bytes)
         with tempfile.TemporaryDirectory(prefix="gesturegen-studio-") as tmp:
             async with request.form(max_files=1, max_fields=4) as form:
@@ -339,13 +334,7 @@ def create_studio_app(
                     raise UserError("give one of: a words file, a text, or transcribe=1")
                 upload = await save_upload(form, "words", Path(tmp), required=False)
             if upload is not None:
-                try:
-                    words = await asyncio.to_thread(read_word_timings, upload.path)
-                    if not words:
-                        raise UserError(f"{upload.path}: no word timings in the file")
-                except UserError as exc:
-                    raise upload.rename_in(exc) from None
-                words_and_source = (words, "file")
+                words_and_source = (await upload.read(_some_words), "file")
             else:
                 audio, sr = await asyncio.to_thread(project.read_audio)
                 if transcribe:
@@ -382,10 +371,7 @@ def create_studio_app(
                 raise UserError(
                     f"{upload.name}: a timeline file ends in .json, .yaml, .yml or .eaf"
                 )
-            try:
-                timeline = await asyncio.to_thread(load_timeline, upload.path, pipe.schema)
-            except UserError as exc:
-                raise upload.rename_in(exc) from None
+            timeline = await upload.read(load_timeline, pipe.schema)
         data = timeline_to_json(timeline, pipe.schema)
         await asyncio.to_thread(project.set_timeline, data, True)
         return project.state_json()
@@ -484,6 +470,16 @@ def create_studio_app(
         return project.state_json()
 
     return app
+
+
+def _some_words(path: Path) -> list:
+    """The word timings of a words file; UserError when it holds none."""
+    from gesturegen.io.word_timings import read_word_timings
+
+    words = read_word_timings(path)
+    if not words:
+        raise UserError(f"{path}: no word timings in the file")
+    return words
 
 
 def _transcribe(audio, sr: int, device: str) -> tuple[list, str]:
