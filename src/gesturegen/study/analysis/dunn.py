@@ -52,6 +52,26 @@ def _tie_term(ranks_input: np.ndarray) -> float:
     return float((counts**3 - counts).sum())
 
 
+@dataclass(frozen=True)
+class _Pooled:
+    """All observations ranked together: the tie term ``T``, ``N``, per-group sizes and rank
+    sums (``(k,)``; empty groups 0)."""
+
+    n: int
+    ties: float
+    sizes: np.ndarray
+    rank_sums: np.ndarray
+
+
+def _pooled_ranks(groups: list[np.ndarray]) -> _Pooled:
+    allv = np.concatenate(groups)
+    ranks = rankdata(allv)
+    sizes = np.array([len(g) for g in groups])
+    bounds = np.concatenate([[0], np.cumsum(sizes)])
+    sums = np.array([ranks[bounds[i] : bounds[i + 1]].sum() for i in range(len(groups))])
+    return _Pooled(len(allv), _tie_term(allv), sizes, sums)
+
+
 def kruskal_wallis(groups: list[np.ndarray]) -> KruskalResult:
     """Kruskal-Wallis H (tie-corrected) over ``k`` groups of shape ``(n_i,)``.
 
@@ -61,18 +81,11 @@ def kruskal_wallis(groups: list[np.ndarray]) -> KruskalResult:
     groups = [np.asarray(g, dtype=float) for g in groups]
     if sum(len(g) > 0 for g in groups) < 2:
         raise UserError("Kruskal-Wallis: needs at least 2 groups with observations")
-    allv = np.concatenate(groups)
-    n = len(allv)
-    ranks = rankdata(allv)
-    sizes = np.array([len(g) for g in groups])
-    bounds = np.concatenate([[0], np.cumsum(sizes)])
-    sum_term = sum(
-        ranks[bounds[i] : bounds[i + 1]].sum() ** 2 / sizes[i]
-        for i in range(len(groups))
-        if sizes[i]
-    )
+    pool = _pooled_ranks(groups)
+    n, sizes = pool.n, pool.sizes
+    sum_term = sum(pool.rank_sums[i] ** 2 / sizes[i] for i in range(len(groups)) if sizes[i])
     h = 12.0 / (n * (n + 1)) * sum_term - 3.0 * (n + 1)
-    correction = 1.0 - _tie_term(allv) / (n**3 - n)
+    correction = 1.0 - pool.ties / (n**3 - n)
     h = h / correction if correction > 0 else float("nan")
     df = int((sizes > 0).sum() - 1)
     return KruskalResult(float(h), df, float(chi2.sf(h, df)) if np.isfinite(h) else float("nan"))
@@ -94,19 +107,11 @@ def dunn_test(groups: list[np.ndarray], *, adjust: str = "holm") -> list[DunnCom
     groups = [np.asarray(g, dtype=float) for g in groups]
     if len(groups) < 2:
         raise UserError("Dunn test: needs at least 2 groups")
-    allv = np.concatenate(groups)
-    n = len(allv)
-    ranks = rankdata(allv)
-    sizes = np.array([len(g) for g in groups])
-    bounds = np.concatenate([[0], np.cumsum(sizes)])
-    with np.errstate(invalid="ignore"):
-        mean_ranks = np.array(
-            [
-                ranks[bounds[i] : bounds[i + 1]].mean() if sizes[i] else np.nan
-                for i in range(len(groups))
-            ]
-        )
-    spread = n * (n + 1) / 12.0 - _tie_term(allv) / (12.0 * (n - 1)) if n > 1 else 0.0
+    pool = _pooled_ranks(groups)
+    n, sizes = pool.n, pool.sizes
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean_ranks = np.where(sizes > 0, pool.rank_sums / sizes, np.nan)
+    spread = n * (n + 1) / 12.0 - pool.ties / (12.0 * (n - 1)) if n > 1 else 0.0
     if spread <= 0:
         raise UserError("Dunn test: all observations are tied (nothing to rank)")
     rows = []
