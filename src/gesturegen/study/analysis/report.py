@@ -27,6 +27,7 @@ from gesturegen.study.analysis.glmm import (
 from gesturegen.study.analysis.markdown import report_markdown
 from gesturegen.study.analysis.summaries import (
     Summary,
+    json_float,
     summarize_control,
     summarize_match,
     summarize_pairwise,
@@ -175,23 +176,20 @@ def _summarize(data: StudyData, n_boot: int, seed: int, progress: bool) -> Summa
 
 
 def _model_dict(result: MixedModelResult) -> dict:
-    def f(x: float) -> float | None:
-        return float(x) if np.isfinite(x) else None
-
     return {
         "model": result.model,
         "coefficients": [
             {
                 "name": c.name,
-                "estimate": f(c.estimate),
-                "se": f(c.se),
-                "low": f(c.low),
-                "high": f(c.high),
-                "p": f(c.p),
+                "estimate": json_float(c.estimate),
+                "se": json_float(c.se),
+                "low": json_float(c.low),
+                "high": json_float(c.high),
+                "p": json_float(c.p),
             }
             for c in result.coefficients
         ],  # fmt: skip
-        "random_sd": {k: f(v) for k, v in result.random_sd.items()},
+        "random_sd": {k: json_float(v) for k, v in result.random_sd.items()},
         "n_obs": result.n_obs,
         "converged": result.converged,
         "note": result.note,
@@ -247,12 +245,14 @@ def _dunn(data: StudyData) -> dict:
     except UserError as exc:
         return {"dunn": {"skipped": str(exc)}}
 
-    def f(x: float) -> float | None:
-        return float(x) if np.isfinite(x) else None
-
     names = data.conditions
     return {
-        "kruskal": {"statistic": f(kw.statistic), "df": kw.df, "p": f(kw.p), "data": what},
+        "kruskal": {
+            "statistic": json_float(kw.statistic),
+            "df": kw.df,
+            "p": json_float(kw.p),
+            "data": what,
+        },
         "dunn": {
             "adjust": "holm",
             "data": what,
@@ -260,11 +260,11 @@ def _dunn(data: StudyData) -> dict:
                 {
                     "a": names[c.a],
                     "b": names[c.b],
-                    "mean_rank_a": f(c.mean_rank_a),
-                    "mean_rank_b": f(c.mean_rank_b),
-                    "z": f(c.z),
-                    "p": f(c.p),
-                    "p_adjusted": f(c.p_adjusted),
+                    "mean_rank_a": json_float(c.mean_rank_a),
+                    "mean_rank_b": json_float(c.mean_rank_b),
+                    "z": json_float(c.z),
+                    "p": json_float(c.p),
+                    "p_adjusted": json_float(c.p_adjusted),
                 }
                 for c in comps
             ],  # fmt: skip

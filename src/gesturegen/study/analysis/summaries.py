@@ -63,7 +63,7 @@ class Summary:
     warnings: list[str] = field(default_factory=list)
 
 
-def _f(x: float) -> float | None:
+def json_float(x: float) -> float | None:
     """A JSON-safe float (NaN and infinities become None)."""
     x = float(x)
     return x if np.isfinite(x) else None
@@ -71,7 +71,7 @@ def _f(x: float) -> float | None:
 
 def _ranking(conditions: list[str], value, low, high) -> list[dict]:  # noqa: ANN001
     rows = [
-        {"condition": c, "strength": _f(v), "low": _f(lo), "high": _f(hi)}
+        {"condition": c, "strength": json_float(v), "low": json_float(lo), "high": json_float(hi)}
         for c, v, lo, hi in zip(conditions, value, low, high, strict=True)
     ]
     return sorted(rows, key=lambda r: -np.inf if r["strength"] is None else -r["strength"])
@@ -119,20 +119,20 @@ def summarize_pairwise(
         "conditions": [
             {
                 "condition": c,
-                "strength": _f(fit.strengths[i]),
-                "se": _f(fit.se[i]),
-                "low": _f(fit.low[i]),
-                "high": _f(fit.high[i]),
-                "bootstrap_low": _f(boot_low[i]),
-                "bootstrap_high": _f(boot_high[i]),
-                "win_rate": _f(rates[i]),
-                "comparisons": _f(counts[i]),
+                "strength": json_float(fit.strengths[i]),
+                "se": json_float(fit.se[i]),
+                "low": json_float(fit.low[i]),
+                "high": json_float(fit.high[i]),
+                "bootstrap_low": json_float(boot_low[i]),
+                "bootstrap_high": json_float(boot_high[i]),
+                "win_rate": json_float(rates[i]),
+                "comparisons": json_float(counts[i]),
             }
             for i, c in enumerate(conditions)
         ],
-        "n_comparisons": _f(fit.n_comparisons),
+        "n_comparisons": json_float(fit.n_comparisons),
         "ties": int((data.value == 0).sum()),
-        "right_preferred_share": _f(np.mean(data.value > 0)) if len(data.value) else None,
+        "right_preferred_share": json_float(np.mean(data.value > 0)) if len(data.value) else None,
         "converged": fit.converged,
         "regularized": fit.regularized,
         "intervals": "95 % Wald (inverse Hessian); bootstrap_*: rater bootstrap percentiles",
@@ -143,11 +143,11 @@ def summarize_pairwise(
             {
                 "a": conditions[t.a],
                 "b": conditions[t.b],
-                "difference": _f(t.difference),
-                "se": _f(t.se),
-                "statistic": _f(t.z),
-                "p": _f(t.p),
-                "p_adjusted": _f(t.p_adjusted),
+                "difference": json_float(t.difference),
+                "se": json_float(t.se),
+                "statistic": json_float(t.z),
+                "p": json_float(t.p),
+                "p_adjusted": json_float(t.p_adjusted),
                 "significant": bool(t.p_adjusted < ALPHA),
             }
             for t in tests
@@ -185,13 +185,13 @@ def _paired(data: ConditionData, conditions: list[str], n_raters: int, what: str
             {
                 "a": conditions[t.a],
                 "b": conditions[t.b],
-                "difference": _f(t.difference),
-                "low": _f(t.low),
-                "high": _f(t.high),
-                "statistic": _f(t.t),
+                "difference": json_float(t.difference),
+                "low": json_float(t.low),
+                "high": json_float(t.high),
+                "statistic": json_float(t.t),
                 "n_raters": t.n,
-                "p": _f(t.p),
-                "p_adjusted": _f(t.p_adjusted),
+                "p": json_float(t.p),
+                "p_adjusted": json_float(t.p_adjusted),
                 "significant": bool(t.p_adjusted < ALPHA),
             }
             for t in tests
@@ -237,13 +237,13 @@ def summarize_rating(
             {
                 "condition": c,
                 "n": int(counts[:, i].sum()),
-                "mean": _f(mean[i]),
-                "low": _f(low[i]),
-                "high": _f(high[i]),
-                "median": _f(medians[i]),
-                "median_low": _f(med_low[i]),
-                "median_high": _f(med_high[i]),
-                "sd": _f(np.std(data.value[data.condition == i], ddof=1))
+                "mean": json_float(mean[i]),
+                "low": json_float(low[i]),
+                "high": json_float(high[i]),
+                "median": json_float(medians[i]),
+                "median_low": json_float(med_low[i]),
+                "median_high": json_float(med_high[i]),
+                "sd": json_float(np.std(data.value[data.condition == i], ddof=1))
                 if counts[:, i].sum() > 1
                 else None,
             }
@@ -270,8 +270,8 @@ def _binomial_rows(
                 "condition": c,
                 "successes": int(s),
                 "failures": int(f),
-                "p": _f(p),
-                "p_adjusted": _f(q),
+                "p": json_float(p),
+                "p_adjusted": json_float(q),
                 "significant": bool(q < ALPHA),
             }
             for c, s, f, p, q in zip(conditions, successes, failures, ps, adjusted, strict=True)
@@ -305,14 +305,16 @@ def summarize_match(
             {
                 "condition": c,
                 "n": int(n[i]),
-                "mas": _f(mas[i]),
-                "low": _f(low[i]),
-                "high": _f(high[i]),
-                "matched_share": _f(share[i]),
-                "matched_share_low": _f(share_low[i]),
-                "matched_share_high": _f(share_high[i]),
-                "tie_share": _f((n[i] - matched[i] - mismatched[i]) / n[i]) if n[i] else None,
-                "mismatched_share": _f(mismatched[i] / n[i]) if n[i] else None,
+                "mas": json_float(mas[i]),
+                "low": json_float(low[i]),
+                "high": json_float(high[i]),
+                "matched_share": json_float(share[i]),
+                "matched_share_low": json_float(share_low[i]),
+                "matched_share_high": json_float(share_high[i]),
+                "tie_share": json_float((n[i] - matched[i] - mismatched[i]) / n[i])
+                if n[i]
+                else None,
+                "mismatched_share": json_float(mismatched[i] / n[i]) if n[i] else None,
             }
             for i, c in enumerate(conditions)
         ],
@@ -340,10 +342,10 @@ def summarize_control(
             {
                 "condition": c,
                 "n": int(n[i]),
-                "accuracy": _f(acc[i]),
-                "low": _f(low[i]),
-                "high": _f(high[i]),
-                "tie_share": _f((n[i] - right[i] - wrong[i]) / n[i]) if n[i] else None,
+                "accuracy": json_float(acc[i]),
+                "low": json_float(low[i]),
+                "high": json_float(high[i]),
+                "tie_share": json_float((n[i] - right[i] - wrong[i]) / n[i]) if n[i] else None,
             }
             for i, c in enumerate(conditions)
         ],
