@@ -51,13 +51,12 @@ from gesturegen.experiments.demo import DEMO_SIZES, QUICK_SIZES
 from gesturegen.io.corpus_folder import read_clip, read_splits
 from gesturegen.io.word_timings import read_word_timings
 from gesturegen.labels import load_schema
-from gesturegen.metrics.speech_following import speech_following
+from gesturegen.metrics.speech_following import REAL_WRIST_SPEED, speech_following
 from gesturegen.pipeline import GenerationRequest, GesturePipeline
 from gesturegen.runtime import atomic_write_json
 from gesturegen.training.run import train
 
 SPEECH = Path(__file__).resolve().parents[1].parent / "shared" / "fixtures" / "speech"
-REAL_WRIST_SPEED = 0.0118  # units per frame, a BEAT2 take's mocap (benchmarks/real_speech.py)
 
 
 def real_speech_figures(pipe: GesturePipeline) -> dict[str, float]:

@@ -32,11 +32,10 @@ import numpy as np
 
 from gesturegen.data.features.audio import load_audio
 from gesturegen.io.word_timings import read_word_timings
-from gesturegen.metrics.speech_following import speech_following
+from gesturegen.metrics.speech_following import REAL_WRIST_SPEED, speech_following
 from gesturegen.pipeline import GenerationRequest, GesturePipeline
 
 FIXTURE = Path(__file__).resolve().parents[1].parent / "shared" / "fixtures" / "speech"
-REAL_WRIST_SPEED = 0.0118  # units per frame, a BEAT2 take's mocap in our skeleton units
 REAL = {"speaking_over_pause": 1.63, "slower_over_faster_arm": 0.94, "speed_over_real": 1.0}
 TARGET = {"speaking_over_pause": 1.3, "slower_over_faster_arm": 0.5, "speed_over_real": 0.5}
 

@@ -21,6 +21,9 @@ from gesturegen.records import WordTiming
 from gesturegen.skeleton import LEFT_WRIST, RIGHT_WRIST
 
 PAUSE_GAP_S = 0.5  # a pause frame is at least this far from any word
+REAL_WRIST_SPEED = 0.0118
+"""Mean wrist speed (units per frame) of a BEAT2 take's mocap in our skeleton units: the
+reference ``speed_over_real`` of the real-speech benchmarks divides by."""
 
 
 def speaking_mask(
