@@ -23,10 +23,15 @@ config.yaml``: ``tiny_pretrained`` with the demo schedule when ``make demo`` ins
 extras) on the demo's dataset, and the demo's run is seed 0; without it, the packaged ``tiny``
 config on freshly made corpora of the demo's sizes.
 
+With ``--reuse-stages DIR`` (the ``--out`` of an earlier run of this script) every seed copies
+the codec, aPN, embedder and recogniser of ``DIR/seed_SEED`` and trains only the generator
+under the overrides (they must leave the earlier stages' config alone, e.g. ``generator.*`` and
+``loss.hand_shape``): the figures then differ from ``DIR``'s in the generator alone.
+
 Usage::
 
     python benchmarks/control_seeds.py --out /tmp/control_seeds [--seeds 0 1 2] [--quick]
-        [--from-demo demo_out] [--set train.generator.epochs=24 ...]
+        [--from-demo demo_out] [--set train.generator.epochs=24 ...] [--reuse-stages DIR]
 
 ``--quick`` uses the demo's ``--quick`` corpus sizes (a smoke run, not the reported figures).
 About 10 minutes per seed on 2 CPU cores at the demo's sizes.
@@ -35,6 +40,7 @@ About 10 minutes per seed on 2 CPU cores at the demo's sizes.
 from __future__ import annotations
 
 import argparse
+import shutil
 import time
 from pathlib import Path
 
@@ -126,6 +132,13 @@ def main() -> int:
         "--from-demo the demo's run is then not reused as seed 0, and a data.* override "
         "prepares the demo's corpus anew",
     )
+    ap.add_argument(
+        "--reuse-stages",
+        type=Path,
+        metavar="DIR",
+        help="an earlier --out: each seed keeps DIR/seed_SEED's codec, aPN, embedder and "
+        "recogniser and trains only the generator",
+    )
     args = ap.parse_args()
     out: Path = args.out
     base = packaged_config_path("tiny")
@@ -154,7 +167,16 @@ def main() -> int:
         run = out / f"seed_{seed}"
         seeded = load_config(base, [*args.set, f"train.seed={seed}"])
         if not (run / "generator.safetensors").is_file():
-            train(run, out / "data", seeded, "all")
+            if args.reuse_stages is not None:
+                shutil.rmtree(run, ignore_errors=True)
+                shutil.copytree(
+                    args.reuse_stages / f"seed_{seed}",
+                    run,
+                    ignore=shutil.ignore_patterns("generator.*", "critic.*", "generator.pt"),
+                )
+                train(run, out / "data", seeded, "generator")
+            else:
+                train(run, out / "data", seeded, "all")
         per_seed[seed] = seed_figures(run, out / "data", out / "corpus" / "saga")
         print(f"seed {seed} ({time.perf_counter() - t:.0f} s):", flush=True)
         for k, v in per_seed[seed].items():

@@ -9,7 +9,12 @@ import torch
 
 from gesturegen.labels import load_schema
 from gesturegen.models.backbone import GRUTransformer
-from gesturegen.models.label_encoder import LabelEncoder, drop_all_labels, drop_label_groups
+from gesturegen.models.label_encoder import (
+    LabelEncoder,
+    drop_all_labels,
+    drop_label_groups,
+    keep_few_groups,
+)
 from gesturegen.models.onset_encoder import OnsetEncoder, fold_audio_features
 from gesturegen.models.speaker import SpeakerDecision, SpeakerEncoder
 from gesturegen.models.speech_encoder import SpeechEncoder
@@ -216,6 +221,33 @@ def test_label_group_drop_is_per_sample_and_group_with_the_configured_share() ->
     assert torch.equal(enc.eval()(labels[:400]).labels, labels[:400])
     enc.group_drop_prob = 0.0
     assert torch.equal(enc.train()(labels[:400]).labels, labels[:400])
+
+
+def test_few_groups_thins_a_share_of_samples_to_k_uniform_groups() -> None:
+    """A ``prob`` share of samples keeps k of G whole groups, k uniform in 1..G; the rest
+    keep everything; the same seed thins alike; the encoder applies it in training only."""
+    n, p = 4000, 0.5
+    labels = _random_labels(n, 3, torch.Generator().manual_seed(1))
+    out = keep_few_groups(labels, p, torch.Generator().manual_seed(2))
+    gone = (out == -1).all(2)  # (B, G)
+    assert bool((gone | (out == labels).all(2)).all()), "a group lost only some frames"
+    kept = G - gone.sum(1)  # (B,)
+    thinned = kept < G
+    # a picked sample keeps all G with chance 1/G, so the thinned share is p (1 - 1/G)
+    assert abs(thinned.float().mean().item() - p * (1 - 1 / G)) < 0.03
+    assert int(kept.min()) >= 1
+    counts = torch.bincount(kept[thinned], minlength=G + 1)[1:G]  # k = 1..G-1
+    expected = n * p / G  # each k about equally often (sd ~ 10)
+    assert bool(((counts.float() - expected).abs() < 5 * expected**0.5).all()), counts
+    # every group is kept about equally often among thinned samples (a uniform subset)
+    per_group = (~gone[thinned]).float().mean(0)
+    assert float(per_group.max() - per_group.min()) < 0.08, per_group
+    assert torch.equal(out, keep_few_groups(labels, p, torch.Generator().manual_seed(2)))
+    assert keep_few_groups(labels, 0.0) is labels
+    enc = LabelEncoder(SCHEMA.groups, 4, 8, 0.0, drop_prob=0.0, few_groups_prob=1.0)
+    seen = enc.train()(labels[:300], torch.Generator().manual_seed(3)).labels
+    assert float((seen == -1).all(2).float().mean()) > 0.3
+    assert torch.equal(enc.eval()(labels[:300]).labels, labels[:300])
 
 
 def test_speaker_drop_trains_the_unknown_speaker_row() -> None:

@@ -13,6 +13,7 @@ from gesturegen.losses import (
     critic_loss,
     gaussian_kl,
     generator_adversarial_loss,
+    hand_shape_loss,
     huber,
     joint_huber,
     position_losses,
@@ -151,6 +152,45 @@ def test_position_losses():
     assert out["bone_length"] > 0
     tgt = position_losses((longer - mean) / std, norm, denorm, SKEL, bone_reference="target")
     assert tgt["bone_length"].item() == pytest.approx(out["bone_length"].item(), rel=1e-5)
+
+
+def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rodrigues: the 3x3 rotation by ``angle`` about ``axis``."""
+    a = axis / np.linalg.norm(axis)
+    k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+
+
+def test_hand_shape_loss_sees_the_shape_not_where_the_hand_points():
+    """Rotating a whole hand about its wrist changes nothing; bending one finger does; the
+    term is 0 for equal motion and has gradients."""
+    pos = sk.template_pose(SKEL)[None].astype(np.float64)  # (1, J, 3)
+    dirs = torch.from_numpy(sk.positions_to_directions(pos)).float()
+
+    def ident(x):
+        return x
+
+    assert hand_shape_loss(dirs, dirs, ident, SKEL).item() == pytest.approx(0.0, abs=1e-7)
+    hand = list(range(J)[SKEL.parts["right_hand"]])
+    turned = pos.copy()
+    wrist = pos[0, SKEL.index("right_wrist")]
+    rot = _rotation(np.array([0.3, 1.0, -0.4]), 1.1)
+    turned[0, hand] = (pos[0, hand] - wrist) @ rot.T + wrist
+    turned_dirs = torch.from_numpy(sk.positions_to_directions(turned)).float()
+    assert joint_huber(turned_dirs, dirs, SKEL.parts).item() > 1e-5  # body-frame terms see it
+    assert hand_shape_loss(turned_dirs, dirs, ident, SKEL).item() == pytest.approx(0.0, abs=1e-6)
+    bent = pos.copy()
+    tip = SKEL.index("right_index_4")
+    i3 = pos[0, SKEL.index("right_index_3")]
+    along = pos[0, tip] - i3
+    side = pos[0, SKEL.index("right_index_1")] - pos[0, SKEL.index("right_pinky_1")]
+    curl = np.cross(along, side)  # perpendicular to the bone: the fingertip curls
+    bent[0, tip] = i3 + curl / np.linalg.norm(curl) * np.linalg.norm(along)
+    bent_dirs = torch.from_numpy(sk.positions_to_directions(bent)).float().requires_grad_(True)
+    loss = hand_shape_loss(bent_dirs, dirs, ident, SKEL)
+    assert loss.item() > 1e-4
+    loss.backward()
+    assert bent_dirs.grad.abs().sum() > 0
 
 
 def test_spectral_loss():

@@ -105,3 +105,20 @@ def test_shape_table_and_fingertip_ratio_closed_form():
     pos[:, UPPER_BODY.index("right_middle_4"), 1] = 0.04  # middle tip 0.04
     pos[:, w] = 0.0
     assert fingertip_ratio(pos, "right", slice(0, 10)) == pytest.approx(2.0)
+
+
+def test_requested_hand_shape_reaches_the_fingers(tiny_run):
+    """Issue 11: a right-hand (and left-hand) stroke asked with hand shape ``G`` vs ``B`` on the
+    held-out annotated clips: the median index/middle fingertip ratio is >= 1.5 for ``G`` and
+    <= 1.2 for ``B`` (the synthetic ground truth: 2.0 and 1.0)."""
+    from gesturegen.evaluation.steering import shape_contrast
+
+    corpus, _, run = tiny_run
+    pipe = GesturePipeline.from_checkpoint(run)
+    saga = corpus / "saga"
+    clips = [read_clip(saga / c) for c, s in sorted(read_splits(saga).items()) if s == "test"]
+    for hand in ("right", "left"):
+        ratios = [shape_contrast(pipe, clip, hand) for clip in clips]
+        g = float(np.median([r["G"] for r in ratios]))
+        b = float(np.median([r["B"] for r in ratios]))
+        assert g >= 1.5 and b <= 1.2, (hand, ratios)

@@ -475,3 +475,26 @@ def test_label_group_drop_changes_the_training(full_run, dataset, tmp_path):
     label_keys = [k for k in weights["0.0"] if "label" in k]
     assert label_keys
     assert any(not torch.equal(weights["0.0"][k], weights["0.5"][k]) for k in label_keys)
+
+
+@pytest.mark.parametrize(
+    "key, values, part",
+    [
+        ("loss.hand_shape", ("0.0", "50.0"), "finger_head"),
+        ("generator.label_few_groups_prob", ("0.0", "1.0"), "label"),
+    ],
+)
+def test_finger_and_timeline_keys_change_the_training(
+    full_run, dataset, tmp_path, key, values, part
+):
+    """``loss.hand_shape`` reaches the finger head's weights; ``generator.label_few_groups_prob``
+    the label encoder's (the same seed and steps otherwise)."""
+    sets = ("train.generator.epochs=1", "train.generator.steps_per_epoch=3")
+    weights = {}
+    for v in values:
+        run = _copy_pretrained(full_run, tmp_path / v)
+        assert _train(run, dataset, "generator", *sets, f"{key}={v}") == 0
+        weights[v] = _tensors(run, "generator")
+    keys = [k for k in weights[values[0]] if part in k]
+    assert keys
+    assert any(not torch.equal(weights[values[0]][k], weights[values[1]][k]) for k in keys)

@@ -249,6 +249,9 @@ class LossConfig:
     bone_length: float = 0.004  # bone lengths vs template lengths
     lr_distance: float = 0.004  # left-right wrist / elbow offsets
     hand_distance: float = 0.004  # left-right hand keypoint offsets
+    # Huber on the hand keypoints in each hand's own frame (the shape alone; see
+    # losses/reconstruction.hand_shape_loss); 0 in the paper
+    hand_shape: float = 0.0
     gan: float = 2.0  # generator WGAN term
     speaker_kl: float = 0.004
     label_kl: float = 0.0  # KL of the label latents (0: none, as the reference; see decisions)
@@ -289,6 +292,12 @@ class GeneratorConfig:
     # training: chance that one label group of a sample is left unspecified (-1), drawn per
     # (sample, group) independently of the whole-sample drop; trains partial timelines
     label_group_drop_prob: float = 0.15
+    # training: share of samples thinned to a timeline naming only k of the G groups (k uniform
+    # in 1..G), as a user's timeline does; see models/label_encoder.keep_few_groups
+    label_few_groups_prob: float = 0.0
+    # the distal finger bones predicted in each hand's own frame from the features and the
+    # label embedding (models/finger_head.py); off: every joint from the codec (paper)
+    finger_head: bool = False
     # training: chance that a sample's speaker id is replaced by 0 (unknown speaker), so that
     # the unknown-speaker row, used for every speaker outside the training split, is trained
     speaker_drop_prob: float = 0.1

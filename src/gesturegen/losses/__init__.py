@@ -10,6 +10,7 @@ from gesturegen.losses.labels import label_prediction_loss
 from gesturegen.losses.reconstruction import (
     acceleration_loss,
     codec_loss,
+    hand_shape_loss,
     huber,
     joint_huber,
     position_losses,
@@ -23,6 +24,7 @@ __all__ = [
     "codec_loss",
     "critic_loss",
     "gaussian_kl",
+    "hand_shape_loss",
     "generator_adversarial_loss",
     "huber",
     "joint_huber",

@@ -8,11 +8,12 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 
-from gesturegen.modules.kinematics import directions_to_positions_torch
-from gesturegen.skeleton import Skeleton
+from gesturegen.modules.kinematics import directions_to_positions_torch, hand_frame_keypoints
+from gesturegen.skeleton import Skeleton, template_pose
 
 _TIME = -3
 
@@ -157,3 +158,65 @@ def spectral_loss(
     if not terms:
         return recon.sum() * 0.0
     return torch.stack(terms).mean()
+
+
+def hand_shape_loss(
+    pred_dirs: torch.Tensor,
+    target_dirs: torch.Tensor,
+    denorm: Callable[[torch.Tensor], torch.Tensor],
+    skeleton: Skeleton,
+    delta: float = 0.1,
+) -> torch.Tensor:
+    """Huber on each hand's keypoints in the hand's own frame, in hand units.
+
+    The direction-space terms compare finger directions in the body frame, so a forearm that
+    points elsewhere than the target's makes every finger wrong and drowns what the hand
+    shape adds; here both hands are compared in their own frames
+    (:func:`~gesturegen.modules.kinematics.hand_frame_keypoints`), i.e. the shape alone.
+    Positions are rebuilt with the template bone lengths.
+
+    Args:
+        pred_dirs, target_dirs: ``(..., J, 3)`` model-space (normalised) direction vectors.
+        denorm: maps model space back to raw child - parent vectors.
+        skeleton: the kinematic tree; its parts ``left_hand`` / ``right_hand`` and joints
+            ``{side}_wrist``, ``{side}_middle_1``, ``{side}_index_1``, ``{side}_pinky_1``.
+        delta: Huber threshold (hand units: template wrist to middle fingertip).
+
+    Returns:
+        Scalar: the mean over both hands.
+    """
+    lengths = torch.as_tensor(skeleton.bone_lengths, dtype=pred_dirs.dtype, device=pred_dirs.device)
+
+    def shapes(dirs: torch.Tensor) -> list[torch.Tensor]:
+        raw = denorm(dirs)
+        raw = raw * (lengths[:, None] / raw.norm(dim=-1, keepdim=True).clamp_min(1e-8))
+        pos = directions_to_positions_torch(raw, skeleton.parents)
+        out = []
+        for side in ("left", "right"):
+            idx = skeleton.index
+            hand = range(skeleton.n_joints)[skeleton.parts[f"{side}_hand"]]
+            out.append(
+                hand_frame_keypoints(
+                    pos,
+                    list(hand),
+                    idx(f"{side}_wrist"),
+                    idx(f"{side}_middle_1"),
+                    idx(f"{side}_index_1"),
+                    idx(f"{side}_pinky_1"),
+                )
+            )
+        return out
+
+    unit = _hand_unit(skeleton)
+    terms = [
+        huber(p / unit, t / unit, delta) for p, t in zip(shapes(pred_dirs), shapes(target_dirs))
+    ]
+    return torch.stack(terms).mean()
+
+
+def _hand_unit(skeleton: Skeleton) -> float:
+    """Template distance from the right wrist to the right middle fingertip."""
+    pose = template_pose(skeleton)
+    return float(
+        np.linalg.norm(pose[skeleton.index("right_middle_4")] - pose[skeleton.index("right_wrist")])
+    )

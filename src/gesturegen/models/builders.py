@@ -37,6 +37,7 @@ from gesturegen.models.conditioning import (
     TextCondition,
 )
 from gesturegen.models.critic import MotionCritic
+from gesturegen.models.finger_head import FingerHead
 from gesturegen.models.generator import GestureGenerator
 from gesturegen.models.label_encoder import LabelEncoder
 from gesturegen.models.label_recognizer import LabelRecognizer
@@ -138,7 +139,14 @@ def build_generator(
         dropout=p,
     )
     speaker_decision = SpeakerDecision(dims.n_joints, m.speaker_channels, m.speaker_proj_dim, p)
-    return GestureGenerator(conditions, backbone, aligner, codec, speaker_decision)
+    finger_head = None
+    if m.finger_head:
+        width = m.hidden + (m.label_dim if m.use_labels else 0)
+        shapes = [g for g in dims.label_groups if g.name in ("hand_shape_left", "hand_shape_right")]
+        rows = tuple(g.index for g in sorted(shapes, key=lambda g: g.name))  # left, right
+        classes = tuple(g.n_classes for g in sorted(shapes, key=lambda g: g.name))
+        finger_head = FingerHead(width, m.hidden, rows, classes)
+    return GestureGenerator(conditions, backbone, aligner, codec, speaker_decision, finger_head)
 
 
 def build_fresh_generator(cfg: ExperimentConfig, dims: ModelDims) -> GestureGenerator:
@@ -218,6 +226,7 @@ def build_conditions(
                 p,
                 m.label_drop_prob,
                 m.label_group_drop_prob,
+                m.label_few_groups_prob,
             )
         )
     if m.use_apn:

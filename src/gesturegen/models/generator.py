@@ -40,6 +40,7 @@ from gesturegen.models.conditioning import (
     ConditionFuser,
     GeneratorInputs,
 )
+from gesturegen.models.finger_head import FingerHead
 from gesturegen.models.motion_codec import MotionCodec
 from gesturegen.models.onset_encoder import fold_audio_features
 from gesturegen.models.speaker import SpeakerDecision
@@ -120,6 +121,7 @@ class GestureGenerator(nn.Module):
         aligner: TemporalAligner,
         codec: MotionCodec,
         speaker_decision: SpeakerDecision,
+        finger_head: FingerHead | None = None,
     ) -> None:
         super().__init__()
         missing = [k for k in REQUIRED_CONDITIONS if k not in conditions]
@@ -139,6 +141,7 @@ class GestureGenerator(nn.Module):
         self.backbone = backbone
         self.aligner = aligner
         self.speaker_decision = speaker_decision
+        self.finger_head = finger_head
         self.audio_frames_per_frame: int = conditions[ONSETS].audio_frames_per_frame
 
     def forward(self, inputs: GeneratorInputs) -> GeneratorOutput:
@@ -160,12 +163,17 @@ class GestureGenerator(nn.Module):
         speaker = c.outputs[SPEAKER]
         aligned = self.aligner(features, self.codec.decode_latents, speaker.code)
         labels = c.outputs.get(LABELS)
+        motion = aligned.motion
+        if self.finger_head is not None:
+            label_features = None if labels is None else labels.embedding
+            seen = None if labels is None else labels.labels
+            motion = self.finger_head(motion, _head_features(features, label_features), seen)
         return GeneratorOutput(
-            motion=aligned.motion,
+            motion=motion,
             label_kl=c.kl[LABELS] if LABELS in c.kl else speaker.kl.new_zeros(()),
             speaker_kl=c.kl[SPEAKER],
             onset_logits=c.outputs[ONSETS].logits,
-            speaker_embedding=self.speaker_decision(aligned.motion),
+            speaker_embedding=self.speaker_decision(motion),
             latents=aligned.latents,
             windows=aligned.windows,
             features=features,
@@ -204,6 +212,11 @@ class GestureGenerator(nn.Module):
             features = self.backbone.infer(self.fusion_norm(c.fused), c.skip)
             speaker = c.outputs[SPEAKER].code
             motion = self.aligner.infer(features, self.codec.decode_latents, speaker)
+            if self.finger_head is not None:
+                label_features = c.outputs.get(LABELS)
+                seen = None if label_features is None else inputs.labels
+                head_in = _head_features(features, label_features)
+                motion = self.finger_head(motion, head_in, seen)
         return motion.clone()  # a normal tensor: callers may edit it in place
 
     def critic_conditions(
@@ -292,3 +305,8 @@ class GestureGenerator(nn.Module):
             raise ValueError(f"labels must be (B={b}, G, T={t}), got {tuple(inputs.labels.shape)}")
         if inputs.speaker.shape != (b,):
             raise ValueError(f"speaker must be (B={b},), got {tuple(inputs.speaker.shape)}")
+
+
+def _head_features(features: Tensor, labels: Tensor | None) -> Tensor:
+    """The finger head's input: ``(B, T, H [+ Dl])`` backbone features and label embedding."""
+    return features if labels is None else torch.cat([features, labels], dim=-1)

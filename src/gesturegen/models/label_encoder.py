@@ -67,6 +67,37 @@ def drop_label_groups(
     return _drop(labels, drop_prob, 2, generator)
 
 
+def keep_few_groups(
+    labels: Tensor, prob: float, generator: torch.Generator | None = None
+) -> Tensor:
+    """Thin a ``prob`` share of the samples to a timeline that names only a few groups.
+
+    A picked sample keeps ``k`` of its ``G`` groups, ``k`` drawn uniformly from ``1..G``, the
+    kept groups a uniformly drawn subset; the others become ``-1`` over all frames. A user's
+    timeline names a handful of groups (a stroke, its hand shape) and leaves the rest
+    unspecified; the independent per-group drop almost never leaves so few (at 0.15, three of
+    17 groups remain with probability ~1e-10), so without this such tables are out of the
+    training distribution.
+
+    Args:
+        labels: ``(B, G, T)`` float labels.
+        prob: share of samples thinned.
+        generator: optional torch RNG (default: the global one).
+
+    Returns:
+        ``(B, G, T)`` labels (a new tensor, or the input itself when ``prob <= 0``).
+    """
+    if prob <= 0.0:
+        return labels
+    b, g = labels.shape[:2]
+    device = labels.device
+    picked = torch.rand(b, generator=generator, device=device) < prob  # (B,)
+    k = torch.randint(1, g + 1, (b,), generator=generator, device=device)  # groups kept
+    rank = torch.rand(b, g, generator=generator, device=device).argsort(1).argsort(1)  # (B, G)
+    dropped = picked[:, None] & (rank >= k[:, None])
+    return torch.where(dropped[..., None], torch.full_like(labels, float(UNANNOTATED)), labels)
+
+
 def _drop(
     labels: Tensor, drop_prob: float, draw_dims: int, generator: torch.Generator | None
 ) -> Tensor:
@@ -161,6 +192,8 @@ class LabelEncoder(nn.Module):
         dropout: dropout inside the group MLPs and before the fusion.
         drop_prob: training-time probability of dropping all labels of a sample.
         group_drop_prob: training-time probability of dropping one group of a sample.
+        few_groups_prob: training-time share of samples thinned to a few named groups
+            (:func:`keep_few_groups`).
     """
 
     def __init__(
@@ -171,6 +204,7 @@ class LabelEncoder(nn.Module):
         dropout: float,
         drop_prob: float,
         group_drop_prob: float = 0.0,
+        few_groups_prob: float = 0.0,
     ) -> None:
         super().__init__()
         self.groups = tuple(groups)
@@ -178,6 +212,7 @@ class LabelEncoder(nn.Module):
         self.out_dim = out_dim
         self.drop_prob = drop_prob
         self.group_drop_prob = group_drop_prob
+        self.few_groups_prob = few_groups_prob
         self.encoders = nn.ModuleList(
             _GroupEncoder(g.n_classes, g.categorical, group_dim, dropout) for g in self.groups
         )
@@ -220,6 +255,7 @@ class LabelEncoder(nn.Module):
         if self.training:
             labels = drop_all_labels(labels, self.drop_prob, generator)
             labels = drop_label_groups(labels, self.group_drop_prob, generator)
+            labels = keep_few_groups(labels, self.few_groups_prob, generator)
         values = labels.transpose(1, 2)  # (B, T, G)
         annotated = values > UNANNOTATED + 0.5
         mus, logvars = [], []

@@ -27,6 +27,7 @@ from torch import nn
 
 from gesturegen.config import RecognizerConfig
 from gesturegen.modules.conv import ResStack1d
+from gesturegen.modules.kinematics import hand_frame_keypoints
 from gesturegen.skeleton import UPPER_BODY, Skeleton, template_pose
 
 SIDES = ("left", "right")
@@ -141,12 +142,9 @@ class GestureFeatures(nn.Module):
         for side in SIDES:
             j = self.joints[side]
             wrist = pos[:, :, j["wrist"]]  # (B, T, 3)
-            axis = F.normalize(pos[:, :, j["middle"]] - wrist, dim=-1)
-            lateral = pos[:, :, j["index"]] - pos[:, :, j["pinky"]]
-            lateral = F.normalize(lateral - (lateral * axis).sum(-1, keepdim=True) * axis, dim=-1)
-            frame = torch.stack([axis, lateral, torch.cross(axis, lateral, dim=-1)], -1)
-            hand = pos[:, :, getattr(self, f"{side}_hand")] - wrist[:, :, None]  # (B, T, 21, 3)
-            local = torch.einsum("btkc,btcf->btkf", hand, frame).flatten(2) / self.hand_unit
+            hand = getattr(self, f"{side}_hand").tolist()
+            local = hand_frame_keypoints(pos, hand, j["wrist"], j["middle"], j["index"], j["pinky"])
+            local = local.flatten(2) / self.hand_unit  # (B, T, 21 * 3)
             offset = (wrist - centre) / self.arm_unit
             tip = pos[:, :, j["tip"]] - wrist
             speed = torch.stack(

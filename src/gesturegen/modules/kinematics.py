@@ -9,10 +9,12 @@ processed one depth level at a time (all joints of a level in one gather + add),
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from functools import lru_cache
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 
 
 @lru_cache(maxsize=8)
@@ -53,3 +55,29 @@ def directions_to_positions_torch(
         pidx = torch.tensor(pj, device=dirs.device)
         pos = pos.index_copy(-2, idx, pos.index_select(-2, pidx) + dirs.index_select(-2, idx))
     return pos
+
+
+def hand_frame_keypoints(
+    pos: torch.Tensor, hand: Sequence[int], wrist: int, middle: int, index: int, pinky: int
+) -> torch.Tensor:
+    """One hand's keypoints relative to its wrist, in the hand's own frame (differentiable).
+
+    The frame: the finger axis (wrist -> middle knuckle), the lateral axis (pinky -> index
+    knuckle, made orthogonal to the first) and their cross product. So the result describes
+    the hand's shape whatever way the hand points.
+
+    Args:
+        pos: ``(..., J, 3)`` joint positions.
+        hand: the hand's keypoint indices (K of them).
+        wrist, middle, index, pinky: indices of the wrist and the three knuckles.
+
+    Returns:
+        ``(..., K, 3)`` keypoint coordinates along (finger axis, lateral axis, normal).
+    """
+    origin = pos[..., wrist, :]
+    axis = F.normalize(pos[..., middle, :] - origin, dim=-1)
+    lateral = pos[..., index, :] - pos[..., pinky, :]
+    lateral = F.normalize(lateral - (lateral * axis).sum(-1, keepdim=True) * axis, dim=-1)
+    frame = torch.stack([axis, lateral, torch.cross(axis, lateral, dim=-1)], -1)  # (..., 3, 3)
+    rel = pos[..., list(hand), :] - origin[..., None, :]
+    return torch.einsum("...kc,...cf->...kf", rel, frame)

@@ -109,14 +109,22 @@ class EmbedderStage(Stage):
 FEATURE_FIT_WINDOWS = 512  # annotated training windows the gesture-feature statistics use
 
 
-def annotated_training_motion(root: str | Path, limit: int = FEATURE_FIT_WINDOWS) -> Tensor:
-    """Motion ``(N, T, J, 3)`` of up to ``limit`` annotated training windows, evenly spaced
-    over the split (the recogniser's gesture features are standardised on them)."""
+def annotated_training_windows(
+    root: str | Path, limit: int = FEATURE_FIT_WINDOWS
+) -> tuple[Tensor, Tensor]:
+    """``(motion (N, T, J, 3), labels (N, G, T))`` of up to ``limit`` annotated training
+    windows, evenly spaced over the split (both empty when there are none). The recogniser's
+    gesture features are standardised on them and the generator's finger head fits its shape
+    library on them."""
     dataset = ds.PreparedDataset(root, "train")
     index = np.flatnonzero(dataset.annotated_mask())
     if len(index) > limit:
         index = index[np.linspace(0, len(index) - 1, limit).round().astype(int)]
-    return torch.from_numpy(np.stack([dataset[int(i)]["motion"] for i in index]))
+    items = [dataset[int(i)] for i in index]
+    if not items:
+        return torch.zeros(0), torch.zeros(0)
+    motion = torch.from_numpy(np.stack([it["motion"] for it in items]))
+    return motion, torch.from_numpy(np.stack([it["labels"] for it in items]))
 
 
 class RecognizerStage(Stage):
@@ -138,7 +146,7 @@ class RecognizerStage(Stage):
         normalizer = ds.load_normalizer(data.root)
         if self.recognizer.features is not None:
             self.recognizer.features.fit(
-                normalizer.mean, normalizer.std, annotated_training_motion(data.root)
+                normalizer.mean, normalizer.std, annotated_training_windows(data.root)[0]
             )
         self._optimizers = {RECOGNIZER: make_optimizer(self.recognizer.parameters(), self.config)}
         self.mirror = None

@@ -32,6 +32,7 @@ from gesturegen.data.motion_space import MotionSpace, MotionSpaceModule
 from gesturegen.labels import load_schema
 from gesturegen.losses import (
     acceleration_loss,
+    hand_shape_loss,
     joint_huber,
     position_losses,
     supervised_contrastive_loss,
@@ -39,6 +40,7 @@ from gesturegen.losses import (
 )
 from gesturegen.models import builders
 from gesturegen.models.critic import MotionCritic
+from gesturegen.models.finger_head import DISTAL
 from gesturegen.models.generator import GeneratorInputs, GeneratorOutput, GestureGenerator
 from gesturegen.models.loaders import load_generator_parts
 from gesturegen.modules.motion_space import MotionMirror
@@ -46,6 +48,7 @@ from gesturegen.skeleton import UPPER_BODY
 from gesturegen.training.adversarial import WGANDivCritic
 from gesturegen.training.common import OptimizerStep, make_optimizer
 from gesturegen.training.data import TrainingData
+from gesturegen.training.embedder_stage import annotated_training_windows
 from gesturegen.training.stage import Stage
 from gesturegen.training.state import LoopState
 
@@ -53,6 +56,7 @@ if TYPE_CHECKING:
     import lightning as L
 
 
+DISTAL_JOINTS = [UPPER_BODY.index(f"{side}_{n}") for side in ("left", "right") for n in DISTAL]
 ADVERSARIAL_STEPS = "adversarial_steps"  # LoopState.counters key: steps with the GAN term
 
 
@@ -61,6 +65,16 @@ def dropout_at(cfg: ExperimentConfig, epoch: int) -> float:
     t = cfg.train
     steps = epoch // t.dropout_every if t.dropout_every > 0 else 0
     return min(t.dropout_max, cfg.generator.dropout + t.dropout_step * steps)
+
+
+def distal_free_target(motion: Tensor, target: Tensor) -> Tensor:
+    """``target`` with the finger head's distal bones replaced by ``motion``'s (detached), so
+    the body-frame terms leave them to the hand-frame ``hand_shape`` term: a body-frame
+    target for them mixes the hand's shape with the palm's orientation, which the codec
+    predicts (``models/finger_head.py``)."""
+    out = target.clone()
+    out[..., DISTAL_JOINTS, :] = motion[..., DISTAL_JOINTS, :].detach()
+    return out
 
 
 def generator_losses(
@@ -75,7 +89,9 @@ def generator_losses(
         cfg: experiment config (loss weights).
     """
     loss_cfg = cfg.loss
-    target = batch.motion
+    target = shape_target = batch.motion
+    if cfg.generator.finger_head:  # the head's bones are judged in the hand frame only
+        target = distal_free_target(out.motion, target)
     terms = {
         "regression": joint_huber(
             out.motion, target, UPPER_BODY.parts, loss_cfg.hand_weight, loss_cfg.huber_delta
@@ -83,6 +99,9 @@ def generator_losses(
         "velocity": velocity_loss(out.motion, target, loss_cfg.huber_delta),
         "acceleration": acceleration_loss(out.motion, target, loss_cfg.huber_delta),
         **position_losses(out.motion, target, space.denormalize, UPPER_BODY, loss_cfg.huber_delta),
+        "hand_shape": hand_shape_loss(
+            out.motion, shape_target, space.denormalize, UPPER_BODY, loss_cfg.huber_delta
+        ),
         "label_kl": out.label_kl,
         "speaker_kl": out.speaker_kl,
         "onset": F.binary_cross_entropy_with_logits(out.onset_logits, batch.onsets),
@@ -98,6 +117,7 @@ def generator_losses(
         "bone_length": loss_cfg.bone_length,
         "lr_distance": loss_cfg.lr_distance,
         "hand_distance": loss_cfg.hand_distance,
+        "hand_shape": loss_cfg.hand_shape,
         "label_kl": loss_cfg.label_kl,
         "speaker_kl": loss_cfg.speaker_kl,
         "onset": loss_cfg.onset,
@@ -160,7 +180,11 @@ class GeneratorStage(Stage):
         codec, audio_codec, apn = load_generator_parts(run, cfg, dims, "the generator stage")
         generator = builders.build_generator(cfg, dims, codec, apn, audio_codec)
         critic = builders.build_critic(cfg, dims)
-        space = MotionSpace(load_normalizer(data.root)).as_module()
+        normalizer = load_normalizer(data.root)
+        if generator.finger_head is not None:
+            motion, labels = annotated_training_windows(data.root)
+            generator.finger_head.fit(normalizer.mean, normalizer.std, motion, labels)
+        space = MotionSpace(normalizer).as_module()
         return cls(fabric, cfg, generator, critic, space)
 
     def modules(self) -> dict[str, nn.Module]:

@@ -1,0 +1,259 @@
+"""Finger head: the fingers' shape predicted in each hand's own frame (``generator.finger_head``).
+
+The codec decodes every joint's direction in the body frame, so a requested hand shape must be
+found as a pattern of finger directions that changes with every orientation of the forearm;
+at the demo budget the generator never learns it (the hand-frame finger error stays at the
+"average hand" level for the whole run; docs/decisions.md, "Hand shape: a finger head"). This
+head splits the hand in two:
+
+- the **palm** (hand wrist and the first bone of every finger) keeps the codec's output: it
+  sets where the hand is and which way it points;
+- the **distal finger bones** (15 per hand: thumb 2-4, and bones 2-4 of the four fingers) are
+  predicted by a small MLP as unit directions *in the hand's own frame* (finger axis wrist ->
+  middle knuckle, lateral axis pinky -> index knuckle, their normal), from the generator's
+  per-frame features, its label embedding and the one-hot hand-shape request of each hand
+  (zeros where it is unspecified), then rotated into the body frame by the frame of
+  the generated palm, scaled to the template bone lengths and normalised into model space.
+
+A hand shape is then one fixed pattern of local directions whatever the arm does. The base of
+that pattern is a **shape library** fitted from the data (:meth:`FingerHead.fit`): for every
+hand-shape class of each hand, the mean local direction of every distal bone over the annotated
+training frames with that class, the other hand's frames mirrored in, leaving out the first and
+last :data:`SETTLE_FRAMES` frames of every run of one class (the fingers still move there; class 0, "no hand shape", is the resting hand; a class the
+data never shows keeps the template hand). A requested class selects its entry, blended over
+:data:`BLEND_FRAMES` frames at a change (a triangular kernel over the one-hot request), so a
+requested shape holds from the first training step instead of being learnt from a handful of
+examples per class (the MLP alone, fed the one-hot request, reached a fingertip ratio of 1.25
+for ``G`` against 1.03 for ``B`` in 300 steps; the ground truth is 2.0 and 1.0). Where the
+request leaves the hand shape unspecified the base is the template hand and the MLP adds a
+correction to it (its last layer starts at zero); where a shape is requested the library entry
+holds as it is (the correction is weighted by the blend weight of "unspecified"). Measured on
+the demo model: with the correction applied everywhere, a requested ``G`` came out at a
+fingertip ratio of 1.19 (it learnt to pull every hand toward the average), while the library
+entry alone gives 2.00. The head holds the motion normaliser
+(``direction_mean`` / ``direction_std``) and the library as buffers, saved with the weights.
+
+Shapes: B batch, T frames, J joints, F input features.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from gesturegen.skeleton import UPPER_BODY, Skeleton, positions_to_directions, template_pose
+
+SIDES = ("left", "right")
+BLEND_FRAMES = 5  # width of the triangular kernel that blends the library entries at a change
+SETTLE_FRAMES = 3  # frames at each end of a class run left out of the library (fingers moving)
+DISTAL = tuple(
+    f"{finger}_{k}" for finger in ("thumb", "index", "middle", "ring", "pinky") for k in (2, 3, 4)
+)
+
+
+def _palm_frame(raw: Tensor, ids: dict[str, int]) -> Tensor:
+    """``(..., 3, 3)`` hand frame (columns: finger axis, lateral axis, normal) of raw
+    child - parent vectors ``(..., J, 3)``."""
+    axis = F.normalize(raw[..., ids["middle_1"], :], dim=-1)
+    # index knuckle - pinky knuckle: index_1 hangs off the wrist, pinky_1 off the hand wrist
+    lateral = (
+        raw[..., ids["index_1"], :] - raw[..., ids["hand_wrist"], :] - raw[..., ids["pinky_1"], :]
+    )
+    lateral = F.normalize(lateral - (lateral * axis).sum(-1, keepdim=True) * axis, dim=-1)
+    return torch.stack([axis, lateral, torch.cross(axis, lateral, dim=-1)], -1)
+
+
+def _settled(ids: Tensor, margin: int = SETTLE_FRAMES) -> Tensor:
+    """``(N, T)`` class ids with the first and last ``margin`` frames of every run of one class
+    set to -1 (the fingers are still moving there), where the run is longer than ``2 margin``."""
+    out = ids.clone()
+    for n in range(ids.shape[0]):
+        row, t = ids[n], 0
+        while t < len(row):
+            e = t
+            while e < len(row) and row[e] == row[t]:
+                e += 1
+            if e - t > 2 * margin and bool(row[t] >= 0):
+                out[n, t : t + margin] = -1
+                out[n, e - margin : e] = -1
+            t = e
+    return out
+
+
+class FingerHead(nn.Module):
+    """Per-frame features -> the distal finger bones of both hands, in model space.
+
+    Args:
+        in_dim: width F of the features it reads.
+        hidden: MLP width.
+        shape_rows: label row of each hand's hand-shape group, ``(left, right)``.
+        shape_classes: class count C of each of those groups.
+        skeleton: the kinematic tree (the palm joints and bone lengths).
+    """
+
+    direction_mean: Tensor
+    direction_std: Tensor
+
+    def __init__(
+        self,
+        in_dim: int,
+        hidden: int,
+        shape_rows: tuple[int, int],
+        shape_classes: tuple[int, int],
+        skeleton: Skeleton = UPPER_BODY,
+    ) -> None:
+        super().__init__()
+        self.in_dim = in_dim
+        self.shape_rows = tuple(shape_rows)
+        self.shape_classes = tuple(shape_classes)
+        n = skeleton.n_joints
+        self.ids = {
+            side: {
+                name: skeleton.index(f"{side}_{name}")
+                for name in ("hand_wrist", "index_1", "middle_1", "pinky_1")
+            }
+            for side in SIDES
+        }
+        self.distal = {
+            side: [skeleton.index(f"{side}_{name}") for name in DISTAL] for side in SIDES
+        }
+        raw = torch.as_tensor(positions_to_directions(template_pose(skeleton)), dtype=torch.float32)
+        local = []
+        for side in SIDES:
+            frame = _palm_frame(raw, self.ids[side])  # (3, 3)
+            dirs = F.normalize(raw[self.distal[side]], dim=-1)  # (15, 3)
+            local.append(dirs @ frame)  # coordinates in the frame
+        self.register_buffer("template_local", torch.stack(local), False)  # (2, 15, 3)
+        lengths = torch.as_tensor(skeleton.bone_lengths, dtype=torch.float32)
+        self.register_buffer(
+            "lengths", torch.stack([lengths[self.distal[s]] for s in SIDES]), False
+        )  # (2, 15)
+        self.register_buffer("direction_mean", torch.zeros(n, 3))
+        self.register_buffer("direction_std", torch.ones(n, 3))
+        rows = max(self.shape_classes) + 1
+        library = self.template_local[:, None].expand(2, rows, len(DISTAL), 3).clone()
+        self.register_buffer("library", library)  # (2, C + 1, 15, 3), fitted by fit()
+        half = BLEND_FRAMES // 2
+        kernel = torch.cat([torch.arange(1, half + 2), torch.arange(half, 0, -1)]).float()
+        self.register_buffer("kernel", (kernel / kernel.sum())[None, None], False)  # (1, 1, K)
+        width = in_dim + sum(c + 1 for c in self.shape_classes)
+        self.net = nn.Sequential(
+            nn.Linear(width, hidden), nn.Mish(), nn.Linear(hidden, 2 * len(DISTAL) * 3)
+        )
+        nn.init.zeros_(self.net[-1].weight)
+        nn.init.zeros_(self.net[-1].bias)
+
+    @torch.no_grad()
+    def fit(
+        self,
+        direction_mean: np.ndarray,
+        direction_std: np.ndarray,
+        motion: Tensor | None = None,
+        labels: Tensor | None = None,
+    ) -> FingerHead:
+        """Take the motion normaliser and fit the shape library.
+
+        Args:
+            direction_mean: ``(J, 3)`` mean of the normaliser the motion was normalised with.
+            direction_std: ``(J, 3)`` its scale.
+            motion: ``(N, T, J, 3)`` normalised annotated training windows (None: keep the
+                library as it is).
+            labels: ``(N, G, T)`` their labels.
+        """
+        self.direction_mean.copy_(torch.as_tensor(direction_mean, dtype=torch.float32))
+        self.direction_std.copy_(torch.as_tensor(direction_std, dtype=torch.float32))
+        if motion is None or labels is None or len(motion) == 0:
+            return self
+        motion = motion.to(self.direction_mean.device)
+        raw = motion * self.direction_std + self.direction_mean
+        local = [self._local(raw, side).flatten(0, 1) for side in SIDES]  # (N * T, 15, 3) each
+        ids = [
+            _settled(labels[:, row].round().long()).flatten().to(raw.device)
+            for row in self.shape_rows
+        ]
+        flip = torch.tensor([1.0, 1.0, -1.0], device=raw.device)
+        for s, c in enumerate(self.shape_classes):
+            # the other hand's frames count too, mirrored: a reflection keeps the finger and
+            # lateral coordinates and negates the normal one
+            pooled = torch.cat([local[s], local[1 - s] * flip])
+            pooled_ids = torch.cat([ids[s], ids[1 - s]])
+            for k in range(c + 1):
+                pick = pooled_ids == k
+                if bool(pick.any()):
+                    self.library[s, k] = F.normalize(pooled[pick].mean(0), dim=-1)
+        return self
+
+    def _local(self, raw: Tensor, side: str) -> Tensor:
+        """``(..., 15, 3)`` unit directions of ``side``'s distal bones in its palm frame, of raw
+        child - parent vectors ``(..., J, 3)``."""
+        frame = _palm_frame(raw, self.ids[side])
+        dirs = F.normalize(raw[..., self.distal[side], :], dim=-1)
+        return torch.einsum("...kc,...cf->...kf", dirs, frame)
+
+    def base(self, labels: Tensor | None, b: int, t: int) -> tuple[Tensor, Tensor]:
+        """``(B, T, 2, 15, 3)`` library entries of the requested shapes, blended at changes
+        (the template hand where the shape is unspecified), and ``(B, T, 2)`` the weight of
+        "unspecified" in that blend (1: no shape requested, 0: a shape requested)."""
+        device = self.library.device
+        if labels is None:
+            base = self.template_local.expand(b, t, 2, len(DISTAL), 3)
+            return base, base.new_ones(b, t, 2)
+        out, free = [], []
+        for s, (row, c) in enumerate(zip(self.shape_rows, self.shape_classes)):
+            ids = labels[:, row].round().long()  # (B, T)
+            # one channel per class plus "unspecified", smoothed over time
+            hot = F.one_hot((ids + 1).clamp(0, c + 1), c + 2).float().transpose(1, 2)
+            pad = self.kernel.shape[-1] // 2
+            hot = F.pad(hot.reshape(b * (c + 2), 1, t), (pad, pad), mode="replicate")
+            w = F.conv1d(hot, self.kernel).reshape(b, c + 2, t).transpose(1, 2)  # (B, T, C+2)
+            table = torch.cat([self.template_local[s][None], self.library[s, : c + 1]])
+            out.append(torch.einsum("btk,kjc->btjc", w, table.to(device)))
+            free.append(w[..., 0])
+        return torch.stack(out, 2), torch.stack(free, 2)
+
+    def requested_shapes(self, labels: Tensor | None, like: Tensor) -> Tensor:
+        """``(B, T, sum(C + 1))`` one-hot hand-shape request of both hands (zeros where
+        unspecified, or everywhere without labels)."""
+        parts = []
+        for row, c in zip(self.shape_rows, self.shape_classes):
+            if labels is None:
+                parts.append(like.new_zeros(*like.shape[:2], c + 1))
+                continue
+            ids = labels[:, row].round().long()  # (B, T)
+            hot = F.one_hot(ids.clamp(0, c), c + 1).to(like.dtype)
+            parts.append(hot * (ids >= 0)[..., None].to(like.dtype))
+        return torch.cat(parts, -1)
+
+    def forward(self, motion: Tensor, features: Tensor, labels: Tensor | None = None) -> Tensor:
+        """Replace the distal finger bones of ``motion``.
+
+        Args:
+            motion: ``(B, T, J, 3)`` generated motion (model space).
+            features: ``(B, T, F)`` per-frame features.
+            labels: ``(B, G, T)`` the label request (-1 unspecified), or None.
+
+        Returns:
+            ``(B, T, J, 3)``: ``motion`` with the 30 distal finger bones predicted here.
+        """
+        if features.shape[:2] != motion.shape[:2] or features.shape[-1] != self.in_dim:
+            raise ValueError(
+                f"features {tuple(features.shape)} do not match motion {tuple(motion.shape)} "
+                f"and width {self.in_dim}"
+            )
+        b, t = motion.shape[:2]
+        raw = motion * self.direction_std + self.direction_mean  # (B, T, J, 3)
+        x = torch.cat([features, self.requested_shapes(labels, features)], -1)
+        delta = self.net(x).view(b, t, 2, len(DISTAL), 3)
+        base, free = self.base(labels, b, t)
+        # a requested shape holds as the library has it; the MLP shapes unspecified hands
+        local = F.normalize(base + delta * free[..., None, None], dim=-1)  # (B, T, 2, 15, 3)
+        out = motion.clone()
+        for s, side in enumerate(SIDES):
+            frame = _palm_frame(raw, self.ids[side])  # (B, T, 3, 3)
+            world = torch.einsum("btkf,btcf->btkc", local[:, :, s], frame)  # (B, T, 15, 3)
+            world = world * self.lengths[s][:, None]
+            idx = self.distal[side]
+            out[:, :, idx] = (world - self.direction_mean[idx]) / self.direction_std[idx]
+        return out
