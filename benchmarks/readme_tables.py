@@ -5,13 +5,14 @@ replaced by the table made from its source:
 
 * ``demo-training``, ``demo-handedness``, ``demo-features``: ``DEMO/demo_numbers.json``;
 * ``demo-evaluation``, ``demo-counterfactual``: ``DEMO/evaluation/report.json``;
-* ``control-seeds``: ``SEEDS/control_seeds.json`` (``benchmarks/control_seeds.py``);
+* ``control-seeds`` (or the block ``--seeds-block`` names, e.g. ``demo-seeds``,
+  ``finger-head-seeds``): ``SEEDS/control_seeds.json`` (``benchmarks/control_seeds.py``);
 * ``ablation``: ``ABLATION/ablation.md`` (``gesturegen ablate``), its tables as written.
 
 A block whose source is not given (or missing) is left as it is. Usage::
 
-    python benchmarks/readme_tables.py --demo demo_out [--seeds DIR] [--ablation DIR]
-        [--readme README.md] [--check]
+    python benchmarks/readme_tables.py --demo demo_out [--seeds DIR] [--seeds-block NAME]
+        [--ablation DIR] [--readme README.md] [--check]
 
 ``--check`` only reports which blocks would change (exit 1 if any).
 """
@@ -109,7 +110,12 @@ def without_headings(md: str) -> str:
     return "\n".join(keep).strip()
 
 
-def tables(demo: Path | None, seeds: Path | None, ablation: Path | None) -> dict[str, str]:
+def tables(
+    demo: Path | None,
+    seeds: Path | None,
+    ablation: Path | None,
+    seeds_block: str = "control-seeds",
+) -> dict[str, str]:
     out: dict[str, str] = {}
     if demo is not None and (demo / "demo_numbers.json").is_file():
         numbers = json.loads((demo / "demo_numbers.json").read_text())
@@ -123,7 +129,7 @@ def tables(demo: Path | None, seeds: Path | None, ablation: Path | None) -> dict
         out["demo-evaluation"] = evaluation_table(report, "tiny demo model")
         out["demo-counterfactual"] = counterfactual_table(report)
     if seeds is not None and (seeds / "control_seeds.json").is_file():
-        out["control-seeds"] = seeds_table(json.loads((seeds / "control_seeds.json").read_text()))
+        out[seeds_block] = seeds_table(json.loads((seeds / "control_seeds.json").read_text()))
     if ablation is not None and (ablation / "ablation.md").is_file():
         out["ablation"] = without_headings((ablation / "ablation.md").read_text())
     return out
@@ -135,11 +141,17 @@ def main() -> int:
     ap.add_argument("--seeds", type=Path)
     ap.add_argument("--ablation", type=Path)
     ap.add_argument(
+        "--seeds-block",
+        default="control-seeds",
+        help="README block the --seeds table fills (control-seeds, demo-seeds, "
+        "finger-head-seeds)",
+    )
+    ap.add_argument(
         "--readme", type=Path, default=Path(__file__).resolve().parents[1] / "README.md"
     )
     ap.add_argument("--check", action="store_true")
     args = ap.parse_args()
-    made = tables(args.demo, args.seeds, args.ablation)
+    made = tables(args.demo, args.seeds, args.ablation, args.seeds_block)
     text = args.readme.read_text()
     changed = []
 
