@@ -36,6 +36,9 @@ from gesturegen.runtime import atomic_write_text
 _BLOCK = re.compile(r"(<!-- table:([\w-]+) -->\n)(.*?)(<!-- /table:\2 -->)", re.S)
 
 SEED_KEYS = (
+    ("real_speaking_over_pause", "real speech: wrist speed speaking / pauses (target >= 1.3)"),
+    ("real_slower_over_faster_arm", "real speech: slower / faster arm (target >= 0.5)"),
+    ("real_speed_over_real", "real speech: wrist speed / real mocap's (target >= 0.5)"),
     ("handedness_right", "right hand asked: right/left wrist speed"),
     ("handedness_left", "left hand asked: left/right wrist speed"),
     ("fingertip_right_G", "right fingertip ratio, G asked"),
