@@ -49,9 +49,11 @@ _EPS = 1e-9
 
 
 def _shortest_arc(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Rotations ``(T, 3, 3)`` taking unit vector ``a`` ``(3,)`` onto unit vectors ``b`` ``(T, 3)``."""
+    """Rotations ``(T, 3, 3)`` taking unit vectors ``a`` (``(3,)`` or ``(T, 3)``) onto unit
+    vectors ``b`` ``(T, 3)``."""
+    a = np.broadcast_to(a, b.shape)
     v = np.cross(a, b)  # (T, 3)
-    c = b @ a  # (T,)
+    c = (a * b).sum(-1)  # (T,)
     vx = np.zeros(b.shape[:-1] + (3, 3))
     vx[..., 0, 1], vx[..., 0, 2] = -v[..., 2], v[..., 1]
     vx[..., 1, 0], vx[..., 1, 2] = v[..., 2], -v[..., 0]
@@ -59,10 +61,11 @@ def _shortest_arc(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     safe = np.where(c > -1 + 1e-6, 1.0 / (1.0 + np.maximum(c, -1 + 1e-6)), 0.0)
     rot = np.eye(3) + vx + (vx @ vx) * safe[..., None, None]
     flip = c <= -1 + 1e-6
-    if flip.any():  # antiparallel: half turn about any axis perpendicular to a
-        axis = np.cross(a, [1.0, 0, 0] if abs(a[0]) < 0.9 else [0, 1.0, 0])
-        axis /= np.linalg.norm(axis)
-        rot[flip] = 2 * np.outer(axis, axis) - np.eye(3)
+    if flip.any():  # antiparallel: half turn about an axis perpendicular to a
+        for t in np.flatnonzero(flip):
+            axis = np.cross(a[t], [1.0, 0, 0] if abs(a[t][0]) < 0.9 else [0, 1.0, 0])
+            axis /= np.linalg.norm(axis)
+            rot[t] = 2 * np.outer(axis, axis) - np.eye(3)
     return rot
 
 
@@ -121,7 +124,15 @@ def world_rotations(
         b_len = np.linalg.norm(b, axis=-1)
         if len(children) == 1:
             b_unit = b[:, 0] / np.maximum(b_len[:, :1], _EPS)
-            rot = _shortest_arc(a[0] / max(a_len[0], _EPS), b_unit)
+            a_unit = a[0] / max(a_len[0], _EPS)
+            if p >= 0:
+                # the swing from the rest bone as the parent carries it: small angles and
+                # the parent's twist, where the arc from the rest pose itself nears a half
+                # turn (a curled finger) and rounding flips its axis
+                carried = world[:, p] @ a_unit  # (T, 3)
+                rot = _shortest_arc(carried, b_unit) @ world[:, p]
+            else:
+                rot = _shortest_arc(a_unit, b_unit)
             degenerate = b_len[:, 0] < _EPS
         else:
             b_scaled = b * (a_len / np.maximum(b_len, _EPS))[..., None]
