@@ -106,6 +106,10 @@ VARIANTS = {
     "no_apn_no_audio_codec": dict(
         overrides=("generator.use_apn=false", "generator.use_audio_codec=false")
     ),
+    "finger_head": dict(overrides=("generator.finger_head=true",)),
+    "finger_head_no_labels": dict(
+        overrides=("generator.finger_head=true", "generator.use_labels=false")
+    ),
 }
 
 

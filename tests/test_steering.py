@@ -107,14 +107,43 @@ def test_shape_table_and_fingertip_ratio_closed_form():
     assert fingertip_ratio(pos, "right", slice(0, 10)) == pytest.approx(2.0)
 
 
-def test_requested_hand_shape_reaches_the_fingers(tiny_run):
+@pytest.fixture(scope="module")
+def finger_run(tiny_run, tmp_path_factory):
+    """The tiny run's codec, aPN, embedder and recogniser with a generator trained anew with
+    the finger head (``generator.finger_head``, ``loss.hand_shape``, few-group timelines: the
+    demo config's generator settings), two short epochs."""
+    import json
+    import shutil
+
+    from gesturegen.config import load_config
+    from gesturegen.training.run import train
+
+    _, data, run = tiny_run
+    dst = tmp_path_factory.mktemp("finger_head") / "run"
+    shutil.copytree(run, dst, ignore=shutil.ignore_patterns("generator*", "critic*", "logs", "tb"))
+    (dst / "state" / "generator.pt").unlink(missing_ok=True)
+    meta = json.loads((dst / "meta.json").read_text())
+    meta["stages"].pop("generator", None)
+    (dst / "meta.json").write_text(json.dumps(meta))
+    overrides = [
+        "generator.finger_head=true",
+        "loss.hand_shape=20",
+        "generator.label_few_groups_prob=0.5",
+        "train.generator.epochs=2",
+        "train.gan_warmup_epochs=1",
+    ]
+    train(dst, data, load_config(run / "config.yaml", overrides), "generator")
+    return dst
+
+
+def test_requested_hand_shape_reaches_the_fingers(tiny_run, finger_run):
     """Issue 11: a right-hand (and left-hand) stroke asked with hand shape ``G`` vs ``B`` on the
     held-out annotated clips: the median index/middle fingertip ratio is >= 1.5 for ``G`` and
     <= 1.2 for ``B`` (the synthetic ground truth: 2.0 and 1.0)."""
     from gesturegen.evaluation.steering import shape_contrast
 
-    corpus, _, run = tiny_run
-    pipe = GesturePipeline.from_checkpoint(run)
+    corpus, _, _ = tiny_run
+    pipe = GesturePipeline.from_checkpoint(finger_run)
     saga = corpus / "saga"
     clips = [read_clip(saga / c) for c, s in sorted(read_splits(saga).items()) if s == "test"]
     for hand in ("right", "left"):

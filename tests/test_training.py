@@ -480,7 +480,7 @@ def test_label_group_drop_changes_the_training(full_run, dataset, tmp_path):
 @pytest.mark.parametrize(
     "key, values, part",
     [
-        ("loss.hand_shape", ("0.0", "50.0"), "finger_head"),
+        ("loss.hand_shape", ("0.0", "50.0"), "finger_head"),  # with the head on (below)
         ("generator.label_few_groups_prob", ("0.0", "1.0"), "label"),
     ],
 )
@@ -490,6 +490,8 @@ def test_finger_and_timeline_keys_change_the_training(
     """``loss.hand_shape`` reaches the finger head's weights; ``generator.label_few_groups_prob``
     the label encoder's (the same seed and steps otherwise)."""
     sets = ("train.generator.epochs=1", "train.generator.steps_per_epoch=3")
+    if part == "finger_head":
+        sets = (*sets, "generator.finger_head=true")
     weights = {}
     for v in values:
         run = _copy_pretrained(full_run, tmp_path / v)

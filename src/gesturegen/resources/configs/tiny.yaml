@@ -34,13 +34,6 @@ generator:
   speaker_proj_dim: 16
   speaker_channels: 16
   label_group_drop_prob: 0.15  # per (sample, group); trains partial timelines
-  # half the samples name only k of the 17 groups (k uniform): a user's timeline, in distribution
-  label_few_groups_prob: 0.5
-  # the distal finger bones in each hand's own frame from a fitted shape library (decisions:
-  # "Hand shape: a finger head"); without it the requested hand shape never reaches the fingers
-  finger_head: true
-loss:
-  hand_shape: 20.0  # the finger head's bones are judged in the hand frame
 train:
   mirror_prob: 0.5  # generator: half the samples mirrored, as the unknown speaker (both arms alike)
   codec: {epochs: 6, batch_size: 64, lr: 2.0e-3, patience: 0, checkpoint_every: 200}

@@ -1,7 +1,8 @@
 # Smoke / test configuration: every stage trains on the demo corpus in a few minutes on 2 CPU
 # cores. Same architecture as paper.yaml, narrow widths.
 # With the pretrained encoders of paper_pretrained.yaml: the bundled Whisper tiny.en encoder
-# (extra asr) and MiniLM (extra text). Otherwise identical to tiny.yaml.
+# (extra asr) and MiniLM (extra text), and the finger head with few-group timelines (docs/
+# decisions.md, "Hand shape: a finger head"). Otherwise identical to tiny.yaml.
 name: tiny_pretrained
 # Half the samples come from the annotated corpus (the paper: 1 of 5), so that label control
 # is learned from the small demo corpus within minutes.
