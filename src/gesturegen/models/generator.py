@@ -12,7 +12,9 @@ The block diagram, as :meth:`GestureGenerator.forward` runs it:
 2. the fused features go through LayerNorm into :class:`GRUTransformer`, the skip features
    join at its output;
 3. the :class:`TemporalAligner` predicts per-frame codec latents and decodes them through the
-   frozen codec decoder (conditioned on the speaker code);
+   frozen codec decoder (conditioned on the speaker code); with ``generator.finger_head`` the
+   :class:`~gesturegen.models.finger_head.FingerHead` then sets the distal finger bones in
+   each hand's own frame (from its shape library for a requested hand shape);
 4. :class:`SpeakerDecision` embeds the generated motion for the contrastive speaker loss.
 
 The frozen modules (the motion codec here; the audio codec and the aPN inside their
@@ -109,6 +111,7 @@ class GestureGenerator(nn.Module):
         aligner: temporal aligner (its latent layout must match the codec's).
         codec: frozen motion codec (VQ_G); its decoder is used by the aligner.
         speaker_decision: embedding of generated motion for the contrastive loss.
+        finger_head: the distal finger bones in the hands' own frames (None: the codec's).
 
     Attributes:
         audio_frames_per_frame: audio feature frames per motion frame (of the onset condition).
