@@ -268,3 +268,11 @@ def template_pose(skeleton: Skeleton = UPPER_BODY) -> np.ndarray:
     d = d * skeleton.bone_lengths[:, None]
     pos = directions_to_positions(d, skeleton)
     return (pos - pos[NECK]).astype(np.float32) + 0.0
+
+
+def hand_length(skeleton: Skeleton = UPPER_BODY) -> float:
+    """The template distance from the right wrist to the right middle fingertip: the unit of
+    hand-frame shapes (the hand-frame loss, the recogniser's hand features)."""
+    pose = template_pose(skeleton)
+    tip, wrist = skeleton.index("right_middle_4"), skeleton.index("right_wrist")
+    return float(np.linalg.norm(pose[tip] - pose[wrist]))

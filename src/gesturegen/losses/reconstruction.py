@@ -8,12 +8,11 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 
-import numpy as np
 import torch
 import torch.nn.functional as F
 
 from gesturegen.modules.kinematics import directions_to_positions_torch, hand_frame_keypoints
-from gesturegen.skeleton import Skeleton, template_pose
+from gesturegen.skeleton import Skeleton, hand_length
 
 _TIME = -3
 
@@ -207,16 +206,8 @@ def hand_shape_loss(
             )
         return out
 
-    unit = _hand_unit(skeleton)
+    unit = hand_length(skeleton)
     terms = [
         huber(p / unit, t / unit, delta) for p, t in zip(shapes(pred_dirs), shapes(target_dirs))
     ]
     return torch.stack(terms).mean()
-
-
-def _hand_unit(skeleton: Skeleton) -> float:
-    """Template distance from the right wrist to the right middle fingertip."""
-    pose = template_pose(skeleton)
-    return float(
-        np.linalg.norm(pose[skeleton.index("right_middle_4")] - pose[skeleton.index("right_wrist")])
-    )

@@ -43,6 +43,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from gesturegen.modules.kinematics import hand_frame
 from gesturegen.skeleton import UPPER_BODY, Skeleton, positions_to_directions, template_pose
 
 SIDES = ("left", "right")
@@ -53,16 +54,19 @@ DISTAL = tuple(
 )
 
 
+def distal_joints(side: str, skeleton: Skeleton = UPPER_BODY) -> list[int]:
+    """Indices of ``side``'s 15 distal finger bones (:data:`DISTAL`), the bones the head sets."""
+    return [skeleton.index(f"{side}_{name}") for name in DISTAL]
+
+
 def _palm_frame(raw: Tensor, ids: dict[str, int]) -> Tensor:
-    """``(..., 3, 3)`` hand frame (columns: finger axis, lateral axis, normal) of raw
+    """``(..., 3, 3)`` hand frame (:func:`~gesturegen.modules.kinematics.hand_frame`) of raw
     child - parent vectors ``(..., J, 3)``."""
-    axis = F.normalize(raw[..., ids["middle_1"], :], dim=-1)
     # index knuckle - pinky knuckle: index_1 hangs off the wrist, pinky_1 off the hand wrist
     lateral = (
         raw[..., ids["index_1"], :] - raw[..., ids["hand_wrist"], :] - raw[..., ids["pinky_1"], :]
     )
-    lateral = F.normalize(lateral - (lateral * axis).sum(-1, keepdim=True) * axis, dim=-1)
-    return torch.stack([axis, lateral, torch.cross(axis, lateral, dim=-1)], -1)
+    return hand_frame(raw[..., ids["middle_1"], :], lateral)
 
 
 def _settled(ids: Tensor, margin: int = SETTLE_FRAMES) -> Tensor:
@@ -116,9 +120,7 @@ class FingerHead(nn.Module):
             }
             for side in SIDES
         }
-        self.distal = {
-            side: [skeleton.index(f"{side}_{name}") for name in DISTAL] for side in SIDES
-        }
+        self.distal = {side: distal_joints(side, skeleton) for side in SIDES}
         raw = torch.as_tensor(positions_to_directions(template_pose(skeleton)), dtype=torch.float32)
         local = []
         for side in SIDES:
@@ -192,39 +194,32 @@ class FingerHead(nn.Module):
         dirs = F.normalize(raw[..., self.distal[side], :], dim=-1)
         return torch.einsum("...kc,...cf->...kf", dirs, frame)
 
-    def base(self, labels: Tensor | None, b: int, t: int) -> tuple[Tensor, Tensor]:
-        """``(B, T, 2, 15, 3)`` library entries of the requested shapes, blended at changes
-        (the template hand where the shape is unspecified), and ``(B, T, 2)`` the weight of
-        "unspecified" in that blend (1: no shape requested, 0: a shape requested)."""
-        device = self.library.device
-        if labels is None:
-            base = self.template_local.expand(b, t, 2, len(DISTAL), 3)
-            return base, base.new_ones(b, t, 2)
-        out, free = [], []
-        for s, (row, c) in enumerate(zip(self.shape_rows, self.shape_classes)):
-            ids = labels[:, row].round().long()  # (B, T)
-            # one channel per class plus "unspecified", smoothed over time
-            hot = F.one_hot((ids + 1).clamp(0, c + 1), c + 2).float().transpose(1, 2)
-            pad = self.kernel.shape[-1] // 2
-            hot = F.pad(hot.reshape(b * (c + 2), 1, t), (pad, pad), mode="replicate")
-            w = F.conv1d(hot, self.kernel).reshape(b, c + 2, t).transpose(1, 2)  # (B, T, C+2)
-            table = torch.cat([self.template_local[s][None], self.library[s, : c + 1]])
-            out.append(torch.einsum("btk,kjc->btjc", w, table.to(device)))
-            free.append(w[..., 0])
-        return torch.stack(out, 2), torch.stack(free, 2)
-
-    def requested_shapes(self, labels: Tensor | None, like: Tensor) -> Tensor:
-        """``(B, T, sum(C + 1))`` one-hot hand-shape request of both hands (zeros where
-        unspecified, or everywhere without labels)."""
-        parts = []
+    def requests(self, labels: Tensor | None, b: int, t: int) -> list[Tensor]:
+        """Per hand ``(B, T, C + 2)`` the one-hot hand-shape request: channel 0 "unspecified",
+        channel ``k + 1`` class ``k`` (every frame unspecified without labels)."""
+        out = []
         for row, c in zip(self.shape_rows, self.shape_classes):
             if labels is None:
-                parts.append(like.new_zeros(*like.shape[:2], c + 1))
-                continue
-            ids = labels[:, row].round().long()  # (B, T)
-            hot = F.one_hot(ids.clamp(0, c), c + 1).to(like.dtype)
-            parts.append(hot * (ids >= 0)[..., None].to(like.dtype))
-        return torch.cat(parts, -1)
+                ids = torch.full((b, t), -1, dtype=torch.long, device=self.library.device)
+            else:
+                ids = labels[:, row].round().long()  # (B, T)
+            out.append(F.one_hot((ids + 1).clamp(0, c + 1), c + 2).float())
+        return out
+
+    def base(self, requests: list[Tensor]) -> tuple[Tensor, Tensor]:
+        """``(B, T, 2, 15, 3)`` library entries of the :meth:`requests`, blended at changes (the
+        template hand where the shape is unspecified), and ``(B, T, 2)`` the weight of
+        "unspecified" in that blend (1: no shape requested, 0: a shape requested)."""
+        out, free = [], []
+        pad = self.kernel.shape[-1] // 2
+        for s, hot in enumerate(requests):
+            b, t, k = hot.shape
+            hot = F.pad(hot.transpose(1, 2).reshape(b * k, 1, t), (pad, pad), mode="replicate")
+            w = F.conv1d(hot, self.kernel).reshape(b, k, t).transpose(1, 2)  # (B, T, C + 2)
+            table = torch.cat([self.template_local[s][None], self.library[s, : k - 1]])
+            out.append(torch.einsum("btk,kjc->btjc", w, table))
+            free.append(w[..., 0])
+        return torch.stack(out, 2), torch.stack(free, 2)
 
     def forward(self, motion: Tensor, features: Tensor, labels: Tensor | None = None) -> Tensor:
         """Replace the distal finger bones of ``motion``.
@@ -244,9 +239,10 @@ class FingerHead(nn.Module):
             )
         b, t = motion.shape[:2]
         raw = motion * self.direction_std + self.direction_mean  # (B, T, J, 3)
-        x = torch.cat([features, self.requested_shapes(labels, features)], -1)
-        delta = self.net(x).view(b, t, 2, len(DISTAL), 3)
-        base, free = self.base(labels, b, t)
+        requests = self.requests(labels, b, t)
+        shapes = [hot[..., 1:].to(features.dtype) for hot in requests]  # 0 where unspecified
+        delta = self.net(torch.cat([features, *shapes], -1)).view(b, t, 2, len(DISTAL), 3)
+        base, free = self.base(requests)
         # a requested shape holds as the library has it; the MLP shapes unspecified hands
         local = F.normalize(base + delta * free[..., None, None], dim=-1)  # (B, T, 2, 15, 3)
         out = motion.clone()

@@ -28,7 +28,7 @@ from torch import nn
 from gesturegen.config import RecognizerConfig
 from gesturegen.modules.conv import ResStack1d
 from gesturegen.modules.kinematics import hand_frame_keypoints
-from gesturegen.skeleton import UPPER_BODY, Skeleton, template_pose
+from gesturegen.skeleton import UPPER_BODY, Skeleton, hand_length
 
 SIDES = ("left", "right")
 RANGE_WINDOWS = (9, 17, 33)  # frames of the centred windows of the wrist's range feature
@@ -92,11 +92,8 @@ class GestureFeatures(nn.Module):
     def __init__(self, skeleton: Skeleton = UPPER_BODY) -> None:
         super().__init__()
         n = skeleton.n_joints
-        pose = template_pose(skeleton)
         idx = skeleton.index
-        self.hand_unit = float(
-            np.linalg.norm(pose[idx("right_middle_4")] - pose[idx("right_wrist")])
-        )
+        self.hand_unit = hand_length(skeleton)
         self.arm_unit = float(skeleton.bone_lengths[idx("right_elbow")])
         rel = _ancestor_matrix(skeleton)
         rel = rel - rel[idx("neck")][None]  # positions relative to the neck

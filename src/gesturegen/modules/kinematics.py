@@ -75,9 +75,17 @@ def hand_frame_keypoints(
         ``(..., K, 3)`` keypoint coordinates along (finger axis, lateral axis, normal).
     """
     origin = pos[..., wrist, :]
-    axis = F.normalize(pos[..., middle, :] - origin, dim=-1)
-    lateral = pos[..., index, :] - pos[..., pinky, :]
-    lateral = F.normalize(lateral - (lateral * axis).sum(-1, keepdim=True) * axis, dim=-1)
-    frame = torch.stack([axis, lateral, torch.cross(axis, lateral, dim=-1)], -1)  # (..., 3, 3)
+    frame = hand_frame(pos[..., middle, :] - origin, pos[..., index, :] - pos[..., pinky, :])
     rel = pos[..., list(hand), :] - origin[..., None, :]
     return torch.einsum("...kc,...cf->...kf", rel, frame)
+
+
+def hand_frame(finger: torch.Tensor, lateral: torch.Tensor) -> torch.Tensor:
+    """``(..., 3, 3)`` a hand's own frame, its columns the finger axis, the lateral axis and
+    their normal: ``finger`` (wrist -> middle knuckle) normalised, ``lateral`` (pinky ->
+    index knuckle, ``(..., 3)``) made orthogonal to it and normalised, and their cross product.
+    The one convention of the hand-frame loss, the recogniser's hand features and the finger
+    head."""
+    axis = F.normalize(finger, dim=-1)
+    lateral = F.normalize(lateral - (lateral * axis).sum(-1, keepdim=True) * axis, dim=-1)
+    return torch.stack([axis, lateral, torch.cross(axis, lateral, dim=-1)], -1)

@@ -40,7 +40,7 @@ from gesturegen.losses import (
 )
 from gesturegen.models import builders
 from gesturegen.models.critic import MotionCritic
-from gesturegen.models.finger_head import DISTAL
+from gesturegen.models.finger_head import distal_joints
 from gesturegen.models.generator import GeneratorInputs, GeneratorOutput, GestureGenerator
 from gesturegen.models.loaders import load_generator_parts
 from gesturegen.modules.motion_space import MotionMirror
@@ -56,7 +56,7 @@ if TYPE_CHECKING:
     import lightning as L
 
 
-DISTAL_JOINTS = [UPPER_BODY.index(f"{side}_{n}") for side in ("left", "right") for n in DISTAL]
+DISTAL_JOINTS = distal_joints("left") + distal_joints("right")  # the finger head's bones
 ADVERSARIAL_STEPS = "adversarial_steps"  # LoopState.counters key: steps with the GAN term
 
 
