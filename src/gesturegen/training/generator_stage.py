@@ -99,8 +99,13 @@ def generator_losses(
         "velocity": velocity_loss(out.motion, target, loss_cfg.huber_delta),
         "acceleration": acceleration_loss(out.motion, target, loss_cfg.huber_delta),
         **position_losses(out.motion, target, space.denormalize, UPPER_BODY, loss_cfg.huber_delta),
-        "hand_shape": hand_shape_loss(
-            out.motion, shape_target, space.denormalize, UPPER_BODY, loss_cfg.huber_delta
+        # two more forward-kinematics passes per step: only when the term counts
+        "hand_shape": (
+            hand_shape_loss(
+                out.motion, shape_target, space.denormalize, UPPER_BODY, loss_cfg.huber_delta
+            )
+            if loss_cfg.hand_shape > 0
+            else out.motion.new_zeros(())
         ),
         "label_kl": out.label_kl,
         "speaker_kl": out.speaker_kl,
