@@ -46,6 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gesturegen.checkpoint import copy_without_generator
 from gesturegen.config import load_config, packaged_config_path
 from gesturegen.corpora.synthetic import synthesize_corpora
 from gesturegen.data.features.audio import load_audio
@@ -169,11 +170,7 @@ def main() -> int:
         if not (run / "generator.safetensors").is_file():
             if args.reuse_stages is not None:
                 shutil.rmtree(run, ignore_errors=True)
-                shutil.copytree(
-                    args.reuse_stages / f"seed_{seed}",
-                    run,
-                    ignore=shutil.ignore_patterns("generator.*", "critic.*", "generator.pt"),
-                )
+                copy_without_generator(args.reuse_stages / f"seed_{seed}", run)
                 train(run, out / "data", seeded, "generator")
             else:
                 train(run, out / "data", seeded, "all")

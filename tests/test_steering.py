@@ -112,19 +112,12 @@ def finger_run(tiny_run, tmp_path_factory):
     """The tiny run's codec, aPN, embedder and recogniser with a generator trained anew with
     the finger head (``generator.finger_head``, ``loss.hand_shape``, few-group timelines: the
     demo config's generator settings), two short epochs."""
-    import json
-    import shutil
-
+    from gesturegen.checkpoint import copy_without_generator
     from gesturegen.config import load_config
     from gesturegen.training.run import train
 
     _, data, run = tiny_run
-    dst = tmp_path_factory.mktemp("finger_head") / "run"
-    shutil.copytree(run, dst, ignore=shutil.ignore_patterns("generator*", "critic*", "logs", "tb"))
-    (dst / "state" / "generator.pt").unlink(missing_ok=True)
-    meta = json.loads((dst / "meta.json").read_text())
-    meta["stages"].pop("generator", None)
-    (dst / "meta.json").write_text(json.dumps(meta))
+    dst = copy_without_generator(run, tmp_path_factory.mktemp("finger_head") / "run")
     overrides = [
         "generator.finger_head=true",
         "loss.hand_shape=20",

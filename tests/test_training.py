@@ -15,6 +15,7 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
+from gesturegen.checkpoint import copy_without_generator
 from gesturegen.cli import main
 from gesturegen.config import load_config
 from gesturegen.data.dataset import collate
@@ -85,12 +86,7 @@ def _tensors(run: Path, name: str) -> dict[str, torch.Tensor]:
 
 def _copy_pretrained(src: Path, dst: Path) -> Path:
     """A run folder with only the codec/apn outputs of ``src`` (no generator state)."""
-    shutil.copytree(src, dst, ignore=shutil.ignore_patterns("generator*", "critic*", "logs", "tb"))
-    (dst / "state" / "generator.pt").unlink(missing_ok=True)
-    meta = _meta(dst)
-    meta["stages"].pop("generator", None)
-    (dst / "meta.json").write_text(json.dumps(meta))
-    return dst
+    return copy_without_generator(src, dst)
 
 
 @pytest.fixture(scope="session")

@@ -276,3 +276,23 @@ class RunDir:
                 f"{self.root / 'meta.json'}: checkpoint of gesturegen {version}, "
                 f"this is {__version__}"
             )
+
+
+def copy_without_generator(src: str | Path, dst: str | Path) -> Path:
+    """Copy the run ``src`` to ``dst`` (which must not exist) without its generator stage.
+
+    Every file named ``generator*`` or ``critic*`` is left out at every level (the weights,
+    ``state/generator.pt``, ``logs/generator.csv``, ``tb/generator``) and ``stages.generator``
+    is dropped from ``meta.json``, so training ``--stage generator`` into ``dst`` builds a new
+    generator on ``src``'s codec, aPN, embedder and recogniser.
+
+    Returns:
+        ``dst`` as a path.
+    """
+    dst = Path(dst)
+    shutil.copytree(src, dst, ignore=shutil.ignore_patterns("generator*", "critic*"))
+    run = RunDir(dst)
+    meta = run.meta()
+    if meta.get("stages", {}).pop("generator", None) is not None:
+        atomic_write_json(dst / "meta.json", meta)
+    return dst
