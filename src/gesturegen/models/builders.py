@@ -37,7 +37,7 @@ from gesturegen.models.conditioning import (
     TextCondition,
 )
 from gesturegen.models.critic import MotionCritic
-from gesturegen.models.finger_head import FingerHead
+from gesturegen.models.finger_head import SIDES, FingerHead
 from gesturegen.models.generator import GestureGenerator
 from gesturegen.models.label_encoder import LabelEncoder
 from gesturegen.models.label_recognizer import LabelRecognizer
@@ -142,9 +142,10 @@ def build_generator(
     finger_head = None
     if m.finger_head:
         width = m.hidden + (m.label_dim if m.use_labels else 0)
-        shapes = [g for g in dims.label_groups if g.name in ("hand_shape_left", "hand_shape_right")]
-        rows = tuple(g.index for g in sorted(shapes, key=lambda g: g.name))  # left, right
-        classes = tuple(g.n_classes for g in sorted(shapes, key=lambda g: g.name))
+        by_name = {g.name: g for g in dims.label_groups}
+        shapes = [by_name[f"hand_shape_{side}"] for side in SIDES]  # left, right
+        rows = (shapes[0].index, shapes[1].index)
+        classes = (shapes[0].n_classes, shapes[1].n_classes)
         finger_head = FingerHead(width, m.hidden, rows, classes)
     return GestureGenerator(conditions, backbone, aligner, codec, speaker_decision, finger_head)
 
