@@ -12,7 +12,7 @@ from gesturegen.config import AudioCodecConfig, CodecConfig
 from gesturegen.losses import codec_loss, huber, spectral_loss
 from gesturegen.models.audio_codec import AudioCodec
 from gesturegen.models.motion_codec import MotionCodec
-from gesturegen.modules.activations import StableMish
+from gesturegen.modules.activations import Mish, StableMish
 from gesturegen.modules.conv import ResBlock1d
 from gesturegen.skeleton import UPPER_BODY
 
@@ -45,10 +45,14 @@ def snapshot(m: nn.Module) -> dict[str, torch.Tensor]:
 
 
 def test_codecs_keep_the_fused_mish():
-    """The conv blocks are shared with the critic; only the critic swaps their activation."""
+    """The conv blocks are shared with the critic; only the critic swaps their activation.
+    The codecs' Mish is the fused op while autograd records (the closed form only under
+    inference mode, ``tests/test_lanes.py``)."""
     for codec in (MotionCodec(TINY, J), AudioCodec(TINY_AUDIO, 16000, 15)):
         blocks = [m for m in codec.modules() if isinstance(m, ResBlock1d)]
-        assert blocks and all(isinstance(b.net[0], nn.Mish) for b in blocks)
+        assert blocks and all(isinstance(b.net[0], Mish) for b in blocks)
+        x = torch.randn(20, requires_grad=True)
+        assert torch.equal(blocks[0].net[0](x), nn.functional.mish(x))
         assert not any(isinstance(m, StableMish) for m in codec.modules())
     block = ResBlock1d(4, 8, activation=StableMish)
     assert isinstance(block.net[0], StableMish) and isinstance(block.net[2], StableMish)

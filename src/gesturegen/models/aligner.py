@@ -18,10 +18,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 
 import torch
 from torch import Tensor, nn
 
+from gesturegen.modules import lanes
+from gesturegen.modules.activations import Mish, mish
 from gesturegen.modules.packed_linear import PackedLinear, pack_linear
 from gesturegen.modules.weight_cache import WeightCache
 
@@ -102,13 +105,13 @@ class TemporalAligner(nn.Module):
         self.n_joints = n_joints
         self.latent_dim = (top_tokens + bottom_tokens) * code_dim
         self.latent_net = nn.Sequential(
-            nn.Mish(),
+            Mish(),
             nn.Dropout(dropout),
             nn.Linear(2 * in_dim + speaker_dim, hidden),
-            nn.Mish(),
+            Mish(),
             nn.Dropout(dropout),
             nn.Linear(hidden, hidden),
-            nn.Mish(),
+            Mish(),
             nn.Linear(hidden, self.latent_dim),
         )
         self.residual = nn.Linear(self.latent_dim, n_joints * 3)
@@ -144,7 +147,8 @@ class TemporalAligner(nn.Module):
         speaker: Tensor | None = None,
     ) -> Tensor:
         """Eval-mode :meth:`forward` that returns the motion alone (its linears packed,
-        :mod:`~gesturegen.modules.packed_linear`).
+        :mod:`~gesturegen.modules.packed_linear`; with a second lane,
+        :mod:`~gesturegen.modules.lanes`, each lane decodes half of the windows).
 
         Args:
             features: ``(B, T, H)`` backbone output.
@@ -161,11 +165,19 @@ class TemporalAligner(nn.Module):
             raise RuntimeError("TemporalAligner.infer is the eval-mode path; call .eval()")
         x = self._latent_input(features, speaker)  # (B, T, 2H + Dz)
         lin1, lin2, lin3, residual = self._packed.get(self, self._pack)
-        mish = nn.functional.mish
         latents = lin3(mish(lin2(mish(lin1(mish(x))))))  # (B, T, L)
         b, t, _ = features.shape
         flat = latents.reshape(b * t, self.top_tokens + self.bottom_tokens, self.code_dim)
-        decoded = decode(flat[:, : self.top_tokens], flat[:, self.top_tokens :])  # (N, w, J, 3)
+        top, bottom = flat[:, : self.top_tokens], flat[:, self.top_tokens :]
+        if lanes.active() and len(flat) > 1:  # each lane decodes half of the windows
+            half = (len(flat) + 1) // 2
+            first, second = lanes.run_pair(
+                partial(decode, top[:half], bottom[:half]),
+                partial(decode, top[half:], bottom[half:]),
+            )
+            decoded = torch.cat([first, second])
+        else:
+            decoded = decode(top, bottom)  # (N, w, J, 3)
         windows = decoded.reshape(b, t, *decoded.shape[1:])
         res = torch.tanh(residual(latents)).reshape(b, t, self.n_joints, 3)
         return overlap_average(windows) + res

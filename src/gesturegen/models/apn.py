@@ -21,6 +21,8 @@ from torch import nn
 from gesturegen.config import APNConfig
 from gesturegen.labels import LabelSchema, load_schema
 from gesturegen.models.outputs import LabelPredictorOutput
+from gesturegen.modules.activations import Mish
+from gesturegen.modules.recurrent import FastGRU
 
 
 class LabelPredictor(nn.Module):
@@ -73,11 +75,12 @@ class LabelPredictor(nn.Module):
             bidirectional=True,
             dropout=cfg.dropout if cfg.layers > 1 else 0.0,
         )
+        self._fast_gru = FastGRU(self.gru)  # under inference_mode (the generator's infer)
         self.trunk = nn.Sequential(
             nn.LayerNorm(4 * h),
             nn.Dropout(cfg.dropout),
             nn.Linear(4 * h, cfg.head_hidden),
-            nn.Mish(),
+            Mish(),
             nn.LayerNorm(cfg.head_hidden),
             nn.Dropout(cfg.dropout),
         )
@@ -131,7 +134,8 @@ class LabelPredictor(nn.Module):
         x = x + self.slot_embed(torch.arange(self.tokens_per_window, device=dev))
         x = x + self.window_embed(torch.arange(w, device=dev)).unsqueeze(1)
         x = self.embed_dropout(x.flatten(1, 2))  # (B, w * tokens, E)
-        out, h_n = self.gru(x)  # (B, L, 2H), (layers * 2, B, H)
+        run = self._fast_gru if torch.is_inference_mode_enabled() else self.gru
+        out, h_n = run(x)  # (B, L, 2H), (layers * 2, B, H)
         summary = torch.cat([h_n[-2], h_n[-1], out.mean(dim=1)], dim=-1)  # (B, 4H)
         z = self.trunk(summary)
         m = self.seed_frames

@@ -5,6 +5,8 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
+from gesturegen.modules.activations import Mish
+
 
 class LabelPredictorSummary(nn.Module):
     """aPN probabilities over the seed ``(B, M, P)`` -> ``(B, D)`` summary vector.
@@ -24,7 +26,7 @@ class LabelPredictorSummary(nn.Module):
         self.out_dim = out_dim
         self.dropout = nn.Dropout(dropout)
         self.gru = nn.GRU(prob_dim, out_dim, batch_first=True, bidirectional=True)
-        self.head = nn.Sequential(nn.Linear(2 * out_dim, out_dim), nn.Mish(), nn.LayerNorm(out_dim))
+        self.head = nn.Sequential(nn.Linear(2 * out_dim, out_dim), Mish(), nn.LayerNorm(out_dim))
 
     def forward(self, probabilities: Tensor) -> Tensor:
         """Summarise probabilities ``(B, M, P)`` into ``(B, D)``."""

@@ -25,6 +25,7 @@ from torch import nn
 
 from gesturegen.config import AudioCodecConfig
 from gesturegen.models.outputs import AudioCodecOutput
+from gesturegen.modules.activations import Mish
 from gesturegen.modules.conv import ResStack1d
 from gesturegen.modules.quantizer import VectorQuantizer
 
@@ -62,14 +63,14 @@ class AudioCodec(nn.Module):
 
         enc: list[nn.Module] = [nn.Conv1d(1, c, first, stride=first)]
         for s in rest:
-            enc += [ResStack1d(c, r, nb), nn.Mish(), nn.Conv1d(c, c, s, stride=s)]
-        enc += [ResStack1d(c, r, nb), nn.Mish(), nn.Conv1d(c, cfg.code_dim, 1)]
+            enc += [ResStack1d(c, r, nb), Mish(), nn.Conv1d(c, c, s, stride=s)]
+        enc += [ResStack1d(c, r, nb), Mish(), nn.Conv1d(c, cfg.code_dim, 1)]
         self.encoder = nn.Sequential(*enc)
 
         dec: list[nn.Module] = [nn.Conv1d(cfg.code_dim, c, 1), ResStack1d(c, r, nb)]
         for s in reversed(rest):
-            dec += [nn.Mish(), nn.ConvTranspose1d(c, c, s, stride=s), ResStack1d(c, r, nb)]
-        dec += [nn.Mish(), nn.ConvTranspose1d(c, 1, first, stride=first)]
+            dec += [Mish(), nn.ConvTranspose1d(c, c, s, stride=s), ResStack1d(c, r, nb)]
+        dec += [Mish(), nn.ConvTranspose1d(c, 1, first, stride=first)]
         self.decoder = nn.Sequential(*dec)
         self.quantizer = VectorQuantizer(
             cfg.codebook_size, cfg.code_dim, cfg.ema_decay, dead_threshold=cfg.dead_code_threshold

@@ -21,6 +21,8 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
+from gesturegen.modules.activations import Mish, mish
+from gesturegen.modules.lanes import run_pair
 from gesturegen.modules.packed_linear import PackedLinear, pack_linear
 from gesturegen.modules.recurrent import FastGRU
 from gesturegen.modules.transformer import TransformerStack
@@ -41,7 +43,7 @@ class _BiGRU(nn.Module):
             bidirectional=True,
             dropout=dropout if n_layers > 1 else 0.0,
         )
-        self.act = nn.Mish()
+        self.act = Mish()
         self._fast = FastGRU(self.gru)
 
     def forward(self, x: Tensor) -> Tensor:
@@ -87,24 +89,24 @@ class GRUTransformer(nn.Module):
         self.in_dim = in_dim
         self.out_dim = hidden
         self.skip_dim = skip_dim
-        self.input = nn.Sequential(nn.Dropout(dropout), nn.Linear(in_dim, hidden), nn.Mish())
+        self.input = nn.Sequential(nn.Dropout(dropout), nn.Linear(in_dim, hidden), Mish())
         self.t1 = TransformerStack(hidden, first_transformer_layers, n_heads, ff_dim, dropout)
         self.g1 = _BiGRU(hidden, hidden, first_gru_layers, dropout)
         self.t2 = TransformerStack(hidden, transformer_layers, n_heads, ff_dim, dropout)
         self.g2 = _BiGRU(2 * hidden, hidden, gru_layers, dropout)
-        self.act = nn.Mish()
+        self.act = Mish()
         self.dropout = nn.Dropout(dropout)
         fused = 4 * hidden + skip_dim
         self.head = nn.Sequential(
             nn.Dropout(dropout),
             nn.LayerNorm(fused),
             nn.Linear(fused, 2 * hidden),
-            nn.Mish(),
+            Mish(),
             nn.Dropout(dropout),
             nn.Linear(2 * hidden, hidden),
-            nn.Mish(),
+            Mish(),
             nn.Linear(hidden, hidden),
-            nn.Mish(),
+            Mish(),
         )
         self._packed: WeightCache[list[PackedLinear]] = WeightCache()
 
@@ -138,9 +140,15 @@ class GRUTransformer(nn.Module):
             parts.append(skip)
         return self.head(torch.cat(parts, dim=-1))
 
+    def _transformers(self, h: Tensor) -> tuple[Tensor, Tensor]:
+        """``(o1, o2)`` of the eval-mode path, each ``(B, T, H)``, from the projection ``h``."""
+        o1 = self.act(self.t1.infer(h))
+        return o1, self.act(self.t2.infer(o1))
+
     def infer(self, x: Tensor, skip: Tensor | None = None) -> Tensor:
         """Eval-mode :meth:`forward` (dropout is off; the transformer stacks run their fused
-        :meth:`~gesturegen.modules.transformer.TransformerStack.infer`).
+        :meth:`~gesturegen.modules.transformer.TransformerStack.infer`, beside the first GRU
+        when :mod:`~gesturegen.modules.lanes` gives a second lane).
 
         Args:
             x: ``(B, T, Din)`` fused (normalised) per-frame features.
@@ -157,11 +165,9 @@ class GRUTransformer(nn.Module):
         if x.dim() != 3 or x.shape[-1] != self.in_dim:
             raise ValueError(f"expected (B, T, {self.in_dim}), got {tuple(x.shape)}")
         proj, head1, head2, head3 = self._packed.get(self, self._pack)
-        mish = nn.functional.mish
         h = mish(proj(x))
-        o1 = self.act(self.t1.infer(h))
-        g1 = self.g1.infer(h)
-        o2 = self.act(self.t2.infer(o1))
+        # the transformer stacks and the first GRU are independent: two lanes on a CPU
+        g1, (o1, o2) = run_pair(lambda: self.g1.infer(h), lambda: self._transformers(h))
         g2 = self.g2.infer(torch.cat([g1, o2], dim=-1))
         parts = [g2, o1, o2, g1]
         if self.skip_dim:

@@ -44,6 +44,7 @@ from gesturegen.models.seed_encoder import SeedPoseEncoder
 from gesturegen.models.speaker import SpeakerEncoder
 from gesturegen.models.speech_encoder import FrameProjection, SpeechEncoder
 from gesturegen.models.text_encoder import TextEncoder
+from gesturegen.modules.lanes import run_pair
 
 
 class BatchFields(Protocol):
@@ -160,7 +161,14 @@ class Condition(nn.Module):
     Args:
         out_dim: feature width.
         skip: whether the features also join the backbone output.
+
+    Attributes:
+        second_lane: class attribute; the eval-mode :meth:`infer` of a condition that sets it
+            runs beside the others' when :mod:`~gesturegen.modules.lanes` gives a second lane
+            (the audio codec: about 40% of the conditions' time in the paper config).
     """
+
+    second_lane = False
 
     def __init__(self, out_dim: int, skip: bool) -> None:
         super().__init__()
@@ -241,6 +249,8 @@ class AudioCodecCondition(Condition):
         projection: per-frame projection of its ``(B, T, codec.out_dim)`` latents.
         skip: whether the features also join the backbone output.
     """
+
+    second_lane = True
 
     def __init__(self, codec: AudioCodec, projection: FrameProjection, skip: bool = True) -> None:
         if projection.feature_dim != codec.out_dim:
@@ -427,14 +437,26 @@ class ConditionFuser(nn.ModuleDict):
         """
         return self._fuse(inputs, fast=True)
 
+    def _infer_all(self, inputs: GeneratorInputs) -> dict[str, Tensor | ConditionOutput]:
+        """Every condition's :meth:`Condition.infer`; the ``second_lane`` ones beside the
+        others when :mod:`~gesturegen.modules.lanes` gives a second lane."""
+        first = [k for k, c in self.items() if not c.second_lane]
+        second = [k for k, c in self.items() if c.second_lane]
+        a, b = run_pair(
+            lambda: {k: self[k].infer(inputs) for k in first},
+            lambda: {k: self[k].infer(inputs) for k in second},
+        )
+        return a | b
+
     def _fuse(self, inputs: GeneratorInputs, fast: bool) -> FusedConditions:
         b, t = inputs.words.shape
         outputs: dict[str, Tensor | ConditionOutput] = {}
         fused: list[Tensor] = []
         skip: list[Tensor] = []
         kl: dict[str, Tensor] = {}
+        results = self._infer_all(inputs) if fast else {k: c(inputs) for k, c in self.items()}
         for name, condition in self.items():
-            out = condition.infer(inputs) if fast else condition(inputs)
+            out = results[name]
             embedding = out if isinstance(out, Tensor) else out.embedding
             if embedding.shape != (b, t, condition.out_dim):
                 raise ValueError(

@@ -43,6 +43,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from gesturegen.modules.activations import Mish
 from gesturegen.modules.kinematics import hand_frame
 from gesturegen.skeleton import UPPER_BODY, Skeleton, positions_to_directions, template_pose
 
@@ -142,7 +143,7 @@ class FingerHead(nn.Module):
         self.register_buffer("kernel", (kernel / kernel.sum())[None, None], False)  # (1, 1, K)
         width = in_dim + sum(c + 1 for c in self.shape_classes)
         self.net = nn.Sequential(
-            nn.Linear(width, hidden), nn.Mish(), nn.Linear(hidden, 2 * len(DISTAL) * 3)
+            nn.Linear(width, hidden), Mish(), nn.Linear(hidden, 2 * len(DISTAL) * 3)
         )
         nn.init.zeros_(self.net[-1].weight)
         nn.init.zeros_(self.net[-1].bias)

@@ -28,6 +28,7 @@ import torch
 from torch import Tensor, nn
 
 from gesturegen.labels import UNANNOTATED, LabelGroup
+from gesturegen.modules.activations import Mish
 from gesturegen.modules.gaussian import gaussian_kl, reparameterise
 from gesturegen.modules.weight_cache import WeightCache
 
@@ -159,10 +160,10 @@ class _GroupEncoder(nn.Module):
         self.lookup = (
             nn.Embedding(n_classes + 1, dim)
             if categorical
-            else nn.Sequential(nn.Linear(1, dim), nn.Mish())
+            else nn.Sequential(nn.Linear(1, dim), Mish())
         )
         self.mlp = nn.Sequential(
-            nn.Linear(dim, dim), nn.Mish(), nn.Dropout(dropout), nn.Linear(dim, dim), nn.Mish()
+            nn.Linear(dim, dim), Mish(), nn.Dropout(dropout), nn.Linear(dim, dim), Mish()
         )
         self.mu = nn.Linear(dim, dim)
         self.logvar = nn.Linear(dim, dim)
@@ -221,7 +222,7 @@ class LabelEncoder(nn.Module):
         self.fuse = nn.Sequential(
             nn.Dropout(dropout),
             nn.Linear(n_groups * group_dim, out_dim, bias=False),
-            nn.Mish(),
+            Mish(),
             nn.Linear(out_dim, out_dim, bias=False),
         )
         self._eval_tables: WeightCache[_EvalTables] = WeightCache()

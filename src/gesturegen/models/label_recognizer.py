@@ -26,6 +26,7 @@ from einops import rearrange
 from torch import nn
 
 from gesturegen.config import RecognizerConfig
+from gesturegen.modules.activations import Mish
 from gesturegen.modules.conv import ResStack1d
 from gesturegen.modules.kinematics import hand_frame_keypoints
 from gesturegen.skeleton import UPPER_BODY, Skeleton, hand_length
@@ -238,7 +239,7 @@ class LabelRecognizer(nn.Module):
             dilation_growth=2,
             dropout=cfg.dropout,
         )
-        self.out_norm = nn.Sequential(nn.LayerNorm(c), nn.Mish(), nn.Dropout(cfg.dropout))
+        self.out_norm = nn.Sequential(nn.LayerNorm(c), Mish(), nn.Dropout(cfg.dropout))
         self.heads = nn.ModuleList(nn.Linear(c, n) for n in self.class_counts)
 
     def forward(self, motion: torch.Tensor) -> list[torch.Tensor]:

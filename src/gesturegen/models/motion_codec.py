@@ -28,6 +28,7 @@ from torch import nn
 
 from gesturegen.config import CodecConfig
 from gesturegen.models.outputs import CodecOutput
+from gesturegen.modules.activations import Mish
 from gesturegen.modules.conv import ResStack1d
 from gesturegen.modules.quantizer import VectorQuantizer
 
@@ -62,12 +63,12 @@ class MotionCodec(nn.Module):
         feat, c, r, w, d = n_joints * 3, cfg.channels, cfg.res_channels, cfg.window, cfg.code_dim
 
         self.frame_encoder = nn.Sequential(
-            nn.Conv1d(feat, c, 3, padding=1), ResStack1d(c, r, cfg.n_res_blocks), nn.Mish()
+            nn.Conv1d(feat, c, 3, padding=1), ResStack1d(c, r, cfg.n_res_blocks), Mish()
         )
         self.top_encoder = nn.Sequential(
             nn.Flatten(1),
             nn.Linear(c * w, c),
-            nn.Mish(),
+            Mish(),
             nn.Linear(c, cfg.top_tokens * d),
         )
         self.top_expander = nn.Sequential(
@@ -79,7 +80,7 @@ class MotionCodec(nn.Module):
         self.bottom_encoder = nn.Conv1d(2 * c, self._per_frame * d, 1)
         self.bottom_in = nn.Conv1d(self._per_frame * d, c, 1)
         self.decoder = nn.Sequential(
-            ResStack1d(c, r, cfg.n_res_blocks), nn.Mish(), nn.Conv1d(c, feat, 3, padding=1)
+            ResStack1d(c, r, cfg.n_res_blocks), Mish(), nn.Conv1d(c, feat, 3, padding=1)
         )
         q = dict(decay=cfg.ema_decay, dead_threshold=cfg.dead_code_threshold)
         self.top_quantizer = VectorQuantizer(cfg.codebook_size, d, **q)

@@ -24,6 +24,7 @@ from einops import rearrange
 from torch import nn
 
 from gesturegen.config import EmbedderConfig
+from gesturegen.modules.activations import Mish
 from gesturegen.modules.gaussian import reparameterise
 
 _LOGVAR_CLAMP = 10.0  # |logvar| bound used when sampling (keeps exp() finite)
@@ -83,7 +84,7 @@ class MotionEmbedder(nn.Module):
             layers += [
                 nn.Conv1d(c_in, c_out, k, stride=stride, padding=pad),
                 nn.GroupNorm(cfg.norm_groups, c_out),
-                nn.Mish(),
+                Mish(),
             ]
             length, c_in = _conv_length(length, k, stride, pad), c_out
         if length < 1:
@@ -92,7 +93,7 @@ class MotionEmbedder(nn.Module):
         self.encoder_fc = nn.Sequential(
             nn.Linear(c_in * length, cfg.fc_hidden),
             nn.LayerNorm(cfg.fc_hidden),
-            nn.Mish(),
+            Mish(),
         )
         self.to_mu = nn.Linear(cfg.fc_hidden, cfg.latent)
         self.to_logvar = nn.Linear(cfg.fc_hidden, cfg.latent)
@@ -101,7 +102,7 @@ class MotionEmbedder(nn.Module):
         self.latent_proj = nn.Linear(cfg.latent, h)
         self.seed_proj = nn.Linear(pose_dim + 1, h)  # + 1: "this frame is a seed frame" flag
         self.frame_embed = nn.Embedding(self.window_frames, h)
-        self.decoder_in = nn.Sequential(nn.LayerNorm(h), nn.Mish(), nn.Dropout(cfg.dropout))
+        self.decoder_in = nn.Sequential(nn.LayerNorm(h), Mish(), nn.Dropout(cfg.dropout))
         self.decoder_gru = nn.GRU(
             h,
             h,

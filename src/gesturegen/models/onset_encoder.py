@@ -15,6 +15,8 @@ from dataclasses import dataclass
 from einops import rearrange
 from torch import Tensor, nn
 
+from gesturegen.modules.activations import Mish
+
 
 def fold_audio_features(features: Tensor, audio_frames_per_frame: int) -> Tensor:
     """Stack the audio frames of every motion frame into one row per motion frame.
@@ -79,15 +81,15 @@ class OnsetEncoder(nn.Module):
         self.audio_conv = nn.Sequential(
             nn.Dropout(dropout),
             nn.Conv1d(feature_dim, channels, kernel, padding=kernel // 2),
-            nn.Mish(),
+            Mish(),
         )
         self.frame_conv = nn.Sequential(
             nn.Dropout(dropout),
             nn.Conv1d(channels * audio_frames_per_frame, out_dim, 3, padding=1),
-            nn.Mish(),
+            Mish(),
             nn.Dropout(dropout),
             nn.Conv1d(out_dim, out_dim, 3, padding=1),
-            nn.Mish(),
+            Mish(),
         )
         self.norm = nn.LayerNorm(out_dim)
         self.onset_head = nn.Linear(out_dim, audio_frames_per_frame)

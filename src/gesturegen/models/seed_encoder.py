@@ -5,6 +5,8 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
+from gesturegen.modules.activations import Mish
+
 
 class SeedPoseEncoder(nn.Module):
     """Seed frames ``(B, M, J, 3)`` -> ``(B, T, D)``: seed + constraint bit in rows ``< M``.
@@ -23,10 +25,10 @@ class SeedPoseEncoder(nn.Module):
         self.net = nn.Sequential(
             nn.Dropout(dropout),
             nn.Linear(n_joints * 3 + 1, hidden),
-            nn.Mish(),
+            Mish(),
             nn.Dropout(dropout),
             nn.Linear(hidden, out_dim),
-            nn.Mish(),
+            Mish(),
         )
 
     def forward(self, seed: Tensor, n_frames: int) -> Tensor:

@@ -17,6 +17,7 @@ import torch
 from einops import rearrange
 from torch import Tensor, nn
 
+from gesturegen.modules.activations import Mish
 from gesturegen.modules.gaussian import gaussian_kl, reparameterise
 
 
@@ -54,7 +55,7 @@ class SpeakerEncoder(nn.Module):
         self.out_dim = dim
         self.embedding = nn.Embedding(n_speakers, dim)
         self.mlp = nn.Sequential(
-            nn.Linear(dim, dim), nn.Mish(), nn.Dropout(dropout), nn.Linear(dim, dim)
+            nn.Linear(dim, dim), Mish(), nn.Dropout(dropout), nn.Linear(dim, dim)
         )
         self.mu = nn.Linear(dim, dim)
         self.logvar = nn.Linear(dim, dim)
@@ -112,15 +113,15 @@ class SpeakerDecision(nn.Module):
         self.conv = nn.Sequential(
             nn.Dropout(dropout),
             nn.Conv1d(n_joints * 3, channels, 3, padding=1),
-            nn.Mish(),
+            Mish(),
             nn.Dropout(dropout),
             nn.Conv1d(channels, channels, 3, padding=2, dilation=2),
-            nn.Mish(),
+            Mish(),
         )
         self.head = nn.Sequential(
             nn.LayerNorm(2 * channels),
             nn.Linear(2 * channels, out_dim),
-            nn.Mish(),
+            Mish(),
             nn.Linear(out_dim, out_dim),
         )
 

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from torch import Tensor, nn
 
+from gesturegen.modules.activations import Mish
+
 
 class FrameProjection(nn.Module):
     """Per-frame features ``(B, T, Ds)`` -> ``(B, T, D)``: Dropout, Linear, Mish, LayerNorm.
@@ -27,7 +29,7 @@ class FrameProjection(nn.Module):
         self.net = nn.Sequential(
             nn.Dropout(dropout),
             nn.Linear(feature_dim, out_dim),
-            nn.Mish(),
+            Mish(),
             nn.LayerNorm(out_dim),
         )
 

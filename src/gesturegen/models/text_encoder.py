@@ -11,6 +11,8 @@ from __future__ import annotations
 from einops import rearrange
 from torch import Tensor, nn
 
+from gesturegen.modules.activations import Mish
+
 
 class TextEncoder(nn.Module):
     """Word ids ``(B, T)`` [+ features ``(B, T, Dt)``] -> ``(B, T, D)``.
@@ -29,14 +31,14 @@ class TextEncoder(nn.Module):
         self.feature_dim = feature_dim
         self.embedding = nn.Embedding(vocab_size, out_dim, padding_idx=0)
         self.feature_proj = (
-            nn.Sequential(nn.Dropout(dropout), nn.Linear(feature_dim, out_dim), nn.Mish())
+            nn.Sequential(nn.Dropout(dropout), nn.Linear(feature_dim, out_dim), Mish())
             if feature_dim > 0
             else None
         )
         self.context = nn.Sequential(
             nn.Dropout(dropout),
             nn.Conv1d(out_dim, out_dim, 3, padding=1),
-            nn.Mish(),
+            Mish(),
         )
         self.norm = nn.LayerNorm(out_dim)
 

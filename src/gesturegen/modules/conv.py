@@ -9,7 +9,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from gesturegen.modules.activations import ActivationFactory
+from gesturegen.modules.activations import ActivationFactory, Mish
 
 
 class ResBlock1d(nn.Module):
@@ -24,7 +24,7 @@ class ResBlock1d(nn.Module):
         kernel_size: odd kernel of the inner convolution.
         dilation: dilation of the inner convolution.
         dropout: dropout applied to the inner activation.
-        activation: factory of the two activations (``nn.Mish``; the critic passes
+        activation: factory of the two activations (:class:`~gesturegen.modules.activations.Mish`; the critic passes
             :class:`~gesturegen.modules.activations.StableMish`).
     """
 
@@ -35,7 +35,7 @@ class ResBlock1d(nn.Module):
         kernel_size: int = 3,
         dilation: int = 1,
         dropout: float = 0.0,
-        activation: ActivationFactory = nn.Mish,
+        activation: ActivationFactory = Mish,
     ) -> None:
         super().__init__()
         if kernel_size % 2 != 1:
@@ -64,7 +64,7 @@ class ResStack1d(nn.Sequential):
         kernel_size: odd kernel size.
         dilation_growth: 1 for plain blocks, 2 for a doubling receptive field.
         dropout: inner dropout of every block.
-        activation: factory of every block's activations (default ``nn.Mish``).
+        activation: factory of every block's activations (default :class:`~gesturegen.modules.activations.Mish`).
     """
 
     def __init__(
@@ -75,7 +75,7 @@ class ResStack1d(nn.Sequential):
         kernel_size: int = 3,
         dilation_growth: int = 1,
         dropout: float = 0.0,
-        activation: ActivationFactory = nn.Mish,
+        activation: ActivationFactory = Mish,
     ) -> None:
         super().__init__(
             *[

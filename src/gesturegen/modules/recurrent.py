@@ -11,6 +11,12 @@ projection runs through :mod:`~gesturegen.modules.packed_linear` (oneDNN, weight
 once). At batch 1 this measured faster than ``nn.GRU``; at batch 8 the batched step was
 slower (``docs/performance.md``), so a batch of more than one sequence runs ``nn.GRU`` itself.
 
+**Two lanes.** When :func:`gesturegen.modules.lanes.active` (one intra-op thread, two CPUs),
+the two directions of a bidirectional layer run at once instead, each on its own lane with its
+own input projection and ``(1, H) x (H, 3H)`` steps: measured on the paper-size backbone
+(34 steps, H 500), a layer's 34 steps took 1.30 ms on two lanes against 2.12 ms batched on one
+thread, and the input projection halves per lane. The lanes meet once per layer.
+
 The gate equations are PyTorch's (``r``, ``z``, ``n`` order; ``n = tanh(W_in x + b_in + r *
 (W_hn h + b_hn))``; ``h' = n + z * (h - n)``), so the result equals ``nn.GRU`` up to float
 rounding. The rearranged weights are cached per set of weights (:class:`WeightCache`).
@@ -21,10 +27,12 @@ Shapes: B batch, T steps, I input width, H hidden width, D directions (1 or 2).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 
 import torch
 from torch import Tensor, nn
 
+from gesturegen.modules import lanes
 from gesturegen.modules.packed_linear import PackedLinear, pack_weight
 from gesturegen.modules.weight_cache import WeightCache
 
@@ -44,9 +52,15 @@ class _LayerWeights:
     b_hh: Tensor
 
 
-def _layer_weights(gru: nn.GRU) -> list[_LayerWeights]:
-    """The rearranged weights of every layer of ``gru`` (biases zero when it has none)."""
-    suffixes = ("", "_reverse") if gru.bidirectional else ("",)
+def _layer_weights(gru: nn.GRU, suffixes: tuple[str, ...] | None = None) -> list[_LayerWeights]:
+    """The rearranged weights of every layer of ``gru`` (biases zero when it has none).
+
+    Args:
+        gru: the module.
+        suffixes: the directions stacked (``""`` forward, ``"_reverse"``); default: all.
+    """
+    if suffixes is None:
+        suffixes = ("", "_reverse") if gru.bidirectional else ("",)
     h3 = 3 * gru.hidden_size
     layers = []
     for layer in range(gru.num_layers):
@@ -84,6 +98,9 @@ class FastGRU:
             raise ValueError("FastGRU does not run GRUs with a projection")
         self.gru = gru
         self._weights: WeightCache[list[_LayerWeights]] = WeightCache()
+        # the two lanes' weights: per direction, built on first use of two lanes
+        self._forward: WeightCache[list[_LayerWeights]] = WeightCache()
+        self._reverse: WeightCache[list[_LayerWeights]] = WeightCache()
 
     def __call__(self, x: Tensor) -> tuple[Tensor, Tensor]:
         """Run the GRU from a zero state (no autograd; call it in eval mode).
@@ -100,11 +117,29 @@ class FastGRU:
             raise ValueError(f"expected (B, T, {gru.input_size}), got {tuple(x.shape)}")
         if x.shape[0] > 1:  # measured: batched steps beat nn.GRU at batch 1 only
             return gru(x)
+        if gru.bidirectional and lanes.active():
+            return self._two_lanes(x)
         layers = self._weights.get(gru, lambda: _layer_weights(gru))
         finals = []
         for weights in layers:
             x, h_n = _run_layer(x, weights, gru.hidden_size)
             finals.append(h_n)
+        return x, torch.cat(finals)
+
+    def _two_lanes(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        """:meth:`__call__` of a bidirectional GRU, each direction of a layer on its own lane
+        (``x`` ``(1, T, I)``)."""
+        gru = self.gru
+        fwd = self._forward.get(gru, lambda: _layer_weights(gru, ("",)))
+        rev = self._reverse.get(gru, lambda: _layer_weights(gru, ("_reverse",)))
+        finals = []
+        for wf, wr in zip(fwd, rev):
+            (yf, hf), (yr, hr) = lanes.run_pair(
+                partial(_run_layer, x, wf, gru.hidden_size),
+                partial(_run_layer, x.flip(1), wr, gru.hidden_size),
+            )
+            x = torch.cat([yf, yr.flip(1)], dim=-1)
+            finals += [hf, hr]
         return x, torch.cat(finals)
 
 

@@ -1,0 +1,119 @@
+"""Two lanes for independent pieces of the generator's eval-mode work (CPU, batch 1).
+
+At batch 1 the generator's operators are too small for torch's intra-op threads: on two cores
+a chunk of the paper-size generator took 70 ms with two OpenMP threads against 48 ms with one
+(``docs/performance.md``), because the threads meet at every operator. Its graph, however,
+has independent branches: the audio codec beside the other conditions, the transformer stacks
+beside the first GRU. :func:`run_pair` runs two such branches at once, the second on a worker
+thread, each with the caller's single intra-op thread; PyTorch releases the GIL inside its
+operators, so the two lanes compute on two cores and meet once per branch, not per operator.
+
+Lanes are used only where they cannot change a result: each branch runs exactly the operators
+it runs alone, in the same order, so the output is bitwise the same with one lane or two
+(``tests/test_lanes.py``). The worker enters the caller's ``inference_mode`` / grad mode, which
+are thread-local in PyTorch.
+
+When: :func:`active` is true when the calling thread has one torch intra-op thread (the rule of
+:func:`gesturegen.runtime.cpu_threads` on machines with 2 or fewer cores), this process may
+use at least two CPUs, and ``GESTUREGEN_LANES`` is not ``1``. With more intra-op threads the
+operators themselves are parallel and a second lane would only compete with them.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from typing import TypeVar
+
+import torch
+
+LANES_ENV = "GESTUREGEN_LANES"  # "1": never a second lane; "2": the default rule
+
+A = TypeVar("A")
+B = TypeVar("B")
+
+_pool: ThreadPoolExecutor | None = None
+_pool_lock = threading.Lock()
+_local = threading.local()  # .inside: the thread is already running a lane's branch
+
+
+def available_cpus() -> int:
+    """CPUs this process may run on (its affinity mask where the OS has one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def active() -> bool:
+    """Whether :func:`run_pair` runs its two branches at once in the calling thread."""
+    if os.environ.get(LANES_ENV, "").strip() == "1":
+        return False
+    if getattr(_local, "inside", False):  # a branch does not split again
+        return False
+    return torch.get_num_threads() == 1 and available_cpus() >= 2
+
+
+def _worker() -> ThreadPoolExecutor:
+    global _pool
+    with _pool_lock:
+        if _pool is None:
+            _pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="gesturegen-lane")
+        return _pool
+
+
+def _forget_worker() -> None:
+    """In a forked child: the parent's worker thread does not exist there; start anew."""
+    global _pool, _pool_lock
+    _pool, _pool_lock = None, threading.Lock()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_worker)
+
+
+def _in_modes(fn: Callable[[], B], inference: bool, grad: bool, threads: int) -> B:
+    """Run ``fn`` on the worker in the caller's autograd modes and intra-op thread count."""
+    _local.inside = True
+    torch.set_num_threads(threads)  # also MKL's count, which another thread may have changed
+    try:
+        if inference:
+            with torch.inference_mode():
+                return fn()
+        with torch.set_grad_enabled(grad):
+            return fn()
+    finally:
+        _local.inside = False
+
+
+def run_pair(first: Callable[[], A], second: Callable[[], B]) -> tuple[A, B]:
+    """``(first(), second())``: at once on two lanes when :func:`active`, else in turn.
+
+    Args:
+        first: runs on the calling thread.
+        second: runs on the lane worker (in the caller's inference/grad mode); it must not
+            depend on ``first``'s effects.
+
+    Returns:
+        Both results. An exception of either branch is raised after both have ended.
+    """
+    if not active():
+        return first(), second()
+    future = _worker().submit(
+        _in_modes,
+        second,
+        torch.is_inference_mode_enabled(),
+        torch.is_grad_enabled(),
+        torch.get_num_threads(),
+    )
+    _local.inside = True
+    try:
+        a = first()
+    except BaseException:
+        future.exception()  # wait: the worker must not outlive the caller's tensors
+        raise
+    finally:
+        _local.inside = False
+    return a, future.result()
