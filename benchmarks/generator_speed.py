@@ -17,6 +17,9 @@ its pretrained speech/text encoders are installed) it builds the generator with 
   advances ``N`` frames, i.e. ``N / fps`` s, per stream; at batch 8 the figure counts all 8);
 * ``max|diff|``: the largest absolute difference between the two paths' motion on the same
   inputs (labels, words and pretrained features set);
+* with one torch thread on a machine of two or more CPUs the fast path runs on two lanes
+  (:mod:`gesturegen.modules.lanes`); a third row, ``1 lane``, times it with the second lane
+  switched off;
 * the GFLOP/s of a 2048^3 fp32 matmul measured in the same run (the machine's reference).
 
 Timings on a shared machine vary from run to run: compare the ratios of one run.
@@ -48,6 +51,7 @@ from gesturegen.data.windows import WindowLayout  # noqa: E402
 from gesturegen.dims import ModelDims  # noqa: E402
 from gesturegen.models import builders  # noqa: E402
 from gesturegen.models.generator import GeneratorInputs, GestureGenerator  # noqa: E402
+from gesturegen.modules import lanes  # noqa: E402
 
 N_SPEAKERS = 4
 ROUNDS = 3  # timing rounds, alternating the two paths
@@ -128,8 +132,21 @@ def plain(gen: GestureGenerator, inputs: GeneratorInputs) -> torch.Tensor:
 
 
 def fast(gen: GestureGenerator, inputs: GeneratorInputs) -> torch.Tensor:
-    """The fast inference path."""
+    """The fast inference path (two lanes where :func:`lanes.active`)."""
     return gen.infer(inputs)
+
+
+def fast_one_lane(gen: GestureGenerator, inputs: GeneratorInputs) -> torch.Tensor:
+    """The fast inference path with the second lane switched off (``GESTUREGEN_LANES=1``)."""
+    before = os.environ.get(lanes.LANES_ENV)
+    os.environ[lanes.LANES_ENV] = "1"
+    try:
+        return gen.infer(inputs)
+    finally:
+        if before is None:
+            del os.environ[lanes.LANES_ENV]
+        else:
+            os.environ[lanes.LANES_ENV] = before
 
 
 def best_ms(fn, repeats: int, warmup: int = 2) -> float:
@@ -178,6 +195,8 @@ def bench(name: str, batches: list[int], repeats: int) -> None:
         diff = (plain(gen, inputs) - fast(gen, inputs)).abs().max().item()
         ref = matmul_gflops()
         paths = {"before": partial(plain, gen, inputs), "after": partial(fast, gen, inputs)}
+        if lanes.active():  # the same fast path on one lane, for the lanes' share
+            paths["1 lane"] = partial(fast_one_lane, gen, inputs)
         # the work of a chunk: the plain path's count (FlopCounterMode does not see the fast
         # path's oneDNN linears, so its own count is lower than the work it does)
         work = count_flops(paths["before"])
@@ -227,7 +246,10 @@ def main() -> None:
     args = parser.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
     torch.set_num_threads(args.threads)
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads (machine shared)")
+    print(
+        f"torch {torch.__version__}, {torch.get_num_threads()} threads, "
+        f"{2 if lanes.active() else 1} lane(s) (gesturegen.modules.lanes; machine shared)"
+    )
     for name in args.configs:
         bench(name, args.batches, args.repeats)
     if args.profile:

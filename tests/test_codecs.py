@@ -239,3 +239,41 @@ def test_audio_codec_trains_and_freezes():
     y.backward()
     for k, v in codec.state_dict().items():
         assert torch.equal(v, before[k]), k
+
+
+# --------------------------------------------------------------------------- near ties
+def test_margin_is_the_relative_gap_to_the_second_code():
+    from gesturegen.modules.quantizer import VectorQuantizer
+
+    vq = VectorQuantizer(3, 2).eval()
+    with torch.no_grad():
+        vq.codebook.copy_(torch.tensor([[0.0, 0.0], [2.0, 0.0], [0.0, 3.0]]))
+    ids, margin = vq.encode_with_margin(torch.tensor([[0.9, 0.0], [1.0, 0.0]]))
+    # distances 0.81 / 1.21 / 9.81 -> code 0, gap 0.40 over |x|^2 + |c_0|^2 = 0.81
+    assert ids.tolist() == [0, 0] and torch.equal(ids, vq.encode(torch.tensor([[0.9, 0], [1, 0]])))
+    assert margin[0].item() == pytest.approx(0.40 / 0.81, rel=1e-5)
+    assert abs(margin[1].item()) < 1e-6  # equidistant from codes 0 and 1
+
+
+def test_audio_codec_fast_latents_match_training_and_ties_run_exact(monkeypatch):
+    """Under inference mode the encoder runs the closed-form Mish; a near tie (here: every
+    choice, by a margin threshold of inf) makes it encode again as training does."""
+    import gesturegen.models.audio_codec as audio_codec_module
+
+    torch.manual_seed(3)
+    codec = AudioCodec(TINY_AUDIO, 16000, 15).freeze()
+    audio = 0.3 * torch.randn(2, 16000)
+    with torch.no_grad():
+        trained = codec.frame_latents(audio, 15)
+    calls = []
+    encode = codec._encode
+    monkeypatch.setattr(
+        codec, "_encode", lambda c, exact=True: calls.append(exact) or encode(c, exact)
+    )
+    with torch.inference_mode():
+        fast = codec.frame_latents(audio, 15)
+    assert calls == [False] and (fast - trained).abs().max() <= 1e-5
+    monkeypatch.setattr(audio_codec_module, "TIE_MARGIN", float("inf"))
+    with torch.inference_mode():
+        checked = codec.frame_latents(audio, 15)
+    assert calls == [False, False, True] and torch.equal(checked, trained)

@@ -18,6 +18,7 @@ linearly interpolated from chunk centres to the motion frame times ``k / fps``.
 from __future__ import annotations
 
 import math
+from contextlib import nullcontext
 
 import torch
 from einops import rearrange
@@ -25,9 +26,16 @@ from torch import nn
 
 from gesturegen.config import AudioCodecConfig
 from gesturegen.models.outputs import AudioCodecOutput
-from gesturegen.modules.activations import Mish
+from gesturegen.modules.activations import Mish, exact_mish
 from gesturegen.modules.conv import ResStack1d
 from gesturegen.modules.quantizer import VectorQuantizer
+
+# Relative distance margin (VectorQuantizer.encode_with_margin) below which the fast encoder's
+# nearest code is not trusted. On 60 s of the real-speech fixture through the demo's codec
+# (benchmarks/codec_ties.py: 1920 choices, none flipped) the closed-form Mish moved the latents
+# by up to 3.6e-7 (2.4e-7 of the largest) and a margin by up to 1.5e-6: 1e-4 leaves 67x room.
+# 0.16% of the choices fall below it, so 13% of generator windows encode again exactly.
+TIE_MARGIN = 1e-4
 
 
 class AudioCodec(nn.Module):
@@ -103,12 +111,17 @@ class AudioCodec(nn.Module):
         scale = chunks.abs().amax(dim=-1).clamp_min(self.norm_floor)
         return chunks / scale.unsqueeze(-1), scale
 
-    def _encode(self, chunks: torch.Tensor) -> torch.Tensor:
-        """Normalised chunks ``(B, n, chunk)`` -> latents ``(B, n, tokens, D)``."""
+    def _encode(self, chunks: torch.Tensor, exact: bool = True) -> torch.Tensor:
+        """Normalised chunks ``(B, n, chunk)`` -> latents ``(B, n, tokens, D)``.
+
+        ``exact``: Mish as in training (:func:`~gesturegen.modules.activations.exact_mish`);
+        False lets inference mode use the closed form (see :meth:`frame_latents`).
+        """
         b = chunks.shape[0]
         x = rearrange(chunks, "b n s -> (b n) 1 s")
         x = nn.functional.pad(x, (0, self._padded_chunk - self.chunk))
-        z = self.encoder(x)  # (B * n, D, tokens)
+        with exact_mish() if exact else nullcontext():
+            z = self.encoder(x)  # (B * n, D, tokens)
         return rearrange(z, "(b n) d k -> b n k d", b=b)
 
     def _loudness(self, scale: torch.Tensor) -> torch.Tensor:
@@ -176,7 +189,15 @@ class AudioCodec(nn.Module):
             ``(B, n_frames, out_dim)``.
         """
         chunks, scale = self._chunks(audio)
-        z = self._encode(chunks)
-        q = self.quantizer.lookup(self.quantizer.encode(z))
+        if torch.is_inference_mode_enabled():  # the fast encoder, checked for near ties
+            z = self._encode(chunks, exact=False)
+            ids, margin = self.quantizer.encode_with_margin(z)
+            if bool((margin < TIE_MARGIN).any()):  # a choice rounding could flip: as trained
+                z = self._encode(chunks)
+                ids = self.quantizer.encode(z)
+        else:
+            z = self._encode(chunks)
+            ids = self.quantizer.encode(z)
+        q = self.quantizer.lookup(ids)
         q = z + (q - z).detach()  # straight-through, so an unfrozen codec still gets gradients
         return self._to_frames(self._chunk_features(q, scale), n_frames)

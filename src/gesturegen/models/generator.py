@@ -46,6 +46,7 @@ from gesturegen.models.finger_head import FingerHead
 from gesturegen.models.motion_codec import MotionCodec
 from gesturegen.models.onset_encoder import fold_audio_features
 from gesturegen.models.speaker import SpeakerDecision
+from gesturegen.modules import lanes
 
 __all__ = ["CriticConditions", "GeneratorInputs", "GeneratorOutput", "GestureGenerator"]
 
@@ -209,7 +210,7 @@ class GestureGenerator(nn.Module):
         """
         if self.training:
             raise RuntimeError("GestureGenerator.infer is the eval-mode path; call .eval()")
-        with torch.inference_mode():
+        with torch.inference_mode(), lanes.allowed(self.backbone.out_dim >= lanes.MIN_WIDTH):
             self._check(inputs)
             c = self.conditions.infer(inputs)
             features = self.backbone.infer(self.fusion_norm(c.fused), c.skip)

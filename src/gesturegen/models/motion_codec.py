@@ -28,7 +28,7 @@ from torch import nn
 
 from gesturegen.config import CodecConfig
 from gesturegen.models.outputs import CodecOutput
-from gesturegen.modules.activations import Mish
+from gesturegen.modules.activations import Mish, exact_mish
 from gesturegen.modules.conv import ResStack1d
 from gesturegen.modules.quantizer import VectorQuantizer
 
@@ -186,10 +186,11 @@ class MotionCodec(nn.Module):
         """
         batch = motion.shape[0]
         x = self._windows(motion)
-        h, top = self._encode_frames(x)
-        top_ids = self.top_quantizer.encode(top)
-        t = self.top_expander(self.top_quantizer.lookup(top_ids))
-        bottom_ids = self.bottom_quantizer.encode(self._bottom(h, t))
+        with exact_mish():  # the latents meet an argmin: computed as in training
+            h, top = self._encode_frames(x)
+            top_ids = self.top_quantizer.encode(top)
+            t = self.top_expander(self.top_quantizer.lookup(top_ids))
+            bottom_ids = self.bottom_quantizer.encode(self._bottom(h, t))
         n = x.shape[0] // batch
         return (
             top_ids.reshape(batch, n, self.top_tokens),

@@ -15,21 +15,28 @@ are thread-local in PyTorch.
 
 When: :func:`active` is true when the calling thread has one torch intra-op thread (the rule of
 :func:`gesturegen.runtime.cpu_threads` on machines with 2 or fewer cores), this process may
-use at least two CPUs, and ``GESTUREGEN_LANES`` is not ``1``. With more intra-op threads the
-operators themselves are parallel and a second lane would only compete with them.
+use at least two CPUs, ``GESTUREGEN_LANES`` is not ``1``, and the caller has not switched lanes
+off with :func:`allowed`. With more intra-op threads the operators themselves are parallel and
+a second lane would only compete with them. A handoff costs about as much as a small branch
+computes: the generator uses lanes from a width of :data:`MIN_WIDTH` only.
 """
 
 from __future__ import annotations
 
 import os
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from typing import TypeVar
 
 import torch
 
 LANES_ENV = "GESTUREGEN_LANES"  # "1": never a second lane; "2": the default rule
+# Width (backbone hidden, GRU hidden) from which two lanes pay: tiny-config generators with
+# hidden 64 / 128 / 256 / 384 took 6.4 / 8.0 / 8.2 / 9.7 ms per chunk on two lanes against
+# 5.3 / 6.6 / 8.0 / 10.9 on one (2-core development machine, batch 1).
+MIN_WIDTH = 320
 
 A = TypeVar("A")
 B = TypeVar("B")
@@ -53,7 +60,20 @@ def active() -> bool:
         return False
     if getattr(_local, "inside", False):  # a branch does not split again
         return False
+    if not getattr(_local, "allowed", True):
+        return False
     return torch.get_num_threads() == 1 and available_cpus() >= 2
+
+
+@contextmanager
+def allowed(flag: bool) -> Iterator[None]:
+    """Within the block, lanes are used on this thread only if ``flag`` (and :func:`active`)."""
+    before = getattr(_local, "allowed", True)
+    _local.allowed = bool(flag) and before
+    try:
+        yield
+    finally:
+        _local.allowed = before
 
 
 def _worker() -> ThreadPoolExecutor:

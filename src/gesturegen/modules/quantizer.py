@@ -89,6 +89,29 @@ class VectorQuantizer(nn.Module):
         flat = x.detach().reshape(-1, self.dim).float()
         return self._nearest(flat).reshape(x.shape[:-1])
 
+    def encode_with_margin(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`encode` and how far each choice is from a tie.
+
+        Returns:
+            ``ids (...)`` as :meth:`encode` gives them, and ``margin (...)``: the second-nearest
+            code's squared distance minus the nearest's, over ``|x|^2 + |c_id|^2`` (0 at a
+            tie; a relative figure, so it does not depend on the latents' scale).
+        """
+        self._check(x)
+        flat = x.detach().reshape(-1, self.dim).float()
+        cb = self.codebook
+        dist = (
+            flat.pow(2).sum(1, keepdim=True) - 2.0 * flat @ cb.t() + cb.pow(2).sum(1).unsqueeze(0)
+        )
+        ids = dist.argmin(dim=1)
+        if dist.shape[1] < 2:
+            margin = torch.full_like(ids, float("inf"), dtype=flat.dtype)
+        else:
+            two = dist.topk(2, dim=1, largest=False).values
+            scale = flat.pow(2).sum(1) + cb[ids].pow(2).sum(1) + 1e-12
+            margin = (two[:, 1] - two[:, 0]) / scale
+        return ids.reshape(x.shape[:-1]), margin.reshape(x.shape[:-1])
+
     def lookup(self, ids: torch.Tensor) -> torch.Tensor:
         """Code vectors ``(..., D)`` for integer ids ``(...)``."""
         return F.embedding(ids, self.codebook)

@@ -11,8 +11,8 @@ projection runs through :mod:`~gesturegen.modules.packed_linear` (oneDNN, weight
 once). At batch 1 this measured faster than ``nn.GRU``; at batch 8 the batched step was
 slower (``docs/performance.md``), so a batch of more than one sequence runs ``nn.GRU`` itself.
 
-**Two lanes.** When :func:`gesturegen.modules.lanes.active` (one intra-op thread, two CPUs),
-the two directions of a bidirectional layer run at once instead, each on its own lane with its
+**Two lanes.** When :func:`gesturegen.modules.lanes.active` (one intra-op thread, two CPUs)
+and the hidden width is at least :data:`~gesturegen.modules.lanes.MIN_WIDTH`, the two directions of a bidirectional layer run at once instead, each on its own lane with its
 own input projection and ``(1, H) x (H, 3H)`` steps: measured on the paper-size backbone
 (34 steps, H 500), a layer's 34 steps took 1.30 ms on two lanes against 2.12 ms batched on one
 thread, and the input projection halves per lane. The lanes meet once per layer.
@@ -117,7 +117,7 @@ class FastGRU:
             raise ValueError(f"expected (B, T, {gru.input_size}), got {tuple(x.shape)}")
         if x.shape[0] > 1:  # measured: batched steps beat nn.GRU at batch 1 only
             return gru(x)
-        if gru.bidirectional and lanes.active():
+        if gru.bidirectional and gru.hidden_size >= lanes.MIN_WIDTH and lanes.active():
             return self._two_lanes(x)
         layers = self._weights.get(gru, lambda: _layer_weights(gru))
         finals = []
@@ -152,15 +152,22 @@ def _run_layer(x: Tensor, w: _LayerWeights, hidden: int) -> tuple[Tensor, Tensor
         gates = torch.stack([gates[:, 0], gates[:, 1].flip(0)], dim=1)
     else:
         gates = gates.contiguous()
-    gates_rz, gates_n = gates[..., : 2 * hidden], gates[..., 2 * hidden :]
-    state = x.new_zeros(d, b, hidden)
+    # Every step writes into buffers whose views are made once: six operator calls per step
+    # (each a release and a retake of the GIL, which the other lane may be waiting for).
+    gates_rz = gates[..., : 2 * hidden].unbind(0)  # T x (D, B, 2H)
+    gates_n = gates[..., 2 * hidden :].unbind(0)  # T x (D, B, H)
+    recurrent = x.new_empty(d, b, h3)
+    rec_rz, rec_n = recurrent[..., : 2 * hidden], recurrent[..., 2 * hidden :]
+    r, z = rec_rz[..., :hidden], rec_rz[..., hidden:]
+    n = x.new_empty(d, b, hidden)
     out = x.new_empty(t, d, b, hidden)
+    states = out.unbind(0)
+    state = x.new_zeros(d, b, hidden)
     for step in range(t):
-        recurrent = torch.baddbmm(w.b_hh, state, w.w_hh)  # (D, B, 3H)
-        rz = recurrent[..., : 2 * hidden].add_(gates_rz[step]).sigmoid_()
-        n = torch.addcmul(gates_n[step], rz[..., :hidden], recurrent[..., 2 * hidden :]).tanh_()
-        state = torch.lerp(n, state, rz[..., hidden:])  # n + z * (h - n)
-        out[step] = state
+        torch.baddbmm(w.b_hh, state, w.w_hh, out=recurrent)  # (D, B, 3H)
+        rec_rz.add_(gates_rz[step]).sigmoid_()  # r, z
+        torch.addcmul(gates_n[step], r, rec_n, out=n).tanh_()
+        state = torch.lerp(n, state, z, out=states[step])  # n + z * (h - n)
     if d == 2:
         y = torch.cat([out[:, 0], out[:, 1].flip(0)], dim=-1)  # (T, B, 2H)
     else:
