@@ -388,10 +388,9 @@ class TrainConfig:
     dropout_step: float = 0.05  # dropout increase every `dropout_every` epochs (paper)
     dropout_every: int = 25
     dropout_max: float = 0.3
-    # generator stage: share of training samples seen as the unknown speaker id 0, half of them
-    # left-right mirrored (labels swapped; a mirror image is not that speaker): named speakers
-    # keep their handedness, the model without a speaker learns both arms alike
-    # (docs/decisions.md, "The unknown speaker's arms")
+    # generator stage: share of training samples seen left-right mirrored (labels swapped), as
+    # the unknown speaker id 0 (a mirror image is not that speaker): named speakers keep their
+    # handedness, the model without a speaker learns both arms alike (docs/decisions.md)
     mirror_prob: float = 0.0
 
     def __post_init__(self) -> None:

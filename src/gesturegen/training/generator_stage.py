@@ -223,30 +223,22 @@ class GeneratorStage(Stage):
         )
 
     def mirrored(self, batch: GestureBatch) -> GestureBatch:
-        """``batch`` with a ``train.mirror_prob`` share of its samples as the unknown speaker,
-        half of those mirrored left-right.
+        """``batch`` with a ``train.mirror_prob`` share of its samples mirrored left-right.
 
-        A sample taken for the unknown speaker id 0 gets that id (a speaker's mirror image is
-        not that speaker); with probability 1/2 it also gets the mirror image of its motion (and
-        so of its seed) and its label rows with left and right exchanged. So the unknown speaker
-        sees every voice with its own handedness and with the mirrored one equally often, and
-        learns both arms alike; named speakers keep their handedness. (Mirroring every sample
-        taken for the unknown speaker, as before, taught it the mirrored handedness of each
-        voice instead: docs/decisions.md, "The unknown speaker's arms".) Audio, words and onsets
-        stay. Validation batches are never mirrored.
+        A mirrored sample gets the mirror image of its motion (and so of its seed), its label
+        rows with left and right exchanged, and the unknown speaker id 0 (a speaker's mirror
+        image is not that speaker), so the unknown speaker learns both handednesses alike.
+        Audio, words and onsets stay. Validation batches are never mirrored.
         """
         if self.mirror_prob <= 0.0:
             return batch
-        dev = batch.motion.device
-        unknown = torch.rand(len(batch), device=dev) < self.mirror_prob  # (B,)
-        if not bool(unknown.any()):
+        pick = torch.rand(len(batch), device=batch.motion.device) < self.mirror_prob  # (B,)
+        if not bool(pick.any()):
             return batch
-        flip = unknown & (torch.rand(len(batch), device=dev) < 0.5)  # (B,)
-        out = {"speaker": torch.where(unknown, torch.zeros_like(batch.speaker), batch.speaker)}
-        if bool(flip.any()):
-            motion, labels = self.mirror(batch.motion[flip], batch.labels[flip])
-            out["motion"], out["labels"] = batch.motion.clone(), batch.labels.clone()
-            out["motion"][flip], out["labels"][flip] = motion, labels
+        motion, labels = self.mirror(batch.motion[pick], batch.labels[pick])
+        out = {"motion": batch.motion.clone(), "labels": batch.labels.clone()}
+        out["motion"][pick], out["labels"][pick] = motion, labels
+        out["speaker"] = torch.where(pick, torch.zeros_like(batch.speaker), batch.speaker)
         return dataclasses.replace(batch, **out)
 
     def train_step(self, batch: GestureBatch, state: LoopState) -> dict[str, float]:
