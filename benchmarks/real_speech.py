@@ -16,7 +16,7 @@ with several sampling seeds at ``--temperature``. Writes ``OUT`` (JSON) when giv
 
 Usage::
 
-    python benchmarks/real_speech.py --run demo_out/run [--words textgrid|asr|none]
+    python benchmarks/real_speech.py --run demo_out/run [--words textgrid|asr|none] [--speaker S]
         [--audio WAV --textgrid TEXTGRID] [--out real_speech.json]
 """
 
@@ -48,6 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--words", choices=("textgrid", "asr", "none"), default="textgrid")
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
     p.add_argument("--temperature", type=float, default=0.0)
+    p.add_argument("--speaker", help="a training speaker of the run (default: the unknown one)")
     p.add_argument("--out", help="write the figures as JSON here")
     args = p.parse_args(argv)
     if not Path(args.audio).is_file():
@@ -69,7 +70,12 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         result = pipe.generate(
             GenerationRequest(
-                audio, pipe.sample_rate, words, seed=seed, temperature=args.temperature
+                audio,
+                pipe.sample_rate,
+                words,
+                speaker=args.speaker,
+                seed=seed,
+                temperature=args.temperature,
             )
         )
         seconds = time.perf_counter() - t0
@@ -82,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     summary = {k: float(np.median([r[k] for r in rows])) for k in keys}
     print(
         f"run {args.run}, words: {args.words}, audio {len(audio) / pipe.sample_rate:.1f} s, "
-        f"seeds {args.seeds}, temperature {args.temperature}"
+        f"seeds {args.seeds}, temperature {args.temperature}, speaker {args.speaker or 'unknown'}"
     )
     print(f"{'figure':<28}{'model':>9}{'real':>8}{'target':>8}  met")
     for k in keys:
