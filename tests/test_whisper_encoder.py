@@ -172,16 +172,19 @@ def test_pipeline_pieces_follow_chunks_and_cores(features):
     assert features.speech_pieces(range(0, 100, 30), 100, FPS) == [(0, 100)]
 
 
-# what the demo config adds beyond its encoders (docs/decisions.md, "Hand shape: a finger head")
+# what the demo config adds beyond its encoders (docs/decisions.md, "Hand shape: a finger head"
+# and "Mirror share at the demo budget")
 DEMO_GENERATOR = {
     ("generator", "finger_head"): True,
     ("generator", "label_few_groups_prob"): 0.5,
     ("loss", "hand_shape"): 20.0,
+    ("train", "mirror_prob"): 0.25,
 }
 
 
 def test_pretrained_configs_differ_from_their_base_only_in_the_encoders():
-    """... and ``tiny_pretrained``, the demo's config, also in its finger-head generator."""
+    """... and ``tiny_pretrained``, the demo's config, also in its finger-head generator and
+    its mirror share."""
     for base in ("tiny", "paper"):
         plain, pre = (config_to_dict(load_config(n)) for n in (base, f"{base}_pretrained"))
         assert plain["data"]["speech_encoder_path"] == plain["data"]["text_encoder_path"] == ""
