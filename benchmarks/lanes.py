@@ -7,9 +7,11 @@ Builds the paper-size generator (random weights, batch 1, one torch thread) and 
   worker) and the pair's wall time, so the imbalance and the waiting show;
 * the conditions' first lane (every condition but the audio codec) alone, beside the audio
   codec on the worker (the lanes as they run), and beside a GIL-free 1024^2 matrix product on
-  the worker (the same work without Python between operators): the share the GIL takes.
+  the worker (the same work without Python between operators): the share the GIL takes;
+* with ``--widths``, tiny-config generators at those backbone widths on one lane and on two
+  (``lanes.MIN_WIDTH`` lifted for the measurement): where two lanes start to pay.
 
-    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/lanes.py [--repeats 20]
+    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/lanes.py [--repeats 20] [--widths 64 128 256 384]
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import argparse
 import sys
 import threading
 import time
+from functools import partial
 from pathlib import Path
 
 import torch
@@ -116,9 +119,42 @@ def contention(gen, inputs, repeats: int) -> None:
         print(f"conditions' first lane {label}: {ms:.2f} ms")
 
 
+def widths(values: list[int], repeats: int) -> None:
+    """Tiny-config generators of backbone width ``values`` on one lane and on two."""
+    import os
+
+    from generator_speed import fast, fast_one_lane
+
+    from gesturegen.config import load_config
+    from gesturegen.data.features.audio import feature_dim
+    from gesturegen.dims import ModelDims
+    from gesturegen.models import builders
+
+    before, lanes.MIN_WIDTH = lanes.MIN_WIDTH, 0
+    try:
+        for width in values:
+            cfg = load_config("tiny", [f"generator.hidden={width}", "generator.heads=4"])
+            dims = ModelDims.from_config(
+                cfg,
+                audio_feature_dim=feature_dim(cfg.data),
+                vocab_size=cfg.data.max_vocab + 2,
+                n_speakers=4,
+            )
+            torch.manual_seed(0)
+            gen = builders.build_fresh_generator(cfg, dims).eval()
+            inputs = random_inputs(cfg, dims, 1)
+            two = min(best_ms(partial(fast, gen, inputs), repeats) for _ in range(3))
+            one = min(best_ms(partial(fast_one_lane, gen, inputs), repeats) for _ in range(3))
+            print(f"tiny, hidden {width}: two lanes {two:.2f} ms, one lane {one:.2f} ms per chunk")
+    finally:
+        lanes.MIN_WIDTH = before
+        os.environ.pop(lanes.LANES_ENV, None)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=20)
+    parser.add_argument("--widths", type=int, nargs="*", default=[])
     args = parser.parse_args()
     torch.set_num_threads(1)
     gen, cfg, dims = build("paper")
@@ -127,6 +163,8 @@ def main() -> None:
     with torch.inference_mode():
         timeline(gen, inputs, args.repeats)
         contention(gen, inputs, args.repeats)
+    if args.widths:
+        widths(args.widths, args.repeats)
 
 
 if __name__ == "__main__":
