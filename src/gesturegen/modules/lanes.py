@@ -34,8 +34,8 @@ import torch
 
 LANES_ENV = "GESTUREGEN_LANES"  # "1": never a second lane; "2": the default rule
 # Width (backbone hidden, GRU hidden) from which two lanes pay: tiny-config generators with
-# hidden 64 / 128 / 256 / 384 took 6.4 / 8.0 / 8.2 / 9.7 ms per chunk on two lanes against
-# 5.3 / 6.6 / 8.0 / 10.9 on one (2-core development machine, batch 1; benchmarks/lanes.py --widths).
+# hidden 64 / 128 / 256 / 384 took 7.5 / 7.6 / 8.3 / 10.7 ms per chunk on two lanes against
+# 4.9 / 5.3 / 8.3 / 11.9 on one (2-core development machine, batch 1; benchmarks/lanes.py --widths).
 MIN_WIDTH = 320
 
 A = TypeVar("A")
