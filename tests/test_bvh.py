@@ -201,3 +201,35 @@ def test_write_rejects_wrong_shapes(tmp_path):
     with pytest.raises(ValueError, match="positions must be"):
         write_bvh(tmp_path / "x.bvh", np.zeros((4, 10, 3)), FPS)
     assert not (tmp_path / "x.bvh").exists()
+
+
+def test_a_finger_curled_near_a_half_turn_keeps_steady_rotations():
+    """A single-child bone swings from its rest direction as the parent carries it: a finger
+    curled almost a half turn from the rest pose (two joints bent by 89.99 degrees each) gets
+    an unbent distal joint, the same in every frame, however the positions are rounded."""
+    from gesturegen.io.bvh import local_rotations, world_rotations
+    from gesturegen.skeleton import UPPER_BODY, template_pose
+
+    rest = template_pose(UPPER_BODY).astype(np.float64)
+    chain = [UPPER_BODY.names.index(f"right_index_{k}") for k in (1, 2, 3, 4)]
+    bone = rest[chain[1]] - rest[chain[0]]
+    axis = np.cross(bone, [0.0, 0.0, 1.0])
+    axis /= np.linalg.norm(axis)
+    bend = Rotation.from_rotvec(np.deg2rad(89.99) * axis).as_matrix()
+    pose = rest.copy()
+    for joint in chain[:2]:  # bend at index_1 and at index_2: the last bone nearly reversed
+        below = chain[chain.index(joint) + 1 :]
+        pose[below] = (pose[below] - pose[joint]) @ bend.T + pose[joint]
+    last = pose[chain[3]] - pose[chain[2]]
+    rest_last = rest[chain[3]] - rest[chain[2]]
+    cos = last @ rest_last / np.linalg.norm(last) / np.linalg.norm(rest_last)
+    assert cos < -0.999  # the distal bone points back along its rest direction
+    rng = np.random.default_rng(0)
+    frames = pose[None] + 1e-7 * rng.standard_normal((20, *pose.shape))
+    local = local_rotations(world_rotations(frames))
+    angle = np.linalg.norm(Rotation.from_matrix(local[:, chain[2]]).as_rotvec(), axis=-1)
+    assert angle.max() < 1e-3  # index_3 is not bent
+    for joint in chain[:2]:
+        bent = Rotation.from_matrix(local[:, joint]).as_rotvec()
+        assert np.allclose(np.linalg.norm(bent, axis=-1), np.deg2rad(89.99), atol=1e-3)
+        assert np.abs(bent - bent[0]).max() < 2e-3  # the same rotation in every frame (no flip)
