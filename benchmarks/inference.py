@@ -45,6 +45,7 @@ from gesturegen.data.normalization import Normalizer  # noqa: E402
 from gesturegen.dims import ModelDims  # noqa: E402
 from gesturegen.models import builders  # noqa: E402
 from gesturegen.models.builders import count_parameters  # noqa: E402
+from gesturegen.modules import lanes  # noqa: E402
 from gesturegen.pipeline import GenerationRequest, GesturePipeline  # noqa: E402
 from gesturegen.records import WordTiming  # noqa: E402
 from gesturegen.runtime import cpu_threads  # noqa: E402
@@ -198,7 +199,7 @@ def main() -> None:
     GENERATOR_THREADS = args.generator_threads
     generator_threads = GENERATOR_THREADS or cpu_threads()
     print(
-        f"torch {torch.__version__}, {args.threads} threads ({generator_threads} in the generator), {args.seconds:.0f} s of audio, "
+        f"torch {torch.__version__}, {args.threads} threads ({generator_threads} in the generator, second lane {'on' if lanes.available(generator_threads) else 'off'} from width {lanes.MIN_WIDTH}), {args.seconds:.0f} s of audio, "
         f"best of {args.repeats}, OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY')}"
         + (f", overrides {' '.join(args.set)}" if args.set else "")
     )

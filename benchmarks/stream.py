@@ -52,6 +52,7 @@ from gesturegen.data.motion_space import MotionSpace  # noqa: E402
 from gesturegen.data.normalization import AudioStats, Normalizer  # noqa: E402
 from gesturegen.dims import ModelDims  # noqa: E402
 from gesturegen.models import builders  # noqa: E402
+from gesturegen.modules import lanes  # noqa: E402
 from gesturegen.pipeline import GenerationRequest, GesturePipeline  # noqa: E402
 from gesturegen.records import WordTiming  # noqa: E402
 from gesturegen.runtime import cpu_threads  # noqa: E402
@@ -333,7 +334,7 @@ def main() -> None:
     GENERATOR_THREADS = args.generator_threads
     generator_threads = GENERATOR_THREADS or cpu_threads()
     print(
-        f"torch {torch.__version__}, {args.threads} threads ({generator_threads} in the generator), pieces of 0.1 s"
+        f"torch {torch.__version__}, {args.threads} threads ({generator_threads} in the generator, second lane {'on' if lanes.available(generator_threads) else 'off'} from width {lanes.MIN_WIDTH}), pieces of 0.1 s"
     )
     if args.latency_only:
         for name in args.configs:

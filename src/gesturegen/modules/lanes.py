@@ -54,15 +54,21 @@ def available_cpus() -> int:
         return os.cpu_count() or 1
 
 
-def active() -> bool:
-    """Whether :func:`run_pair` runs its two branches at once in the calling thread."""
+def available(threads: int) -> bool:
+    """Whether work run with ``threads`` torch intra-op threads gets a second lane (the rule of
+    :func:`active` before the caller's own switches; for reports such as the benchmarks')."""
     if os.environ.get(LANES_ENV, "").strip() == "1":
         return False
+    return threads == 1 and available_cpus() >= 2
+
+
+def active() -> bool:
+    """Whether :func:`run_pair` runs its two branches at once in the calling thread."""
     if getattr(_local, "inside", False):  # a branch does not split again
         return False
     if not getattr(_local, "allowed", True):
         return False
-    return torch.get_num_threads() == 1 and available_cpus() >= 2
+    return available(torch.get_num_threads())
 
 
 @contextmanager
