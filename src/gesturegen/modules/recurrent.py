@@ -8,14 +8,20 @@ as one matrix product over all steps, and each of the T steps is one batched ``b
 both directions followed by fused gate updates (``addcmul``, ``lerp``), so a bidirectional
 layer takes T steps of about ten operations instead of 2T steps of a dozen. The input
 projection runs through :mod:`~gesturegen.modules.packed_linear` (oneDNN, weights reordered
-once). At batch 1 this measured faster than ``nn.GRU``; at batch 8 the batched step was
-slower (``docs/performance.md``), so a batch of more than one sequence runs ``nn.GRU`` itself.
+once). It measured faster than ``nn.GRU`` at every batch size on the idle 2-core machine (4
+layers of the paper backbone, one thread: 14.8 / 48.0 / 74.3 / 132.1 ms at batch 1 / 4 / 8 /
+16 against 22.7 / 65.4 / 108.5 / 195.0 ms; ``benchmarks/gru_speed.py``). An earlier
+measurement on a shared machine had the batched step slower at batch 8, and batches of more
+than one sequence ran ``nn.GRU``; they no longer do.
 
 **Two lanes.** When :func:`gesturegen.modules.lanes.active` (one intra-op thread, two CPUs)
-and the hidden width is at least :data:`~gesturegen.modules.lanes.MIN_WIDTH`, the two directions of a bidirectional layer run at once instead, each on its own lane with its
-own input projection and ``(1, H) x (H, 3H)`` steps: measured on the paper-size backbone
+and the hidden width is at least :data:`~gesturegen.modules.lanes.MIN_WIDTH`, the two
+directions of a bidirectional layer run at once instead, each on its own lane with its own
+input projection and ``(B, H) x (H, 3H)`` steps: measured on the paper-size backbone
 (34 steps, H 500), a layer's 34 steps took 1.30 ms on two lanes against 2.12 ms batched on one
-thread, and the input projection halves per lane. The lanes meet once per layer.
+thread, and the input projection halves per lane; the paper backbone's 4-layer GRU took 9.3 /
+25.8 / 39.3 / 69.5 ms on two lanes at batch 1 / 4 / 8 / 16 (``benchmarks/gru_speed.py``). The
+lanes meet once per layer.
 
 The gate equations are PyTorch's (``r``, ``z``, ``n`` order; ``n = tanh(W_in x + b_in + r *
 (W_hn h + b_hn))``; ``h' = n + z * (h - n)``), so the result equals ``nn.GRU`` up to float
@@ -115,8 +121,6 @@ class FastGRU:
         gru = self.gru
         if x.dim() != 3 or x.shape[-1] != gru.input_size:
             raise ValueError(f"expected (B, T, {gru.input_size}), got {tuple(x.shape)}")
-        if x.shape[0] > 1:  # measured: batched steps beat nn.GRU at batch 1 only
-            return gru(x)
         if gru.bidirectional and gru.hidden_size >= lanes.MIN_WIDTH and lanes.active():
             return self._two_lanes(x)
         layers = self._weights.get(gru, lambda: _layer_weights(gru))
