@@ -137,16 +137,9 @@ def fast(gen: GestureGenerator, inputs: GeneratorInputs) -> torch.Tensor:
 
 
 def fast_one_lane(gen: GestureGenerator, inputs: GeneratorInputs) -> torch.Tensor:
-    """The fast inference path with the second lane switched off (``GESTUREGEN_LANES=1``)."""
-    before = os.environ.get(lanes.LANES_ENV)
-    os.environ[lanes.LANES_ENV] = "1"
-    try:
+    """The fast inference path with the second lane switched off (:func:`lanes.allowed`)."""
+    with lanes.allowed(False):
         return gen.infer(inputs)
-    finally:
-        if before is None:
-            del os.environ[lanes.LANES_ENV]
-        else:
-            os.environ[lanes.LANES_ENV] = before
 
 
 def best_ms(fn, repeats: int, warmup: int = 2) -> float:

@@ -12,37 +12,23 @@ a second lane), at each batch size, with the largest difference to ``nn.GRU``.
 from __future__ import annotations
 
 import argparse
-import os
-import time
+import sys
 from functools import partial
+from pathlib import Path
 
 import torch
 
-from gesturegen.modules import lanes
-from gesturegen.modules.recurrent import FastGRU
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from generator_speed import best_ms  # noqa: E402
 
-
-def best_ms(fn, repeats: int) -> float:
-    fn()
-    best = float("inf")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
-    return 1000.0 * best
+from gesturegen.modules import lanes  # noqa: E402
+from gesturegen.modules.recurrent import FastGRU  # noqa: E402
 
 
 def one_lane(fast: FastGRU, x: torch.Tensor) -> torch.Tensor:
-    """The fast path with the second lane switched off."""
-    before = os.environ.get(lanes.LANES_ENV)
-    os.environ[lanes.LANES_ENV] = "1"
-    try:
+    """The fast path with the second lane switched off (:func:`lanes.allowed`)."""
+    with lanes.allowed(False):
         return fast(x)[0]
-    finally:
-        if before is None:
-            del os.environ[lanes.LANES_ENV]
-        else:
-            os.environ[lanes.LANES_ENV] = before
 
 
 def main() -> None:

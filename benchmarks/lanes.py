@@ -26,19 +26,9 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from generator_speed import build, random_inputs  # noqa: E402
+from generator_speed import best_ms, build, random_inputs  # noqa: E402
 
 from gesturegen.modules import lanes  # noqa: E402
-
-
-def best_ms(fn, repeats: int) -> float:
-    fn()
-    best = float("inf")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
-    return 1000.0 * best
 
 
 def timeline(gen, inputs, repeats: int) -> None:
@@ -121,8 +111,6 @@ def contention(gen, inputs, repeats: int) -> None:
 
 def widths(values: list[int], repeats: int) -> None:
     """Tiny-config generators of backbone width ``values`` on one lane and on two."""
-    import os
-
     from generator_speed import fast, fast_one_lane
 
     from gesturegen.config import load_config
@@ -148,7 +136,6 @@ def widths(values: list[int], repeats: int) -> None:
             print(f"tiny, hidden {width}: two lanes {two:.2f} ms, one lane {one:.2f} ms per chunk")
     finally:
         lanes.MIN_WIDTH = before
-        os.environ.pop(lanes.LANES_ENV, None)
 
 
 def main() -> None:
