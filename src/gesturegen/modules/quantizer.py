@@ -75,13 +75,16 @@ class VectorQuantizer(nn.Module):
     def extra_repr(self) -> str:
         return f"codebook_size={self.codebook_size}, dim={self.dim}, decay={self.decay}"
 
-    def _nearest(self, flat: torch.Tensor) -> torch.Tensor:
-        """Ids ``(N,)`` of the nearest code (squared L2) for each row of ``flat (N, D)``."""
+    def _distances(self, flat: torch.Tensor) -> torch.Tensor:
+        """Squared L2 distances ``(N, K)`` of the rows of ``flat (N, D)`` to every code."""
         cb = self.codebook
-        dist = (
+        return (
             flat.pow(2).sum(1, keepdim=True) - 2.0 * flat @ cb.t() + cb.pow(2).sum(1).unsqueeze(0)
         )
-        return dist.argmin(dim=1)
+
+    def _nearest(self, flat: torch.Tensor) -> torch.Tensor:
+        """Ids ``(N,)`` of the nearest code (squared L2) for each row of ``flat (N, D)``."""
+        return self._distances(flat).argmin(dim=1)
 
     def encode(self, x: torch.Tensor) -> torch.Tensor:
         """Code ids ``(...)`` for ``x (..., D)``; never updates the codebook."""
@@ -99,16 +102,13 @@ class VectorQuantizer(nn.Module):
         """
         self._check(x)
         flat = x.detach().reshape(-1, self.dim).float()
-        cb = self.codebook
-        dist = (
-            flat.pow(2).sum(1, keepdim=True) - 2.0 * flat @ cb.t() + cb.pow(2).sum(1).unsqueeze(0)
-        )
+        dist = self._distances(flat)  # (N, K)
         ids = dist.argmin(dim=1)
         if dist.shape[1] < 2:
             margin = torch.full_like(ids, float("inf"), dtype=flat.dtype)
         else:
             two = dist.topk(2, dim=1, largest=False).values
-            scale = flat.pow(2).sum(1) + cb[ids].pow(2).sum(1) + 1e-12
+            scale = flat.pow(2).sum(1) + self.codebook[ids].pow(2).sum(1) + 1e-12
             margin = (two[:, 1] - two[:, 0]) / scale
         return ids.reshape(x.shape[:-1]), margin.reshape(x.shape[:-1])
 
