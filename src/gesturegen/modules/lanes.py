@@ -1,4 +1,4 @@
-"""Two lanes for independent pieces of the generator's eval-mode work (CPU, batch 1).
+"""Two lanes for independent pieces of the generator's eval-mode work (CPU).
 
 At batch 1 the generator's operators are too small for torch's intra-op threads: on two cores
 a chunk of the paper-size generator took 70 ms with two OpenMP threads against 48 ms with one
@@ -8,9 +8,10 @@ beside the first GRU. :func:`run_pair` runs two such branches at once, the secon
 thread, each with the caller's single intra-op thread; PyTorch releases the GIL inside its
 operators, so the two lanes compute on two cores and meet once per branch, not per operator.
 
-Lanes are used only where they cannot change a result: each branch runs exactly the operators
-it runs alone, in the same order, so the output is bitwise the same with one lane or two
-(``tests/test_lanes.py``). The worker enters the caller's ``inference_mode`` / grad mode, which
+A branch runs the operators it runs alone, in the same order. Where a lane splits work that
+one lane batches (the two directions of a GRU layer, the two halves of the codec windows) the
+kernels differ, so one lane and two agree up to float rounding (<= 1e-5 on the generator,
+``tests/test_lanes.py``). The worker enters the caller's ``inference_mode`` / grad mode, which
 are thread-local in PyTorch.
 
 When: :func:`active` is true when the calling thread has one torch intra-op thread (the rule of

@@ -132,7 +132,7 @@ class FastGRU:
 
     def _two_lanes(self, x: Tensor) -> tuple[Tensor, Tensor]:
         """:meth:`__call__` of a bidirectional GRU, each direction of a layer on its own lane
-        (``x`` ``(1, T, I)``)."""
+        (``x`` ``(B, T, I)``)."""
         gru = self.gru
         fwd = self._forward.get(gru, lambda: _layer_weights(gru, ("",)))
         rev = self._reverse.get(gru, lambda: _layer_weights(gru, ("_reverse",)))
