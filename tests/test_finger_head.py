@@ -34,8 +34,7 @@ def _rotate_hand(dirs: torch.Tensor, side: str, angle: float) -> torch.Tensor:
 
 def _shape(dirs: torch.Tensor, side: str) -> torch.Tensor:
     pos = directions_to_positions_torch(dirs, S.parents)
-    ids = [S.index(f"{side}_{n}") for n in ("wrist", "middle_1", "index_1", "pinky_1")]
-    return hand_frame_keypoints(pos, list(range(S.n_joints)[S.parts[f"{side}_hand"]]), *ids)
+    return hand_frame_keypoints(pos, S, side)
 
 
 @torch.no_grad()

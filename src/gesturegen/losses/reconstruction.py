@@ -190,21 +190,7 @@ def hand_shape_loss(
         raw = denorm(dirs)
         raw = raw * (lengths[:, None] / raw.norm(dim=-1, keepdim=True).clamp_min(1e-8))
         pos = directions_to_positions_torch(raw, skeleton.parents)
-        out = []
-        for side in ("left", "right"):
-            idx = skeleton.index
-            hand = range(skeleton.n_joints)[skeleton.parts[f"{side}_hand"]]
-            out.append(
-                hand_frame_keypoints(
-                    pos,
-                    list(hand),
-                    idx(f"{side}_wrist"),
-                    idx(f"{side}_middle_1"),
-                    idx(f"{side}_index_1"),
-                    idx(f"{side}_pinky_1"),
-                )
-            )
-        return out
+        return [hand_frame_keypoints(pos, skeleton, side) for side in ("left", "right")]
 
     unit = hand_length(skeleton)
     terms = [

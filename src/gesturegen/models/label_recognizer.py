@@ -103,19 +103,10 @@ class GestureFeatures(nn.Module):
             "bone_lengths", torch.as_tensor(skeleton.bone_lengths, dtype=torch.float32), False
         )
         self.neck, self.spine = idx("neck"), idx("spine")
+        self.skeleton = skeleton
         self.joints = {
-            side: {
-                "wrist": idx(f"{side}_wrist"),
-                "middle": idx(f"{side}_middle_1"),
-                "index": idx(f"{side}_index_1"),
-                "pinky": idx(f"{side}_pinky_1"),
-                "tip": idx(f"{side}_index_4"),
-            }
-            for side in SIDES
+            side: {"wrist": idx(f"{side}_wrist"), "tip": idx(f"{side}_index_4")} for side in SIDES
         }
-        for side in SIDES:
-            hand = np.arange(n)[skeleton.parts[f"{side}_hand"]]
-            self.register_buffer(f"{side}_hand", torch.as_tensor(hand), False)
         n_hand = len(np.arange(n)[skeleton.parts["right_hand"]])
         self.per_hand = 3 * n_hand + 4 + 2 + 3 * len(RANGE_WINDOWS)
         self.dim = 2 * 2 * self.per_hand  # both hands, values and their velocities
@@ -140,9 +131,8 @@ class GestureFeatures(nn.Module):
         for side in SIDES:
             j = self.joints[side]
             wrist = pos[:, :, j["wrist"]]  # (B, T, 3)
-            hand = getattr(self, f"{side}_hand").tolist()
-            local = hand_frame_keypoints(pos, hand, j["wrist"], j["middle"], j["index"], j["pinky"])
-            local = local.flatten(2) / self.hand_unit  # (B, T, 21 * 3)
+            local = hand_frame_keypoints(pos, self.skeleton, side)  # (B, T, 21, 3)
+            local = local.flatten(2) / self.hand_unit
             offset = (wrist - centre) / self.arm_unit
             tip = pos[:, :, j["tip"]] - wrist
             speed = torch.stack(

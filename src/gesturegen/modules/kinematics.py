@@ -9,12 +9,13 @@ processed one depth level at a time (all joints of a level in one gather + add),
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from functools import lru_cache
 
 import numpy as np
 import torch
 import torch.nn.functional as F
+
+from gesturegen.skeleton import Skeleton
 
 
 @lru_cache(maxsize=8)
@@ -57,9 +58,7 @@ def directions_to_positions_torch(
     return pos
 
 
-def hand_frame_keypoints(
-    pos: torch.Tensor, hand: Sequence[int], wrist: int, middle: int, index: int, pinky: int
-) -> torch.Tensor:
+def hand_frame_keypoints(pos: torch.Tensor, skeleton: Skeleton, side: str) -> torch.Tensor:
     """One hand's keypoints relative to its wrist, in the hand's own frame (differentiable).
 
     The frame: the finger axis (wrist -> middle knuckle), the lateral axis (pinky -> index
@@ -68,15 +67,20 @@ def hand_frame_keypoints(
 
     Args:
         pos: ``(..., J, 3)`` joint positions.
-        hand: the hand's keypoint indices (K of them).
-        wrist, middle, index, pinky: indices of the wrist and the three knuckles.
+        skeleton: the kinematic tree; its part ``{side}_hand`` (the K keypoints) and joints
+            ``{side}_wrist``, ``{side}_middle_1``, ``{side}_index_1``, ``{side}_pinky_1``.
+        side: ``"left"`` or ``"right"``.
 
     Returns:
         ``(..., K, 3)`` keypoint coordinates along (finger axis, lateral axis, normal).
     """
+    idx = skeleton.index
+    wrist, middle = idx(f"{side}_wrist"), idx(f"{side}_middle_1")
+    index, pinky = idx(f"{side}_index_1"), idx(f"{side}_pinky_1")
+    hand = list(range(skeleton.n_joints)[skeleton.parts[f"{side}_hand"]])
     origin = pos[..., wrist, :]
     frame = hand_frame(pos[..., middle, :] - origin, pos[..., index, :] - pos[..., pinky, :])
-    rel = pos[..., list(hand), :] - origin[..., None, :]
+    rel = pos[..., hand, :] - origin[..., None, :]
     return torch.einsum("...kc,...cf->...kf", rel, frame)
 
 
