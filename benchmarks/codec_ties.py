@@ -30,7 +30,6 @@ from gesturegen.checkpoint import RunDir
 from gesturegen.data.features.audio import load_audio
 from gesturegen.models.audio_codec import TIE_MARGIN
 from gesturegen.models.loaders import load_audio_codec
-from gesturegen.modules.activations import exact_mish
 
 FIXTURE = (
     Path(__file__).resolve().parents[1].parent
@@ -58,9 +57,8 @@ def main() -> None:
     audio = torch.from_numpy(np.ascontiguousarray(wave, np.float32))[None]
     with torch.inference_mode():
         chunks, _ = codec._chunks(audio)
-        with exact_mish():
-            exact = codec._encode(chunks, exact=False)  # the closed form switched off
-        fast = codec._encode(chunks, exact=False)
+        exact = codec._encode(chunks)  # as in training
+        fast = codec._encode(chunks, exact=False)  # the closed-form Mish
         ids_exact, margin_exact = codec.quantizer.encode_with_margin(exact)
         ids_fast, margin_fast = codec.quantizer.encode_with_margin(fast)
     dz = (fast - exact).abs().max().item()
