@@ -19,8 +19,10 @@ from gesturegen.modules.recurrent import FastGRU
 
 @pytest.fixture
 def two_lanes(monkeypatch):
-    """Lanes on, whatever the machine: two CPUs, one torch thread, no override."""
+    """Lanes on, whatever the machine and however small the model: two CPUs, one torch
+    thread, no override, no width threshold."""
     monkeypatch.setattr(lanes, "available_cpus", lambda: 2)
+    monkeypatch.setattr(lanes, "MIN_WIDTH", 0)
     monkeypatch.delenv(lanes.LANES_ENV, raising=False)
     before = torch.get_num_threads()
     torch.set_num_threads(1)
@@ -90,13 +92,29 @@ def test_a_branch_does_not_split_again(two_lanes) -> None:
     assert a == b and c == d and a != c
 
 
-def test_fast_gru_two_lanes_equal_one_lane_and_nn_gru(two_lanes, monkeypatch) -> None:
+def _count_worker_calls(monkeypatch) -> list[int]:
+    """A list that grows by one for every branch the lane worker runs."""
+    calls: list[int] = []
+    in_modes = lanes._in_modes
+
+    def counted(*args):
+        calls.append(1)
+        return in_modes(*args)
+
+    monkeypatch.setattr(lanes, "_in_modes", counted)
+    return calls
+
+
+@pytest.mark.parametrize("b", [1, 3])
+def test_fast_gru_two_lanes_equal_one_lane_and_nn_gru(two_lanes, monkeypatch, b) -> None:
     torch.manual_seed(0)
     gru = torch.nn.GRU(7, 6, 3, batch_first=True, bidirectional=True).eval()
-    x = torch.randn(1, 11, 7)
+    x = torch.randn(b, 11, 7)
     fast = FastGRU(gru)
+    calls = _count_worker_calls(monkeypatch)
     with torch.inference_mode():
         two = fast(x)
+        assert len(calls) == 3  # one reverse direction per layer on the worker
         monkeypatch.setenv(lanes.LANES_ENV, "1")
         one = fast(x)
         ref = gru(x)
@@ -110,9 +128,13 @@ def test_generator_same_with_one_lane_or_two(two_lanes, monkeypatch) -> None:
 
     gen, cfg, dims = _build("tiny")
     inputs = _inputs(cfg, dims, 1)
+    calls = _count_worker_calls(monkeypatch)
     two = gen.infer(inputs)
+    assert calls  # the worker ran branches
     monkeypatch.setenv(lanes.LANES_ENV, "1")
+    n = len(calls)
     one = gen.infer(inputs)
+    assert len(calls) == n  # and none with the lanes switched off
     with torch.no_grad():
         forward = gen(inputs).motion
     assert (two - one).abs().max() <= 1e-5
