@@ -30,7 +30,8 @@ from gesturegen.corpora.synthetic import (
 from gesturegen.corpora.synthetic.grammar import ACCENTED, UNSTRESSED, lexicon
 from gesturegen.corpora.synthetic.hands import hand_shape_names
 from gesturegen.corpora.synthetic.paths import ENTITY_SHAPES
-from gesturegen.corpora.synthetic.planner import ENTITY_PRACTICES
+from gesturegen.corpora.synthetic.planner import ENTITY_PRACTICES, plan_labels
+from gesturegen.errors import UserError
 from gesturegen.io.corpus_folder import SPLITS, list_clips, read_clip, read_splits
 from gesturegen.labels import OCCURRENCE, load_schema
 from gesturegen.records import LabelInterval
@@ -340,6 +341,84 @@ def test_label_noise_changes_labels_but_not_motion(tmp_path):
     _clips(tmp_path / "noisy" / "saga")  # noisy values are still valid schema classes
 
 
+def _practice_shape_pairs(share: float, clips: int = 30) -> list[tuple[str, str]]:
+    style = speaker_style(1, 0)
+    pairs = []
+    for k in range(clips):
+        utt = generate_utterance(20.0, style.speaking_rate, np.random.default_rng(k))
+        labels = plan_labels(utt, style, np.random.default_rng(1000 + k), share)
+        for hand in ("left", "right"):
+            practice = {iv.start: iv.value for iv in labels if iv.group == f"practice_{hand}"}
+            for iv in labels:
+                if iv.group == f"hand_shape_{hand}" and iv.start in practice:
+                    pairs.append((practice[iv.start], iv.value))
+    return pairs
+
+
+def _shape_given_practice_information(pairs: list[tuple[str, str]]) -> float:
+    """Mutual information of practice and hand shape over the entropy of hand shape."""
+    n = len(pairs)
+    joint: dict[tuple[str, str], int] = {}
+    for pair in pairs:
+        joint[pair] = joint.get(pair, 0) + 1
+    px: dict[str, int] = {}
+    py: dict[str, int] = {}
+    for (a, b), c in joint.items():
+        px[a] = px.get(a, 0) + c
+        py[b] = py.get(b, 0) + c
+    mi = sum(c / n * np.log(c * n / (px[a] * py[b])) for (a, b), c in joint.items())
+    hy = -sum(c / n * np.log(c / n) for c in py.values())
+    return float(mi / hy)
+
+
+def test_independent_forms_decouple_the_groups_and_zero_changes_nothing():
+    style = speaker_style(2, 0)
+    utt = generate_utterance(20.0, style.speaking_rate, np.random.default_rng(5))
+    base = plan_labels(utt, style, np.random.default_rng(6))
+    assert plan_labels(utt, style, np.random.default_rng(6), 0.0) == base  # no extra draws
+    coupled, free = _practice_shape_pairs(0.0), _practice_shape_pairs(1.0)
+    assert len(coupled) > 100 and len(free) > 100
+    # words and practice pick the hand shape in the natural corpus, not with independent forms
+    assert _shape_given_practice_information(coupled) > 0.4
+    assert _shape_given_practice_information(free) < 0.5 * _shape_given_practice_information(
+        coupled
+    )
+    # every class the renderer can show is drawn, and pointing is always deictic
+    assert len({shape for _, shape in free}) == len(
+        {shape for _, shape in free} | {shape for _, shape in coupled}
+    )
+    utt = generate_utterance(60.0, style.speaking_rate, np.random.default_rng(7))
+    labels = plan_labels(utt, style, np.random.default_rng(8), 1.0)
+    schema = load_schema()
+    for iv in labels:
+        assert iv.value in {c.name for c in schema.group(iv.group).classes}, iv
+    for hand in ("left", "right"):
+        strokes = [iv for iv in labels if iv.group == f"practice_{hand}"]
+        for st in strokes:
+            phrases = [
+                iv.value
+                for iv in labels
+                if iv.group == f"phrase_{hand}" and iv.start <= st.start < iv.end
+            ]
+            if st.value in ("indexing", "grasping-indexing"):
+                assert phrases == ["deictic"], (st, phrases)
+
+
+def test_independent_forms_reach_the_annotated_corpus_only(tmp_path):
+    small = dict(annotated_clips=2, unannotated_clips=2, seconds=6.0, progress=False)
+    synthesize_corpora(tmp_path / "natural", **small)
+    synthesize_corpora(tmp_path / "free", independent_forms=1.0, **small)
+    natural, free = _files(tmp_path / "natural"), _files(tmp_path / "free")
+    for k in natural:
+        if "/bige/" in f"/{k}":
+            assert natural[k] == free[k], k
+    assert any(natural[k] != free[k] for k in natural if k.endswith("labels.tsv"))
+    assert any(natural[k] != free[k] for k in natural if k.endswith("motion.npz"))
+    _clips(tmp_path / "free" / "saga")  # still valid schema classes
+    with pytest.raises(UserError, match="independent-forms"):
+        synthesize_corpora(tmp_path / "bad", independent_forms=1.5, **small)
+
+
 def test_cli_synth_and_bad_arguments(tmp_path, capsys):
     out = tmp_path / "corpus"
     args = [
@@ -363,3 +442,5 @@ def test_cli_synth_and_bad_arguments(tmp_path, capsys):
     assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary folders
     assert main(["synth", str(out), "--label-noise", "2"]) == 2
     assert "--label-noise" in capsys.readouterr().err
+    assert main(["synth", str(out), "--independent-forms", "-0.1"]) == 2
+    assert "--independent-forms" in capsys.readouterr().err

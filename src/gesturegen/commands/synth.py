@@ -62,6 +62,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "(default 0)",
     )
     p.add_argument(
+        "--independent-forms",
+        type=float,
+        default=0.0,
+        metavar="P",
+        help="in the annotated corpus, the share of gestures whose practice, position, hand "
+        "shape, wrist distance and extent are drawn independently of the words and of each "
+        "other, so a model must read every label group on its own (default 0; the demo "
+        "uses 0.5)",
+    )
+    p.add_argument(
         "--voice",
         choices=("synthetic", "tts", "auto"),
         default="synthetic",
@@ -89,6 +99,7 @@ def run(args: argparse.Namespace) -> int:
         label_noise=args.label_noise,
         progress=not args.no_progress,
         voice=args.voice,
+        independent_forms=args.independent_forms,
     )
     parts = []
     for name, kind in (("saga", "annotated"), ("bige", "unannotated")):

@@ -27,8 +27,17 @@ log = logging.getLogger(__name__)
 # The demo's corpora: 32 annotated clips (the synth default is 16) so that the recogniser sees
 # enough annotated motion for a ceiling near 0.9 and the generator enough label combinations;
 # the unannotated corpus keeps the synth default of 48 clips of 20 s.
-DEMO_SIZES = {"annotated_clips": 32}
-QUICK_SIZES = {"annotated_clips": 6, "unannotated_clips": 12, "seconds": 12.0}
+# Half the annotated gestures draw their form groups independently of the words and of each
+# other (`synth --independent-forms`), so every group has to be read from its own label
+# (docs/decisions.md, "Independent forms").
+INDEPENDENT_FORMS = 0.5
+DEMO_SIZES = {"annotated_clips": 32, "independent_forms": INDEPENDENT_FORMS}
+QUICK_SIZES = {
+    "annotated_clips": 6,
+    "unannotated_clips": 12,
+    "seconds": 12.0,
+    "independent_forms": INDEPENDENT_FORMS,
+}
 FEATURE_INTERVAL_S = 2.5  # feature-variance intervals: 8 per 20 s clip, >= 12 on the test split
 
 

@@ -183,11 +183,14 @@ def synthesize_clip(
     seed: int = 0,
     label_noise: float = 0.0,
     voice: NeuralVoice | None = None,
+    independent_forms: float = 0.0,
 ) -> Clip:
     """Generate one clip: words, labels, motion at 30 fps and 16 kHz audio.
 
     Labels are computed for unannotated clips too (they drive the motion) but not attached.
-    ``label_noise`` only changes the attached labels, never the motion. With a ``voice``
+    ``label_noise`` only changes the attached labels, never the motion. ``independent_forms``:
+    the share of gestures whose form groups are drawn independently of the words and of each
+    other (:func:`~gesturegen.corpora.synthetic.planner.independent_form`). With a ``voice``
     (:func:`gesturegen.corpora.synthetic.tts.load_voice`) the transcript is spoken by it and
     the words, labels and motion follow its timing; without, the built-in speech-like audio.
     """
@@ -205,7 +208,7 @@ def synthesize_clip(
     words = [
         WordTiming(round(w.start, 3), round(w.end, 3), w.word) for w in utterance.word_timings()
     ]
-    labels = _rounded(plan_labels(utterance, style, plan_rng))
+    labels = _rounded(plan_labels(utterance, style, plan_rng, independent_forms))
     positions = motion_from_labels(labels, words, spec.seconds, SOURCE_FPS, style, motion_rng)
     written = None
     if spec.annotated:
@@ -213,6 +216,8 @@ def synthesize_clip(
     meta = {"recording": spec.recording_id, "generator": "gesturegen synth", "seed": seed}
     if spec.annotated:
         meta["label_noise"] = label_noise
+    if independent_forms > 0.0:
+        meta["independent_forms"] = independent_forms
     if voice is not None:
         from gesturegen.corpora.synthetic.tts import ENGINE, VOICE
 
@@ -240,10 +245,12 @@ def synthesize_corpus(
     label_noise: float = 0.0,
     progress: tqdm | None = None,
     voice: NeuralVoice | None = None,
+    independent_forms: float = 0.0,
 ) -> dict:
     """Write the clips of ``specs`` and ``splits.json`` into ``corpus_dir``, one clip at a time.
 
     ``voice``: the neural voice that speaks the clips (``None``: built-in speech-like audio).
+    ``independent_forms``: see :func:`synthesize_clip`.
 
     The corpus is built in a hidden temporary folder next to ``corpus_dir`` and renamed when
     complete, so an interrupted run never leaves a corpus that looks whole.
@@ -260,7 +267,9 @@ def synthesize_corpus(
     try:
         seconds = 0.0
         for spec in specs:
-            clip = synthesize_clip(spec, styles[spec.speaker], seed, label_noise, voice)
+            clip = synthesize_clip(
+                spec, styles[spec.speaker], seed, label_noise, voice, independent_forms
+            )
             validate_clip(clip, tmp / clip.clip_id)
             write_clip(tmp, clip)
             seconds += clip.duration
@@ -299,6 +308,7 @@ def synthesize_corpora(
     label_noise: float = 0.0,
     progress: bool = True,
     voice: str = "synthetic",
+    independent_forms: float = 0.0,
 ) -> dict:
     """Write the annotated corpus to ``OUT/saga`` and the unannotated one to ``OUT/bige``.
 
@@ -314,6 +324,10 @@ def synthesize_corpora(
         progress: show a tqdm progress bar on stderr.
         voice: ``"synthetic"`` (built-in speech-like audio), ``"tts"`` (the transcript spoken
             by the neural voice of the ``tts`` extra) or ``"auto"`` (``tts`` when installed).
+        independent_forms: in the annotated corpus, the share of gestures whose form groups
+            (practice, position, hand shape, wrist distance, extent) are drawn independently
+            of the words and of each other, so every group must be read from its own label;
+            the unannotated corpus keeps the words' forms. 0 (the default) draws none.
 
     Returns:
         ``{"out_dir", "clips", "seconds", "voice", "speech", "corpora": {"saga": {...},
@@ -328,6 +342,8 @@ def synthesize_corpora(
     from gesturegen.corpora.synthetic.tts import load_voice, resolve_voice, speech_line
 
     _check(annotated_clips, unannotated_clips, speakers, seconds, seed, label_noise)
+    if not (0.0 <= independent_forms <= 1.0):
+        raise UserError(f"--independent-forms must be in [0, 1], got {independent_forms}")
     use_tts = resolve_voice(voice)
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
@@ -356,8 +372,9 @@ def synthesize_corpora(
     ) as bar:
         for folder, specs in jobs:
             if specs:
+                share = independent_forms if folder == ANNOTATED_DIR else 0.0
                 corpora[folder] = synthesize_corpus(
-                    out / folder, specs, styles, seed, label_noise, bar, neural
+                    out / folder, specs, styles, seed, label_noise, bar, neural, share
                 )
                 logger.debug("synth: wrote %s", corpora[folder])
     return {

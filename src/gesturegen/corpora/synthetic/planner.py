@@ -12,6 +12,14 @@ The planner decides, for one utterance and speaker style, which words get which 
 3. other accented words get beats (quick downward flicks) where the hands are free;
 4. long pauses may get a self-adaptor ("move").
 
+With ``independent_forms`` = p > 0, each gesture's form is, with probability p, drawn again
+independently of the words and of its other groups (:func:`independent_form`): a
+representational gesture gets a practice drawn from every representational practice, a
+gesture position drawn from every position (or none), and every gesture a hand shape, wrist
+distance and extent drawn uniformly from their classes. The motion still renders every group,
+so a model trained on such a corpus must read each group to get it right, and a request that
+sets one group against the others (a counterfactual edit) is in distribution.
+
 :func:`plan_labels` turns the plan into label intervals (phases, phrase, practice, hand
 shape, wrist distance, extent, gesture position per hand, plus the spoken entity and position
 of every mention); the motion is rendered from exactly these intervals.
@@ -214,6 +222,76 @@ def _extent(kind: str, size: str, style: SpeakerStyle, rng: np.random.Generator)
     return _weighted(rng, table)
 
 
+# the classes an independent form draws from (what the renderer distinguishes)
+REPRESENTATIONAL_PRACTICES = (
+    "indexing",
+    "grasping-indexing",
+    "drawing",
+    "shaping",
+    "sizing",
+    "grasping",
+    "modelling",
+    "shaping-modelling",
+    "modelling-indexing",
+    "shaping-sizing",
+)
+POINTING_PRACTICES = ("indexing", "grasping-indexing")
+ALL_HAND_SHAPES = tuple(sorted({k for table in HAND_SHAPES.values() for k in table}))
+ALL_ZONES = ("D-KO", "D-CE", "D-C", "D-EK", "D-O")
+ALL_EXTENTS = ("SMALL", "MEDIUM", "LARGE")
+
+
+def _position_glosses() -> tuple[str, ...]:
+    return tuple(c.gloss for c in load_schema().group("spoken_position").classes)
+
+
+def independent_form(
+    form: StrokeForm, hands: tuple[str, ...], style: SpeakerStyle, rng: np.random.Generator
+) -> tuple[StrokeForm, tuple[str, ...]]:
+    """``form`` with its groups drawn independently of the words and of each other.
+
+    A representational form (phrase iconic or deictic, not counting or action) gets a
+    practice from :data:`REPRESENTATIONAL_PRACTICES`, a gesture position from every position
+    gloss or none (one half each), the phrase that practice and position imply (deictic for
+    pointing, iconic-deictic for a placed shape, else iconic; a ``-beat`` rebound is kept) and
+    the hands that practice and position imply. Every form gets a hand shape, wrist distance
+    and extent drawn uniformly from :data:`ALL_HAND_SHAPES`, :data:`ALL_ZONES` and
+    :data:`ALL_EXTENTS` (a beat or self-adaptor keeps extent "0" when it had it). The entity
+    (what a shaping traces) stays the word's.
+    """
+    practice, phrase, position = form.practice, form.phrase, form.position
+    representational = phrase.startswith(("iconic", "deictic")) and practice not in (
+        "counting",
+        "action",
+    )
+    if representational:
+        practice = REPRESENTATIONAL_PRACTICES[int(rng.integers(len(REPRESENTATIONAL_PRACTICES)))]
+        glosses = _position_glosses()
+        position = glosses[int(rng.integers(len(glosses)))] if rng.random() < 0.5 else ""
+        if practice in POINTING_PRACTICES:
+            phrase = "deictic"
+        else:
+            phrase = "iconic-deictic" if position else "iconic"
+            if form.phrase.endswith("-beat"):
+                phrase += "-beat"
+        hands = _choose_hands(practice, position, style, rng)
+    extent = form.extent
+    if extent != "0" or representational:
+        extent = ALL_EXTENTS[int(rng.integers(len(ALL_EXTENTS)))]
+    new = StrokeForm(
+        practice=practice,
+        phrase=phrase,
+        hand_shape=ALL_HAND_SHAPES[int(rng.integers(len(ALL_HAND_SHAPES)))],
+        wrist_distance=ALL_ZONES[int(rng.integers(len(ALL_ZONES)))],
+        extent=extent,
+        position=position,
+        entity=form.entity,
+        count=form.count,
+        two_handed=form.two_handed,
+    )
+    return new, hands
+
+
 def _dominant(style: SpeakerStyle, rng: np.random.Generator) -> str:
     return RIGHT if rng.random() < style.right_handed else LEFT
 
@@ -317,9 +395,16 @@ def _free(units: list[PlannedUnit], a: float, b: float) -> bool:
 
 
 def plan_gestures(
-    utterance: Utterance, style: SpeakerStyle, rng: np.random.Generator
+    utterance: Utterance,
+    style: SpeakerStyle,
+    rng: np.random.Generator,
+    independent_forms: float = 0.0,
 ) -> list[PlannedUnit]:
-    """Plan the gesture units of one utterance (sorted by time, never overlapping)."""
+    """Plan the gesture units of one utterance (sorted by time, never overlapping).
+
+    ``independent_forms``: the probability that a gesture's form is redrawn by
+    :func:`independent_form` (0 draws nothing extra: the plan is the same as without it).
+    """
     duration = utterance.duration
     limit = duration - 0.1
     units: list[PlannedUnit] = []
@@ -333,6 +418,8 @@ def plan_gestures(
         if rng.random() >= (style.gesture_rate * rate if item.kind != HEDGE else rate):
             continue
         form, hands = _item_form(item, utterance, style, rng)
+        if independent_forms > 0.0 and rng.random() < independent_forms:
+            form, hands = independent_form(form, hands, style, rng)
         st = _timing(
             item.accent, form.practice if form.practice != "0" else form.phrase, style, rng
         )
@@ -369,6 +456,8 @@ def plan_gestures(
             wrist_distance=_zone("beat", style, rng),
             extent=_extent("beat", "", style, rng),
         )
+        if independent_forms > 0.0 and rng.random() < independent_forms:
+            st.form = independent_form(st.form, BOTH, style, rng)[0]
         st.hands = (
             BOTH if rng.random() < BEAT_TWO_HANDED * style.two_handed else (_dominant(style, rng),)
         )
@@ -467,10 +556,15 @@ def speech_labels(utterance: Utterance) -> list[LabelInterval]:
 
 
 def plan_labels(
-    utterance: Utterance, style: SpeakerStyle, rng: np.random.Generator
+    utterance: Utterance,
+    style: SpeakerStyle,
+    rng: np.random.Generator,
+    independent_forms: float = 0.0,
 ) -> list[LabelInterval]:
-    """All label intervals of one clip (sorted by start, then group), exact ground truth."""
-    units = plan_gestures(utterance, style, rng)
+    """All label intervals of one clip (sorted by start, then group), exact ground truth.
+
+    ``independent_forms``: see :func:`plan_gestures`."""
+    units = plan_gestures(utterance, style, rng, independent_forms)
     labels = speech_labels(utterance) + gesture_labels(units, utterance.duration)
     order = {name: k for k, name in enumerate(load_schema().names)}
     labels.sort(key=lambda iv: (round(iv.start, 6), order[iv.group], iv.end))
