@@ -86,16 +86,66 @@ def test_generator_stage_mirrors_a_share_of_samples_as_the_unknown_speaker():
         corpus=torch.zeros(b, dtype=torch.long),
         annotated=torch.ones(b, dtype=torch.bool),
     )
-    off = GeneratorStage.mirrored(SimpleNamespace(mirror_prob=0.0, mirror=mirror), batch)
+
+    def stage(p: float, unlabelled: float | None = None) -> SimpleNamespace:
+        u = p if unlabelled is None else unlabelled
+        return SimpleNamespace(mirror_prob=p, mirror_unlabelled_prob=u, mirror=mirror)
+
+    off = GeneratorStage.mirrored(stage(0.0), batch)
     assert off is batch
-    on = GeneratorStage.mirrored(SimpleNamespace(mirror_prob=1.0, mirror=mirror), batch)
+    on = GeneratorStage.mirrored(stage(1.0), batch)
     m, lab = mirror(batch.motion, batch.labels)
     assert torch.allclose(on.motion, m) and torch.equal(on.labels, lab)
     assert torch.equal(on.speaker, torch.zeros(b, dtype=torch.long))
     assert torch.equal(on.audio, batch.audio) and torch.equal(on.words, batch.words)
     torch.manual_seed(0)
-    half = GeneratorStage.mirrored(SimpleNamespace(mirror_prob=0.5, mirror=mirror), batch)
+    half = GeneratorStage.mirrored(stage(0.5), batch)
     picked = half.speaker == 0
     assert 0 < int(picked.sum()) < b  # seed 0 picks some, not all, of the four
     assert torch.equal(half.motion[~picked], batch.motion[~picked])
     assert torch.allclose(half.motion[picked], m[picked])
+
+
+def test_unannotated_samples_take_their_own_mirror_share():
+    """``train.mirror_unlabelled_prob``: with the annotated share 0 and the unannotated share 1,
+    exactly the samples of unannotated clips are mirrored; unset, it follows
+    ``train.mirror_prob``."""
+    from types import SimpleNamespace
+
+    from gesturegen.config import load_config, packaged_config_path
+    from gesturegen.data.batch import GestureBatch
+    from gesturegen.training.generator_stage import GeneratorStage, mirror_shares
+
+    schema = load_schema()
+    rng = np.random.default_rng(3)
+    mean = rng.normal(0, 0.01, (53, 3)).astype(np.float32)
+    std = rng.uniform(0.5, 2.0, (53, 3)).astype(np.float32)
+    mirror = MotionMirror(MotionSpaceModule(mean, std, UPPER_BODY), schema.mirror_order)
+    b, t = 6, 5
+    annotated = torch.tensor([True, False, True, False, False, True])
+    labels = torch.randint(0, 3, (b, schema.n_groups, t)).float()
+    labels[~annotated] = -1.0
+    batch = GestureBatch(
+        motion=torch.randn(b, t, 53, 3),
+        audio=torch.randn(b, 100),
+        audio_features=torch.randn(b, t, 3),
+        onsets=torch.zeros(b, t),
+        words=torch.ones(b, t, dtype=torch.long),
+        labels=labels,
+        speaker=torch.tensor([1, 2, 3, 1, 2, 3]),
+        corpus=torch.zeros(b, dtype=torch.long),
+        annotated=annotated,
+    )
+    base = packaged_config_path("tiny")
+    for overrides, expected in (
+        (["train.mirror_prob=0", "train.mirror_unlabelled_prob=1"], ~annotated),
+        (["train.mirror_prob=1", "train.mirror_unlabelled_prob=0"], annotated),
+        (["train.mirror_prob=1"], torch.ones(b, dtype=torch.bool)),
+    ):
+        annotated_share, unlabelled_share = mirror_shares(load_config(base, overrides).train)
+        stage = SimpleNamespace(
+            mirror_prob=annotated_share, mirror_unlabelled_prob=unlabelled_share, mirror=mirror
+        )
+        out = GeneratorStage.mirrored(stage, batch)
+        assert torch.equal(out.speaker == 0, expected), overrides
+        assert torch.equal(out.motion[~expected], batch.motion[~expected])

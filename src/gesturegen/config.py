@@ -392,10 +392,19 @@ class TrainConfig:
     # the unknown speaker id 0 (a mirror image is not that speaker): named speakers keep their
     # handedness, the model without a speaker learns both arms alike (docs/decisions.md)
     mirror_prob: float = 0.0
+    # the same share for the samples of unannotated clips (no labels: what a model without a
+    # timeline learns from); None: train.mirror_prob. Mirroring them more than the annotated
+    # ones balances the arms of label-free motion without teaching the labelled samples'
+    # word-hand pairs backwards (docs/decisions.md, "Mirroring the unannotated samples")
+    mirror_unlabelled_prob: float | None = None
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.mirror_prob <= 1.0:
             raise ConfigError("train.mirror_prob must be in [0, 1]")
+        if self.mirror_unlabelled_prob is not None and not (
+            0.0 <= self.mirror_unlabelled_prob <= 1.0
+        ):
+            raise ConfigError("train.mirror_unlabelled_prob must be in [0, 1]")
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from gesturegen.checkpoint import RunDir
-from gesturegen.config import ExperimentConfig
+from gesturegen.config import ExperimentConfig, TrainConfig
 from gesturegen.data.batch import GestureBatch
 from gesturegen.data.dataset import load_normalizer
 from gesturegen.data.motion_space import MotionSpace, MotionSpaceModule
@@ -132,6 +132,13 @@ def generator_losses(
     return terms
 
 
+def mirror_shares(train: TrainConfig) -> tuple[float, float]:
+    """The mirrored shares of annotated and of unannotated samples (``train.mirror_prob``,
+    ``train.mirror_unlabelled_prob`` or, unset, ``train.mirror_prob`` again)."""
+    unlabelled = train.mirror_unlabelled_prob
+    return train.mirror_prob, train.mirror_prob if unlabelled is None else unlabelled
+
+
 class GeneratorStage(Stage):
     """Stage 4: the generator against the WGAN-div critic, around the frozen earlier stages.
 
@@ -165,7 +172,7 @@ class GeneratorStage(Stage):
         self.config = cfg.train.generator
         self.generator, self.critic = generator, critic
         self.space = space.to(fabric.device)
-        self.mirror_prob = cfg.train.mirror_prob
+        self.mirror_prob, self.mirror_unlabelled_prob = mirror_shares(cfg.train)
         self.mirror = MotionMirror(self.space, load_schema().mirror_order).to(fabric.device)
         self._optimizers = {
             "generator": make_optimizer(generator.trainable_parameters(), self.config),
@@ -223,16 +230,23 @@ class GeneratorStage(Stage):
         )
 
     def mirrored(self, batch: GestureBatch) -> GestureBatch:
-        """``batch`` with a ``train.mirror_prob`` share of its samples mirrored left-right.
+        """``batch`` with a share of its samples mirrored left-right.
 
-        A mirrored sample gets the mirror image of its motion (and so of its seed), its label
-        rows with left and right exchanged, and the unknown speaker id 0 (a speaker's mirror
-        image is not that speaker), so the unknown speaker learns both handednesses alike.
-        Audio, words and onsets stay. Validation batches are never mirrored.
+        The share is ``train.mirror_prob`` for the samples of annotated clips and
+        ``train.mirror_unlabelled_prob`` for the others. A mirrored sample gets the mirror
+        image of its motion (and so of its seed), its label rows with left and right
+        exchanged, and the unknown speaker id 0 (a speaker's mirror image is not that
+        speaker), so the unknown speaker learns both handednesses alike. Audio, words and
+        onsets stay. Validation batches are never mirrored.
         """
-        if self.mirror_prob <= 0.0:
+        if self.mirror_prob <= 0.0 and self.mirror_unlabelled_prob <= 0.0:
             return batch
-        pick = torch.rand(len(batch), device=batch.motion.device) < self.mirror_prob  # (B,)
+        share = torch.where(
+            batch.annotated.to(batch.motion.device),
+            torch.tensor(self.mirror_prob, device=batch.motion.device),
+            torch.tensor(self.mirror_unlabelled_prob, device=batch.motion.device),
+        )  # (B,)
+        pick = torch.rand(len(batch), device=batch.motion.device) < share  # (B,)
         if not bool(pick.any()):
             return batch
         motion, labels = self.mirror(batch.motion[pick], batch.labels[pick])
