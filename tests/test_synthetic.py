@@ -383,10 +383,15 @@ def test_independent_forms_decouple_the_groups_and_zero_changes_nothing():
     assert _shape_given_practice_information(free) < 0.5 * _shape_given_practice_information(
         coupled
     )
-    # every class the renderer can show is drawn, and pointing is always deictic
-    assert len({shape for _, shape in free}) == len(
-        {shape for _, shape in free} | {shape for _, shape in coupled}
-    )
+
+    # each group keeps its distribution: hand shapes as often as in the natural corpus
+    def shares(pairs):
+        names = [shape for _, shape in pairs]
+        return {k: names.count(k) / len(names) for k in set(names)}
+
+    nat, ind = shares(coupled), shares(free)
+    total_variation = 0.5 * sum(abs(nat.get(k, 0) - ind.get(k, 0)) for k in set(nat) | set(ind))
+    assert total_variation < 0.15, total_variation
     utt = generate_utterance(60.0, style.speaking_rate, np.random.default_rng(7))
     labels = plan_labels(utt, style, np.random.default_rng(8), 1.0)
     schema = load_schema()

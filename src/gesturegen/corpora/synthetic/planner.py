@@ -12,13 +12,14 @@ The planner decides, for one utterance and speaker style, which words get which 
 3. other accented words get beats (quick downward flicks) where the hands are free;
 4. long pauses may get a self-adaptor ("move").
 
-With ``independent_forms`` = p > 0, each gesture's form is, with probability p, drawn again
-independently of the words and of its other groups (:func:`independent_form`): a
-representational gesture gets a practice drawn from every representational practice, a
-gesture position drawn from every position (or none), and every gesture a hand shape, wrist
-distance and extent drawn uniformly from their classes. The motion still renders every group,
-so a model trained on such a corpus must read each group to get it right, and a request that
-sets one group against the others (a counterfactual edit) is in distribution.
+With ``independent_forms`` = p > 0, the form of each gesture on a mention is, with
+probability p, put together from other gestures (:func:`independent_form`): its practice
+(with the phrase and position that go with it), hand shape, wrist distance and extent each
+come from the natural form of another, randomly picked mention. Every group keeps its
+distribution, but no longer depends on the gesture's word or on the gesture's other groups.
+The motion renders every group, so a model trained on such a corpus must read each group to
+get it right, and a request that sets one group against the others (a counterfactual edit) is
+in distribution.
 
 :func:`plan_labels` turns the plan into label intervals (phases, phrase, practice, hand
 shape, wrist distance, extent, gesture position per hand, plus the spoken entity and position
@@ -222,74 +223,41 @@ def _extent(kind: str, size: str, style: SpeakerStyle, rng: np.random.Generator)
     return _weighted(rng, table)
 
 
-# the classes an independent form draws from (what the renderer distinguishes)
-REPRESENTATIONAL_PRACTICES = (
-    "indexing",
-    "grasping-indexing",
-    "drawing",
-    "shaping",
-    "sizing",
-    "grasping",
-    "modelling",
-    "shaping-modelling",
-    "modelling-indexing",
-    "shaping-sizing",
-)
-POINTING_PRACTICES = ("indexing", "grasping-indexing")
-ALL_HAND_SHAPES = tuple(sorted({k for table in HAND_SHAPES.values() for k in table}))
-ALL_ZONES = ("D-KO", "D-CE", "D-C", "D-EK", "D-O")
-ALL_EXTENTS = ("SMALL", "MEDIUM", "LARGE")
-
-
-def _position_glosses() -> tuple[str, ...]:
-    return tuple(c.gloss for c in load_schema().group("spoken_position").classes)
-
-
 def independent_form(
-    form: StrokeForm, hands: tuple[str, ...], style: SpeakerStyle, rng: np.random.Generator
+    form: StrokeForm,
+    item: SpokenItem,
+    utterance: Utterance,
+    style: SpeakerStyle,
+    rng: np.random.Generator,
 ) -> tuple[StrokeForm, tuple[str, ...]]:
-    """``form`` with its groups drawn independently of the words and of each other.
+    """``form`` of a mention with its groups taken from other, independent gestures.
 
-    A representational form (phrase iconic or deictic, not counting or action) gets a
-    practice from :data:`REPRESENTATIONAL_PRACTICES`, a gesture position from every position
-    gloss or none (one half each), the phrase that practice and position imply (deictic for
-    pointing, iconic-deictic for a placed shape, else iconic; a ``-beat`` rebound is kept) and
-    the hands that practice and position imply. Every form gets a hand shape, wrist distance
-    and extent drawn uniformly from :data:`ALL_HAND_SHAPES`, :data:`ALL_ZONES` and
-    :data:`ALL_EXTENTS` (a beat or self-adaptor keeps extent "0" when it had it). The entity
-    (what a shaping traces) stays the word's.
+    Four donors are drawn, each the natural form (:func:`_mention_form`) of a mention picked
+    at random from the utterance: the first gives the practice with the phrase and gesture
+    position that go with it (a pointing practice is deictic and points where its donor's
+    word said), the others the hand shape, the wrist distance and the extent, one each. So
+    every group keeps the distribution it has in the corpus, but the groups of one gesture
+    no longer depend on its word or on each other. The entity (what a shaping traces) stays
+    the word's; the hands are chosen again for the new practice and position.
     """
-    practice, phrase, position = form.practice, form.phrase, form.position
-    representational = phrase.startswith(("iconic", "deictic")) and practice not in (
-        "counting",
-        "action",
-    )
-    if representational:
-        practice = REPRESENTATIONAL_PRACTICES[int(rng.integers(len(REPRESENTATIONAL_PRACTICES)))]
-        glosses = _position_glosses()
-        position = glosses[int(rng.integers(len(glosses)))] if rng.random() < 0.5 else ""
-        if practice in POINTING_PRACTICES:
-            phrase = "deictic"
-        else:
-            phrase = "iconic-deictic" if position else "iconic"
-            if form.phrase.endswith("-beat"):
-                phrase += "-beat"
-        hands = _choose_hands(practice, position, style, rng)
-    extent = form.extent
-    if extent != "0" or representational:
-        extent = ALL_EXTENTS[int(rng.integers(len(ALL_EXTENTS)))]
+    mentions = [it for it in utterance.items if it.kind in (ENTITY, POSITION)] or [item]
+
+    def donor() -> StrokeForm:
+        other = mentions[int(rng.integers(len(mentions)))]
+        return _mention_form(other, utterance, style, rng)[0]
+
+    kind, shape, zone, size = donor(), donor(), donor(), donor()
     new = StrokeForm(
-        practice=practice,
-        phrase=phrase,
-        hand_shape=ALL_HAND_SHAPES[int(rng.integers(len(ALL_HAND_SHAPES)))],
-        wrist_distance=ALL_ZONES[int(rng.integers(len(ALL_ZONES)))],
-        extent=extent,
-        position=position,
+        practice=kind.practice,
+        phrase=kind.phrase,
+        hand_shape=shape.hand_shape,
+        wrist_distance=zone.wrist_distance,
+        extent=size.extent,
+        position=kind.position,
         entity=form.entity,
-        count=form.count,
-        two_handed=form.two_handed,
+        count=kind.count,
     )
-    return new, hands
+    return new, _choose_hands(new.practice, new.position, style, rng)
 
 
 def _dominant(style: SpeakerStyle, rng: np.random.Generator) -> str:
@@ -418,8 +386,9 @@ def plan_gestures(
         if rng.random() >= (style.gesture_rate * rate if item.kind != HEDGE else rate):
             continue
         form, hands = _item_form(item, utterance, style, rng)
-        if independent_forms > 0.0 and rng.random() < independent_forms:
-            form, hands = independent_form(form, hands, style, rng)
+        mention = item.kind in (ENTITY, POSITION)
+        if mention and independent_forms > 0.0 and rng.random() < independent_forms:
+            form, hands = independent_form(form, item, utterance, style, rng)
         st = _timing(
             item.accent, form.practice if form.practice != "0" else form.phrase, style, rng
         )
@@ -456,8 +425,6 @@ def plan_gestures(
             wrist_distance=_zone("beat", style, rng),
             extent=_extent("beat", "", style, rng),
         )
-        if independent_forms > 0.0 and rng.random() < independent_forms:
-            st.form = independent_form(st.form, BOTH, style, rng)[0]
         st.hands = (
             BOTH if rng.random() < BEAT_TWO_HANDED * style.two_handed else (_dominant(style, rng),)
         )
