@@ -68,8 +68,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="P",
         help="in the annotated corpus, the share of gestures whose practice, position, hand "
         "shape, wrist distance and extent are drawn independently of the words and of each "
-        "other, so a model must read every label group on its own (default 0; the demo "
-        "uses 0.5)",
+        "other, so a model must read every label group on its own (default 0)",
     )
     p.add_argument(
         "--voice",

@@ -27,17 +27,11 @@ log = logging.getLogger(__name__)
 # The demo's corpora: 32 annotated clips (the synth default is 16) so that the recogniser sees
 # enough annotated motion for a ceiling near 0.9 and the generator enough label combinations;
 # the unannotated corpus keeps the synth default of 48 clips of 20 s.
-# Half the annotated gestures draw their form groups independently of the words and of each
-# other (`synth --independent-forms`), so every group has to be read from its own label
-# (docs/decisions.md, "Independent forms").
-INDEPENDENT_FORMS = 0.5
-DEMO_SIZES = {"annotated_clips": 32, "independent_forms": INDEPENDENT_FORMS}
-QUICK_SIZES = {
-    "annotated_clips": 6,
-    "unannotated_clips": 12,
-    "seconds": 12.0,
-    "independent_forms": INDEPENDENT_FORMS,
-}
+# The demo corpus keeps the words' forms: half the annotated gestures with independent forms
+# (`synth --independent-forms 0.5`) gave no better counterfactual control and a model that
+# moved far less on real speech (docs/decisions.md, "Independent forms").
+DEMO_SIZES = {"annotated_clips": 32}
+QUICK_SIZES = {"annotated_clips": 6, "unannotated_clips": 12, "seconds": 12.0}
 FEATURE_INTERVAL_S = 2.5  # feature-variance intervals: 8 per 20 s clip, >= 12 on the test split
 
 
