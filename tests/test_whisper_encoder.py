@@ -173,18 +173,19 @@ def test_pipeline_pieces_follow_chunks_and_cores(features):
 
 
 # what the demo config adds beyond its encoders (docs/decisions.md, "Hand shape: a finger head"
-# and "Mirror share at the demo budget")
+# "Mirror share at the demo budget" and "Mirroring the unannotated samples")
 DEMO_GENERATOR = {
     ("generator", "finger_head"): True,
     ("generator", "label_few_groups_prob"): 0.5,
     ("loss", "hand_shape"): 20.0,
     ("train", "mirror_prob"): 0.25,
+    ("train", "mirror_unlabelled_prob"): 0.5,
 }
 
 
 def test_pretrained_configs_differ_from_their_base_only_in_the_encoders():
     """... and ``tiny_pretrained``, the demo's config, also in its finger-head generator and
-    its mirror share."""
+    its mirror shares."""
     for base in ("tiny", "paper"):
         plain, pre = (config_to_dict(load_config(n)) for n in (base, f"{base}_pretrained"))
         assert plain["data"]["speech_encoder_path"] == plain["data"]["text_encoder_path"] == ""

@@ -46,6 +46,7 @@ loss:
   hand_shape: 20.0  # the finger head's bones are judged in the hand frame
 train:
   mirror_prob: 0.25  # generator: a quarter of the samples mirrored, as the unknown speaker (docs/decisions.md, "Mirror share at the demo budget")
+  mirror_unlabelled_prob: 0.5  # half of the unannotated clips' samples (docs/decisions.md, "Mirroring the unannotated samples")
   codec: {epochs: 6, batch_size: 64, lr: 2.0e-3, patience: 0, checkpoint_every: 200}
   apn: {epochs: 4, batch_size: 64, lr: 2.0e-3, patience: 0, checkpoint_every: 200}
   embedder: {epochs: 6, batch_size: 64, lr: 2.0e-3, patience: 0, checkpoint_every: 200}
