@@ -89,7 +89,9 @@ def test_generator_stage_mirrors_a_share_of_samples_as_the_unknown_speaker():
 
     def stage(p: float, unlabelled: float | None = None) -> SimpleNamespace:
         u = p if unlabelled is None else unlabelled
-        return SimpleNamespace(mirror_prob=p, mirror_unlabelled_prob=u, mirror=mirror)
+        return SimpleNamespace(
+            mirror_prob=p, mirror_unlabelled_prob=u, mirror=mirror, mirror_keeps_speaker=False
+        )
 
     off = GeneratorStage.mirrored(stage(0.0), batch)
     assert off is batch
@@ -144,8 +146,50 @@ def test_unannotated_samples_take_their_own_mirror_share():
     ):
         annotated_share, unlabelled_share = mirror_shares(load_config(base, overrides).train)
         stage = SimpleNamespace(
-            mirror_prob=annotated_share, mirror_unlabelled_prob=unlabelled_share, mirror=mirror
+            mirror_prob=annotated_share,
+            mirror_unlabelled_prob=unlabelled_share,
+            mirror=mirror,
+            mirror_keeps_speaker=False,
         )
         out = GeneratorStage.mirrored(stage, batch)
         assert torch.equal(out.speaker == 0, expected), overrides
         assert torch.equal(out.motion[~expected], batch.motion[~expected])
+
+
+def test_mirrored_samples_keep_their_speaker_when_asked():
+    """``train.mirror_speaker: keep``: every sample mirrored, no speaker id changed."""
+    from types import SimpleNamespace
+
+    from gesturegen.config import load_config, packaged_config_path
+    from gesturegen.data.batch import GestureBatch
+    from gesturegen.training.generator_stage import GeneratorStage
+
+    schema = load_schema()
+    rng = np.random.default_rng(4)
+    mean = rng.normal(0, 0.01, (53, 3)).astype(np.float32)
+    std = rng.uniform(0.5, 2.0, (53, 3)).astype(np.float32)
+    mirror = MotionMirror(MotionSpaceModule(mean, std, UPPER_BODY), schema.mirror_order)
+    b, t = 3, 5
+    batch = GestureBatch(
+        motion=torch.randn(b, t, 53, 3),
+        audio=torch.randn(b, 100),
+        audio_features=torch.randn(b, t, 3),
+        onsets=torch.zeros(b, t),
+        words=torch.ones(b, t, dtype=torch.long),
+        labels=torch.randint(0, 3, (b, schema.n_groups, t)).float(),
+        speaker=torch.tensor([1, 2, 3]),
+        corpus=torch.zeros(b, dtype=torch.long),
+        annotated=torch.ones(b, dtype=torch.bool),
+    )
+    base = packaged_config_path("tiny")
+    for value, speakers in (("keep", [1, 2, 3]), ("unknown", [0, 0, 0])):
+        train = load_config(base, ["train.mirror_prob=1", f"train.mirror_speaker={value}"]).train
+        stage = SimpleNamespace(
+            mirror_prob=1.0,
+            mirror_unlabelled_prob=1.0,
+            mirror=mirror,
+            mirror_keeps_speaker=train.mirror_speaker == "keep",
+        )
+        out = GeneratorStage.mirrored(stage, batch)
+        assert out.speaker.tolist() == speakers, value
+        assert torch.allclose(out.motion, mirror(batch.motion, batch.labels)[0])

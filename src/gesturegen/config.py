@@ -397,6 +397,10 @@ class TrainConfig:
     # ones balances the arms of label-free motion without teaching the labelled samples'
     # word-hand pairs backwards (docs/decisions.md, "Mirroring the unannotated samples")
     mirror_unlabelled_prob: float | None = None
+    # whose a mirrored sample is: "unknown" (speaker id 0, as above) or "keep" (its own
+    # speaker's id; the unknown speaker then sees only speaker-dropped samples, mirrored at the
+    # shares above, so its two arms are trained alike)
+    mirror_speaker: str = "unknown"
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.mirror_prob <= 1.0:
@@ -405,6 +409,8 @@ class TrainConfig:
             0.0 <= self.mirror_unlabelled_prob <= 1.0
         ):
             raise ConfigError("train.mirror_unlabelled_prob must be in [0, 1]")
+        if self.mirror_speaker not in ("unknown", "keep"):
+            raise ConfigError("train.mirror_speaker must be 'unknown' or 'keep'")
 
 
 @dataclass(frozen=True)

@@ -173,6 +173,7 @@ class GeneratorStage(Stage):
         self.generator, self.critic = generator, critic
         self.space = space.to(fabric.device)
         self.mirror_prob, self.mirror_unlabelled_prob = mirror_shares(cfg.train)
+        self.mirror_keeps_speaker = cfg.train.mirror_speaker == "keep"
         self.mirror = MotionMirror(self.space, load_schema().mirror_order).to(fabric.device)
         self._optimizers = {
             "generator": make_optimizer(generator.trainable_parameters(), self.config),
@@ -236,8 +237,9 @@ class GeneratorStage(Stage):
         ``train.mirror_unlabelled_prob`` for the others. A mirrored sample gets the mirror
         image of its motion (and so of its seed), its label rows with left and right
         exchanged, and the unknown speaker id 0 (a speaker's mirror image is not that
-        speaker), so the unknown speaker learns both handednesses alike. Audio, words and
-        onsets stay. Validation batches are never mirrored.
+        speaker), so the unknown speaker learns both handednesses alike; with
+        ``train.mirror_speaker: keep`` it keeps its speaker id. Audio, words and onsets stay.
+        Validation batches are never mirrored.
         """
         if self.mirror_prob <= 0.0 and self.mirror_unlabelled_prob <= 0.0:
             return batch
@@ -252,7 +254,8 @@ class GeneratorStage(Stage):
         motion, labels = self.mirror(batch.motion[pick], batch.labels[pick])
         out = {"motion": batch.motion.clone(), "labels": batch.labels.clone()}
         out["motion"][pick], out["labels"][pick] = motion, labels
-        out["speaker"] = torch.where(pick, torch.zeros_like(batch.speaker), batch.speaker)
+        if not self.mirror_keeps_speaker:
+            out["speaker"] = torch.where(pick, torch.zeros_like(batch.speaker), batch.speaker)
         return dataclasses.replace(batch, **out)
 
     def train_step(self, batch: GestureBatch, state: LoopState) -> dict[str, float]:
