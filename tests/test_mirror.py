@@ -1,8 +1,12 @@
-"""Left-right mirror of motion and labels (the recogniser's training augmentation)."""
+"""Left-right mirror of motion and labels (the recogniser's and generator's augmentation)."""
+
+from types import SimpleNamespace
 
 import numpy as np
 import torch
 
+from gesturegen.config import load_config, packaged_config_path
+from gesturegen.data.batch import GestureBatch
 from gesturegen.labels import load_schema
 from gesturegen.modules.motion_space import MotionMirror, MotionSpaceModule
 from gesturegen.skeleton import (
@@ -14,6 +18,7 @@ from gesturegen.skeleton import (
     positions_to_directions,
     template_pose,
 )
+from gesturegen.training.generator_stage import GeneratorStage, mirror_shares
 
 
 def test_mirror_reflects_positions_and_is_an_involution():
@@ -61,49 +66,64 @@ def test_motion_mirror_module_matches_numpy_and_swaps_label_rows():
     assert torch.allclose(m2, motion, atol=1e-4) and torch.equal(lab2, labels)
 
 
-def test_generator_stage_mirrors_a_share_of_samples_as_the_unknown_speaker():
-    """``train.mirror_prob``: 0 leaves the batch alone; 1 mirrors every sample, swaps its hand
-    label rows and gives it the unknown speaker id 0 (audio and words stay)."""
-    from types import SimpleNamespace
-
-    from gesturegen.data.batch import GestureBatch
-    from gesturegen.training.generator_stage import GeneratorStage
-
-    schema = load_schema()
-    rng = np.random.default_rng(2)
+def _random_mirror(seed: int) -> MotionMirror:
+    """A motion mirror around a random normaliser."""
+    rng = np.random.default_rng(seed)
     mean = rng.normal(0, 0.01, (53, 3)).astype(np.float32)
     std = rng.uniform(0.5, 2.0, (53, 3)).astype(np.float32)
-    mirror = MotionMirror(MotionSpaceModule(mean, std, UPPER_BODY), schema.mirror_order)
-    b, t = 4, 6
-    batch = GestureBatch(
+    return MotionMirror(MotionSpaceModule(mean, std, UPPER_BODY), load_schema().mirror_order)
+
+
+def _batch(speakers: list[int], annotated: list[bool] | None = None, t: int = 5) -> GestureBatch:
+    """A random batch; the samples of unannotated clips have every label at -1."""
+    schema = load_schema()
+    b = len(speakers)
+    annotated_mask = torch.ones(b, dtype=torch.bool)
+    if annotated is not None:
+        annotated_mask = torch.tensor(annotated)
+    labels = torch.randint(0, 3, (b, schema.n_groups, t)).float()
+    labels[~annotated_mask] = -1.0
+    return GestureBatch(
         motion=torch.randn(b, t, 53, 3),
         audio=torch.randn(b, 100),
         audio_features=torch.randn(b, t, 3),
         onsets=torch.zeros(b, t),
         words=torch.ones(b, t, dtype=torch.long),
-        labels=torch.randint(0, 3, (b, schema.n_groups, t)).float(),
-        speaker=torch.tensor([1, 2, 3, 1]),
+        labels=labels,
+        speaker=torch.tensor(speakers),
         corpus=torch.zeros(b, dtype=torch.long),
-        annotated=torch.ones(b, dtype=torch.bool),
+        annotated=annotated_mask,
     )
 
-    def stage(p: float, unlabelled: float | None = None) -> SimpleNamespace:
-        u = p if unlabelled is None else unlabelled
-        return SimpleNamespace(
-            mirror_prob=p, mirror_unlabelled_prob=u, mirror=mirror, mirror_keeps_speaker=False
-        )
 
-    off = GeneratorStage.mirrored(stage(0.0), batch)
+def _stage(mirror: MotionMirror, overrides: list[str]) -> SimpleNamespace:
+    """The attributes ``GeneratorStage.mirrored`` reads, from the tiny config and overrides."""
+    train = load_config(packaged_config_path("tiny"), overrides).train
+    annotated_share, unlabelled_share = mirror_shares(train)
+    return SimpleNamespace(
+        mirror_prob=annotated_share,
+        mirror_unlabelled_prob=unlabelled_share,
+        mirror=mirror,
+        mirror_keeps_speaker=train.mirror_speaker == "keep",
+    )
+
+
+def test_generator_stage_mirrors_a_share_of_samples_as_the_unknown_speaker():
+    """``train.mirror_prob``: 0 leaves the batch alone; 1 mirrors every sample, swaps its hand
+    label rows and gives it the unknown speaker id 0 (audio and words stay)."""
+    mirror = _random_mirror(2)
+    batch = _batch([1, 2, 3, 1], t=6)
+    off = GeneratorStage.mirrored(_stage(mirror, ["train.mirror_prob=0"]), batch)
     assert off is batch
-    on = GeneratorStage.mirrored(stage(1.0), batch)
+    on = GeneratorStage.mirrored(_stage(mirror, ["train.mirror_prob=1"]), batch)
     m, lab = mirror(batch.motion, batch.labels)
     assert torch.allclose(on.motion, m) and torch.equal(on.labels, lab)
-    assert torch.equal(on.speaker, torch.zeros(b, dtype=torch.long))
+    assert torch.equal(on.speaker, torch.zeros(4, dtype=torch.long))
     assert torch.equal(on.audio, batch.audio) and torch.equal(on.words, batch.words)
     torch.manual_seed(0)
-    half = GeneratorStage.mirrored(stage(0.5), batch)
+    half = GeneratorStage.mirrored(_stage(mirror, ["train.mirror_prob=0.5"]), batch)
     picked = half.speaker == 0
-    assert 0 < int(picked.sum()) < b  # seed 0 picks some, not all, of the four
+    assert 0 < int(picked.sum()) < 4  # seed 0 picks some, not all, of the four
     assert torch.equal(half.motion[~picked], batch.motion[~picked])
     assert torch.allclose(half.motion[picked], m[picked])
 
@@ -112,84 +132,26 @@ def test_unannotated_samples_take_their_own_mirror_share():
     """``train.mirror_unlabelled_prob``: with the annotated share 0 and the unannotated share 1,
     exactly the samples of unannotated clips are mirrored; unset, it follows
     ``train.mirror_prob``."""
-    from types import SimpleNamespace
-
-    from gesturegen.config import load_config, packaged_config_path
-    from gesturegen.data.batch import GestureBatch
-    from gesturegen.training.generator_stage import GeneratorStage, mirror_shares
-
-    schema = load_schema()
-    rng = np.random.default_rng(3)
-    mean = rng.normal(0, 0.01, (53, 3)).astype(np.float32)
-    std = rng.uniform(0.5, 2.0, (53, 3)).astype(np.float32)
-    mirror = MotionMirror(MotionSpaceModule(mean, std, UPPER_BODY), schema.mirror_order)
-    b, t = 6, 5
-    annotated = torch.tensor([True, False, True, False, False, True])
-    labels = torch.randint(0, 3, (b, schema.n_groups, t)).float()
-    labels[~annotated] = -1.0
-    batch = GestureBatch(
-        motion=torch.randn(b, t, 53, 3),
-        audio=torch.randn(b, 100),
-        audio_features=torch.randn(b, t, 3),
-        onsets=torch.zeros(b, t),
-        words=torch.ones(b, t, dtype=torch.long),
-        labels=labels,
-        speaker=torch.tensor([1, 2, 3, 1, 2, 3]),
-        corpus=torch.zeros(b, dtype=torch.long),
-        annotated=annotated,
-    )
-    base = packaged_config_path("tiny")
+    mirror = _random_mirror(3)
+    annotated = [True, False, True, False, False, True]
+    batch = _batch([1, 2, 3, 1, 2, 3], annotated)
+    mask = torch.tensor(annotated)
     for overrides, expected in (
-        (["train.mirror_prob=0", "train.mirror_unlabelled_prob=1"], ~annotated),
-        (["train.mirror_prob=1", "train.mirror_unlabelled_prob=0"], annotated),
-        (["train.mirror_prob=1"], torch.ones(b, dtype=torch.bool)),
+        (["train.mirror_prob=0", "train.mirror_unlabelled_prob=1"], ~mask),
+        (["train.mirror_prob=1", "train.mirror_unlabelled_prob=0"], mask),
+        (["train.mirror_prob=1"], torch.ones(6, dtype=torch.bool)),
     ):
-        annotated_share, unlabelled_share = mirror_shares(load_config(base, overrides).train)
-        stage = SimpleNamespace(
-            mirror_prob=annotated_share,
-            mirror_unlabelled_prob=unlabelled_share,
-            mirror=mirror,
-            mirror_keeps_speaker=False,
-        )
-        out = GeneratorStage.mirrored(stage, batch)
+        out = GeneratorStage.mirrored(_stage(mirror, overrides), batch)
         assert torch.equal(out.speaker == 0, expected), overrides
         assert torch.equal(out.motion[~expected], batch.motion[~expected])
 
 
 def test_mirrored_samples_keep_their_speaker_when_asked():
     """``train.mirror_speaker: keep``: every sample mirrored, no speaker id changed."""
-    from types import SimpleNamespace
-
-    from gesturegen.config import load_config, packaged_config_path
-    from gesturegen.data.batch import GestureBatch
-    from gesturegen.training.generator_stage import GeneratorStage
-
-    schema = load_schema()
-    rng = np.random.default_rng(4)
-    mean = rng.normal(0, 0.01, (53, 3)).astype(np.float32)
-    std = rng.uniform(0.5, 2.0, (53, 3)).astype(np.float32)
-    mirror = MotionMirror(MotionSpaceModule(mean, std, UPPER_BODY), schema.mirror_order)
-    b, t = 3, 5
-    batch = GestureBatch(
-        motion=torch.randn(b, t, 53, 3),
-        audio=torch.randn(b, 100),
-        audio_features=torch.randn(b, t, 3),
-        onsets=torch.zeros(b, t),
-        words=torch.ones(b, t, dtype=torch.long),
-        labels=torch.randint(0, 3, (b, schema.n_groups, t)).float(),
-        speaker=torch.tensor([1, 2, 3]),
-        corpus=torch.zeros(b, dtype=torch.long),
-        annotated=torch.ones(b, dtype=torch.bool),
-    )
-    base = packaged_config_path("tiny")
+    mirror = _random_mirror(4)
+    batch = _batch([1, 2, 3])
     for value, speakers in (("keep", [1, 2, 3]), ("unknown", [0, 0, 0])):
-        train = load_config(base, ["train.mirror_prob=1", f"train.mirror_speaker={value}"]).train
-        stage = SimpleNamespace(
-            mirror_prob=1.0,
-            mirror_unlabelled_prob=1.0,
-            mirror=mirror,
-            mirror_keeps_speaker=train.mirror_speaker == "keep",
-        )
+        stage = _stage(mirror, ["train.mirror_prob=1", f"train.mirror_speaker={value}"])
         out = GeneratorStage.mirrored(stage, batch)
         assert out.speaker.tolist() == speakers, value
         assert torch.allclose(out.motion, mirror(batch.motion, batch.labels)[0])
