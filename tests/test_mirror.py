@@ -18,7 +18,7 @@ from gesturegen.skeleton import (
     positions_to_directions,
     template_pose,
 )
-from gesturegen.training.generator_stage import GeneratorStage, mirror_shares
+from gesturegen.training.generator_stage import GeneratorStage, MirrorRule
 
 
 def test_mirror_reflects_positions_and_is_an_involution():
@@ -99,13 +99,7 @@ def _batch(speakers: list[int], annotated: list[bool] | None = None, t: int = 5)
 def _stage(mirror: MotionMirror, overrides: list[str]) -> SimpleNamespace:
     """The attributes ``GeneratorStage.mirrored`` reads, from the tiny config and overrides."""
     train = load_config(packaged_config_path("tiny"), overrides).train
-    annotated_share, unlabelled_share = mirror_shares(train)
-    return SimpleNamespace(
-        mirror_prob=annotated_share,
-        mirror_unlabelled_prob=unlabelled_share,
-        mirror=mirror,
-        mirror_keeps_speaker=train.mirror_speaker == "keep",
-    )
+    return SimpleNamespace(mirror_rule=MirrorRule.from_config(train), mirror=mirror)
 
 
 def test_generator_stage_mirrors_a_share_of_samples_as_the_unknown_speaker():

@@ -132,11 +132,30 @@ def generator_losses(
     return terms
 
 
-def mirror_shares(train: TrainConfig) -> tuple[float, float]:
-    """The mirrored shares of annotated and of unannotated samples (``train.mirror_prob``,
-    ``train.mirror_unlabelled_prob`` or, unset, ``train.mirror_prob`` again)."""
-    unlabelled = train.mirror_unlabelled_prob
-    return train.mirror_prob, train.mirror_prob if unlabelled is None else unlabelled
+@dataclasses.dataclass(frozen=True)
+class MirrorRule:
+    """How the generator stage mirrors its training samples (:meth:`GeneratorStage.mirrored`).
+
+    Attributes:
+        annotated: mirrored share of the samples of annotated clips (``train.mirror_prob``).
+        unannotated: the share for the others (``train.mirror_unlabelled_prob``; unset, the
+            annotated share).
+        keep_speaker: a mirrored sample keeps its speaker id (``train.mirror_speaker: keep``)
+            instead of becoming the unknown speaker 0.
+    """
+
+    annotated: float
+    unannotated: float
+    keep_speaker: bool
+
+    @classmethod
+    def from_config(cls, train: TrainConfig) -> MirrorRule:
+        unlabelled = train.mirror_unlabelled_prob
+        return cls(
+            annotated=train.mirror_prob,
+            unannotated=train.mirror_prob if unlabelled is None else unlabelled,
+            keep_speaker=train.mirror_speaker == "keep",
+        )
 
 
 class GeneratorStage(Stage):
@@ -172,8 +191,7 @@ class GeneratorStage(Stage):
         self.config = cfg.train.generator
         self.generator, self.critic = generator, critic
         self.space = space.to(fabric.device)
-        self.mirror_prob, self.mirror_unlabelled_prob = mirror_shares(cfg.train)
-        self.mirror_keeps_speaker = cfg.train.mirror_speaker == "keep"
+        self.mirror_rule = MirrorRule.from_config(cfg.train)
         self.mirror = MotionMirror(self.space, load_schema().mirror_order).to(fabric.device)
         self._optimizers = {
             "generator": make_optimizer(generator.trainable_parameters(), self.config),
@@ -241,12 +259,13 @@ class GeneratorStage(Stage):
         ``train.mirror_speaker: keep`` it keeps its speaker id. Audio, words and onsets stay.
         Validation batches are never mirrored.
         """
-        if self.mirror_prob <= 0.0 and self.mirror_unlabelled_prob <= 0.0:
+        rule = self.mirror_rule
+        if rule.annotated <= 0.0 and rule.unannotated <= 0.0:
             return batch
         share = torch.where(
             batch.annotated.to(batch.motion.device),
-            torch.tensor(self.mirror_prob, device=batch.motion.device),
-            torch.tensor(self.mirror_unlabelled_prob, device=batch.motion.device),
+            torch.tensor(rule.annotated, device=batch.motion.device),
+            torch.tensor(rule.unannotated, device=batch.motion.device),
         )  # (B,)
         pick = torch.rand(len(batch), device=batch.motion.device) < share  # (B,)
         if not bool(pick.any()):
@@ -254,7 +273,7 @@ class GeneratorStage(Stage):
         motion, labels = self.mirror(batch.motion[pick], batch.labels[pick])
         out = {"motion": batch.motion.clone(), "labels": batch.labels.clone()}
         out["motion"][pick], out["labels"][pick] = motion, labels
-        if not self.mirror_keeps_speaker:
+        if not rule.keep_speaker:
             out["speaker"] = torch.where(pick, torch.zeros_like(batch.speaker), batch.speaker)
         return dataclasses.replace(batch, **out)
 
