@@ -341,9 +341,9 @@ def synthesize_corpora(
     """
     from gesturegen.corpora.synthetic.tts import load_voice, resolve_voice, speech_line
 
-    _check(annotated_clips, unannotated_clips, speakers, seconds, seed, label_noise)
-    if not (0.0 <= independent_forms <= 1.0):
-        raise UserError(f"--independent-forms must be in [0, 1], got {independent_forms}")
+    _check(
+        annotated_clips, unannotated_clips, speakers, seconds, seed, label_noise, independent_forms
+    )
     use_tts = resolve_voice(voice)
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
@@ -387,7 +387,7 @@ def synthesize_corpora(
     }
 
 
-def _check(annotated, unannotated, speakers, seconds, seed, label_noise) -> None:
+def _check(annotated, unannotated, speakers, seconds, seed, label_noise, independent_forms) -> None:
     if annotated < 0 or unannotated < 0:
         raise UserError("clip counts must be >= 0")
     if annotated + unannotated == 0:
@@ -400,3 +400,5 @@ def _check(annotated, unannotated, speakers, seconds, seed, label_noise) -> None
         raise UserError(f"--seed must be >= 0, got {seed}")
     if not (0.0 <= label_noise <= 1.0):
         raise UserError(f"--label-noise must be in [0, 1], got {label_noise}")
+    if not (0.0 <= independent_forms <= 1.0):
+        raise UserError(f"--independent-forms must be in [0, 1], got {independent_forms}")

@@ -224,13 +224,10 @@ def _extent(kind: str, size: str, style: SpeakerStyle, rng: np.random.Generator)
 
 
 def independent_form(
-    form: StrokeForm,
-    item: SpokenItem,
-    utterance: Utterance,
-    style: SpeakerStyle,
-    rng: np.random.Generator,
+    form: StrokeForm, utterance: Utterance, style: SpeakerStyle, rng: np.random.Generator
 ) -> tuple[StrokeForm, tuple[str, ...]]:
-    """``form`` of a mention with its groups taken from other, independent gestures.
+    """``form`` of a mention with its groups taken from other, independent gestures
+    (``utterance`` holds that mention, so it has at least one to draw from).
 
     Four donors are drawn, each the natural form (:func:`_mention_form`) of a mention picked
     at random from the utterance: the first gives the practice with the phrase and gesture
@@ -240,7 +237,7 @@ def independent_form(
     no longer depend on its word or on each other. The entity (what a shaping traces) stays
     the word's; the hands are chosen again for the new practice and position.
     """
-    mentions = [it for it in utterance.items if it.kind in (ENTITY, POSITION)] or [item]
+    mentions = [it for it in utterance.items if it.kind in (ENTITY, POSITION)]  # never empty
 
     def donor() -> StrokeForm:
         other = mentions[int(rng.integers(len(mentions)))]
@@ -388,7 +385,7 @@ def plan_gestures(
         form, hands = _item_form(item, utterance, style, rng)
         mention = item.kind in (ENTITY, POSITION)
         if mention and independent_forms > 0.0 and rng.random() < independent_forms:
-            form, hands = independent_form(form, item, utterance, style, rng)
+            form, hands = independent_form(form, utterance, style, rng)
         st = _timing(
             item.accent, form.practice if form.practice != "0" else form.phrase, style, rng
         )
