@@ -23,8 +23,7 @@ import dataclasses
 import numpy as np
 
 from gesturegen.corpora.synthetic.paths import BODY_CENTRE, EXTENT_SPAN, ZONE_RADIUS
-from gesturegen.data import dataset as ds
-from gesturegen.evaluation.clips import load_eval_clip
+from gesturegen.evaluation.clips import annotated_eval_clips
 from gesturegen.evaluation.counterfactual import class_runs
 from gesturegen.evaluation.evaluate import generation_request
 from gesturegen.pipeline import GesturePipeline
@@ -53,17 +52,16 @@ def main() -> int:
     args = ap.parse_args()
     pipe = GesturePipeline.from_checkpoint(args.run)
     cfg, schema, space = pipe.cfg, pipe.schema, pipe.motion_space
-    clips = [load_eval_clip(e, cfg, space, schema) for e in ds.load_clips(args.data)[args.split]]
-    clips = [c for c in clips if c.annotated and c.labels is not None]
-    print(f"{'group':22s} {'asked':>14s} {'generated ratio':>16s} {'renderer':>9s} {'runs':>5s}")
-    for side, joint in (("right", RIGHT_WRIST), ("left", LEFT_WRIST)):
-        for base, (low, high, rendered) in EDITS.items():
-            group = schema.group(f"{base}_{side}")
-            names = [c.name for c in group.classes]
-            ratios = []
-            for clip in clips:
-                request = dataclasses.replace(generation_request(pipe, clip, 0), timeline=None)
-                labels = clip.labels.astype(np.float32)
+    clips = annotated_eval_clips(args.data, args.split, cfg, space, schema)
+    sides = (("right", RIGHT_WRIST), ("left", LEFT_WRIST))
+    ratios: dict[str, list[float]] = {f"{b}_{s}": [] for s, _ in sides for b in EDITS}
+    for clip in clips:
+        request = dataclasses.replace(generation_request(pipe, clip, 0), timeline=None)
+        labels = clip.labels.astype(np.float32)
+        for side, joint in sides:
+            for base, (low, high, _) in EDITS.items():
+                group = schema.group(f"{base}_{side}")
+                names = [c.name for c in group.classes]
                 runs = [r for r in class_runs(labels[group.index]) if r[1] - r[0] >= 4]
                 if not runs:
                     continue
@@ -77,12 +75,15 @@ def main() -> int:
                 for s, e, _ in runs:
                     a = run_figure(base, small[s:e, joint] - small[s:e, NECK])
                     b = run_figure(base, large[s:e, joint] - large[s:e, NECK])
-                    ratios.append(b / max(a, 1e-9))
-            if ratios:
-                print(
-                    f"{group.name:22s} {high + ' / ' + low:>14s} {np.median(ratios):16.3f} "
-                    f"{rendered:9.3f} {len(ratios):5d}"
-                )
+                    ratios[group.name].append(b / max(a, 1e-9))
+    print(f"{'group':22s} {'asked':>14s} {'generated ratio':>16s} {'renderer':>9s} {'runs':>5s}")
+    for name, values in ratios.items():
+        if values:
+            low, high, rendered = EDITS[name.rsplit("_", 1)[0]]
+            print(
+                f"{name:22s} {high + ' / ' + low:>14s} {np.median(values):16.3f} "
+                f"{rendered:9.3f} {len(values):5d}"
+            )
     return 0
 
 

@@ -22,8 +22,7 @@ import dataclasses
 import numpy as np
 
 from gesturegen.checkpoint import RunDir
-from gesturegen.data import dataset as ds
-from gesturegen.evaluation.clips import load_eval_clip, model_space, recognise
+from gesturegen.evaluation.clips import annotated_eval_clips, model_space, recognise
 from gesturegen.evaluation.counterfactual import ClassCycle, class_runs, hand_groups
 from gesturegen.evaluation.evaluate import generation_request
 from gesturegen.labels import UNANNOTATED
@@ -41,8 +40,7 @@ def main() -> None:
     pipe = GesturePipeline.from_checkpoint(run_dir)
     cfg, schema, space = pipe.cfg, pipe.schema, pipe.motion_space
     rec = load_recognizer(RunDir(run_dir), cfg, space.n_joints)
-    clips = [load_eval_clip(e, cfg, space, schema) for e in ds.load_clips(data_dir)[args.split]]
-    clips = [c for c in clips if c.annotated and c.labels is not None]
+    clips = annotated_eval_clips(data_dir, args.split, cfg, space, schema)
     hands = hand_groups(schema)
     rng = np.random.default_rng(0)
     res = {}

@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from gesturegen.config import ExperimentConfig
+from gesturegen.data import dataset as ds
 from gesturegen.data.features.audio import resample_audio
 from gesturegen.data.motion_space import MotionSpace
 from gesturegen.data.windows import WindowLayout
@@ -116,6 +117,19 @@ def load_eval_clip(
         gt_positions=pos,
         gt_directions=dirs,
     )
+
+
+def annotated_eval_clips(
+    data_dir: str | Path,
+    split: str,
+    cfg: ExperimentConfig,
+    space: MotionSpace,
+    schema: LabelSchema,
+) -> list[EvalClip]:
+    """The annotated clips of ``split`` of a prepared dataset, read by :func:`load_eval_clip`
+    (each has its ``labels``)."""
+    clips = [load_eval_clip(e, cfg, space, schema) for e in ds.load_clips(data_dir)[split]]
+    return [c for c in clips if c.labels is not None]
 
 
 def clip_windows(n_frames: int, cfg: ExperimentConfig) -> np.ndarray:
