@@ -26,7 +26,9 @@ config on freshly made corpora of the demo's sizes.
 With ``--reuse-stages DIR`` (the ``--out`` of an earlier run of this script) every seed copies
 the codec, aPN, embedder and recogniser of ``DIR/seed_SEED`` and trains only the generator
 under the overrides (they must leave the earlier stages' config alone, e.g. ``generator.*`` and
-``loss.hand_shape``): the figures then differ from ``DIR``'s in the generator alone.
+``loss.hand_shape``): the figures then differ from ``DIR``'s in the generator alone. With
+``loss.control > 0`` a guide recogniser is trained first where ``DIR`` has none; the judge
+(the recogniser the figures are scored with) stays ``DIR``'s.
 
 Usage::
 
@@ -61,7 +63,7 @@ from gesturegen.labels import load_schema
 from gesturegen.metrics.speech_following import REAL_WRIST_SPEED, speech_following
 from gesturegen.pipeline import GenerationRequest, GesturePipeline
 from gesturegen.runtime import atomic_write_json
-from gesturegen.training.run import train
+from gesturegen.training.run import train, train_guide
 
 SPEECH = Path(__file__).resolve().parents[1].parent / "shared" / "fixtures" / "speech"
 
@@ -171,6 +173,8 @@ def main() -> int:
             if args.reuse_stages is not None:
                 shutil.rmtree(run, ignore_errors=True)
                 copy_without_generator(args.reuse_stages / f"seed_{seed}", run)
+                if seeded.loss.control > 0 and not (run / "guide.safetensors").is_file():
+                    train_guide(run, out / "data", seeded)  # the control term's recogniser
                 train(run, out / "data", seeded, "generator")
             else:
                 train(run, out / "data", seeded, "all")

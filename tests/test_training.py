@@ -496,3 +496,42 @@ def test_finger_and_timeline_keys_change_the_training(
     keys = [k for k in weights[values[0]] if part in k]
     assert keys
     assert any(not torch.equal(weights[values[0]][k], weights[values[1]][k]) for k in keys)
+
+
+def test_control_term_trains_a_guide_and_reaches_the_generator(full_run, dataset, tmp_path):
+    """``loss.control``: the embedder stage's second recogniser (the guide) differs from the
+    judge; the generator's weights depend on ``loss.control`` and on
+    ``train.control_edit_prob`` (same seed and steps otherwise), and the log has the term."""
+    from gesturegen.training.run import train_guide
+
+    base = [*FAST, "train.accelerator=cpu", "train.recognizer.epochs=1"]
+    cfg = load_config(TINY, [*base, "loss.control=2.0"])
+    source = _copy_pretrained(full_run, tmp_path / "guided")
+    train_guide(source, dataset, cfg)
+    guide, judge = _tensors(source, "guide"), _tensors(source, "recognizer")
+    assert guide.keys() == judge.keys()
+    assert any(not torch.equal(guide[k], judge[k]) for k in guide)
+    assert "guide" in _meta(source)["stages"]["embedder"]
+    sets = ("train.generator.epochs=1", "train.generator.steps_per_epoch=3")
+    weights = {}
+    for name, extra in {
+        "off": ("loss.control=0.0",),
+        "on": ("loss.control=2.0",),
+        "unedited": ("loss.control=2.0", "train.control_edit_prob=0.0"),
+    }.items():
+        run = tmp_path / name
+        shutil.copytree(source, run)
+        assert _train(run, dataset, "generator", *sets, *extra) == 0
+        weights[name] = _tensors(run, "generator")
+        logged = (run / "logs" / "generator.csv").read_text()
+        assert ("train/control" in logged) == (name != "off")
+    keys = [k for k in weights["off"] if not k.startswith("codec.")]
+    for a, b in (("off", "on"), ("on", "unedited")):
+        assert any(not torch.equal(weights[a][k], weights[b][k]) for k in keys), (a, b)
+
+
+def test_control_term_without_a_guide_is_refused(full_run, dataset, tmp_path, capsys):
+    run = _copy_pretrained(full_run, tmp_path / "no_guide")
+    assert _train(run, dataset, "generator", "loss.control=1.0") == 2
+    err = capsys.readouterr().err
+    assert "guide.safetensors: missing" in err and "--stage embedder" in err

@@ -252,6 +252,11 @@ class LossConfig:
     # Huber on the hand keypoints in each hand's own frame (the shape alone; see
     # losses/reconstruction.hand_shape_loss); 0 in the paper
     hand_shape: float = 0.0
+    # cross-entropy of the frozen guide recogniser (a second recogniser, trained beside the
+    # one evaluation scores with) on the generated motion against the requested hand groups,
+    # on the batch's annotated samples and on copies with edited label tables (training/
+    # label_edits.py); 0 in the paper, and the guide is then not trained
+    control: float = 0.0
     gan: float = 2.0  # generator WGAN term
     speaker_kl: float = 0.004
     label_kl: float = 0.0  # KL of the label latents (0: none, as the reference; see decisions)
@@ -401,8 +406,14 @@ class TrainConfig:
     # speaker's id; the unknown speaker then sees only speaker-dropped samples, mirrored at the
     # shares above, so its two arms are trained alike)
     mirror_speaker: str = "unknown"
+    # generator stage, with loss.control > 0: share of the annotated samples of a batch that
+    # are generated a second time under an edited label table (hands swapped or classes
+    # exchanged), judged by the control term alone (no target motion exists for them)
+    control_edit_prob: float = 1.0
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.control_edit_prob <= 1.0:
+            raise ConfigError("train.control_edit_prob must be in [0, 1]")
         if not 0.0 <= self.mirror_prob <= 1.0:
             raise ConfigError("train.mirror_prob must be in [0, 1]")
         if self.mirror_unlabelled_prob is not None and not (

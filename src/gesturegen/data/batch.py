@@ -68,3 +68,14 @@ class GestureBatch:
 
     def __len__(self) -> int:
         return self.motion.shape[0]
+
+    def select(self, pick: torch.Tensor) -> GestureBatch:
+        """The samples where ``pick (B,)`` (bool) is true, every field alike."""
+        return dataclasses.replace(
+            self,
+            **{
+                f.name: getattr(self, f.name)[pick.to(getattr(self, f.name).device)]
+                for f in dataclasses.fields(self)
+                if getattr(self, f.name) is not None
+            },
+        )

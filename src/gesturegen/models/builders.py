@@ -311,6 +311,7 @@ def count_parameters(module: nn.Module) -> dict[str, int]:
 
 EMBEDDER = "embedder"  # weight-file names inside the run directory
 RECOGNIZER = "recognizer"
+GUIDE = "guide"  # the second recogniser, read by the generator's control term (loss.control)
 
 
 def build_embedder(cfg: ExperimentConfig, n_joints: int) -> MotionEmbedder:

@@ -32,6 +32,7 @@ _MADE_BY = {
     "generator": ("generator", ""),
     builders.EMBEDDER: ("embedder", ""),
     builders.RECOGNIZER: ("embedder", ""),
+    builders.GUIDE: ("embedder", "loss.control=0"),
 }
 
 
@@ -117,3 +118,12 @@ def load_recognizer(
         return None
     schema = run.schema() if schema is None else schema
     return _load(run, builders.RECOGNIZER, builders.build_recognizer(cfg, n_joints, schema))
+
+
+def load_guide(
+    run: RunDir, cfg: ExperimentConfig, n_joints: int, schema: LabelSchema, needed_by: str = ""
+) -> LabelRecognizer:
+    """The guide recogniser of ``run`` (``loss.control > 0``), frozen: the generator's control
+    term reads it; evaluation scores with the other recogniser (:func:`load_recognizer`)."""
+    guide = builders.build_recognizer(cfg, n_joints, schema)
+    return _load(run, builders.GUIDE, guide, needed_by)

@@ -45,7 +45,13 @@ from gesturegen.data.motion_space import MotionSpace
 from gesturegen.labels import load_schema
 from gesturegen.losses.embedder import embedder_loss
 from gesturegen.losses.recognizer import recognizer_loss
-from gesturegen.models.builders import EMBEDDER, RECOGNIZER, build_embedder, build_recognizer
+from gesturegen.models.builders import (
+    EMBEDDER,
+    GUIDE,
+    RECOGNIZER,
+    build_embedder,
+    build_recognizer,
+)
 from gesturegen.modules.motion_space import MotionMirror
 from gesturegen.skeleton import UPPER_BODY
 from gesturegen.training.common import OptimizerStep, make_optimizer
@@ -148,7 +154,7 @@ class RecognizerStage(Stage):
             self.recognizer.features.fit(
                 normalizer.mean, normalizer.std, annotated_training_windows(data.root)[0]
             )
-        self._optimizers = {RECOGNIZER: make_optimizer(self.recognizer.parameters(), self.config)}
+        self._optimizers = {self.name: make_optimizer(self.recognizer.parameters(), self.config)}
         self.mirror = None
         if cfg.recognizer.mirror:
             space = MotionSpace(normalizer, UPPER_BODY).as_module()
@@ -162,14 +168,14 @@ class RecognizerStage(Stage):
         return torch.cat([batch.motion, motion]), torch.cat([batch.labels, labels])
 
     def modules(self) -> dict[str, nn.Module]:
-        return {RECOGNIZER: self.recognizer}
+        return {self.name: self.recognizer}
 
     def optimizers(self) -> dict[str, torch.optim.Optimizer]:
         return self._optimizers
 
     def bind(self, modules: dict[str, nn.Module], updates: dict[str, OptimizerStep]) -> None:
-        self.wrapped = modules[RECOGNIZER]
-        self.update = updates[RECOGNIZER]
+        self.wrapped = modules[self.name]
+        self.update = updates[self.name]
 
     def train_step(self, batch: GestureBatch, state: LoopState) -> dict[str, float]:
         motion, labels = self._augmented(batch)
@@ -188,3 +194,16 @@ class RecognizerStage(Stage):
                 hit = group_logits.argmax(-1)[mask] == target[mask].round().long()
                 accuracy.append(hit.float().mean())
         return {"loss": loss, "accuracy": torch.stack(accuracy).mean() if accuracy else loss * 0}
+
+
+class GuideStage(RecognizerStage):
+    """A second recogniser, the generator's guide (``loss.control > 0``). Saves ``guide``.
+
+    Same architecture, data and schedule as :class:`RecognizerStage`, built after it (so from
+    another RNG state: other initial weights, batch order and dropout). The generator's control
+    term is trained against this one, while evaluation scores control with the other, so a
+    generator that learnt to please its guide is judged by a network it never saw. Recorded in
+    ``meta.json`` as ``stages.embedder.guide``.
+    """
+
+    name = GUIDE

@@ -3,7 +3,9 @@
 Per step: one generator forward; when the GAN term is active, ``critic_steps`` critic updates
 on (real, detached fake) with the WGAN-div penalty, then the generator loss (regression,
 velocity, acceleration, position-space terms, KL terms, contrastive speaker loss, onset BCE
-and the adversarial term) and its update. The dropout schedule (+``dropout_step`` every
+and the adversarial term; with ``loss.control > 0`` the control term of
+:mod:`~gesturegen.training.control_term`, which generates the annotated samples once more under
+edited label tables) and its update. The dropout schedule (+``dropout_step`` every
 ``dropout_every`` epochs up to ``dropout_max``) runs at the start of every epoch.
 
 Model selection: the lowest validation regression loss, but with ``loss.gan > 0`` only among
@@ -42,11 +44,12 @@ from gesturegen.models import builders
 from gesturegen.models.critic import MotionCritic
 from gesturegen.models.finger_head import distal_joints
 from gesturegen.models.generator import GeneratorInputs, GeneratorOutput, GestureGenerator
-from gesturegen.models.loaders import load_generator_parts
+from gesturegen.models.loaders import load_generator_parts, load_guide
 from gesturegen.modules.motion_space import MotionMirror
 from gesturegen.skeleton import UPPER_BODY
 from gesturegen.training.adversarial import WGANDivCritic
 from gesturegen.training.common import OptimizerStep, make_optimizer
+from gesturegen.training.control_term import ControlTerm
 from gesturegen.training.data import TrainingData
 from gesturegen.training.embedder_stage import annotated_training_windows
 from gesturegen.training.stage import Stage
@@ -173,6 +176,7 @@ class GeneratorStage(Stage):
         generator: the generator, built around the frozen codec, audio codec and aPN.
         critic: the critic.
         space: the dataset's motion space (moved to the Fabric device here).
+        control: the control term (``loss.control > 0``), or None.
     """
 
     name = "generator"
@@ -185,9 +189,13 @@ class GeneratorStage(Stage):
         generator: GestureGenerator,
         critic: MotionCritic,
         space: MotionSpaceModule,
+        control: ControlTerm | None = None,
     ) -> None:
         super().__init__(fabric)
         self.cfg = cfg
+        self.control = control
+        if control is not None:
+            control.guide.to(fabric.device)
         self.config = cfg.train.generator
         self.generator, self.critic = generator, critic
         self.space = space.to(fabric.device)
@@ -216,7 +224,14 @@ class GeneratorStage(Stage):
             motion, labels = annotated_training_windows(data.root)
             generator.finger_head.fit(normalizer.mean, normalizer.std, motion, labels)
         space = MotionSpace(normalizer).as_module()
-        return cls(fabric, cfg, generator, critic, space)
+        control = None
+        if cfg.loss.control > 0:
+            schema = load_schema()
+            guide = load_guide(run, cfg, dims.n_joints, schema, "the control term (loss.control)")
+            control = ControlTerm(
+                guide, schema, cfg.data.seed_frames, cfg.train.control_edit_prob
+            )
+        return cls(fabric, cfg, generator, critic, space, control)
 
     def modules(self) -> dict[str, nn.Module]:
         return {"generator": self.generator, "critic": self.critic}
@@ -308,6 +323,10 @@ class GeneratorStage(Stage):
         terms = generator_losses(out, batch, self.space, self.cfg)
         loss = terms["total"]
         metrics = {k: float(v.detach()) for k, v in terms.items()}
+        if self.control is not None:
+            control = self.control(self.wrapped, batch, out)
+            loss = loss + self.cfg.loss.control * control
+            metrics["control"] = float(control.detach())
         if adversarial:
             cond = self.generator.critic_conditions(inputs, out)
             for _ in range(max(1, self.cfg.train.critic_steps)):

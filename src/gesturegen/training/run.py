@@ -13,7 +13,7 @@ from gesturegen.errors import UserError
 from gesturegen.training.apn_stage import ApnStage
 from gesturegen.training.codec_stage import CodecStage
 from gesturegen.training.data import TrainingData
-from gesturegen.training.embedder_stage import EmbedderStage, RecognizerStage
+from gesturegen.training.embedder_stage import EmbedderStage, GuideStage, RecognizerStage
 from gesturegen.training.fabric_setup import make_fabric
 from gesturegen.training.generator_stage import GeneratorStage
 from gesturegen.training.loop import StageLoop, recording_ranks
@@ -59,6 +59,8 @@ def loop_stages(
         yield EmbedderStage(fabric, data, cfg)
         if data.has_annotated("train"):
             yield RecognizerStage(fabric, data, cfg)
+            if cfg.loss.control > 0:  # the generator's control term reads it
+                yield GuideStage(fabric, data, cfg)
         else:
             log.info(
                 "embedder stage: no annotated corpus in the training split; the label "
@@ -108,3 +110,30 @@ def train(
         if any(ran):
             results[name] = run.meta()["stages"][name]
     return results
+
+
+def train_guide(run_dir: str | Path, data_dir: str | Path, cfg: ExperimentConfig) -> dict | None:
+    """Train only the guide recogniser (``loss.control > 0``) into a run whose other stages
+    are kept, e.g. to retrain a generator with the control term on an earlier run's codec,
+    aPN, embedder and recogniser (``benchmarks/control_seeds.py --reuse-stages``). Seeded with
+    ``train.seed + 1`` (not the recogniser's draw), so the two recognisers differ.
+
+    Raises:
+        UserError: the run's stages were trained on another dataset, or the training split
+            has no annotated corpus.
+
+    Returns:
+        The guide's summary, as ``meta.json`` records it under ``stages.embedder.guide``.
+    """
+    from gesturegen.runtime import seed_everything
+
+    fabric = make_fabric(cfg.train)
+    data = TrainingData.open(
+        data_dir, cfg, fabric.global_rank, fabric.world_size, record=recording_ranks()
+    )
+    if not data.has_annotated("train"):
+        raise UserError(f"{data_dir}: no annotated corpus in the training split; no guide")
+    run = RunDir(run_dir)
+    run.check_reuse(cfg, data_dir, resume=False)
+    seed_everything(cfg.train.seed + 1 + fabric.global_rank)
+    return StageLoop(fabric, run, data).run(GuideStage(fabric, data, cfg))

@@ -1,0 +1,93 @@
+"""The generator's control term (``loss.control``): does the motion read back as requested?
+
+Reconstruction teaches the generator what the data does under its own label tables; it does
+not teach it to obey a table that the data never shows (docs/decisions.md, "A control term:
+the guide recogniser"). This term runs the frozen guide recogniser (a second recogniser,
+:class:`~gesturegen.training.embedder_stage.GuideStage`; evaluation scores with the other) on
+generated motion and takes its cross-entropy against the requested hand groups:
+
+- on the batch's own forward pass, against the labels the generator saw (after the training
+  drops), for the annotated samples;
+- on a second forward pass of a ``train.control_edit_prob`` share of the annotated samples
+  under edited tables (:class:`~gesturegen.training.label_edits.LabelEditor`): no target motion
+  exists for those, so nothing else judges them.
+
+Frames are scored from the first generated frame on (the seed frames are given); ``-1``
+(not requested, or dropped) is ignored. The term is the mean of the two cross-entropies (only
+the first when no sample is edited). Gradients reach the generator through the guide, whose
+weights stay fixed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+from torch import Tensor
+
+from gesturegen.data.batch import GestureBatch
+from gesturegen.labels import LabelSchema
+from gesturegen.losses.recognizer import recognizer_loss
+from gesturegen.models.conditioning import GeneratorInputs
+from gesturegen.models.generator import GeneratorOutput
+from gesturegen.models.label_recognizer import LabelRecognizer
+from gesturegen.training.label_edits import LabelEditor
+
+
+class ControlTerm:
+    """The guide's cross-entropy on generated motion against the requested hand groups.
+
+    Args:
+        guide: the frozen guide recogniser (eval mode, no trainable parameters).
+        schema: the label schema (which groups are hand groups, how the hands swap).
+        seed_frames: M, the given frames at the start of every window (not scored).
+        edit_prob: share of the annotated samples generated again under an edited table.
+    """
+
+    def __init__(
+        self, guide: LabelRecognizer, schema: LabelSchema, seed_frames: int, edit_prob: float
+    ) -> None:
+        self.guide = guide.eval().requires_grad_(False)
+        self.editor = LabelEditor.from_schema(schema)
+        categorical = [g.index for g in schema.categorical_groups]
+        self.heads = [categorical.index(r) for r in self.editor.rows]  # guide head per row
+        self.seed_frames = seed_frames
+        self.edit_prob = edit_prob
+
+    def score(self, motion: Tensor, labels: Tensor) -> Tensor:
+        """Cross-entropy of the guide on ``motion (B, T, J, 3)`` against ``labels (B, G, T)``
+        over the hand groups, frames ``M..T-1``."""
+        logits = self.guide(motion)
+        m = self.seed_frames
+        hand = [logits[h][:, m:] for h in self.heads]
+        return recognizer_loss(hand, labels[..., m:], self.editor.rows)
+
+    def __call__(
+        self,
+        generate: Callable[[GeneratorInputs], GeneratorOutput],
+        batch: GestureBatch,
+        out: GeneratorOutput,
+    ) -> Tensor:
+        """The term for a training batch and the generator's output on it.
+
+        Args:
+            generate: the (wrapped) generator's forward.
+            batch: the training batch (after mirroring).
+            out: ``generate`` on ``batch``.
+
+        Returns:
+            Scalar; 0 (attached to the graph) when the batch has no annotated sample.
+        """
+        seen = batch.labels if out.labels is None else out.labels
+        annotated = batch.annotated.to(out.motion.device)
+        if not bool(annotated.any()):
+            return out.motion.sum() * 0.0
+        terms = [self.score(out.motion[annotated], seen[annotated])]
+        pick = annotated & (torch.rand(len(batch), device=out.motion.device) < self.edit_prob)
+        if bool(pick.any()):
+            edited = batch.select(pick)
+            edited.labels = self.editor.edit(edited.labels)
+            second = generate(GeneratorInputs.from_batch(edited, self.seed_frames))
+            labels = edited.labels if second.labels is None else second.labels
+            terms.append(self.score(second.motion, labels))
+        return torch.stack(terms).mean()

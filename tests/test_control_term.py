@@ -1,0 +1,149 @@
+"""The generator's control term: edited label tables and the guide recogniser's cross-entropy."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import pytest
+import torch
+
+from gesturegen.config import ConfigError, RecognizerConfig, TrainConfig
+from gesturegen.data.batch import GestureBatch
+from gesturegen.labels import load_schema
+from gesturegen.models.apn import categorical_class_counts
+from gesturegen.models.label_recognizer import LabelRecognizer
+from gesturegen.training.control_term import ControlTerm
+from gesturegen.training.label_edits import LabelEditor
+
+SCHEMA = load_schema()
+EDITOR = LabelEditor.from_schema(SCHEMA)
+
+
+def _labels(b: int, t: int, seed: int) -> torch.Tensor:
+    """``(B, G, T)`` random class runs in every categorical row, with "nothing" and "not
+    given" frames; the occurrence row in [0, 1]."""
+    g = torch.Generator().manual_seed(seed)
+    out = torch.zeros(b, SCHEMA.n_groups, t)
+    for group in SCHEMA.groups:
+        if not group.categorical:
+            out[:, group.index] = torch.rand(b, t, generator=g)
+            continue
+        runs = torch.randint(-1, group.n_classes + 1, (b, t // 4 + 1), generator=g).float()
+        out[:, group.index] = runs.repeat_interleave(4, 1)[:, :t]
+    return out
+
+
+def test_label_editor_swaps_hands_or_exchanges_classes():
+    labels = _labels(96, 24, seed=0)
+    before = labels.clone()
+    out = EDITOR.edit(labels, torch.Generator().manual_seed(1))
+    assert torch.equal(labels, before)  # the input is not modified
+    order = list(EDITOR.mirror_order)
+    hand = set(EDITOR.rows)
+    swapped, exchanged = 0, 0
+    for b in range(len(labels)):
+        if torch.equal(out[b], labels[b, order]) and not torch.equal(out[b], labels[b]):
+            swapped += 1
+            continue
+        for g in range(SCHEMA.n_groups):
+            if g not in hand:
+                assert torch.equal(out[b, g], labels[b, g])  # only hand rows are edited
+                continue
+            a, e = labels[b, g], out[b, g]
+            assert torch.equal(a <= 0, e <= 0) and torch.equal(a[a <= 0], e[a <= 0])
+            # a bijection of the classes: equal in, equal out; different in, different out
+            pairs = {(float(x), float(y)) for x, y in zip(a[a > 0], e[a > 0])}
+            assert len({x for x, _ in pairs}) == len(pairs) == len({y for _, y in pairs})
+            exchanged += any(x != y for x, y in pairs)
+    assert 0.15 < swapped / len(labels) < 0.55  # SWAP_PROB = 1/3
+    assert exchanged > len(labels)  # about half of the 12 hand groups of 2/3 of the samples
+    again = EDITOR.edit(labels, torch.Generator().manual_seed(1))
+    assert torch.equal(again, out)  # one RNG, one draw
+
+
+def _guide(seed: int) -> LabelRecognizer:
+    torch.manual_seed(seed)
+    cfg = RecognizerConfig(channels=16, res_channels=16, n_blocks=2)
+    return LabelRecognizer(cfg, 53, categorical_class_counts(SCHEMA))
+
+
+def _batch(annotated: list[bool], t: int = 16) -> GestureBatch:
+    b = len(annotated)
+    labels = _labels(b, t, seed=2)
+    labels[~torch.tensor(annotated)] = -1.0
+    return GestureBatch(
+        motion=torch.randn(b, t, 53, 3),
+        audio=torch.zeros(b, 10),
+        audio_features=torch.zeros(b, t, 4),
+        onsets=torch.zeros(b, t),
+        words=torch.zeros(b, t, dtype=torch.long),
+        labels=labels,
+        speaker=torch.arange(b),
+        corpus=torch.zeros(b, dtype=torch.long),
+        annotated=torch.tensor(annotated),
+    )
+
+
+class _Generator(torch.nn.Module):
+    """Motion that depends on the requested labels through one weight; counts its calls."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.weight = torch.nn.Parameter(torch.full((SCHEMA.n_groups, 53 * 3), 0.1))
+        self.calls: list[torch.Tensor] = []
+
+    def forward(self, inputs) -> SimpleNamespace:
+        self.calls.append(inputs.labels)
+        b, _, t = inputs.labels.shape
+        motion = (inputs.labels.transpose(1, 2) @ self.weight).view(b, t, 53, 3)
+        return SimpleNamespace(motion=motion, labels=None)
+
+
+def test_control_term_scores_the_annotated_samples_and_their_edited_copies():
+    batch = _batch([True, False, True, True])
+    gen = _Generator()
+    term = ControlTerm(_guide(0), SCHEMA, seed_frames=4, edit_prob=1.0)
+    out = gen(SimpleNamespace(labels=batch.labels))
+    value = term(gen, batch, out)
+    assert value.ndim == 0 and torch.isfinite(value) and value > 0
+    assert len(gen.calls) == 2 and gen.calls[1].shape[0] == 3  # the annotated samples again
+    assert not torch.equal(gen.calls[1], batch.labels[batch.annotated])  # under edited tables
+    value.backward()
+    assert gen.weight.grad is not None and gen.weight.grad.abs().sum() > 0
+    assert all(p.grad is None for p in term.guide.parameters())  # the guide stays fixed
+    # the cross-entropy on the first forward alone, when no sample is edited
+    gen.calls.clear()
+    plain = ControlTerm(term.guide, SCHEMA, seed_frames=4, edit_prob=0.0)
+    first = plain(gen, batch, gen(SimpleNamespace(labels=batch.labels)))
+    assert len(gen.calls) == 1
+    assert torch.isclose(first, plain.score(out.motion[batch.annotated], batch.labels[batch.annotated]))
+
+
+def test_control_term_is_zero_without_annotated_samples():
+    batch = _batch([False, False])
+    gen = _Generator()
+    term = ControlTerm(_guide(0), SCHEMA, seed_frames=4, edit_prob=1.0)
+    value = term(gen, batch, gen(SimpleNamespace(labels=batch.labels)))
+    assert float(value.detach()) == 0.0 and value.requires_grad and len(gen.calls) == 1
+
+
+def test_control_term_is_lower_for_motion_the_guide_reads_as_requested():
+    """The guide's cross-entropy is what the term is: a motion it reads as the request scores
+    lower than one it does not (here: the guide's own argmax vs a shuffled request)."""
+    guide = _guide(3)
+    term = ControlTerm(guide, SCHEMA, seed_frames=0, edit_prob=0.0)
+    motion = torch.randn(6, 16, 53, 3)
+    with torch.no_grad():
+        logits = guide(motion)
+    read = torch.full((6, SCHEMA.n_groups, 16), -1.0)
+    categorical = [g.index for g in SCHEMA.categorical_groups]
+    for head, row in enumerate(categorical):
+        read[:, row] = logits[head].argmax(-1).float()
+    shuffled = read[torch.randperm(6, generator=torch.Generator().manual_seed(0))]
+    shuffled = torch.roll(shuffled, 5, dims=2)
+    assert term.score(motion, read) < term.score(motion, shuffled)
+
+
+def test_control_edit_prob_is_checked():
+    with pytest.raises(ConfigError, match="control_edit_prob"):
+        TrainConfig(control_edit_prob=1.5)
