@@ -99,32 +99,26 @@ class _Generator(torch.nn.Module):
         return SimpleNamespace(motion=motion, labels=None)
 
 
-def test_control_term_scores_the_annotated_samples_and_their_edited_copies():
+def test_control_term_scores_edited_copies_of_the_annotated_samples():
     batch = _batch([True, False, True, True])
     gen = _Generator()
     term = ControlTerm(_guide(0), SCHEMA, seed_frames=4, edit_prob=1.0)
-    out = gen(SimpleNamespace(labels=batch.labels))
-    value = term(gen, batch, out)
+    value = term(gen, batch)
     assert value.ndim == 0 and torch.isfinite(value) and value > 0
-    assert len(gen.calls) == 2 and gen.calls[1].shape[0] == 3  # the annotated samples again
-    assert not torch.equal(gen.calls[1], batch.labels[batch.annotated])  # under edited tables
+    assert len(gen.calls) == 1 and gen.calls[0].shape[0] == 3  # the annotated samples
+    edited = gen.calls[0]
+    assert not torch.equal(edited, batch.labels[batch.annotated])  # under edited tables
+    assert torch.isclose(value, term.score(gen(SimpleNamespace(labels=edited)).motion, edited))
     value.backward()
     assert gen.weight.grad is not None and gen.weight.grad.abs().sum() > 0
     assert all(p.grad is None for p in term.guide.parameters())  # the guide stays fixed
-    # the cross-entropy on the first forward alone, when no sample is edited
-    gen.calls.clear()
-    plain = ControlTerm(term.guide, SCHEMA, seed_frames=4, edit_prob=0.0)
-    first = plain(gen, batch, gen(SimpleNamespace(labels=batch.labels)))
-    assert len(gen.calls) == 1
-    assert torch.isclose(first, plain.score(out.motion[batch.annotated], batch.labels[batch.annotated]))
 
 
-def test_control_term_is_zero_without_annotated_samples():
-    batch = _batch([False, False])
+@pytest.mark.parametrize("annotated, edit_prob", [([False, False], 1.0), ([True, True], 0.0)])
+def test_control_term_is_zero_without_an_edited_sample(annotated, edit_prob):
     gen = _Generator()
-    term = ControlTerm(_guide(0), SCHEMA, seed_frames=4, edit_prob=1.0)
-    value = term(gen, batch, gen(SimpleNamespace(labels=batch.labels)))
-    assert float(value.detach()) == 0.0 and value.requires_grad and len(gen.calls) == 1
+    term = ControlTerm(_guide(0), SCHEMA, seed_frames=4, edit_prob=edit_prob)
+    assert float(term(gen, _batch(annotated))) == 0.0 and not gen.calls
 
 
 def test_control_term_is_lower_for_motion_the_guide_reads_as_requested():

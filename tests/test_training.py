@@ -517,7 +517,7 @@ def test_control_term_trains_a_guide_and_reaches_the_generator(full_run, dataset
     for name, extra in {
         "off": ("loss.control=0.0",),
         "on": ("loss.control=2.0",),
-        "unedited": ("loss.control=2.0", "train.control_edit_prob=0.0"),
+        "no_edits": ("loss.control=2.0", "train.control_edit_prob=0.0"),
     }.items():
         run = tmp_path / name
         shutil.copytree(source, run)
@@ -526,7 +526,7 @@ def test_control_term_trains_a_guide_and_reaches_the_generator(full_run, dataset
         logged = (run / "logs" / "generator.csv").read_text()
         assert ("train/control" in logged) == (name != "off")
     keys = [k for k in weights["off"] if not k.startswith("codec.")]
-    for a, b in (("off", "on"), ("on", "unedited")):
+    for a, b in (("off", "on"), ("on", "no_edits")):
         assert any(not torch.equal(weights[a][k], weights[b][k]) for k in keys), (a, b)
 
 

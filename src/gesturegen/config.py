@@ -253,9 +253,9 @@ class LossConfig:
     # losses/reconstruction.hand_shape_loss); 0 in the paper
     hand_shape: float = 0.0
     # cross-entropy of the frozen guide recogniser (a second recogniser, trained beside the
-    # one evaluation scores with) on the generated motion against the requested hand groups,
-    # on the batch's annotated samples and on copies with edited label tables (training/
-    # label_edits.py); 0 in the paper, and the guide is then not trained
+    # one evaluation scores with) on motion generated for copies of the annotated samples
+    # under edited label tables (training/control_term.py, training/label_edits.py), against
+    # the edited hand groups; 0 in the paper, and the guide is then not trained
     control: float = 0.0
     gan: float = 2.0  # generator WGAN term
     speaker_kl: float = 0.004

@@ -4,18 +4,17 @@ Reconstruction teaches the generator what the data does under its own label tabl
 not teach it to obey a table that the data never shows (docs/decisions.md, "A control term:
 the guide recogniser"). This term runs the frozen guide recogniser (a second recogniser,
 :class:`~gesturegen.training.embedder_stage.GuideStage`; evaluation scores with the other) on
-generated motion and takes its cross-entropy against the requested hand groups:
-
-- on the batch's own forward pass, against the labels the generator saw (after the training
-  drops), for the annotated samples;
-- on a second forward pass of a ``train.control_edit_prob`` share of the annotated samples
-  under edited tables (:class:`~gesturegen.training.label_edits.LabelEditor`): no target motion
-  exists for those, so nothing else judges them.
+generated motion and takes its cross-entropy against the requested hand groups, on a second
+forward pass of a ``train.control_edit_prob`` share of the batch's annotated samples under
+edited tables (:class:`~gesturegen.training.label_edits.LabelEditor`). No target motion exists
+for those, so nothing else judges them; the samples under their own tables are left to the
+reconstruction terms (scoring them as well, measured on one training seed, left counterfactual
+control where it was, 0.756 against 0.758, and the level of motion on a real voice at 0.14 of
+real mocap against 0.23; docs/decisions.md).
 
 Frames are scored from the first generated frame on (the seed frames are given); ``-1``
-(not requested, or dropped) is ignored. The term is the mean of the two cross-entropies (only
-the first when no sample is edited). Gradients reach the generator through the guide, whose
-weights stay fixed.
+(not requested, or dropped by the training-time label drop) is ignored. Gradients reach the
+generator through the guide, whose weights stay fixed.
 """
 
 from __future__ import annotations
@@ -66,28 +65,23 @@ class ControlTerm:
         self,
         generate: Callable[[GeneratorInputs], GeneratorOutput],
         batch: GestureBatch,
-        out: GeneratorOutput,
     ) -> Tensor:
-        """The term for a training batch and the generator's output on it.
+        """The term for a training batch: a share of its annotated samples generated again
+        under edited tables and scored against them.
 
         Args:
             generate: the (wrapped) generator's forward.
             batch: the training batch (after mirroring).
-            out: ``generate`` on ``batch``.
 
         Returns:
-            Scalar; 0 (attached to the graph) when the batch has no annotated sample.
+            Scalar; 0 (attached to the graph of the guide's output) when no sample is edited.
         """
-        seen = batch.labels if out.labels is None else out.labels
-        annotated = batch.annotated.to(out.motion.device)
-        if not bool(annotated.any()):
-            return out.motion.sum() * 0.0
-        terms = [self.score(out.motion[annotated], seen[annotated])]
-        pick = annotated & (torch.rand(len(batch), device=out.motion.device) < self.edit_prob)
-        if bool(pick.any()):
-            edited = batch.select(pick)
-            edited.labels = self.editor.edit(edited.labels)
-            second = generate(GeneratorInputs.from_batch(edited, self.seed_frames))
-            labels = edited.labels if second.labels is None else second.labels
-            terms.append(self.score(second.motion, labels))
-        return torch.stack(terms).mean()
+        annotated = batch.annotated.to(batch.motion.device)
+        pick = annotated & (torch.rand(len(batch), device=batch.motion.device) < self.edit_prob)
+        if not bool(pick.any()):
+            return batch.motion.new_zeros(())
+        edited = batch.select(pick)
+        edited.labels = self.editor.edit(edited.labels)
+        out = generate(GeneratorInputs.from_batch(edited, self.seed_frames))
+        labels = edited.labels if out.labels is None else out.labels  # after the training drops
+        return self.score(out.motion, labels)

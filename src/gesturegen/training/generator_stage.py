@@ -228,9 +228,7 @@ class GeneratorStage(Stage):
         if cfg.loss.control > 0:
             schema = load_schema()
             guide = load_guide(run, cfg, dims.n_joints, schema, "the control term (loss.control)")
-            control = ControlTerm(
-                guide, schema, cfg.data.seed_frames, cfg.train.control_edit_prob
-            )
+            control = ControlTerm(guide, schema, cfg.data.seed_frames, cfg.train.control_edit_prob)
         return cls(fabric, cfg, generator, critic, space, control)
 
     def modules(self) -> dict[str, nn.Module]:
@@ -324,7 +322,7 @@ class GeneratorStage(Stage):
         loss = terms["total"]
         metrics = {k: float(v.detach()) for k, v in terms.items()}
         if self.control is not None:
-            control = self.control(self.wrapped, batch, out)
+            control = self.control(self.wrapped, batch)
             loss = loss + self.cfg.loss.control * control
             metrics["control"] = float(control.detach())
         if adversarial:
