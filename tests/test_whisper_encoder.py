@@ -178,14 +178,15 @@ DEMO_GENERATOR = {
     ("generator", "finger_head"): True,
     ("generator", "label_few_groups_prob"): 0.5,
     ("loss", "hand_shape"): 20.0,
+    ("loss", "control"): 8.0,
     ("train", "mirror_prob"): 0.25,
     ("train", "mirror_unlabelled_prob"): 0.5,
 }
 
 
 def test_pretrained_configs_differ_from_their_base_only_in_the_encoders():
-    """... and ``tiny_pretrained``, the demo's config, also in its finger-head generator and
-    its mirror shares."""
+    """... and ``tiny_pretrained``, the demo's config, also in its finger-head generator, its
+    control term and its mirror shares."""
     for base in ("tiny", "paper"):
         plain, pre = (config_to_dict(load_config(n)) for n in (base, f"{base}_pretrained"))
         assert plain["data"]["speech_encoder_path"] == plain["data"]["text_encoder_path"] == ""
@@ -210,7 +211,9 @@ def _run_config():
     return load_config(
         "tiny_pretrained",
         [f"train.{s}.{k}" for s in ("codec", "generator") for k in STAGE_KEYS]
-        + ["generator.use_apn=false", *ONE_STEP_EMBEDDER, "train.embedder.batch_size=8"],
+        + ["generator.use_apn=false", *ONE_STEP_EMBEDDER, "train.embedder.batch_size=8"]
+        # the generator trains before the embedder stage here, so without the guide it reads
+        + ["loss.control=0"],
     )
 
 

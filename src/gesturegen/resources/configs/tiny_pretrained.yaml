@@ -1,8 +1,9 @@
 # Smoke / test configuration: every stage trains on the demo corpus in a few minutes on 2 CPU
 # cores. Same architecture as paper.yaml, narrow widths.
 # With the pretrained encoders of paper_pretrained.yaml: the bundled Whisper tiny.en encoder
-# (extra asr) and MiniLM (extra text), and the finger head with few-group timelines (docs/
-# decisions.md, "Hand shape: a finger head"). Otherwise identical to tiny.yaml.
+# (extra asr) and MiniLM (extra text), the finger head with few-group timelines (docs/
+# decisions.md, "Hand shape: a finger head"), the control term and the mirror shares below.
+# Otherwise identical to tiny.yaml.
 name: tiny_pretrained
 # Half the samples come from the annotated corpus (the paper: 1 of 5), so that label control
 # is learned from the small demo corpus within minutes.
@@ -44,6 +45,9 @@ generator:
   finger_head: true
 loss:
   hand_shape: 20.0  # the finger head's bones are judged in the hand frame
+  # a second recogniser (the guide) reads motion generated under edited label tables, and its
+  # cross-entropy against the edit trains the generator (decisions: "A control term")
+  control: 8.0
 train:
   mirror_prob: 0.25  # generator: a quarter of the samples mirrored, as the unknown speaker (docs/decisions.md, "Mirror share at the demo budget")
   mirror_unlabelled_prob: 0.5  # half of the unannotated clips' samples (docs/decisions.md, "Mirroring the unannotated samples")
