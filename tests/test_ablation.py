@@ -161,3 +161,16 @@ def test_bad_input(corpus_and_data, tmp_path):
     with pytest.raises(UserError, match="annotated corpus"):
         run_ablation(tmp_path / "bige_only", tmp_path / "b", TINY)
     assert not (tmp_path / "b").exists()
+
+
+def test_variants_get_the_guide_of_the_shared_stages(tmp_path):
+    """With ``loss.control`` the shared embedder stage holds a guide recogniser; every variant
+    gets a copy, so that its generator stage finds it."""
+    from gesturegen.checkpoint import RunDir
+    from gesturegen.experiments.ablation import _seed_variant
+
+    shared, run = RunDir(tmp_path / "shared"), RunDir(tmp_path / "full")
+    shared.root.mkdir()
+    shared.weights_path("guide").write_bytes(b"weights")
+    _seed_variant(shared, run)
+    assert run.weights_path("guide").read_bytes() == b"weights"

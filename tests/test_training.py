@@ -518,13 +518,14 @@ def test_control_term_trains_a_guide_and_reaches_the_generator(full_run, dataset
         "off": ("loss.control=0.0",),
         "on": ("loss.control=2.0",),
         "no_edits": ("loss.control=2.0", "train.control_edit_prob=0.0"),
+        "no_labels": ("loss.control=2.0", "generator.use_labels=false"),  # nothing to obey
     }.items():
         run = tmp_path / name
         shutil.copytree(source, run)
         assert _train(run, dataset, "generator", *sets, *extra) == 0
         weights[name] = _tensors(run, "generator")
         logged = (run / "logs" / "generator.csv").read_text()
-        assert ("train/control" in logged) == (name != "off")
+        assert ("train/control" in logged) == (name not in ("off", "no_labels"))
     keys = [k for k in weights["off"] if not k.startswith("codec.")]
     for a, b in (("off", "on"), ("on", "no_edits")):
         assert any(not torch.equal(weights[a][k], weights[b][k]) for k in keys), (a, b)

@@ -40,7 +40,7 @@ from gesturegen.evaluation.report import (
     csv_rows,
     to_csv,
 )
-from gesturegen.models.builders import EMBEDDER, RECOGNIZER
+from gesturegen.models.builders import EMBEDDER, GUIDE, RECOGNIZER
 from gesturegen.runtime import atomic_write_json, atomic_write_text
 
 log = logging.getLogger(__name__)
@@ -61,7 +61,7 @@ TITLES = {
 }
 SHARED_DIR = "shared"
 SHARED_STAGES = ("codec", "apn", "embedder")
-SHARED_WEIGHTS = ("codec", "audio_codec", "apn", EMBEDDER, RECOGNIZER)
+SHARED_WEIGHTS = ("codec", "audio_codec", "apn", EMBEDDER, RECOGNIZER, GUIDE)  # guide: loss.control
 _FLAGS = ("generator.use_labels", "generator.use_apn")
 
 

@@ -225,7 +225,7 @@ class GeneratorStage(Stage):
             generator.finger_head.fit(normalizer.mean, normalizer.std, motion, labels)
         space = MotionSpace(normalizer).as_module()
         control = None
-        if cfg.loss.control > 0:
+        if cfg.loss.control > 0 and cfg.generator.use_labels:  # no labels: nothing to obey
             schema = load_schema()
             guide = load_guide(run, cfg, dims.n_joints, schema, "the control term (loss.control)")
             control = ControlTerm(guide, schema, cfg.data.seed_frames, cfg.train.control_edit_prob)

@@ -59,7 +59,7 @@ def loop_stages(
         yield EmbedderStage(fabric, data, cfg)
         if data.has_annotated("train"):
             yield RecognizerStage(fabric, data, cfg)
-            if cfg.loss.control > 0:  # the generator's control term reads it
+            if cfg.loss.control > 0 and cfg.generator.use_labels:  # the control term reads it
                 yield GuideStage(fabric, data, cfg)
         else:
             log.info(
