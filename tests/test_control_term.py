@@ -14,6 +14,7 @@ from gesturegen.models.apn import categorical_class_counts
 from gesturegen.models.label_recognizer import LabelRecognizer
 from gesturegen.training.control_term import ControlTerm
 from gesturegen.training.label_edits import LabelEditor
+from helpers_batch import random_batch
 
 SCHEMA = load_schema()
 EDITOR = LabelEditor.from_schema(SCHEMA)
@@ -68,20 +69,7 @@ def _guide(seed: int) -> LabelRecognizer:
 
 
 def _batch(annotated: list[bool], t: int = 16) -> GestureBatch:
-    b = len(annotated)
-    labels = _labels(b, t, seed=2)
-    labels[~torch.tensor(annotated)] = -1.0
-    return GestureBatch(
-        motion=torch.randn(b, t, 53, 3),
-        audio=torch.zeros(b, 10),
-        audio_features=torch.zeros(b, t, 4),
-        onsets=torch.zeros(b, t),
-        words=torch.zeros(b, t, dtype=torch.long),
-        labels=labels,
-        speaker=torch.arange(b),
-        corpus=torch.zeros(b, dtype=torch.long),
-        annotated=torch.tensor(annotated),
-    )
+    return random_batch(list(range(len(annotated))), annotated, t, _labels(len(annotated), t, 2))
 
 
 class _Generator(torch.nn.Module):

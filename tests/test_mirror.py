@@ -19,6 +19,7 @@ from gesturegen.skeleton import (
     template_pose,
 )
 from gesturegen.training.generator_stage import GeneratorStage, MirrorRule
+from helpers_batch import random_batch
 
 
 def test_mirror_reflects_positions_and_is_an_involution():
@@ -76,24 +77,7 @@ def _random_mirror(seed: int) -> MotionMirror:
 
 def _batch(speakers: list[int], annotated: list[bool] | None = None, t: int = 5) -> GestureBatch:
     """A random batch; the samples of unannotated clips have every label at -1."""
-    schema = load_schema()
-    b = len(speakers)
-    annotated_mask = torch.ones(b, dtype=torch.bool)
-    if annotated is not None:
-        annotated_mask = torch.tensor(annotated)
-    labels = torch.randint(0, 3, (b, schema.n_groups, t)).float()
-    labels[~annotated_mask] = -1.0
-    return GestureBatch(
-        motion=torch.randn(b, t, 53, 3),
-        audio=torch.randn(b, 100),
-        audio_features=torch.randn(b, t, 3),
-        onsets=torch.zeros(b, t),
-        words=torch.ones(b, t, dtype=torch.long),
-        labels=labels,
-        speaker=torch.tensor(speakers),
-        corpus=torch.zeros(b, dtype=torch.long),
-        annotated=annotated_mask,
-    )
+    return random_batch(speakers, annotated, t)
 
 
 def _stage(mirror: MotionMirror, overrides: list[str]) -> SimpleNamespace:
