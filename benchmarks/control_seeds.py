@@ -63,6 +63,7 @@ from gesturegen.labels import load_schema
 from gesturegen.metrics.speech_following import REAL_WRIST_SPEED, speech_following
 from gesturegen.pipeline import GenerationRequest, GesturePipeline
 from gesturegen.runtime import atomic_write_json
+from gesturegen.training.control_term import control_on
 from gesturegen.training.run import train, train_guide
 
 SPEECH = Path(__file__).resolve().parents[1].parent / "shared" / "fixtures" / "speech"
@@ -173,7 +174,7 @@ def main() -> int:
             if args.reuse_stages is not None:
                 shutil.rmtree(run, ignore_errors=True)
                 copy_without_generator(args.reuse_stages / f"seed_{seed}", run)
-                if seeded.loss.control > 0 and not (run / "guide.safetensors").is_file():
+                if control_on(seeded) and not (run / "guide.safetensors").is_file():
                     train_guide(run, out / "data", seeded)  # the control term's recogniser
                 train(run, out / "data", seeded, "generator")
             else:

@@ -24,6 +24,7 @@ speech_features    (B, T, Ds) or None   float32  optional pretrained speech feat
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
@@ -56,26 +57,23 @@ class GestureBatch:
     text_features: torch.Tensor | None = None
     speech_features: torch.Tensor | None = None
 
-    def to(self, device: torch.device | str) -> GestureBatch:
+    def _map(self, fn: Callable[[torch.Tensor], torch.Tensor]) -> GestureBatch:
+        """A batch with ``fn`` applied to every field that is present."""
         return dataclasses.replace(
             self,
             **{
-                f.name: getattr(self, f.name).to(device)
+                f.name: fn(getattr(self, f.name))
                 for f in dataclasses.fields(self)
                 if getattr(self, f.name) is not None
             },
         )
+
+    def to(self, device: torch.device | str) -> GestureBatch:
+        return self._map(lambda t: t.to(device))
 
     def __len__(self) -> int:
         return self.motion.shape[0]
 
     def select(self, pick: torch.Tensor) -> GestureBatch:
         """The samples where ``pick (B,)`` (bool) is true, every field alike."""
-        return dataclasses.replace(
-            self,
-            **{
-                f.name: getattr(self, f.name)[pick.to(getattr(self, f.name).device)]
-                for f in dataclasses.fields(self)
-                if getattr(self, f.name) is not None
-            },
-        )
+        return self._map(lambda t: t[pick.to(t.device)])

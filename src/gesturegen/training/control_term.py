@@ -24,6 +24,7 @@ from collections.abc import Callable
 import torch
 from torch import Tensor
 
+from gesturegen.config import ExperimentConfig
 from gesturegen.data.batch import GestureBatch
 from gesturegen.labels import LabelSchema
 from gesturegen.losses.recognizer import recognizer_loss
@@ -31,6 +32,12 @@ from gesturegen.models.conditioning import GeneratorInputs
 from gesturegen.models.generator import GeneratorOutput
 from gesturegen.models.label_recognizer import LabelRecognizer
 from gesturegen.training.label_edits import LabelEditor
+
+
+def control_on(cfg: ExperimentConfig) -> bool:
+    """Whether ``cfg`` trains with the control term, and so needs the guide: ``loss.control >
+    0`` and a generator with label input (without it there is nothing to obey)."""
+    return cfg.loss.control > 0 and cfg.generator.use_labels
 
 
 class ControlTerm:
@@ -74,7 +81,7 @@ class ControlTerm:
             batch: the training batch (after mirroring).
 
         Returns:
-            Scalar; 0 (attached to the graph of the guide's output) when no sample is edited.
+            Scalar; a constant 0 when no sample is edited.
         """
         annotated = batch.annotated.to(batch.motion.device)
         pick = annotated & (torch.rand(len(batch), device=batch.motion.device) < self.edit_prob)

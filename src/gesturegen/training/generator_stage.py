@@ -49,7 +49,7 @@ from gesturegen.modules.motion_space import MotionMirror
 from gesturegen.skeleton import UPPER_BODY
 from gesturegen.training.adversarial import WGANDivCritic
 from gesturegen.training.common import OptimizerStep, make_optimizer
-from gesturegen.training.control_term import ControlTerm
+from gesturegen.training.control_term import ControlTerm, control_on
 from gesturegen.training.data import TrainingData
 from gesturegen.training.embedder_stage import annotated_training_windows
 from gesturegen.training.stage import Stage
@@ -225,7 +225,7 @@ class GeneratorStage(Stage):
             generator.finger_head.fit(normalizer.mean, normalizer.std, motion, labels)
         space = MotionSpace(normalizer).as_module()
         control = None
-        if cfg.loss.control > 0 and cfg.generator.use_labels:  # no labels: nothing to obey
+        if control_on(cfg):
             schema = load_schema()
             guide = load_guide(run, cfg, dims.n_joints, schema, "the control term (loss.control)")
             control = ControlTerm(guide, schema, cfg.data.seed_frames, cfg.train.control_edit_prob)

@@ -71,13 +71,12 @@ class LabelEditor:
             chosen = (~swap) & (uniform(b) < GROUP_PROB)  # (B,)
             if c < 2 or not bool(chosen.any()):
                 continue
-            # per sample a permutation of 1..C; 0 and -1 map to themselves
+            # per sample a permutation of 1..C; -1 and 0 map to themselves
             perm = torch.argsort(uniform(b, c), dim=1) + 1  # (B, C)
-            table = torch.cat([torch.tensor([-1.0, 0.0]).expand(b, 2), perm.cpu().float()], 1)
+            fixed = torch.tensor([-1.0, 0.0], device=device).expand(b, 2)
+            table = torch.cat([fixed, perm.float()], 1)  # (B, C + 2): id + 1 -> new id
             ids = out[:, row].round().long()  # (B, T)
             known = (ids >= -1) & (ids <= c)
-            index = (ids.clamp(-1, c) + 1).cpu()
-            remapped = torch.gather(table, 1, index).to(device)
-            new = torch.where(chosen[:, None] & known, remapped, out[:, row])
-            out[:, row] = new
+            remapped = torch.gather(table, 1, ids.clamp(-1, c) + 1)
+            out[:, row] = torch.where(chosen[:, None] & known, remapped, out[:, row])
         return out

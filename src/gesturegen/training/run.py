@@ -12,6 +12,7 @@ from gesturegen.config import ExperimentConfig
 from gesturegen.errors import UserError
 from gesturegen.training.apn_stage import ApnStage
 from gesturegen.training.codec_stage import CodecStage
+from gesturegen.training.control_term import control_on
 from gesturegen.training.data import TrainingData
 from gesturegen.training.embedder_stage import EmbedderStage, GuideStage, RecognizerStage
 from gesturegen.training.fabric_setup import make_fabric
@@ -59,7 +60,7 @@ def loop_stages(
         yield EmbedderStage(fabric, data, cfg)
         if data.has_annotated("train"):
             yield RecognizerStage(fabric, data, cfg)
-            if cfg.loss.control > 0 and cfg.generator.use_labels:  # the control term reads it
+            if control_on(cfg):  # the generator's control term reads it
                 yield GuideStage(fabric, data, cfg)
         else:
             log.info(
@@ -70,6 +71,20 @@ def loop_stages(
         yield GeneratorStage.from_run(fabric, run, data, cfg)
     else:
         raise UserError(f"unknown stage {name!r}")
+
+
+def _open(
+    run_dir: str | Path, data_dir: str | Path, cfg: ExperimentConfig, resume: bool
+) -> tuple[L.Fabric, TrainingData, RunDir]:
+    """The Fabric, the training data of this rank and the run directory, checked for reuse
+    (:meth:`RunDir.check_reuse`, on every rank: all refuse together)."""
+    fabric = make_fabric(cfg.train)
+    data = TrainingData.open(
+        data_dir, cfg, fabric.global_rank, fabric.world_size, record=recording_ranks()
+    )
+    run = RunDir(run_dir)
+    run.check_reuse(cfg, data_dir, resume)
+    return fabric, data, run
 
 
 def train(
@@ -93,12 +108,7 @@ def train(
     """
     from gesturegen.runtime import seed_everything
 
-    fabric = make_fabric(cfg.train)
-    data = TrainingData.open(
-        data_dir, cfg, fabric.global_rank, fabric.world_size, record=recording_ranks()
-    )
-    run = RunDir(run_dir)
-    run.check_reuse(cfg, data_dir, resume)  # on every rank: all refuse together
+    fabric, data, run = _open(run_dir, data_dir, cfg, resume)
     if fabric.global_rank == 0:
         run.initialise(cfg, data_dir, data.dims())
     fabric.barrier()
@@ -127,13 +137,8 @@ def train_guide(run_dir: str | Path, data_dir: str | Path, cfg: ExperimentConfig
     """
     from gesturegen.runtime import seed_everything
 
-    fabric = make_fabric(cfg.train)
-    data = TrainingData.open(
-        data_dir, cfg, fabric.global_rank, fabric.world_size, record=recording_ranks()
-    )
+    fabric, data, run = _open(run_dir, data_dir, cfg, resume=False)
     if not data.has_annotated("train"):
         raise UserError(f"{data_dir}: no annotated corpus in the training split; no guide")
-    run = RunDir(run_dir)
-    run.check_reuse(cfg, data_dir, resume=False)
     seed_everything(cfg.train.seed + 1 + fabric.global_rank)
     return StageLoop(fabric, run, data).run(GuideStage(fabric, data, cfg))
