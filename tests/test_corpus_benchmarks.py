@@ -1,0 +1,80 @@
+"""The corpus-side benchmarks: a corpus's own motion figures and the recogniser-ceiling breakdown."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gesturegen.corpora.synthetic import synthesize_corpora
+from gesturegen.io.corpus_folder import list_clips, read_clip
+from gesturegen.metrics.speech_following import REAL_WRIST_SPEED, speech_following
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _benchmark(name: str):
+    """A benchmark script as a module (it lives outside the package)."""
+    spec = importlib.util.spec_from_file_location(f"{name}_benchmark", ROOT / "benchmarks" / name)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def corpus(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("corpus_motion")
+    synthesize_corpora(out, annotated_clips=3, unannotated_clips=2, seconds=8.0, progress=False)
+    return out
+
+
+def test_corpus_motion_prints_the_clips_own_figures(corpus, capsys):
+    bench = _benchmark("corpus_motion.py")
+    assert bench.main([str(corpus / "saga"), str(corpus / "bige")]) == 0
+    out = capsys.readouterr().out
+    clips = [
+        read_clip(corpus / c / cid) for c in ("saga", "bige") for cid in list_clips(corpus / c)
+    ]
+    speed = np.median(
+        [speech_following(c.positions, c.words, c.fps)["mean_wrist_speed"] for c in clips]
+    )
+    line = next(x for x in out.splitlines() if "speed_over_real" in x)
+    assert float(line.split("median")[1].split()[0]) == pytest.approx(
+        speed / REAL_WRIST_SPEED, abs=1e-3
+    )
+    assert f"{len(clips)} clips" in out
+    # the phase split covers every hand-frame of the annotated clips and the path shares add up
+    rows = [x.split() for x in out.splitlines() if x.startswith("    ")]
+    assert {r[0] for r in rows} >= {"none", "stroke", "prep"}
+    assert sum(float(r[1]) for r in rows) == pytest.approx(1.0, abs=0.01)
+    assert sum(float(r[3]) for r in rows) == pytest.approx(1.0, abs=0.01)
+    # the strokes and preparations move the wrists, the rest does not
+    by = {r[0]: float(r[5]) for r in rows}
+    assert by["stroke"] > 10 * by["none"] and by["prep"] > 10 * by["none"]
+
+
+def test_corpus_motion_refuses_a_missing_folder(tmp_path, capsys):
+    bench = _benchmark("corpus_motion.py")
+    assert bench.main([str(tmp_path / "nothing")]) == 2
+    assert "no such corpus folder" in capsys.readouterr().out
+
+
+def test_error_split_counts_each_kind_of_error_once():
+    bench = _benchmark("recognizer_ceiling.py")
+    requested = np.array([0, 0, 1, 1, 1, 2, 2, 0, -1, -1], np.float32)
+    recognised = np.array([0, 1, 1, 2, 0, 2, 2, 0, 3, 0], np.float32)
+    split = bench.error_split(requested, recognised)
+    assert split["frames"] == 8  # the unannotated frames are left out
+    assert split["errors"] == 3
+    assert split["none_called_gesture"] == 1  # frame 1
+    assert split["class_called_class"] == 1  # frame 3
+    assert split["gesture_called_none"] == 1  # frame 4
+    assert split["near_a_change"] == 3  # every error sits within two frames of a change
+
+
+def test_recognizer_ceiling_refuses_a_run_without_one(tmp_path, capsys):
+    bench = _benchmark("recognizer_ceiling.py")
+    assert bench.main([str(tmp_path / "run"), str(tmp_path / "data")]) == 2
+    assert capsys.readouterr().out.strip()
