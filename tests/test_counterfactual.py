@@ -9,8 +9,10 @@ from gesturegen.evaluation.counterfactual import (
     SWAP_HANDS,
     ClassCycle,
     class_runs,
+    counterfactual_cases,
     counterfactual_control,
     counterfactual_edits,
+    edited_confusion,
     fit_length,
     hand_groups,
     score_counterfactual,
@@ -141,3 +143,25 @@ def test_an_obedient_model_scores_one_and_a_deaf_one_never_moves():
         s = ignore["per_group"][name]
         assert s["edited_accuracy"] == 0.0 and s["changed_to_requested"] == 0.0
     assert ignore["hand_groups"]["changed_to_requested"] == 0.0
+
+
+def test_edited_confusion_counts_changed_frames_by_requested_and_recognised_class():
+    schema = load_schema()
+    clips = [_labels(schema, seed=s) for s in range(3)]
+    generate, recognise = _oracle(clips)
+    cases = counterfactual_cases(generate, recognise, clips, schema, seed=0)
+    every = [c for kind in cases.values() for c in kind]
+    g = "phase_right"
+    obey = edited_confusion(every, schema, g)
+    assert obey.shape == (schema.group(g).n_classes + 1,) * 2
+    assert obey.sum() > 0 and np.count_nonzero(obey - np.diag(np.diag(obey))) == 0
+
+    def deaf(i, tables):  # always the clip's own motion
+        return np.repeat(tables[:1], len(tables), axis=0)
+
+    ignored = counterfactual_cases(deaf, recognise, clips, schema, seed=0)
+    never = edited_confusion([c for kind in ignored.values() for c in kind], schema, g)
+    assert never.sum() == obey.sum() and np.trace(never) == 0  # same frames, none obeyed
+    # the per-class view agrees with the pooled score of the same cases
+    edited = score_counterfactual(every, schema)[g]["edited_accuracy"]
+    assert np.trace(obey) / obey.sum() == pytest.approx(edited)

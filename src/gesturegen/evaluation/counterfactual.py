@@ -252,6 +252,60 @@ def summarise(per_group: dict[str, dict], groups: Sequence[str]) -> dict[str, fl
     }
 
 
+Case = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def counterfactual_cases(
+    generate_tables: Callable[[int, np.ndarray], np.ndarray],
+    recognise_positions: Callable[[np.ndarray], np.ndarray],
+    clip_labels: Sequence[np.ndarray],
+    schema: LabelSchema,
+    seed: int = 0,
+    draws: int = 1,
+) -> dict[str, list[Case]]:
+    """Generate every annotated clip under its edits and recognise the results.
+
+    Args: as :func:`counterfactual_control`.
+
+    Returns:
+        ``{kind: [(original_request, edited_request, recognised_original,
+        recognised_edited), ...]}`` for every kind of :data:`EDIT_KINDS`, each ``(G, T)``.
+    """
+    rng = np.random.default_rng(seed)
+    cycles = {
+        n: ClassCycle(schema.group(n).n_classes, rng)
+        for n in hand_groups(schema)
+        if schema.group(n).n_classes >= 2
+    }
+    cases: dict[str, list[Case]] = {k: [] for k in EDIT_KINDS}
+    n = len(clip_labels)
+    for i, labels in enumerate(clip_labels):
+        other = clip_labels[(i + 1) % n] if n > 1 else None
+        edits = counterfactual_edits(labels, other, schema, cycles, draws)
+        if not edits:
+            continue
+        tables = np.stack([labels, *[e.labels for e in edits]]).astype(np.float32)
+        positions = generate_tables(i, tables)
+        recognised = [recognise_positions(p) for p in positions]
+        for e, rec in zip(edits, recognised[1:]):
+            cases[e.kind].append((labels, e.labels, recognised[0], rec))
+    return cases
+
+
+def edited_confusion(cases: Sequence[Case], schema: LabelSchema, group: str) -> np.ndarray:
+    """``(C + 1, C + 1)`` counts of the frames an edit changed in ``group``'s row: rows the
+    edited request's class (0 "none"), columns the class recognised in the edited
+    generation. Its diagonal over its row sums is the per-class ``edited_accuracy``."""
+    g = schema.group(group)
+    out = np.zeros((g.n_classes + 1, g.n_classes + 1), np.int64)
+    for original, edited, _, recognised in cases:
+        req = np.rint(np.asarray(edited[g.index], np.float64)).astype(np.int64)
+        changed = (req != np.rint(np.asarray(original[g.index]))) & (req >= 0)
+        got = np.rint(np.asarray(recognised[g.index], np.float64)).astype(np.int64)
+        np.add.at(out, (req[changed], got[changed]), 1)
+    return out
+
+
 def counterfactual_control(
     generate_tables: Callable[[int, np.ndarray], np.ndarray],
     recognise_positions: Callable[[np.ndarray], np.ndarray],
@@ -278,25 +332,11 @@ def counterfactual_control(
         ``{"per_group": {group: scores + "ceiling"}, "per_kind": {kind: {...}},
         "hand_groups": summary over the hand groups, "n_clips", "draws", "seed"}``.
     """
-    rng = np.random.default_rng(seed)
     hands = hand_groups(schema)
-    cycles = {
-        n: ClassCycle(schema.group(n).n_classes, rng)
-        for n in hands
-        if schema.group(n).n_classes >= 2
-    }
-    cases: dict[str, list] = {k: [] for k in EDIT_KINDS}
+    cases = counterfactual_cases(
+        generate_tables, recognise_positions, clip_labels, schema, seed, draws
+    )
     n = len(clip_labels)
-    for i, labels in enumerate(clip_labels):
-        other = clip_labels[(i + 1) % n] if n > 1 else None
-        edits = counterfactual_edits(labels, other, schema, cycles, draws)
-        if not edits:
-            continue
-        tables = np.stack([labels, *[e.labels for e in edits]]).astype(np.float32)
-        positions = generate_tables(i, tables)
-        recognised = [recognise_positions(p) for p in positions]
-        for e, rec in zip(edits, recognised[1:]):
-            cases[e.kind].append((labels, e.labels, recognised[0], rec))
     every = [c for k in EDIT_KINDS for c in cases[k]]
     per_group = score_counterfactual(every, schema)
     for name, scores in per_group.items():
