@@ -129,3 +129,33 @@ def test_control_term_is_lower_for_motion_the_guide_reads_as_requested():
 def test_control_edit_prob_is_checked():
     with pytest.raises(ConfigError, match="control_edit_prob"):
         TrainConfig(control_edit_prob=1.5)
+
+
+def test_control_scope_changed_scores_only_the_rows_the_edit_changed():
+    """``changed``: the guide judges only the groups whose row the edit changed; the others are
+    "not given" (-1) in the scored table. ``all`` judges every hand group of the edited table."""
+    batch = _batch([True, True, True, True])
+    torch.manual_seed(5)
+    scores = {}
+    tables = {}
+    for scope in ("all", "changed"):
+        gen = _Generator()
+        term = ControlTerm(_guide(0), SCHEMA, seed_frames=4, edit_prob=1.0, scope=scope)
+        torch.manual_seed(5)  # the same edits for both scopes
+        scores[scope] = term(gen, batch)
+        tables[scope] = gen.calls[0]
+    assert torch.equal(tables["all"], tables["changed"])
+    edited = tables["all"]
+    changed = (edited != batch.labels).any(-1, keepdim=True)
+    assert changed.any() and not changed.all()  # some rows edited, some not
+    expect = torch.where(changed, edited, torch.full_like(edited, -1.0))
+    term = ControlTerm(_guide(0), SCHEMA, seed_frames=4, edit_prob=1.0)
+    motion = _Generator()(SimpleNamespace(labels=edited)).motion
+    assert torch.isclose(scores["changed"], term.score(motion, expect))
+    assert torch.isclose(scores["all"], term.score(motion, edited))
+    assert not torch.isclose(scores["changed"], scores["all"])
+
+
+def test_control_scope_is_checked():
+    with pytest.raises(ConfigError, match="control_scope"):
+        TrainConfig(control_scope="some")

@@ -501,7 +501,8 @@ def test_finger_and_timeline_keys_change_the_training(
 def test_control_term_trains_a_guide_and_reaches_the_generator(full_run, dataset, tmp_path):
     """``loss.control``: the embedder stage's second recogniser (the guide) differs from the
     judge; the generator's weights depend on ``loss.control`` and on
-    ``train.control_edit_prob`` (same seed and steps otherwise), and the log has the term."""
+    ``train.control_edit_prob`` and ``train.control_scope`` (same seed and steps otherwise),
+    and the log has the term."""
     from gesturegen.training.run import train_guide
 
     base = [*FAST, "train.accelerator=cpu", "train.recognizer.epochs=1"]
@@ -518,6 +519,7 @@ def test_control_term_trains_a_guide_and_reaches_the_generator(full_run, dataset
         "off": ("loss.control=0.0",),
         "on": ("loss.control=2.0",),
         "no_edits": ("loss.control=2.0", "train.control_edit_prob=0.0"),
+        "changed": ("loss.control=2.0", "train.control_scope=changed"),
         "no_labels": ("loss.control=2.0", "generator.use_labels=false"),  # nothing to obey
     }.items():
         run = tmp_path / name
@@ -527,7 +529,7 @@ def test_control_term_trains_a_guide_and_reaches_the_generator(full_run, dataset
         logged = (run / "logs" / "generator.csv").read_text()
         assert ("train/control" in logged) == (name not in ("off", "no_labels"))
     keys = [k for k in weights["off"] if not k.startswith("codec.")]
-    for a, b in (("off", "on"), ("on", "no_edits")):
+    for a, b in (("off", "on"), ("on", "no_edits"), ("on", "changed")):
         assert any(not torch.equal(weights[a][k], weights[b][k]) for k in keys), (a, b)
 
 

@@ -20,6 +20,9 @@ class ConfigError(ValueError):
     """A config file or override that does not match the schema."""
 
 
+CONTROL_SCOPES = ("all", "changed")  # train.control_scope
+
+
 @dataclass(frozen=True)
 class DataConfig:
     """Windows, audio features and corpus mixing (prepare + loaders)."""
@@ -410,10 +413,15 @@ class TrainConfig:
     # are generated a second time under an edited label table (hands swapped or classes
     # exchanged), judged by the control term alone (no target motion exists for them)
     control_edit_prob: float = 1.0
+    # which groups of an edited table the guide judges: "all" hand groups, or only those the
+    # edit "changed" (the others are left free, as a one-group request leaves them)
+    control_scope: str = "all"
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.control_edit_prob <= 1.0:
             raise ConfigError("train.control_edit_prob must be in [0, 1]")
+        if self.control_scope not in CONTROL_SCOPES:
+            raise ConfigError(f"train.control_scope must be one of {', '.join(CONTROL_SCOPES)}")
         if not 0.0 <= self.mirror_prob <= 1.0:
             raise ConfigError("train.mirror_prob must be in [0, 1]")
         if self.mirror_unlabelled_prob is not None and not (

@@ -13,7 +13,12 @@ control where it was, 0.756 against 0.758, and the level of motion on a real voi
 real mocap against 0.23; docs/decisions.md).
 
 Frames are scored from the first generated frame on (the seed frames are given); ``-1``
-(not requested, or dropped by the training-time label drop) is ignored. Gradients reach the
+(not requested, or dropped by the training-time label drop) is ignored. With
+``train.control_scope: changed`` only the groups whose row the edit changed are scored in each
+sample: a table with one group edited then asks for that group alone, as a one-group request
+does, and the groups left as they were may give way to it (with ``all``, the default, every
+hand group is held to the edited table, so an edit that contradicts its other groups pulls
+the motion two ways). Gradients reach the
 generator through the guide, whose weights stay fixed.
 """
 
@@ -48,10 +53,16 @@ class ControlTerm:
         schema: the label schema (which groups are hand groups, how the hands swap).
         seed_frames: M, the given frames at the start of every window (not scored).
         edit_prob: share of the annotated samples generated again under an edited table.
+        scope: ``"all"`` hand groups judged, or only the ``"changed"`` ones.
     """
 
     def __init__(
-        self, guide: LabelRecognizer, schema: LabelSchema, seed_frames: int, edit_prob: float
+        self,
+        guide: LabelRecognizer,
+        schema: LabelSchema,
+        seed_frames: int,
+        edit_prob: float,
+        scope: str = "all",
     ) -> None:
         self.guide = guide.eval().requires_grad_(False)
         self.editor = LabelEditor.from_schema(schema)
@@ -59,6 +70,7 @@ class ControlTerm:
         self.heads = [categorical.index(r) for r in self.editor.rows]  # guide head per row
         self.seed_frames = seed_frames
         self.edit_prob = edit_prob
+        self.scope = scope
 
     def score(self, motion: Tensor, labels: Tensor) -> Tensor:
         """Cross-entropy of the guide on ``motion (B, T, J, 3)`` against ``labels (B, G, T)``
@@ -88,7 +100,11 @@ class ControlTerm:
         if not bool(pick.any()):
             return batch.motion.new_zeros(())
         edited = batch.select(pick)
-        edited.labels = self.editor.edit(edited.labels)
+        before = edited.labels
+        edited.labels = self.editor.edit(before)
         out = generate(GeneratorInputs.from_batch(edited, self.seed_frames))
         labels = edited.labels if out.labels is None else out.labels  # after the training drops
+        if self.scope == "changed":
+            changed = (edited.labels != before).any(dim=-1, keepdim=True)  # (B, G, 1)
+            labels = torch.where(changed, labels, torch.full_like(labels, -1.0))
         return self.score(out.motion, labels)

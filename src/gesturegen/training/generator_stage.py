@@ -228,7 +228,13 @@ class GeneratorStage(Stage):
         if control_on(cfg):
             schema = load_schema()
             guide = load_guide(run, cfg, dims.n_joints, schema, "the control term (loss.control)")
-            control = ControlTerm(guide, schema, cfg.data.seed_frames, cfg.train.control_edit_prob)
+            control = ControlTerm(
+                guide,
+                schema,
+                cfg.data.seed_frames,
+                cfg.train.control_edit_prob,
+                cfg.train.control_scope,
+            )
         return cls(fabric, cfg, generator, critic, space, control)
 
     def modules(self) -> dict[str, nn.Module]:
