@@ -13,7 +13,7 @@ stage alone (it trains the recogniser; ``loss.control=0`` skips the guide)::
     gesturegen train RUN --data DATA --config CONFIG --stage embedder --set loss.control=0 \\
         --set train.seed=0
     python benchmarks/recognizer_ceiling.py RUN DATA [--split test] \\
-        [--confusion wrist_distance_left,extent_left]
+        [--confusion wrist_distance_left,extent_left] [--clips ID,ID]
 """
 
 from __future__ import annotations
@@ -59,6 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("data", type=Path, help="prepared dataset")
     p.add_argument("--split", default="test")
     p.add_argument("--confusion", default="", help="comma-separated groups to break down")
+    p.add_argument("--clips", default="", help="comma-separated clip ids: only these clips")
     args = p.parse_args(argv)
     try:
         run = RunDir(args.run)
@@ -69,6 +70,9 @@ def main(argv: list[str] | None = None) -> int:
         if recognizer is None:
             raise UserError(f"{args.run}: no recogniser (train the embedder stage first)")
         clips = annotated_eval_clips(args.data, args.split, cfg, space, schema)
+        if args.clips:
+            wanted = set(args.clips.split(","))
+            clips = [c for c in clips if c.clip_id in wanted]
     except (UserError, FileNotFoundError) as exc:
         print(exc)
         return 2
