@@ -142,6 +142,15 @@ def test_an_obedient_model_scores_one_and_a_deaf_one_never_moves():
     for name in hand_groups(schema):
         s = ignore["per_group"][name]
         assert s["edited_accuracy"] == 0.0 and s["changed_to_requested"] == 0.0
+    for kind in (SWAP_HANDS, SET_CLASS, OTHER_CLIP):
+        per = obey["per_kind"][kind]["per_group"]
+        assert per and all(v["edited_accuracy"] == 1.0 for v in per.values())
+        assert all(
+            v["edited_accuracy"] == 0.0 for v in ignore["per_kind"][kind]["per_group"].values()
+        )
+    # a one-group edit changes one group per edit: every hand group has its own set_class edits
+    per = obey["per_kind"][SET_CLASS]["per_group"]
+    assert set(per) == set(hand_groups(schema)) and all(v["n_edits"] == 3 for v in per.values())
     assert ignore["hand_groups"]["changed_to_requested"] == 0.0
 
 

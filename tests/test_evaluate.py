@@ -188,6 +188,11 @@ def test_counterfactual_control_is_scored_against_the_edited_request(evaluated):
     ceiling = report["corpora"]["saga"]["rows"]["ground_truth"]["control"]["per_group"]
     assert cf["n_clips"] == report["corpora"]["saga"]["n_clips"]
     assert set(cf["per_kind"]) == {"swap_hands", "set_class", "other_clip"}
+    # per kind, per group: the edits of each kind alone add up to the pooled edits
+    for name in ("phase_right", "hand_shape_left"):
+        kinds = [k["per_group"][name] for k in cf["per_kind"].values() if name in k["per_group"]]
+        assert sum(k["n_edits"] for k in kinds) == cf["per_group"][name]["n_edits"]
+        assert sum(k["n_edited"] for k in kinds) == cf["per_group"][name]["n_edited"]
     for name in ("phase_right", "hand_shape_left", "practice_right", "extent_left"):
         sc = cf["per_group"][name]
         assert sc["ceiling"] == ceiling[name]["accuracy"]

@@ -15,7 +15,8 @@ request. Three kinds of edit (:func:`counterfactual_edits`):
   "nothing").
 
 Scores per group (:func:`score_counterfactual`), pooled over every edit that changed that
-group's row:
+group's row (and, in ``per_kind``, per group for each kind of edit alone, so a group that
+follows swapped hands but not a one-group edit shows it):
 
 - ``accuracy`` / ``macro_f1``: the recognised class against the edited request on all
   annotated frames of those generations (the definition of the original-label control score,
@@ -41,6 +42,8 @@ from gesturegen.metrics.control import control_scores
 
 SWAP_HANDS, SET_CLASS, OTHER_CLIP = "swap_hands", "set_class", "other_clip"
 EDIT_KINDS = (SWAP_HANDS, SET_CLASS, OTHER_CLIP)
+# the per-group scores kept for each edit kind (``per_kind.KIND.per_group.GROUP``)
+KIND_GROUP_KEYS = ("edited_accuracy", "changed_to_requested", "n_edited", "n_edits")
 
 
 @dataclass(frozen=True)
@@ -329,7 +332,9 @@ def counterfactual_control(
             ceiling printed beside each group).
 
     Returns:
-        ``{"per_group": {group: scores + "ceiling"}, "per_kind": {kind: {...}},
+        ``{"per_group": {group: scores + "ceiling"}, "per_kind": {kind: {...summary over the
+        hand groups, "n_edits", "per_group": {hand group: the KIND_GROUP_KEYS scores of that
+        kind's edits alone}}},
         "hand_groups": summary over the hand groups, "n_clips", "draws", "seed"}``.
     """
     hands = hand_groups(schema)
@@ -344,9 +349,13 @@ def counterfactual_control(
     per_kind = {}
     for kind in EDIT_KINDS:
         if cases[kind]:
+            scores = score_counterfactual(cases[kind], schema, hands)
             per_kind[kind] = {
-                **summarise(score_counterfactual(cases[kind], schema), hands),
+                **summarise(scores, hands),
                 "n_edits": len(cases[kind]),
+                "per_group": {
+                    g: {k: scores[g][k] for k in KIND_GROUP_KEYS} for g in hands if g in scores
+                },
             }
     return {
         "per_group": per_group,
