@@ -30,7 +30,7 @@ from gesturegen.errors import UserError
 from gesturegen.evaluation.clips import annotated_eval_clips, recognise
 from gesturegen.evaluation.counterfactual import hand_groups
 from gesturegen.labels import load_schema
-from gesturegen.metrics.control import per_group_control
+from gesturegen.metrics.control import confusion_matrix, per_group_control
 from gesturegen.models.loaders import load_recognizer
 
 
@@ -99,8 +99,7 @@ def main(argv: list[str] | None = None) -> int:
         r = np.rint(requested[row]).astype(int)
         q = np.rint(recognised[row]).astype(int)
         keep = r >= 0
-        matrix = np.zeros((len(classes), len(classes)), int)
-        np.add.at(matrix, (r[keep], q[keep]), 1)
+        matrix = confusion_matrix(r[keep], q[keep], len(classes) - 1)
         used = [k for k in range(len(classes)) if matrix[k].sum() or matrix[:, k].sum()]
         print("  rows: requested, columns: recognised  " + " ".join(classes[k] for k in used))
         for k in used:

@@ -95,3 +95,11 @@ def test_per_group_control_with_mock_recogniser() -> None:
     assert per_group_control(requested, wrong, schema)["phase_right"]["accuracy"] == 0.0
     with pytest.raises(ValueError, match="shape"):
         per_group_control(requested[:3], perfect[:3], schema)
+
+
+def test_confusion_matrix_closed_form():
+    from gesturegen.metrics.control import confusion_matrix
+
+    m = confusion_matrix(np.array([0, 1, 1, 2, 2, 2]), np.array([0, 1, 2, 2, 0, 2]), 2)
+    assert m.tolist() == [[1, 0, 0], [0, 1, 1], [1, 0, 2]]
+    assert confusion_matrix(np.array([], np.int64), np.array([], np.int64), 3).shape == (4, 4)

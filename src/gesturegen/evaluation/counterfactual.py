@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gesturegen.labels import UNANNOTATED, LabelSchema
-from gesturegen.metrics.control import control_scores
+from gesturegen.metrics.control import confusion_matrix, control_scores
 
 SWAP_HANDS, SET_CLASS, OTHER_CLIP = "swap_hands", "set_class", "other_clip"
 EDIT_KINDS = (SWAP_HANDS, SET_CLASS, OTHER_CLIP)
@@ -305,7 +305,7 @@ def edited_confusion(cases: Sequence[Case], schema: LabelSchema, group: str) -> 
         req = np.rint(np.asarray(edited[g.index], np.float64)).astype(np.int64)
         changed = (req != np.rint(np.asarray(original[g.index]))) & (req >= 0)
         got = np.rint(np.asarray(recognised[g.index], np.float64)).astype(np.int64)
-        np.add.at(out, (req[changed], got[changed]), 1)
+        out += confusion_matrix(req[changed], got[changed], g.n_classes)
     return out
 
 

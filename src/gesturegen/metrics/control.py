@@ -41,6 +41,20 @@ def _as_class_ids(values: np.ndarray, name: str) -> np.ndarray:
     return x.astype(np.int64)
 
 
+def confusion_matrix(requested: np.ndarray, recognised: np.ndarray, n_classes: int) -> np.ndarray:
+    """``(C + 1, C + 1)`` frame counts, rows the requested class id, columns the recognised one.
+
+    Args:
+        requested: ``(N,)`` integer class ids ``0..n_classes`` (unannotated frames removed).
+        recognised: ``(N,)`` integer class ids ``0..n_classes``.
+        n_classes: number of real classes C of the group.
+    """
+    k = n_classes + 1
+    req = np.asarray(requested, np.int64).reshape(-1)
+    rec = np.asarray(recognised, np.int64).reshape(-1)
+    return np.bincount(req * k + rec, minlength=k * k).reshape(k, k)
+
+
 def control_scores(
     requested: np.ndarray,
     recognised: np.ndarray,
@@ -75,8 +89,7 @@ def control_scores(
     for name, arr in (("requested", req), ("recognised", rec)):
         if arr.min() < 0 or arr.max() > n_classes:
             raise ValueError(f"{name}: class ids must lie in 0..{n_classes}")
-    k = n_classes + 1
-    confusion = np.bincount(req * k + rec, minlength=k * k).reshape(k, k)  # rows requested
+    confusion = confusion_matrix(req, rec, n_classes)  # rows requested
     tp = np.diag(confusion).astype(np.float64)
     fp = confusion.sum(axis=0) - tp
     fn = confusion.sum(axis=1) - tp

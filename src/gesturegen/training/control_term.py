@@ -18,8 +18,8 @@ Frames are scored from the first generated frame on (the seed frames are given);
 sample: a table with one group edited then asks for that group alone, as a one-group request
 does, and the groups left as they were may give way to it (with ``all``, the default, every
 hand group is held to the edited table, so an edit that contradicts its other groups pulls
-the motion two ways). Gradients reach the
-generator through the guide, whose weights stay fixed.
+the motion two ways). Gradients reach the generator through the guide, whose weights stay
+fixed.
 """
 
 from __future__ import annotations
