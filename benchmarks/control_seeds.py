@@ -13,7 +13,9 @@ with ``train.seed=SEED``; then, on every annotated test clip:
 
 * real speech (``benchmarks/real_speech.py``'s three figures, when the shared fixture is
   there): wrist speed speaking over pauses, slower over faster arm, mean wrist speed over real
-  mocap's, on the BEAT2 fixture with its TextGrid words.
+  mocap's, on the BEAT2 fixture with its TextGrid words; ``real_plan_*`` with the gestures
+  planned from the words (``generate`` without ``--labels``), ``real_*`` label-free
+  (``--plan none``).
 
 Prints, per seed, the median over clips; then the median over seeds and the spread (min and
 max over seeds) of every figure; writes everything to ``OUT/control_seeds.json``.
@@ -57,11 +59,11 @@ from gesturegen.evaluation.counterfactual import hand_groups
 from gesturegen.evaluation.evaluate import evaluate
 from gesturegen.evaluation.steering import handedness, shape_contrast
 from gesturegen.experiments.demo import DEMO_SIZES, QUICK_SIZES
+from gesturegen.experiments.real_speech import real_speech_figures as speech_figures
 from gesturegen.io.corpus_folder import read_clip, read_splits
 from gesturegen.io.word_timings import read_word_timings
 from gesturegen.labels import load_schema
-from gesturegen.metrics.speech_following import REAL_WRIST_SPEED, speech_following
-from gesturegen.pipeline import GenerationRequest, GesturePipeline
+from gesturegen.pipeline import GesturePipeline
 from gesturegen.runtime import atomic_write_json
 from gesturegen.training.control_term import control_on
 from gesturegen.training.run import train, train_guide
@@ -70,19 +72,21 @@ SPEECH = Path(__file__).resolve().parents[1].parent / "shared" / "fixtures" / "s
 
 
 def real_speech_figures(pipe: GesturePipeline) -> dict[str, float]:
-    """``benchmarks/real_speech.py``'s figures of ``pipe`` on the fixture ({} without it)."""
+    """``benchmarks/real_speech.py``'s figures of ``pipe`` on the fixture ({} without it):
+    ``real_plan_*`` as ``generate`` makes them without ``--labels`` (gestures planned from the
+    words), ``real_*`` with every label group left to the model (``--plan none``, the only
+    path before the plan existed, so older JSON files keep their meaning)."""
     wav, grid = SPEECH / "2_scott_0_2_2.wav", SPEECH / "2_scott_0_2_2.TextGrid"
     if not wav.is_file() or not grid.is_file():
         return {}
     words = read_word_timings(grid)
     audio = load_audio(wav, pipe.cfg.data)
-    result = pipe.generate(GenerationRequest(audio, pipe.sample_rate, words))
-    fig = speech_following(result.positions, words, result.fps)
-    return {
-        "real_speaking_over_pause": fig["speaking_over_pause"],
-        "real_slower_over_faster_arm": fig["slower_over_faster_arm"],
-        "real_speed_over_real": fig["mean_wrist_speed"] / REAL_WRIST_SPEED,
-    }
+    out = {}
+    for plan, prefix in (("speech", "real_plan_"), ("none", "real_")):
+        fig = speech_figures(pipe, audio, words, plan=plan)
+        for key in ("speaking_over_pause", "slower_over_faster_arm", "speed_over_real"):
+            out[prefix + key] = fig[key]
+    return out
 
 
 def seed_figures(run: Path, data: Path, saga: Path) -> dict[str, float]:

@@ -36,9 +36,18 @@ from gesturegen.runtime import atomic_write_text
 _BLOCK = re.compile(r"(<!-- table:([\w-]+) -->\n)(.*?)(<!-- /table:\2 -->)", re.S)
 
 SEED_KEYS = (
-    ("real_speaking_over_pause", "real speech: wrist speed speaking / pauses (target >= 1.3)"),
-    ("real_slower_over_faster_arm", "real speech: slower / faster arm (target >= 0.5)"),
-    ("real_speed_over_real", "real speech: wrist speed / real mocap's (target >= 0.5)"),
+    ("real_plan_speaking_over_pause", "real speech, planned: speaking / pauses (target >= 1.3)"),
+    (
+        "real_plan_slower_over_faster_arm",
+        "real speech, planned: slower / faster arm (target >= 0.5)",
+    ),
+    (
+        "real_plan_speed_over_real",
+        "real speech, planned: wrist speed / real mocap's (target >= 0.5)",
+    ),
+    ("real_speaking_over_pause", "real speech, label-free: wrist speed speaking / pauses"),
+    ("real_slower_over_faster_arm", "real speech, label-free: slower / faster arm"),
+    ("real_speed_over_real", "real speech, label-free: wrist speed / real mocap's"),
     ("handedness_right", "right hand asked: right/left wrist speed"),
     ("handedness_left", "left hand asked: left/right wrist speed"),
     ("fingertip_right_G", "right fingertip ratio, G asked"),

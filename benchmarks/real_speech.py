@@ -11,13 +11,17 @@ Praat TextGrid words) and prints, by :func:`gesturegen.metrics.speech_following.
   skeleton units; the fixture has no mocap); target >= 0.5.
 
 ``--words none`` generates without words (as a user with only an audio file and no ASR), and
-``--words asr`` transcribes the audio first (extra ``asr``). ``--seeds`` repeats generation
-with several sampling seeds at ``--temperature``. Writes ``OUT`` (JSON) when given.
+``--words asr`` transcribes the audio first (extra ``asr``). ``--plan`` is ``generate``'s: by
+default (``speech``) the gestures are planned from the words, as ``gesturegen generate`` does
+without ``--labels``; ``--plan none`` leaves every label group to the model (the label-free
+network alone); ``--plan both`` prints both rows. ``--seeds`` repeats generation with several
+sampling seeds at ``--temperature``. Writes ``OUT`` (JSON) when given.
 
 Usage::
 
-    python benchmarks/real_speech.py --run demo_out/run [--words textgrid|asr|none] [--speaker S]
-        [--audio WAV --textgrid TEXTGRID] [--out real_speech.json]
+    python benchmarks/real_speech.py --run demo_out/run [--words textgrid|asr|none]
+        [--plan speech|none|both] [--speaker S] [--audio WAV --textgrid TEXTGRID]
+        [--out real_speech.json]
 """
 
 from __future__ import annotations
@@ -25,19 +29,18 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 from gesturegen.data.features.audio import load_audio
+from gesturegen.experiments.real_speech import PLANS, REAL, TARGET, real_speech_figures
 from gesturegen.io.word_timings import read_word_timings
-from gesturegen.metrics.speech_following import REAL_WRIST_SPEED, speech_following
-from gesturegen.pipeline import GenerationRequest, GesturePipeline
+from gesturegen.metrics.speech_following import REAL_WRIST_SPEED
+from gesturegen.pipeline import GesturePipeline
 
 FIXTURE = Path(__file__).resolve().parents[1].parent / "shared" / "fixtures" / "speech"
-REAL = {"speaking_over_pause": 1.63, "slower_over_faster_arm": 0.94, "speed_over_real": 1.0}
-TARGET = {"speaking_over_pause": 1.3, "slower_over_faster_arm": 0.5, "speed_over_real": 0.5}
+KEYS = ("speaking_over_pause", "slower_over_faster_arm", "speed_over_real")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -46,6 +49,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--audio", default=str(FIXTURE / "2_scott_0_2_2.wav"))
     p.add_argument("--textgrid", default=str(FIXTURE / "2_scott_0_2_2.TextGrid"))
     p.add_argument("--words", choices=("textgrid", "asr", "none"), default="textgrid")
+    p.add_argument("--plan", choices=(*PLANS, "both"), default="speech")
+    p.add_argument("--plan-seed", type=int, default=0)
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
     p.add_argument("--temperature", type=float, default=0.0)
     p.add_argument("--speaker", help="a training speaker of the run (default: the unknown one)")
@@ -65,45 +70,46 @@ def main(argv: list[str] | None = None) -> int:
         words = transcribe(audio, pipe.sample_rate).words
     else:
         words = []
-    rows = []
-    for seed in args.seeds:
-        t0 = time.perf_counter()
-        result = pipe.generate(
-            GenerationRequest(
-                audio,
-                pipe.sample_rate,
-                words,
-                speaker=args.speaker,
-                seed=seed,
-                temperature=args.temperature,
-            )
-        )
-        seconds = time.perf_counter() - t0
-        # speaking and pauses always come from the reference words (what was really said)
-        fig = speech_following(result.positions, reference, result.fps)
-        fig["speed_over_real"] = fig["mean_wrist_speed"] / REAL_WRIST_SPEED
-        fig["real_time_factor"] = len(audio) / pipe.sample_rate / seconds
-        rows.append(fig)
-    keys = ("speaking_over_pause", "slower_over_faster_arm", "speed_over_real")
-    summary = {k: float(np.median([r[k] for r in rows])) for k in keys}
     print(
         f"run {args.run}, words: {args.words}, audio {len(audio) / pipe.sample_rate:.1f} s, "
         f"seeds {args.seeds}, temperature {args.temperature}, speaker {args.speaker or 'unknown'}"
     )
-    print(f"{'figure':<28}{'model':>9}{'real':>8}{'target':>8}  met")
-    for k in keys:
-        ok = summary[k] >= TARGET[k]
-        print(f"{k:<28}{summary[k]:>9.3f}{REAL[k]:>8.2f}{TARGET[k]:>8.2f}  {'yes' if ok else 'no'}")
-    print(
-        f"mean wrist speed {np.median([r['mean_wrist_speed'] for r in rows]):.4f} units/frame "
-        f"(real {REAL_WRIST_SPEED}); right {rows[0]['right_speed']:.4f}, left "
-        f"{rows[0]['left_speed']:.4f}; {np.median([r['real_time_factor'] for r in rows]):.1f}x "
-        "real time"
-    )
-    if args.out:
-        Path(args.out).write_text(
-            json.dumps({"summary": summary, "per_seed": rows, "args": vars(args)}, indent=2)
+    out: dict[str, dict] = {}
+    for plan in PLANS if args.plan == "both" else (args.plan,):
+        # speaking and pauses always come from the reference words (what was really said)
+        rows = [
+            real_speech_figures(
+                pipe,
+                audio,
+                words,
+                reference,
+                plan,
+                args.plan_seed,
+                seed,
+                args.temperature,
+                args.speaker,
+            )
+            for seed in args.seeds
+        ]
+        summary = {k: float(np.median([r[k] for r in rows])) for k in KEYS}
+        strokes = int(rows[0]["planned_strokes"])
+        print(f"plan {plan}" + (f" ({strokes} planned strokes)" if plan == "speech" else ""))
+        print(f"{'figure':<28}{'model':>9}{'real':>8}{'target':>8}  met")
+        for k in KEYS:
+            ok = summary[k] >= TARGET[k]
+            print(
+                f"{k:<28}{summary[k]:>9.3f}{REAL[k]:>8.2f}{TARGET[k]:>8.2f}  "
+                f"{'yes' if ok else 'no'}"
+            )
+        print(
+            f"mean wrist speed {np.median([r['mean_wrist_speed'] for r in rows]):.4f} "
+            f"units/frame (real {REAL_WRIST_SPEED}); right {rows[0]['right_speed']:.4f}, left "
+            f"{rows[0]['left_speed']:.4f}; "
+            f"{np.median([r['real_time_factor'] for r in rows]):.1f}x real time"
         )
+        out[plan] = {"summary": summary, "per_seed": rows}
+    if args.out:
+        Path(args.out).write_text(json.dumps({**out, "args": vars(args)}, indent=2))
     return 0
 
 

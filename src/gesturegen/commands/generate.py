@@ -16,6 +16,7 @@ if TYPE_CHECKING:
     from gesturegen.records import WordTiming
 
 NAME = "generate"
+PLANS = ("speech", "none")
 HELP = "generate motion for an audio file (npz, plus optional json, bvh and mp4)"
 log = logging.getLogger(__name__)
 
@@ -38,6 +39,23 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "tiny.en",
     )
     p.add_argument("--labels", metavar="FILE", help="label timeline (JSON/YAML) or ELAN .eaf")
+    p.add_argument(
+        "--plan",
+        choices=PLANS,
+        default="speech",
+        help="without --labels: 'speech' (default) plans gestures from the words and their "
+        "accents, the way the training corpus places them; 'none' leaves every label group "
+        "unannotated (the label-free model)",
+    )
+    p.add_argument(
+        "--plan-seed", type=int, default=0, metavar="N", help="seed of the planner's choices"
+    )
+    p.add_argument(
+        "--plan-out",
+        metavar="FILE",
+        help="also write the planned timeline (.json, .yaml or .eaf) to edit and pass back "
+        "with --labels",
+    )
     p.add_argument("--speaker", help="speaker name or id (default: the unknown speaker, id 0)")
     p.add_argument(
         "--seed", type=int, default=0, help="seed of the sampled latents (same seed, same output)"
@@ -103,10 +121,33 @@ def load_words(
     return transcript.words, f"transcribed ({transcript.model_name})"
 
 
+def plan_from_speech(
+    args: argparse.Namespace, words: list[WordTiming], audio: np.ndarray, sr: int
+) -> tuple[dict | None, str]:
+    """The timeline of ``--plan speech``: gestures planned from the words and their accents
+    (:func:`gesturegen.corpora.speech_plan.plan_timeline`) as a timeline object, with one
+    line saying so; None (label-free) when there are no words to plan on.
+
+    Returns:
+        ``(timeline object or None, labels_from)``; ``labels_from`` goes into the motion file.
+    """
+    from gesturegen.corpora.speech_plan import plan_summary, plan_timeline, plan_timeline_json
+
+    intervals = plan_timeline(words, len(audio) / sr, audio, sr, seed=args.plan_seed)
+    if not intervals:
+        print("labels: no words to plan gestures on, so every label group is left to the model")
+        return None, "none"
+    print(
+        f"labels: planned from the words ({plan_summary(intervals)}, plan seed "
+        f"{args.plan_seed}); --labels FILE steers instead, --plan none leaves them to the model"
+    )
+    return plan_timeline_json(intervals), f"plan (speech, seed {args.plan_seed})"
+
+
 def run(args: argparse.Namespace) -> int:
     from gesturegen.data.features.audio import load_audio
     from gesturegen.io.motion_file import save_motion_json, save_motion_npz
-    from gesturegen.io.timeline import explain_table, load_timeline
+    from gesturegen.io.timeline import explain_table, load_timeline, parse_timeline
     from gesturegen.pipeline import GenerationRequest, GesturePipeline, check_temperature
     from gesturegen.runtime import portable_path
 
@@ -118,10 +159,25 @@ def run(args: argparse.Namespace) -> int:
     audio = load_audio(args.audio, pipe.cfg.data)
     sr = pipe.sample_rate
     timeline = load_timeline(args.labels) if args.labels else None  # checked before transcribing
+    if args.plan_out and (args.labels or args.plan == "none"):
+        raise UserError(
+            "--plan-out writes the planned timeline: leave out --labels and --plan none"
+        )
+    if args.plan_out:
+        from gesturegen.io.timeline_export import export_format
+
+        export_format(args.plan_out)  # an unknown suffix fails before any work
     words, words_from = load_words(args, audio, sr)
+    labels_from = "file" if args.labels else "none"
+    plan = None
+    if timeline is None and args.plan == "speech":
+        plan, labels_from = plan_from_speech(args, words, audio, sr)
+        if plan is not None:
+            timeline = parse_timeline(plan, "planned timeline", pipe.schema)
     request = GenerationRequest(
         audio, sr, words, timeline, args.speaker, args.seed, args.temperature
     )
+    duration = len(audio) / sr
     t0 = time.perf_counter()
     result = pipe.generate(request)
     seconds = time.perf_counter() - t0
@@ -135,11 +191,16 @@ def run(args: argparse.Namespace) -> int:
         "checkpoint": portable_path(args.checkpoint, out.parent),
         "audio": portable_path(args.audio, out.parent),
         "words_from": words_from,
+        "labels_from": labels_from,
     }
     try:
         written.append(
             save_motion_npz(out, result.positions, result.fps, result.labels, result.words, extra)
         )
+        if args.plan_out and plan is not None:
+            from gesturegen.io.timeline_export import write_timeline
+
+            written.append(write_timeline(args.plan_out, plan, words=words, duration=duration))
         if args.json_out:
             written.append(
                 save_motion_json(
@@ -167,7 +228,6 @@ def run(args: argparse.Namespace) -> int:
         for p in written:  # all or nothing
             Path(p).unlink(missing_ok=True)
         raise
-    duration = len(audio) / sr
     print(
         f"generated {len(result.positions)} frames ({duration:.1f} s) for speaker "
         f"{result.speaker} in {seconds:.2f} s ({duration / max(seconds, 1e-9):.1f}x real time)"
