@@ -19,7 +19,7 @@ sampling seeds at ``--temperature``. Writes ``OUT`` (JSON) when given.
 
 Usage::
 
-    python benchmarks/real_speech.py --run demo_out/run [--words textgrid|asr|none]
+    python benchmarks/real_speech.py --run demo_out/run [RUN ...] [--words textgrid|asr|none]
         [--plan speech|none|both] [--speaker S] [--audio WAV --textgrid TEXTGRID]
         [--out real_speech.json]
 """
@@ -45,7 +45,13 @@ KEYS = ("speaking_over_pause", "slower_over_faster_arm", "speed_over_real")
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--run", default="demo_out/run", help="trained run directory")
+    p.add_argument(
+        "--run",
+        nargs="+",
+        default=["demo_out/run"],
+        help="trained run directories (several: e.g. one per training seed; the summary is "
+        "the median and range over runs)",
+    )
     p.add_argument("--audio", default=str(FIXTURE / "2_scott_0_2_2.wav"))
     p.add_argument("--textgrid", default=str(FIXTURE / "2_scott_0_2_2.TextGrid"))
     p.add_argument("--words", choices=("textgrid", "asr", "none"), default="textgrid")
@@ -59,55 +65,68 @@ def main(argv: list[str] | None = None) -> int:
     if not Path(args.audio).is_file():
         print(f"{args.audio}: no such audio file (the shared fixtures are missing?)")
         return 2
-    pipe = GesturePipeline.from_checkpoint(args.run)
-    audio = load_audio(args.audio, pipe.cfg.data)
     reference = read_word_timings(args.textgrid)
-    if args.words == "textgrid":
-        words = reference
-    elif args.words == "asr":
-        from gesturegen.data.transcription import transcribe
+    plans = PLANS if args.plan == "both" else (args.plan,)
+    rows: dict[str, list[dict]] = {plan: [] for plan in plans}
+    words = None
+    for run in args.run:
+        pipe = GesturePipeline.from_checkpoint(run)
+        audio = load_audio(args.audio, pipe.cfg.data)
+        if words is None:  # the same words for every run
+            if args.words == "textgrid":
+                words = reference
+            elif args.words == "asr":
+                from gesturegen.data.transcription import transcribe
 
-        words = transcribe(audio, pipe.sample_rate).words
-    else:
-        words = []
+                words = transcribe(audio, pipe.sample_rate).words
+            else:
+                words = []
+        for plan in plans:
+            # speaking and pauses always come from the reference words (what was really said)
+            for seed in args.seeds:
+                fig = real_speech_figures(
+                    pipe,
+                    audio,
+                    words,
+                    reference,
+                    plan,
+                    args.plan_seed,
+                    seed,
+                    args.temperature,
+                    args.speaker,
+                )
+                rows[plan].append({"run": run, "seed": seed, **fig})
     print(
-        f"run {args.run}, words: {args.words}, audio {len(audio) / pipe.sample_rate:.1f} s, "
-        f"seeds {args.seeds}, temperature {args.temperature}, speaker {args.speaker or 'unknown'}"
+        f"runs {' '.join(args.run)}, words: {args.words} ({len(words)}), audio "
+        f"{len(audio) / pipe.sample_rate:.1f} s, seeds {args.seeds}, temperature "
+        f"{args.temperature}, speaker {args.speaker or 'unknown'}"
     )
     out: dict[str, dict] = {}
-    for plan in PLANS if args.plan == "both" else (args.plan,):
-        # speaking and pauses always come from the reference words (what was really said)
-        rows = [
-            real_speech_figures(
-                pipe,
-                audio,
-                words,
-                reference,
-                plan,
-                args.plan_seed,
-                seed,
-                args.temperature,
-                args.speaker,
-            )
-            for seed in args.seeds
+    for plan in plans:
+        per_run = [
+            {k: float(np.median([r[k] for r in rows[plan] if r["run"] == run])) for k in KEYS}
+            for run in args.run
         ]
-        summary = {k: float(np.median([r[k] for r in rows])) for k in KEYS}
-        strokes = int(rows[0]["planned_strokes"])
+        summary = {k: float(np.median([r[k] for r in per_run])) for k in KEYS}
+        spread = {k: (min(r[k] for r in per_run), max(r[k] for r in per_run)) for k in KEYS}
+        strokes = int(rows[plan][0]["planned_strokes"])
         print(f"plan {plan}" + (f" ({strokes} planned strokes)" if plan == "speech" else ""))
-        print(f"{'figure':<28}{'model':>9}{'real':>8}{'target':>8}  met")
+        print(f"{'figure':<28}{'model':>9}{'min - max over runs':>22}{'real':>8}{'target':>8}  met")
         for k in KEYS:
             ok = summary[k] >= TARGET[k]
+            lo, hi = spread[k]
             print(
-                f"{k:<28}{summary[k]:>9.3f}{REAL[k]:>8.2f}{TARGET[k]:>8.2f}  "
-                f"{'yes' if ok else 'no'}"
+                f"{k:<28}{summary[k]:>9.3f}{f'{lo:.3f} - {hi:.3f}':>22}{REAL[k]:>8.2f}"
+                f"{TARGET[k]:>8.2f}  {'yes' if ok else 'no'}"
             )
+        first = rows[plan][0]
         print(
-            f"mean wrist speed {np.median([r['mean_wrist_speed'] for r in rows]):.4f} "
-            f"units/frame (real {REAL_WRIST_SPEED}); right {rows[0]['right_speed']:.4f}, left "
-            f"{rows[0]['left_speed']:.4f}; "
-            f"{np.median([r['real_time_factor'] for r in rows]):.1f}x real time"
+            f"mean wrist speed {np.median([r['mean_wrist_speed'] for r in rows[plan]]):.4f} "
+            f"units/frame (real {REAL_WRIST_SPEED}); first run: right {first['right_speed']:.4f}, "
+            f"left {first['left_speed']:.4f}, {first['real_time_factor']:.1f}x real time "
+            "(the first generation of a run encodes the speech, later ones reuse it)"
         )
-        out[plan] = {"summary": summary, "per_seed": rows}
+        out[plan] = {"summary": summary, "spread": spread, "per_run": per_run, "rows": rows[plan]}
     if args.out:
         Path(args.out).write_text(json.dumps({**out, "args": vars(args)}, indent=2))
     return 0

@@ -115,6 +115,7 @@ def run_demo(
     quick: bool = False,
 ) -> DemoReport:
     """Run the whole demo into ``out_dir`` and return what was measured."""
+    from gesturegen.corpora.speech_plan import plan_timeline, plan_timeline_json
     from gesturegen.corpora.synthetic import synthesize_corpora
     from gesturegen.data.prepare import prepare_dataset
     from gesturegen.io.motion_file import save_motion_npz
@@ -188,6 +189,12 @@ def run_demo(
 
     timelines = _edited_timelines(clip, gen_dir)
     runs = {"original": original, **{k: load_timeline(p) for k, p in timelines.items()}}
+    # what `generate` does without --labels: gestures planned from the words
+    plan = plan_timeline(clip.words, len(audio) / sr, audio, sr)
+    planned = gen_dir / "timeline_planned.json"
+    atomic_write_text(planned, json.dumps(plan_timeline_json(plan, pipe.schema), indent=1))
+    rep.files.append((str(planned), "the timeline `generate` plans from the words (no --labels)"))
+    runs["planned"] = load_timeline(planned)
     results_motion = {}
     for name, labels in runs.items():
         t0 = time.perf_counter()
@@ -221,6 +228,7 @@ def run_demo(
     videos = [
         ("original", "ground_truth", "generated (original labels) vs ground truth"),
         *[(k, "original", f"generated ({k}) vs original labels") for k in timelines],
+        ("planned", "original", "generated (gestures planned from the words) vs original labels"),
     ]
     for name, other, desc in videos:
         mp4 = out / "videos" / f"{name}.mp4"
