@@ -195,6 +195,40 @@ def test_generate_returns_bvh_npz_and_json_like_the_generate_command(served, tmp
     assert doc["n_frames"] == n and np.abs(np.asarray(doc["frames"]) - want).max() <= 1e-4
 
 
+def test_generate_plans_from_the_words_as_the_cli_does(served, tmp_path):
+    """Without ``labels`` a server with the planner plans the gestures from the words (the
+    same plan ``gesturegen generate`` makes); ``plan=none`` is label-free; a bad value 400."""
+    from gesturegen.corpora.speech_plan import planned_timeline_json
+    from gesturegen.io.timeline import parse_timeline
+
+    pipe, _, clip = served
+    pcm = pcm_of(clip.audio[: 6 * clip.sample_rate])
+    words = [w for w in clip.words if w.end <= 6.0]
+    tsv = "".join(f"{w.start}\t{w.end}\t{w.word}\n" for w in words)
+    files = {
+        "audio": ("speech.wav", wav_bytes(pcm, clip.sample_rate), "audio/wav"),
+        "words": ("words.tsv", tsv.encode(), "text/tab-separated-values"),
+    }
+    audio = pcm.astype(np.float32) / PCM_SCALE
+    plan = planned_timeline_json(words, len(pcm) / clip.sample_rate, audio, clip.sample_rate)
+    assert plan is not None
+    want = offline(pipe, pcm, clip.sample_rate, words, parse_timeline(plan, "plan", pipe.schema))
+    with TestClient(create_app(pipe, planner=planned_timeline_json)) as client:
+        planned = client.post("/generate", files=files)
+        free = client.post("/generate", files=files, data={"plan": "none"})
+        bad = client.post("/generate", files=files, data={"plan": "maybe"})
+    assert planned.status_code == 200 and free.status_code == 200, planned.text
+    (tmp_path / "p.npz").write_bytes(planned.content)
+    (tmp_path / "f.npz").write_bytes(free.content)
+    p, f = load_motion_npz(tmp_path / "p.npz"), load_motion_npz(tmp_path / "f.npz")
+    assert np.abs(p.positions - want).max() <= 1e-4
+    assert p.extra["labels_from"] == "plan (speech, seed 0)" and f.extra["labels_from"] == "none"
+    stroke = pipe.schema.encode("phase_right", "stroke")
+    phases = p.labels[[pipe.schema.names.index(f"phase_{h}") for h in ("left", "right")]]
+    assert (phases == stroke).any() and (f.labels == -1).all()
+    assert bad.status_code == 400 and "plan must be speech or none" in bad.json()["error"]
+
+
 def test_generate_refuses_bad_input_with_one_line(served):
     pipe, _, clip = served
     audio = ("a.wav", wav_bytes(pcm_of(clip.audio[:16000]), 16000), "audio/wav")

@@ -131,17 +131,17 @@ def plan_from_speech(
     Returns:
         ``(timeline object or None, labels_from)``; ``labels_from`` goes into the motion file.
     """
-    from gesturegen.corpora.speech_plan import plan_summary, plan_timeline, plan_timeline_json
+    from gesturegen.corpora.speech_plan import plan_summary, planned_timeline_json
 
-    intervals = plan_timeline(words, len(audio) / sr, audio, sr, seed=args.plan_seed)
-    if not intervals:
+    plan = planned_timeline_json(words, len(audio) / sr, audio, sr, seed=args.plan_seed)
+    if plan is None:
         print("labels: no words to plan gestures on, so every label group is left to the model")
         return None, "none"
     print(
-        f"labels: planned from the words ({plan_summary(intervals)}, plan seed "
+        f"labels: planned from the words ({plan_summary(plan)}, plan seed "
         f"{args.plan_seed}); --labels FILE steers instead, --plan none leaves them to the model"
     )
-    return plan_timeline_json(intervals), f"plan (speech, seed {args.plan_seed})"
+    return plan, f"plan (speech, seed {args.plan_seed})"
 
 
 def run(args: argparse.Namespace) -> int:

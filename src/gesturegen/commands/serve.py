@@ -112,6 +112,10 @@ def run(args: argparse.Namespace) -> int:
         max_queued_messages=args.max_queued_messages,
         idle_seconds=args.idle_seconds,
     )
+    from gesturegen.corpora.speech_plan import planned_timeline_json
+
     pipe = GesturePipeline.from_checkpoint(args.checkpoint, device=args.device)
-    run_server(pipe, limits, args.host, args.port, threads=args.threads)
+    run_server(
+        pipe, limits, args.host, args.port, threads=args.threads, planner=planned_timeline_json
+    )
     return 0

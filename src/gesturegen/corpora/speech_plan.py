@@ -242,8 +242,27 @@ def plan_timeline_json(
     return label_intervals_to_json(intervals, schema or load_schema())
 
 
-def plan_summary(intervals: Sequence[LabelInterval]) -> str:
-    """One line on a plan: its strokes per hand."""
-    right = sum(1 for iv in intervals if iv.group == "phase_right" and iv.value == "stroke")
-    left = sum(1 for iv in intervals if iv.group == "phase_left" and iv.value == "stroke")
+def planned_timeline_json(
+    words: Sequence[WordTiming],
+    duration: float,
+    audio: np.ndarray | None = None,
+    sample_rate: int = 16000,
+    seed: int = 0,
+) -> dict | None:
+    """:func:`plan_timeline` as a timeline object (:func:`plan_timeline_json`), or None when
+    nothing could be planned (no words): the planner ``generate`` and ``serve`` call."""
+    intervals = plan_timeline(words, duration, audio, sample_rate, seed)
+    return plan_timeline_json(intervals) if intervals else None
+
+
+def plan_summary(plan: Sequence[LabelInterval] | dict) -> str:
+    """One line on a plan (intervals or its timeline object): its strokes per hand."""
+    if isinstance(plan, dict):
+        spans = [
+            (group, value) for iv in plan["intervals"] for group, value in iv["labels"].items()
+        ]
+    else:
+        spans = [(iv.group, iv.value) for iv in plan]
+    right = sum(1 for group, value in spans if (group, value) == ("phase_right", "stroke"))
+    left = sum(1 for group, value in spans if (group, value) == ("phase_left", "stroke"))
     return f"{right} right-hand and {left} left-hand strokes"

@@ -20,7 +20,7 @@ from gesturegen.pipeline import GesturePipeline
 from gesturegen.serving.connection import serve_stream
 from gesturegen.serving.engine import StreamEngine, default_engine
 from gesturegen.serving.limits import ServeLimits
-from gesturegen.serving.offline import generate_response
+from gesturegen.serving.offline import Planner, generate_response
 from gesturegen.serving.scheduler import StreamScheduler
 
 
@@ -30,6 +30,7 @@ def create_app(
     *,
     engine: StreamEngine | None = None,
     name: str | None = None,
+    planner: Planner | None = None,
 ) -> FastAPI:
     """The gesture server for ``pipeline``.
 
@@ -38,6 +39,8 @@ def create_app(
         limits: the server's limits (default: :class:`ServeLimits`).
         engine: the incremental engine (default: :mod:`gesturegen.streaming`).
         name: the model name ``/health`` reports (default: the run config's ``name``).
+        planner: plans the gestures of a ``POST /generate`` request without ``labels``
+            (:data:`~gesturegen.serving.offline.Planner`); None: such requests are label-free.
 
     Returns:
         The app; ``app.state.scheduler`` is its scheduler.
@@ -75,7 +78,7 @@ def create_app(
     @app.post("/generate")
     async def generate(request: Request) -> Response:
         """Multipart audio (+ words or text, labels, speaker, seed, format) -> motion file."""
-        return await generate_response(request, scheduler, pipeline, limits)
+        return await generate_response(request, scheduler, pipeline, limits, planner)
 
     @app.websocket("/stream")
     async def stream(ws: WebSocket) -> None:

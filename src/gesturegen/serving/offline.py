@@ -7,6 +7,9 @@ The request is ``multipart/form-data``:
 ``words``      word timings (file: TextGrid, Gentle JSON, TSV, VTT), or
 ``text``       a plain transcript (aligned, else spread over the voiced audio)
 ``labels``     label timeline (file: JSON, YAML or ELAN ``.eaf``)
+``plan``       without ``labels``: ``speech`` (default, when the server has a planner) plans
+               the gestures from the words, as ``gesturegen generate`` does; ``none`` leaves
+               every label group to the model
 ``speaker``    speaker name or id (default: the unknown speaker)
 ``seed``       whole number (default 0); ``temperature``: number >= 0 (default 0)
 ``format``     ``npz`` | ``json`` | ``bvh``; without it the ``Accept`` header decides
@@ -27,6 +30,7 @@ import asyncio
 import logging
 import math
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -45,7 +49,11 @@ from gesturegen.serving.uploads import form_text, save_upload
 
 log = logging.getLogger(__name__)
 
-FIELDS = ("audio", "words", "text", "labels", "speaker", "seed", "temperature", "format")
+FIELDS = ("audio", "words", "text", "labels", "plan", "speaker", "seed", "temperature", "format")
+PLANS = ("speech", "none")
+Planner = Callable[[list, float, np.ndarray, int], "dict | None"]
+"""``(words, duration_s, audio, sample_rate) -> timeline object or None``: the gestures planned
+from the speech (``gesturegen serve`` passes :mod:`gesturegen.corpora.speech_plan`'s)."""
 MEDIA_TYPES = {"npz": "application/x-npz", "json": "application/json", "bvh": "application/x-bvh"}
 
 
@@ -97,18 +105,23 @@ class _Inputs:
     words: list
     words_from: str  # "file", "text (<method>)" or "none"
     timeline: object
+    labels_from: str  # "file", "plan (speech)" or "none"
     speaker: str | None
     seed: int
     temperature: float
 
 
 async def _inputs(
-    form: FormData, folder: Path, pipe: GesturePipeline, limits: ServeLimits
+    form: FormData,
+    folder: Path,
+    pipe: GesturePipeline,
+    limits: ServeLimits,
+    planner: Planner | None = None,
 ) -> _Inputs:
     """The request's fields, checked (uploads are saved into ``folder``)."""
     from gesturegen.data.alignment import align_or_spread
     from gesturegen.data.features.audio import load_audio
-    from gesturegen.io.timeline import load_timeline
+    from gesturegen.io.timeline import load_timeline, parse_timeline
     from gesturegen.io.word_timings import read_word_timings
 
     for key in form:
@@ -118,6 +131,9 @@ async def _inputs(
     words_file = await save_upload(form, "words", folder)
     labels_file = await save_upload(form, "labels", folder)
     text = form_text(form, "text")
+    plan = form_text(form, "plan") or "speech"
+    if plan not in PLANS:
+        raise UserError(f"plan must be speech or none, got {plan[:40]!r}")
     if words_file is not None and text:
         raise UserError("give words or text, not both")
     audio = await audio_file.read(load_audio, pipe.cfg.data)
@@ -134,15 +150,21 @@ async def _inputs(
     elif text:
         words, method = await asyncio.to_thread(align_or_spread, audio, pipe.sample_rate, text)
         words_from = f"text ({method})"
-    timeline = None
+    timeline, labels_from = None, "none"
     if labels_file is not None:
-        timeline = await labels_file.read(load_timeline, pipe.schema)
+        timeline, labels_from = await labels_file.read(load_timeline, pipe.schema), "file"
+    elif plan == "speech" and planner is not None and words:
+        data = await asyncio.to_thread(planner, list(words), seconds, audio, pipe.sample_rate)
+        if data is not None:
+            timeline = parse_timeline(data, "planned timeline", pipe.schema)
+            labels_from = "plan (speech, seed 0)"
     return _Inputs(
         audio=audio,
         audio_name=audio_file.name,
         words=list(words),
         words_from=words_from,
         timeline=timeline,
+        labels_from=labels_from,
         speaker=form_text(form, "speaker") or None,
         seed=int(_number(form, "seed", 0, whole=True)),
         temperature=float(_number(form, "temperature", 0.0, whole=False)),
@@ -164,11 +186,15 @@ def _write(fmt: str, folder: Path, positions: np.ndarray, labels: np.ndarray, wo
 
 
 async def generate_response(
-    request: Request, scheduler: StreamScheduler, pipe: GesturePipeline, limits: ServeLimits
+    request: Request,
+    scheduler: StreamScheduler,
+    pipe: GesturePipeline,
+    limits: ServeLimits,
+    planner: Planner | None = None,
 ) -> Response:
     """Answer one ``POST /generate`` request (never raises on client input)."""
     try:
-        return await _generate(request, scheduler, pipe, limits)
+        return await _generate(request, scheduler, pipe, limits, planner)
     except _HttpError as exc:
         return JSONResponse({"error": one_line(exc)}, status_code=exc.status)
     except ServerBusy as exc:
@@ -184,7 +210,11 @@ async def generate_response(
 
 
 async def _generate(
-    request: Request, scheduler: StreamScheduler, pipe: GesturePipeline, limits: ServeLimits
+    request: Request,
+    scheduler: StreamScheduler,
+    pipe: GesturePipeline,
+    limits: ServeLimits,
+    planner: Planner | None,
 ) -> Response:
     length = request.headers.get("content-length")
     if length is None or not length.isdigit():
@@ -197,7 +227,7 @@ async def _generate(
         folder = Path(tmp)
         async with request.form(max_files=3, max_fields=len(FIELDS)) as form:
             fmt = response_format(form_text(form, "format"), request.headers.get("accept"))
-            inp = await _inputs(form, folder, pipe, limits)
+            inp = await _inputs(form, folder, pipe, limits, planner)
         speaker_name = pipe.speaker_id(inp.speaker)[1]  # an unknown speaker: 400 before any work
         start = StartMessage(
             sample_rate=pipe.sample_rate,
@@ -224,6 +254,7 @@ async def _generate(
             "temperature": inp.temperature,
             "audio": inp.audio_name,
             "words_from": inp.words_from,
+            "labels_from": inp.labels_from,
         }
         body = await asyncio.to_thread(
             _write, fmt, folder, positions, labels, inp.words, pipe.fps, extra

@@ -8,6 +8,7 @@ from gesturegen.pipeline import GesturePipeline
 from gesturegen.serving.app import create_app
 from gesturegen.serving.engine import StreamEngine
 from gesturegen.serving.limits import ServeLimits
+from gesturegen.serving.offline import Planner
 
 log = logging.getLogger(__name__)
 
@@ -43,6 +44,7 @@ def run_server(
     engine: StreamEngine | None = None,
     name: str | None = None,
     log_level: str = "info",
+    planner: Planner | None = None,
 ) -> None:
     """Serve ``pipeline`` until interrupted (Ctrl-C, SIGTERM).
 
@@ -55,13 +57,14 @@ def run_server(
         engine: the incremental engine (default: :mod:`gesturegen.streaming`).
         name: the model name ``/health`` reports.
         log_level: uvicorn's log level.
+        planner: plans ``POST /generate`` requests without labels (see :func:`create_app`).
     """
     import uvicorn
 
     if threads is not None:
         pipeline.generator_threads = threads
     limits = limits or ServeLimits()
-    app = create_app(pipeline, limits, engine=engine, name=name)
+    app = create_app(pipeline, limits, engine=engine, name=name, planner=planner)
     log.info(
         "serving %s on http://%s:%d (WS /stream, POST /generate, GET /health), generator "
         "threads %s",
