@@ -209,6 +209,33 @@ def test_clip_loads_audio_words_labels_and_ground_truth(pipe, saga, clip_id, tmp
     np.testing.assert_allclose(np.asarray(gt["positions"]), expected, atol=6e-5)
 
 
+def test_plan_replaces_the_score_by_the_gestures_planned_from_the_words(
+    pipe, saga, clip_id, tmp_path
+):
+    from gesturegen.corpora.speech_plan import planned_timeline_json
+
+    clip = read_clip(saga / clip_id)
+    app = create_studio_app(pipe, tmp_path / "p", saga, planner=planned_timeline_json)
+    with TestClient(app) as c:
+        no_audio = c.post("/api/timeline/plan")
+        c.post("/api/clip", json={"clip": clip_id})
+        state = c.post("/api/timeline/plan").json()
+    assert "no audio" in error_of(no_audio)
+    audio, sr = sf.read(tmp_path / "p" / "audio.wav", dtype="float32")
+    words = [WordTiming(a, b, w) for a, b, w in state["words"]]
+    want = planned_timeline_json(words, len(audio) / sr, audio, sr)
+    n = pipe.n_frames_for(clip.duration)
+    got = table(state["timeline"], clip.words, n, pipe)
+    np.testing.assert_array_equal(got, table(want, clip.words, n, pipe))
+    stroke = pipe.schema.encode("phase_right", "stroke")
+    phases = got[[pipe.schema.names.index(f"phase_{h}") for h in ("left", "right")]]
+    assert (phases == stroke).any()
+    # a studio without a planner refuses in one line
+    with client(pipe, tmp_path / "q", saga) as c:
+        c.post("/api/clip", json={"clip": clip_id})
+        assert "no gesture planner" in error_of(c.post("/api/timeline/plan"))
+
+
 def test_clip_refuses_unknown_ids_and_bad_bodies(pipe, saga, tmp_path):
     with client(pipe, tmp_path / "p", saga) as c:
         assert "nope" in error_of(c.post("/api/clip", json={"clip": "nope"}), 404)

@@ -324,3 +324,48 @@ def test_score_a_stroke_generate_and_look(studio, tmp_path):
         assert d.find_elements(By.CSS_SELECTOR, '[data-lane="phase_right"] [data-value="stroke"]')
         items = d.find_elements(By.CSS_SELECTOR, '[data-testid="version-item"]')
         assert {i.get_attribute("data-version") for i in items} >= {version_a, version_b}
+
+
+def test_plan_from_the_words_fills_the_score_and_undo_restores_it(tiny_run, tmp_path):
+    """Timeline ▸ Plan from the words: the score becomes the planned gestures (the lanes show
+    strokes on both hands), the server saved it, and Ctrl+Z brings the clip's score back."""
+    from selenium.webdriver.common.keys import Keys
+
+    from gesturegen.corpora.speech_plan import planned_timeline_json
+
+    corpus, _, run = tiny_run
+    saga = corpus / "saga"
+    clip = sorted(c for c, s in read_splits(saga).items() if s == "test")[0]
+    app = create_studio_app(
+        GesturePipeline.from_checkpoint(run), tmp_path / "p", saga, planner=planned_timeline_json
+    )
+    with LiveStudio(app) as server, chromium() as d:
+        open_page(d, server)
+        d.find_element(By.ID, "load-clip").click()
+        wait_for(lambda: d.find_elements(By.CSS_SELECTOR, f'[data-clip="{clip}"]'), 20, "clips")[
+            0
+        ].click()
+        wait_for(lambda: server.get("/api/project")["audio"], 30, "the clip's audio")
+        before = wait_for(
+            lambda: d.execute_script("return window.studio.store.text()"), 20, "the clip's score"
+        )
+        d.find_element(By.ID, "timeline-menu-button").click()
+        d.find_element(By.ID, "plan-timeline").click()
+        wait_for(lambda: "planned from the words" in page_message(d), 30, "the planned score")
+        for hand in ("right", "left"):
+            wait_for(
+                lambda hand=hand: d.find_elements(
+                    By.CSS_SELECTOR, f'[data-lane="phase_{hand}"] [data-value="stroke"]'
+                ),
+                10,
+                f"planned strokes on phase_{hand}",
+            )
+        saved = stroke_intervals(server.get("/api/project")["timeline"])
+        shown = stroke_intervals(d.execute_script("return window.studio.store.json()"))
+        assert saved and [(round(a, 3), round(b, 3)) for a, b in saved] == shown
+        d.find_element(By.TAG_NAME, "body").send_keys(Keys.CONTROL, "z")
+        wait_for(
+            lambda: d.execute_script("return window.studio.store.text()") == before,
+            10,
+            "Ctrl+Z back to the clip's score",
+        )

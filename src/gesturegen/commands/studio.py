@@ -56,12 +56,13 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"{project}: --project must be a folder, this is a file")
     if args.corpus is not None and not Path(args.corpus).is_dir():
         raise UserError(f"{args.corpus}: --corpus must be a corpus folder")
+    from gesturegen.corpora.speech_plan import planned_timeline_json
     from gesturegen.pipeline import GesturePipeline
     from gesturegen.studio import app as studio_app
     from gesturegen.studio import server
 
     pipe = GesturePipeline.from_checkpoint(args.checkpoint, device=args.device)
-    app = studio_app.create_studio_app(pipe, project, args.corpus)
+    app = studio_app.create_studio_app(pipe, project, args.corpus, planner=planned_timeline_json)
     print(f"gesturegen studio: project {project}, model {pipe.cfg.name}")
     server.run_studio(app, args.host, args.port, open_browser=not args.no_browser)
     return 0

@@ -17,10 +17,11 @@ import logging
 import mimetypes
 import re
 import tempfile
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 from pathlib import Path
 
+import numpy as np
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
@@ -166,6 +167,7 @@ def create_studio_app(
     corpus_dir: str | Path | None = None,
     *,
     limits: StudioLimits | None = None,
+    planner: Callable[[list, float, np.ndarray, int], dict | None] | None = None,
 ) -> FastAPI:
     """The studio for ``pipeline`` on the project folder ``project_dir``.
 
@@ -174,6 +176,10 @@ def create_studio_app(
         project_dir: the project folder (created when new; reopened otherwise).
         corpus_dir: a corpus folder whose clips can be loaded (``--corpus``), or None.
         limits: upload and audio limits (default: :class:`StudioLimits`).
+        planner: ``(words, duration_s, audio, sample_rate) -> timeline object or None``, the
+            gestures planned from the speech (``gesturegen studio`` passes
+            :func:`gesturegen.corpora.speech_plan.planned_timeline_json`) for
+            ``POST /api/timeline/plan``; None: that request answers 400.
 
     Returns:
         The app; ``app.state.project`` is its project, ``app.state.jobs`` its job runner.
@@ -373,6 +379,22 @@ def create_studio_app(
                 )
             timeline = await upload.read(load_timeline, pipe.schema)
         data = timeline_to_json(timeline, pipe.schema)
+        await asyncio.to_thread(project.set_timeline, data, True)
+        return project.state_json()
+
+    @app.post("/api/timeline/plan")
+    async def plan_score() -> dict:
+        """Replace the score by the gestures planned from the project's words and audio (what
+        ``gesturegen generate`` does without ``--labels``); the old score is backed up."""
+        if planner is None:
+            raise UserError("this studio has no gesture planner")
+        audio, sr = await asyncio.to_thread(project.read_audio)
+        words = project.words
+        if not words:
+            raise UserError("the project has no words to plan gestures on (add words first)")
+        data = await asyncio.to_thread(planner, words, len(audio) / sr, audio, sr)
+        if data is None:
+            raise UserError("no gesture could be planned on these words")
         await asyncio.to_thread(project.set_timeline, data, True)
         return project.state_json()
 

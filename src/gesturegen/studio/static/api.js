@@ -90,6 +90,7 @@ export const api = {
     json('PUT', '/api/timeline', { json: { timeline }, keepalive }),
   saveSettings: (settings) => json('PUT', '/api/settings', { json: settings }),
   importTimeline: (file) => json('POST', '/api/timeline/import', { form: formOf({ file }) }),
+  planTimeline: () => json('POST', '/api/timeline/plan'),
   generate: (name) => json('POST', '/api/generate', { json: name ? { name } : {} }),
   job: (id) => json('GET', `/api/jobs/${encodeURIComponent(id)}`),
   motion: (vid) => json('GET', `/api/versions/${encodeURIComponent(vid)}/motion`),

@@ -543,6 +543,16 @@ class Studio {
       const state = await this.call('import', () => api.importTimeline(file), 'replace');
       if (state) this.messages.info(`imported ${file.name} (Ctrl+Z goes back to the score before)`);
     });
+    $('plan-timeline').addEventListener('click', async () => {
+      try {
+        await this.store.flush();
+      } catch {
+        /* kept on the undo stack */
+      }
+      this.messages.info('planning gestures from the words…');
+      const state = await this.call('plan', () => api.planTimeline(), 'replace');
+      if (state) this.messages.info('score planned from the words (Ctrl+Z goes back to the score before)');
+    });
     for (const menuButton of document.querySelectorAll('[data-menu]')) {
       const menu = $(menuButton.dataset.menu);
       menuButton.addEventListener('click', (e) => {
