@@ -5,7 +5,10 @@ on every annotated clip of one split of a prepared dataset, the way ``gesturegen
 computes its ``ceiling`` (whole clips, every annotated frame, class 0 "none" included), and
 prints the accuracy per hand group. With ``--confusion`` it also prints, per named group, how
 the errors split (a gesture called "none", "none" called a gesture, one class called another,
-errors within two frames of a label change) and the confusion matrix.
+errors within two frames of a label change) and the confusion matrix. With ``--codec`` it
+also scores the run's motion codec: the same ground truth encoded, quantised and decoded by
+``RUN/codec.safetensors`` (:func:`codec_reconstruction`), which bounds what a generator that
+decodes through this codec can show the recogniser.
 
 To measure a corpus or recogniser change without training a generator, train the embedder
 stage alone (it trains the recogniser; ``loss.control=0`` skips the guide)::
@@ -13,7 +16,7 @@ stage alone (it trains the recogniser; ``loss.control=0`` skips the guide)::
     gesturegen train RUN --data DATA --config CONFIG --stage embedder --set loss.control=0 \\
         --set train.seed=0
     python benchmarks/recognizer_ceiling.py RUN DATA [--split test] \\
-        [--confusion wrist_distance_left,extent_left] [--clips ID,ID]
+        [--confusion wrist_distance_left,extent_left] [--clips ID,ID] [--codec]
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ from gesturegen.evaluation.clips import annotated_eval_clips, recognise
 from gesturegen.evaluation.counterfactual import hand_groups
 from gesturegen.labels import load_schema
 from gesturegen.metrics.control import confusion_matrix, per_group_control
-from gesturegen.models.loaders import load_recognizer
+from gesturegen.models.loaders import load_codec, load_recognizer
 
 
 def error_split(requested: np.ndarray, recognised: np.ndarray) -> dict[str, int]:
@@ -53,6 +56,18 @@ def error_split(requested: np.ndarray, recognised: np.ndarray) -> dict[str, int]
     }
 
 
+def codec_reconstruction(codec, directions: np.ndarray) -> np.ndarray:
+    """``directions (T, J, 3)`` (normalised) through the codec: encoded, quantised to code ids
+    and decoded, window by window; the last ``T % codec.window`` frames are dropped."""
+    import torch
+
+    n = (len(directions) // codec.window) * codec.window
+    x = torch.from_numpy(np.ascontiguousarray(directions[:n], np.float32))[None]
+    with torch.no_grad():
+        top, bottom = codec.encode(x)
+        return codec.decode_ids(top, bottom)[0].numpy()
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("run", type=Path, help="trained run with a recogniser")
@@ -60,6 +75,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--split", default="test")
     p.add_argument("--confusion", default="", help="comma-separated groups to break down")
     p.add_argument("--clips", default="", help="comma-separated clip ids: only these clips")
+    p.add_argument(
+        "--codec", action="store_true", help="also score the codec's reconstruction of each clip"
+    )
     args = p.parse_args(argv)
     try:
         run = RunDir(args.run)
@@ -85,13 +103,23 @@ def main(argv: list[str] | None = None) -> int:
         axis=1,
     )
     per = per_group_control(requested, recognised, schema)
+    through = None
+    if args.codec:
+        codec = load_codec(run, cfg, run.dims()).eval()
+        decoded = [codec_reconstruction(codec, c.gt_directions) for c in clips]
+        kept = np.concatenate([c.labels[:, : len(d)] for c, d in zip(clips, decoded)], axis=1)
+        seen = np.concatenate([recognise(recognizer, d, schema) for d in decoded], axis=1)
+        through = per_group_control(kept, seen, schema)
     print(
         f"ceiling on {len(clips)} {args.split} clips ({requested.shape[1]} frames) of {args.data}"
     )
-    print("  group                     accuracy  majority")
+    print("  group                     accuracy  majority" + ("  codec" if through else ""))
     for name in hand_groups(schema):
         if name in per:
-            print(f"  {name:24s}  {per[name]['accuracy']:.3f}     {per[name]['majority_rate']:.3f}")
+            line = f"  {name:24s}  {per[name]['accuracy']:.3f}     {per[name]['majority_rate']:.3f}"
+            if through:
+                line += f"  {through[name]['accuracy']:.3f}"
+            print(line)
     for name in filter(None, args.confusion.split(",")):
         row = schema.group(name).index
         print(f"{name}: {error_split(requested[row], recognised[row])}")

@@ -78,3 +78,31 @@ def test_recognizer_ceiling_refuses_a_run_without_one(tmp_path, capsys):
     bench = _benchmark("recognizer_ceiling.py")
     assert bench.main([str(tmp_path / "run"), str(tmp_path / "data")]) == 2
     assert capsys.readouterr().out.strip()
+
+
+@pytest.mark.xdist_group("tiny_run")
+def test_recognizer_ceiling_scores_the_codec_reconstruction(tiny_run, capsys):
+    """``--codec``: the same ground truth through the run's codec, one more column; a perfect
+    codec (the identity) would score exactly the ground-truth ceiling."""
+    import torch
+
+    from gesturegen.checkpoint import RunDir
+    from gesturegen.models.loaders import load_codec
+
+    bench = _benchmark("recognizer_ceiling.py")
+    _, data, run = tiny_run
+    assert bench.main([str(run), str(data), "--codec"]) == 0
+    rows = [x.split() for x in capsys.readouterr().out.splitlines() if x.startswith("  ")]
+    assert rows[0][-1] == "codec"
+    table = {r[0]: [float(v) for v in r[1:]] for r in rows[1:]}
+    assert {"phase_right", "hand_shape_left", "extent_right"} <= set(table)
+    assert all(len(v) == 3 and 0.0 <= v[2] <= 1.0 for v in table.values())
+    # the reconstruction is whole windows of the codec, close to but not the ground truth
+    codec = load_codec(RunDir(run), RunDir(run).config(), RunDir(run).dims()).eval()
+    n = codec.window * 3
+    x = np.random.default_rng(0).normal(size=(n + codec.window - 1, 53, 3)).astype(np.float32)
+    y = bench.codec_reconstruction(codec, x)
+    assert y.shape == (n, 53, 3) and np.isfinite(y).all()
+    with torch.no_grad():
+        top, bottom = codec.encode(torch.from_numpy(x[None, :n]))
+    np.testing.assert_allclose(y, codec.decode_ids(top, bottom)[0].numpy(), atol=1e-6)
