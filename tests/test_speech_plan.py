@@ -235,7 +235,9 @@ def test_planned_gestures_move_the_wrists_more_than_planned_rest(tiny_run):
     assert np.median(ratios) > 1.2, ratios
 
 
-@pytest.mark.parametrize("extra", [["--plan", "none"], ["--labels", "LABELS"]])
+@pytest.mark.parametrize(
+    "extra", [["--plan", "none"], ["--labels", "LABELS"], ["--words", "EMPTY"]]
+)
 @pytestmark_cli
 def test_plan_out_without_a_plan_is_refused(clip_files, tmp_path, capsys, extra):
     from gesturegen.cli import main
@@ -243,7 +245,9 @@ def test_plan_out_without_a_plan_is_refused(clip_files, tmp_path, capsys, extra)
     run, clip = clip_files
     labels = tmp_path / "tl.json"
     labels.write_text('{"defaults": {"phase_right": "stroke"}}')
-    extra = [str(labels) if a == "LABELS" else a for a in extra]
+    (tmp_path / "empty.tsv").write_text("")  # no words: nothing to plan on
+    names = {"LABELS": str(labels), "EMPTY": str(tmp_path / "empty.tsv")}
+    extra = [names.get(a, a) for a in extra]
     argv = ["generate", "--checkpoint", str(run), "--audio", str(clip / "audio.wav")]
     argv += ["--out", str(tmp_path / "m.npz"), "--plan-out", str(tmp_path / "p.json"), *extra]
     assert main(argv) == 2

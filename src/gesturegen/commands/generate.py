@@ -172,6 +172,11 @@ def run(args: argparse.Namespace) -> int:
     plan = None
     if timeline is None and args.plan == "speech":
         plan, labels_from = plan_from_speech(args, words, audio, sr)
+        if plan is None and args.plan_out:
+            raise UserError(
+                f"--plan-out {args.plan_out}: no words to plan gestures on (give --words or --text, or "
+                "install the asr extra)"
+            )
         if plan is not None:
             timeline = parse_timeline(plan, "planned timeline", pipe.schema)
     request = GenerationRequest(
