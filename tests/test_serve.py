@@ -554,3 +554,44 @@ def test_the_client_imports_only_the_standard_library_numpy_and_websockets():
             roots.add(node.module.split(".")[0])
     allowed = set(sys.stdlib_module_names) | {"numpy", "websockets", "__future__"}
     assert roots and roots <= allowed, sorted(roots - allowed)
+
+
+def test_a_stream_without_labels_is_planned_from_its_words(served):
+    """With the planner, a stream's start words and each ``words`` message after them are
+    planned as :func:`gesturegen.serving.planning.stream_timeline` plans them; ``plan: none``
+    stays label-free; the client's ``labels`` end the plan."""
+    from gesturegen.corpora.speech_plan import planned_timeline_json
+    from gesturegen.io.timeline import parse_timeline as parse
+    from gesturegen.serving.planning import stream_timeline
+
+    pipe, _, clip = served
+    pcm = pcm_of(clip.audio[: int(6.0 * clip.sample_rate)])
+    words = [w for w in clip.words if w.end <= 6.0]
+    half = len(words) // 2
+    planned = stream_timeline(planned_timeline_json, words, clip.sample_rate, pipe.schema)
+    assert planned is not None
+    assert planned != stream_timeline(
+        planned_timeline_json, words[:half], clip.sample_rate, pipe.schema
+    )
+    more = (0.0, {"type": "words", "words": word_lists(words[half:])})
+    steer = (0.0, {"type": "labels", "labels": TIMELINE})
+    limits = ServeLimits()
+    app = create_app(pipe, limits, planner=planned_timeline_json)
+    with LiveServer(app, limits) as server:
+
+        def run(w, **kw):
+            return asyncio.run(
+                stream_audio(server.ws, pcm, clip.sample_rate, words=w, realtime=False, **kw)
+            ).positions
+
+        whole = run(word_lists(words))
+        grown = run(word_lists(words[:half]), updates=[more])  # re-planned on the new words
+        free = run(word_lists(words), plan="none")
+        steered = run(word_lists(words), updates=[steer])
+    want = offline(pipe, pcm, clip.sample_rate, words, planned)
+    assert np.abs(whole - want).max() <= 1e-4
+    assert np.abs(grown - want).max() <= 1e-4
+    assert np.abs(free - offline(pipe, pcm, clip.sample_rate, words)).max() <= 1e-4
+    assert np.abs(whole - free).max() > 1e-3
+    own = offline(pipe, pcm, clip.sample_rate, words, parse(TIMELINE, "t", pipe.schema))
+    assert np.abs(steered - own).max() <= 1e-4

@@ -127,6 +127,7 @@ async def stream_audio(
     seed: int = 0,
     temperature: float = 0.0,
     rotations: bool = False,
+    plan: str = "speech",
     realtime: bool = True,
     piece_seconds: float = 0.1,
     updates: Sequence[tuple[float, Mapping]] = (),
@@ -143,6 +144,8 @@ async def stream_audio(
         speaker: speaker name or id (None: the unknown speaker).
         seed, temperature: sampling of the latents (temperature 0: deterministic).
         rotations: also receive BVH-style joint rotations.
+        plan: without ``labels``: ``"speech"`` (a server with a planner plans the gestures
+            from the words) or ``"none"`` (label-free).
         realtime: pace the audio at real time (False: send it as fast as the server takes it).
         piece_seconds: audio per binary message.
         updates: ``(seconds, message)`` pairs: each ``words`` or ``labels`` message is sent
@@ -174,6 +177,7 @@ async def stream_audio(
         "seed": int(seed),
         "temperature": float(temperature),
         "rotations": bool(rotations),
+        "plan": plan,
     }
     sent: list[tuple[int, float]] = []  # (samples sent so far, time)
     t_begin = time.perf_counter()

@@ -20,7 +20,8 @@ from gesturegen.pipeline import GesturePipeline
 from gesturegen.serving.connection import serve_stream
 from gesturegen.serving.engine import StreamEngine, default_engine
 from gesturegen.serving.limits import ServeLimits
-from gesturegen.serving.offline import Planner, generate_response
+from gesturegen.serving.offline import generate_response
+from gesturegen.serving.planning import Planner
 from gesturegen.serving.scheduler import StreamScheduler
 
 
@@ -39,8 +40,9 @@ def create_app(
         limits: the server's limits (default: :class:`ServeLimits`).
         engine: the incremental engine (default: :mod:`gesturegen.streaming`).
         name: the model name ``/health`` reports (default: the run config's ``name``).
-        planner: plans the gestures of a ``POST /generate`` request without ``labels``
-            (:data:`~gesturegen.serving.offline.Planner`); None: such requests are label-free.
+        planner: plans the gestures of a ``POST /generate`` request or a ``WS /stream``
+            session without ``labels`` (:mod:`gesturegen.serving.planning`); None: such
+            requests are label-free.
 
     Returns:
         The app; ``app.state.scheduler`` is its scheduler.
@@ -83,6 +85,6 @@ def create_app(
     @app.websocket("/stream")
     async def stream(ws: WebSocket) -> None:
         """The streaming protocol of :mod:`gesturegen.serving.protocol`."""
-        await serve_stream(ws, scheduler, limits, pipeline.schema)
+        await serve_stream(ws, scheduler, limits, pipeline.schema, planner)
 
     return app

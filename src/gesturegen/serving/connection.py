@@ -18,12 +18,14 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import logging
 
 from starlette.websockets import WebSocket
 
 from gesturegen.labels import LabelSchema
 from gesturegen.serving.limits import ServeLimits
+from gesturegen.serving.planning import Planner, stream_timeline
 from gesturegen.serving.protocol import (
     EndMessage,
     LabelsMessage,
@@ -49,12 +51,21 @@ class _Disconnected(Exception):
 
 class _Connection:
     def __init__(
-        self, ws: WebSocket, scheduler: StreamScheduler, limits: ServeLimits, schema: LabelSchema
+        self,
+        ws: WebSocket,
+        scheduler: StreamScheduler,
+        limits: ServeLimits,
+        schema: LabelSchema,
+        planner: Planner | None = None,
     ):
         self.ws = ws
         self.scheduler = scheduler
         self.limits = limits
         self.schema = schema
+        self.planner = planner
+        self.planning = False  # the labels are planned from the words (none of the client's)
+        self.words: list = []  # every word so far (what the plan is made from)
+        self.sample_rate = 16000
         self.ended = False  # the client sent its end
 
     async def receive(self) -> bytes | str:
@@ -95,7 +106,16 @@ class _Connection:
         msg = parse_text_message(data, self.schema)
         if not isinstance(msg, StartMessage):
             raise ProtocolError("the first message must be a start message")
+        self.planning = self.planner is not None and msg.timeline is None and msg.plan == "speech"
+        self.words, self.sample_rate = list(msg.words), msg.sample_rate
+        if self.planning and msg.words:
+            msg = dataclasses.replace(msg, timeline=self.plan())
         return msg
+
+    def plan(self):
+        """The plan of the words so far (:func:`~gesturegen.serving.planning.stream_timeline`)."""
+        assert self.planner is not None
+        return stream_timeline(self.planner, self.words, self.sample_rate, self.schema)
 
     async def receive_loop(self, stream: Stream) -> None:
         while True:
@@ -110,7 +130,11 @@ class _Connection:
                 raise ProtocolError("start sent twice")
             if isinstance(msg, WordsMessage):
                 self.scheduler.add_words(stream, msg.words)
+                if self.planning:  # re-planned with the new words, for the chunks not yet made
+                    self.words += msg.words
+                    self.scheduler.set_timeline(stream, self.plan())
             elif isinstance(msg, LabelsMessage):
+                self.planning = False  # the client's labels from now on
                 self.scheduler.set_timeline(stream, msg.timeline)
             elif isinstance(msg, EndMessage):
                 self.scheduler.end(stream)
@@ -170,15 +194,22 @@ class _Connection:
 
 
 async def serve_stream(
-    ws: WebSocket, scheduler: StreamScheduler, limits: ServeLimits, schema: LabelSchema
+    ws: WebSocket,
+    scheduler: StreamScheduler,
+    limits: ServeLimits,
+    schema: LabelSchema,
+    planner: Planner | None = None,
 ) -> None:
-    """Serve one ``WS /stream`` connection to its end (never raises on client input)."""
+    """Serve one ``WS /stream`` connection to its end (never raises on client input).
+
+    With a ``planner``, a session whose start has no ``labels`` (and no ``"plan": "none"``) is
+    steered by the gestures planned from its words (:mod:`gesturegen.serving.planning`)."""
     try:
         await ws.accept()
     except Exception:  # the client left during the handshake
         return
     try:
-        await _Connection(ws, scheduler, limits, schema).run()
+        await _Connection(ws, scheduler, limits, schema, planner).run()
     except Exception:  # a bug, not client input: log it, keep the server
         log.exception("stream connection failed")
         with contextlib.suppress(Exception):

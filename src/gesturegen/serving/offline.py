@@ -30,7 +30,6 @@ import asyncio
 import logging
 import math
 import tempfile
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -43,6 +42,7 @@ from starlette.responses import JSONResponse, Response
 from gesturegen.errors import UserError, one_line
 from gesturegen.pipeline import GenerationRequest, GesturePipeline
 from gesturegen.serving.limits import ServeLimits
+from gesturegen.serving.planning import Planner
 from gesturegen.serving.protocol import ServerBusy, StartMessage
 from gesturegen.serving.scheduler import INTERNAL_ERROR, StreamScheduler
 from gesturegen.serving.uploads import form_text, save_upload
@@ -51,9 +51,6 @@ log = logging.getLogger(__name__)
 
 FIELDS = ("audio", "words", "text", "labels", "plan", "speaker", "seed", "temperature", "format")
 PLANS = ("speech", "none")
-Planner = Callable[[list, float, np.ndarray, int], "dict | None"]
-"""``(words, duration_s, audio, sample_rate) -> timeline object or None``: the gestures planned
-from the speech (``gesturegen serve`` passes :mod:`gesturegen.corpora.speech_plan`'s)."""
 MEDIA_TYPES = {"npz": "application/x-npz", "json": "application/json", "bvh": "application/x-bvh"}
 
 

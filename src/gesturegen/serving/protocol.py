@@ -4,7 +4,7 @@ Client -> server (text messages are JSON objects with a ``type``; binary message
 
     {"type": "start", "sample_rate": 16000, "words": [[0.1, 0.4, "go"], ...],
      "labels": {timeline}, "speaker": "spk01", "seed": 0,
-     "temperature": 0.0, "rotations": false}                    first message, exactly once
+     "temperature": 0.0, "rotations": false, "plan": "speech"}  first message, exactly once
     <binary>  mono int16 little-endian PCM at sample_rate         any number, any split
     {"type": "words", "words": [[start, end, "word"], ...]}       words appended to the transcript
     {"type": "labels", "labels": {timeline} | null}               replaces the label timeline
@@ -12,7 +12,9 @@ Client -> server (text messages are JSON objects with a ``type``; binary message
 
 Only ``type`` is required in ``start``: ``sample_rate`` defaults to 16000, ``words`` to none,
 ``labels`` to none (every group unannotated), ``speaker`` to the unknown speaker, ``seed`` to 0,
-``temperature`` to 0 and ``rotations`` to false. ``labels`` is a timeline in the ``--labels``
+``temperature`` to 0, ``rotations`` to false and ``plan`` to ``"speech"`` (without ``labels``, a
+server with a planner plans the gestures from the words as they arrive; ``"none"``: label-free).
+``labels`` is a timeline in the ``--labels``
 format (``{"intervals": [...], "words": [...], "defaults": {...}}``); word times are seconds
 from the start of the stream's audio.
 
@@ -56,7 +58,9 @@ _START_KEYS = (
     "seed",
     "temperature",
     "rotations",
+    "plan",
 )
+PLANS = ("speech", "none")
 
 
 class ProtocolError(UserError):
@@ -93,6 +97,9 @@ class StartMessage:
         seed: seed of the sampled latents.
         temperature: sampling temperature (0: the latents' means).
         rotations: add BVH-style joint rotations to every ``frames`` message.
+        plan: without ``labels``: ``"speech"`` (default) lets a server with a planner plan
+            the gestures from the words as they arrive; ``"none"`` leaves every label group
+            to the model.
     """
 
     sample_rate: int = DEFAULT_SAMPLE_RATE
@@ -102,6 +109,7 @@ class StartMessage:
     seed: int = 0
     temperature: float = 0.0
     rotations: bool = False
+    plan: str = "speech"
 
 
 @dataclass(frozen=True)
@@ -200,6 +208,9 @@ def _start(data: Mapping, schema: LabelSchema) -> StartMessage:
     rotations = data.get("rotations", False)
     if not isinstance(rotations, bool):
         raise ProtocolError(f"start.rotations must be true or false, got {_shown(rotations)}")
+    plan = data.get("plan", "speech")
+    if plan not in PLANS:
+        raise ProtocolError(f'start.plan must be "speech" or "none", got {_shown(plan)}')
     return StartMessage(
         sample_rate=rate,
         words=parse_words(data.get("words"), "start.words"),
@@ -208,6 +219,7 @@ def _start(data: Mapping, schema: LabelSchema) -> StartMessage:
         seed=_whole(data.get("seed", 0), "start.seed"),
         temperature=float(temperature),
         rotations=rotations,
+        plan=plan,
     )
 
 

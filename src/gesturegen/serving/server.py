@@ -8,7 +8,7 @@ from gesturegen.pipeline import GesturePipeline
 from gesturegen.serving.app import create_app
 from gesturegen.serving.engine import StreamEngine
 from gesturegen.serving.limits import ServeLimits
-from gesturegen.serving.offline import Planner
+from gesturegen.serving.planning import Planner
 
 log = logging.getLogger(__name__)
 
