@@ -16,6 +16,7 @@ if TYPE_CHECKING:
     from gesturegen.records import WordTiming
 
 NAME = "generate"
+# corpora.speech_plan.PLANS, written out: importing the planner here would slow every command
 PLANS = ("speech", "none")
 HELP = "generate motion for an audio file (npz, plus optional json, bvh and mp4)"
 log = logging.getLogger(__name__)

@@ -44,6 +44,8 @@ from gesturegen.io.timeline_export import label_intervals_to_json
 from gesturegen.labels import LabelSchema, load_schema
 from gesturegen.records import LabelInterval, WordTiming
 
+PLANS = ("speech", "none")
+"""``generate --plan``: plan the gestures from the words, or leave every label group to the model."""
 PHRASE_PAUSE_S = 0.3  # a silence between two words at least this long ends a prosodic phrase
 ACCENT_FALLBACK = 0.35  # where in a word its accent sits without usable audio (share of it)
 RMS_HOP_S = 0.01  # hop and window of the energy that places the accents
@@ -255,14 +257,15 @@ def planned_timeline_json(
     return plan_timeline_json(intervals) if intervals else None
 
 
-def plan_summary(plan: Sequence[LabelInterval] | dict) -> str:
-    """One line on a plan (intervals or its timeline object): its strokes per hand."""
-    if isinstance(plan, dict):
-        spans = [
-            (group, value) for iv in plan["intervals"] for group, value in iv["labels"].items()
-        ]
-    else:
-        spans = [(iv.group, iv.value) for iv in plan]
-    right = sum(1 for group, value in spans if (group, value) == ("phase_right", "stroke"))
-    left = sum(1 for group, value in spans if (group, value) == ("phase_left", "stroke"))
+def plan_strokes(plan: dict) -> tuple[int, int]:
+    """``(right, left)``: the stroke intervals of each hand in a plan's timeline object."""
+    spans = [(group, value) for iv in plan["intervals"] for group, value in iv["labels"].items()]
+    right = sum(1 for span in spans if span == ("phase_right", "stroke"))
+    left = sum(1 for span in spans if span == ("phase_left", "stroke"))
+    return right, left
+
+
+def plan_summary(plan: dict) -> str:
+    """One line on a plan's timeline object: its strokes per hand."""
+    right, left = plan_strokes(plan)
     return f"{right} right-hand and {left} left-hand strokes"

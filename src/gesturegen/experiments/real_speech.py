@@ -15,12 +15,12 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from gesturegen.corpora.speech_plan import plan_timeline
+from gesturegen.corpora.speech_plan import PLANS, plan_strokes, planned_timeline_json
+from gesturegen.io.timeline import parse_timeline
 from gesturegen.metrics.speech_following import REAL_WRIST_SPEED, speech_following
 from gesturegen.pipeline import GenerationRequest, GesturePipeline
 from gesturegen.records import WordTiming
 
-PLANS = ("speech", "none")
 TARGET = {"speaking_over_pause": 1.3, "slower_over_faster_arm": 0.5, "speed_over_real": 0.5}
 REAL = {"speaking_over_pause": 1.63, "slower_over_faster_arm": 0.94, "speed_over_real": 1.0}
 """The figures of real BEAT2 mocap of such a take (the issue's table)."""
@@ -58,9 +58,10 @@ def real_speech_figures(
     reference = list(words if reference is None else reference)
     duration = len(audio) / pipe.sample_rate
     t0 = time.perf_counter()
-    timeline = None
-    if plan == "speech":
-        timeline = plan_timeline(words, duration, audio, pipe.sample_rate, seed=plan_seed) or None
+    data = None
+    if plan == "speech":  # the timeline `generate` steers with, parsed as it parses it
+        data = planned_timeline_json(words, duration, audio, pipe.sample_rate, seed=plan_seed)
+    timeline = None if data is None else parse_timeline(data, "planned timeline", pipe.schema)
     request = GenerationRequest(
         audio, pipe.sample_rate, words, timeline, speaker, seed=seed, temperature=temperature
     )
@@ -69,7 +70,5 @@ def real_speech_figures(
     fig = speech_following(result.positions, reference, result.fps)
     fig["speed_over_real"] = fig["mean_wrist_speed"] / REAL_WRIST_SPEED
     fig["real_time_factor"] = duration / max(seconds, 1e-9)
-    fig["planned_strokes"] = float(
-        sum(1 for iv in timeline or () if iv.group.startswith("phase_") and iv.value == "stroke")
-    )
+    fig["planned_strokes"] = float(sum(plan_strokes(data)) if data is not None else 0)
     return fig

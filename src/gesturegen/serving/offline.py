@@ -42,7 +42,7 @@ from starlette.responses import JSONResponse, Response
 from gesturegen.errors import UserError, one_line
 from gesturegen.pipeline import GenerationRequest, GesturePipeline
 from gesturegen.serving.limits import ServeLimits
-from gesturegen.serving.planning import Planner
+from gesturegen.serving.planning import PLANS, Planner, planned_timeline
 from gesturegen.serving.protocol import ServerBusy, StartMessage
 from gesturegen.serving.scheduler import INTERNAL_ERROR, StreamScheduler
 from gesturegen.serving.uploads import form_text, save_upload
@@ -50,7 +50,6 @@ from gesturegen.serving.uploads import form_text, save_upload
 log = logging.getLogger(__name__)
 
 FIELDS = ("audio", "words", "text", "labels", "plan", "speaker", "seed", "temperature", "format")
-PLANS = ("speech", "none")
 MEDIA_TYPES = {"npz": "application/x-npz", "json": "application/json", "bvh": "application/x-bvh"}
 
 
@@ -118,7 +117,7 @@ async def _inputs(
     """The request's fields, checked (uploads are saved into ``folder``)."""
     from gesturegen.data.alignment import align_or_spread
     from gesturegen.data.features.audio import load_audio
-    from gesturegen.io.timeline import load_timeline, parse_timeline
+    from gesturegen.io.timeline import load_timeline
     from gesturegen.io.word_timings import read_word_timings
 
     for key in form:
@@ -150,10 +149,11 @@ async def _inputs(
     timeline, labels_from = None, "none"
     if labels_file is not None:
         timeline, labels_from = await labels_file.read(load_timeline, pipe.schema), "file"
-    elif plan == "speech" and planner is not None and words:
-        data = await asyncio.to_thread(planner, list(words), seconds, audio, pipe.sample_rate)
-        if data is not None:
-            timeline = parse_timeline(data, "planned timeline", pipe.schema)
+    elif plan == "speech" and planner is not None:
+        timeline = await asyncio.to_thread(
+            planned_timeline, planner, words, seconds, audio, pipe.sample_rate, pipe.schema
+        )
+        if timeline is not None:
             labels_from = "plan (speech, seed 0)"
     return _Inputs(
         audio=audio,

@@ -20,12 +20,32 @@ from gesturegen.io import timeline as timeline_io
 from gesturegen.labels import LabelSchema
 from gesturegen.records import Timeline, WordTiming
 
+PLANS = ("speech", "none")
+"""The ``plan`` choices of a request without labels: plan from the words, or label-free."""
+
 Planner = Callable[[list, float, "np.ndarray | None", int], "dict | None"]
 """``(words, duration_s, audio or None, sample_rate) -> timeline object or None``: the
 gestures planned from the speech (None: nothing to plan on)."""
 
 PLAN_TAIL_S = 1.0
 """How far past the last word a stream's plan reaches (room for the last gesture's end)."""
+
+
+def planned_timeline(
+    planner: Planner,
+    words: Sequence[WordTiming],
+    duration: float,
+    audio: np.ndarray | None,
+    sample_rate: int,
+    schema: LabelSchema,
+) -> Timeline | None:
+    """The parsed plan of ``words`` (None: no words, nothing planned)."""
+    if not words:
+        return None
+    data = planner(list(words), duration, audio, sample_rate)
+    if data is None:
+        return None
+    return timeline_io.parse_timeline(data, "planned timeline", schema)
 
 
 def stream_timeline(
@@ -35,7 +55,4 @@ def stream_timeline(
     if not words:
         return None
     horizon = max(w.end for w in words) + PLAN_TAIL_S
-    data = planner(list(words), horizon, None, sample_rate)
-    if data is None:
-        return None
-    return timeline_io.parse_timeline(data, "planned timeline", schema)
+    return planned_timeline(planner, words, horizon, None, sample_rate, schema)

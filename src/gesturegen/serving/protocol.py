@@ -44,6 +44,7 @@ from gesturegen.errors import UserError, one_line
 from gesturegen.io import timeline as timeline_io
 from gesturegen.labels import LabelSchema
 from gesturegen.records import Timeline, WordTiming
+from gesturegen.serving.planning import PLANS
 
 PCM_SCALE = 32768.0
 """int16 PCM sample ``s`` is the float sample ``s / PCM_SCALE``."""
@@ -60,7 +61,6 @@ _START_KEYS = (
     "rotations",
     "plan",
 )
-PLANS = ("speech", "none")
 
 
 class ProtocolError(UserError):

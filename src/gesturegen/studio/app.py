@@ -17,11 +17,10 @@ import logging
 import mimetypes
 import re
 import tempfile
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
 
-import numpy as np
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
@@ -32,6 +31,7 @@ from gesturegen.config import ConfigError
 from gesturegen.errors import UserError, one_line
 from gesturegen.labels import LabelError
 from gesturegen.pipeline import GesturePipeline
+from gesturegen.serving.planning import Planner
 from gesturegen.serving.uploads import form_text, save_upload
 from gesturegen.skeleton import LEFT_WRIST, RIGHT_WRIST, UPPER_BODY
 from gesturegen.studio import api_models as api
@@ -167,7 +167,7 @@ def create_studio_app(
     corpus_dir: str | Path | None = None,
     *,
     limits: StudioLimits | None = None,
-    planner: Callable[[list, float, np.ndarray, int], dict | None] | None = None,
+    planner: Planner | None = None,
 ) -> FastAPI:
     """The studio for ``pipeline`` on the project folder ``project_dir``.
 
@@ -176,8 +176,8 @@ def create_studio_app(
         project_dir: the project folder (created when new; reopened otherwise).
         corpus_dir: a corpus folder whose clips can be loaded (``--corpus``), or None.
         limits: upload and audio limits (default: :class:`StudioLimits`).
-        planner: ``(words, duration_s, audio, sample_rate) -> timeline object or None``, the
-            gestures planned from the speech (``gesturegen studio`` passes
+        planner: the gestures planned from the speech
+            (:data:`gesturegen.serving.planning.Planner`; ``gesturegen studio`` passes
             :func:`gesturegen.corpora.speech_plan.planned_timeline_json`) for
             ``POST /api/timeline/plan``; None: that request answers 400.
 
