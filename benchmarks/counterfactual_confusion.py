@@ -29,6 +29,7 @@ from gesturegen.errors import UserError
 from gesturegen.evaluation.clips import annotated_eval_clips, model_space, recognise
 from gesturegen.evaluation.counterfactual import (
     EDIT_KINDS,
+    RETIME_S,
     counterfactual_cases,
     edited_confusion,
     score_counterfactual,
@@ -72,8 +73,9 @@ def main(argv: list[str] | None = None) -> int:
         return recognise(recognizer, model_space(positions, space)[1], schema)
 
     labels = [c.labels for c in clips]
+    shift = round(RETIME_S * pipe.cfg.data.fps)
     cases = counterfactual_cases(
-        generate_tables, recognise_positions, labels, schema, args.seed, args.draws
+        generate_tables, recognise_positions, labels, schema, args.seed, args.draws, shift
     )
     every = [c for kind in EDIT_KINDS for c in cases[kind]]
     truth = [recognise(recognizer, c.gt_directions, schema) for c in clips]

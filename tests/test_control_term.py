@@ -62,6 +62,38 @@ def test_label_editor_swaps_hands_or_exchanges_classes():
     assert torch.equal(again, out)  # one RNG, one draw
 
 
+def test_label_editor_never_permutes_phase_and_retimes_whole_hands():
+    """Phase keeps its order: under a 15 fps editor a phase row is swapped, moved in time with
+    the rest of its hand, or left alone; a retime moves every row of one hand by the same
+    1..8 frames (0.5 s), the vacated frames asking for nothing."""
+    editor = LabelEditor.from_schema(SCHEMA, fps=15)
+    assert editor.max_shift == 8 and EDITOR.max_shift == 0
+    t = 40
+    labels = torch.zeros(400, SCHEMA.n_groups, t)
+    for g in SCHEMA.categorical_groups:  # one gesture per hand: phases 1, 2, 3 in 12..27
+        if g.hand is not None:
+            labels[:, g.index, 12:17] = 1
+            labels[:, g.index, 17:22] = 2 if g.n_classes >= 2 else 1
+            labels[:, g.index, 22:27] = 3 if g.n_classes >= 3 else 1
+    out = editor.edit(labels, torch.Generator().manual_seed(0))
+    order = list(editor.mirror_order)
+    shifts = []
+    for b in range(len(labels)):
+        if torch.equal(out[b], labels[b, order]) and not torch.equal(out[b], labels[b]):
+            continue  # swapped
+        for rows in editor.hands:
+            phase = [r for r in rows if SCHEMA.groups[r].sequential][0]
+            row, before = out[b, phase], labels[b, phase]
+            moved = [k for k in range(-8, 9) if torch.equal(row, torch.roll(before, k))]
+            assert moved, "a phase row is only ever moved in time, never given other phases"
+            k = moved[0]
+            shifts.append(k)
+            for r in rows:  # the whole hand moved by the same frames
+                assert torch.equal(out[b, r] > 0, torch.roll(labels[b, r] > 0, k))
+    assert {k for k in shifts if k} >= {-8, -1, 1, 8}  # both ways, up to 0.5 s
+    assert 0.3 < sum(k != 0 for k in shifts) / len(shifts) < 0.7  # RETIME_PROB = 0.5
+
+
 def _guide(seed: int) -> LabelRecognizer:
     torch.manual_seed(seed)
     cfg = RecognizerConfig(channels=16, res_channels=16, n_blocks=2)

@@ -5,6 +5,7 @@ import pytest
 
 from gesturegen.evaluation.counterfactual import (
     OTHER_CLIP,
+    RETIME,
     SET_CLASS,
     SWAP_HANDS,
     ClassCycle,
@@ -15,8 +16,10 @@ from gesturegen.evaluation.counterfactual import (
     edited_confusion,
     fit_length,
     hand_groups,
+    retime_hand,
     score_counterfactual,
     set_other_class,
+    settable_groups,
     swap_hands,
 )
 from gesturegen.labels import load_schema
@@ -77,17 +80,49 @@ def test_set_other_class_changes_only_the_runs():
     assert set_other_class(empty, row, ClassCycle(3, np.random.default_rng(0))) is None
 
 
+def test_phase_is_never_set_to_another_class():
+    """Gesture phase is a sequence (prep -> stroke -> retr): it is edited by retiming, not by
+    giving one run another phase; every other hand group is settable."""
+    schema = load_schema()
+    settable = settable_groups(schema)
+    assert "phase_left" not in settable and "phase_right" not in settable
+    assert set(hand_groups(schema)) - set(settable) == {"phase_left", "phase_right"}
+    assert schema.group("phase_right").sequential and not schema.group("phrase_right").sequential
+
+
+def test_retime_moves_one_hands_rows_and_asks_nothing_where_it_left():
+    schema = load_schema()
+    t = _labels(schema)  # right hand in frames 10..20, left in 25..35
+    later = retime_hand(t, schema, "right", 4)
+    for name in hand_groups(schema):
+        r = schema.group(name).index
+        if schema.group(name).hand == "right":
+            assert np.array_equal(later[r, 14:24], t[r, 10:20])
+            assert (later[r, :14] == 0).all() and (later[r, 24:] == 0).all()
+        else:
+            assert np.array_equal(later[r], t[r])  # the other hand stays
+    earlier = retime_hand(t, schema, "left", -30)  # moved past the start: 25..35 -> gone but 5
+    r = schema.group("phase_left").index
+    assert np.array_equal(earlier[r, :5], t[r, 30:35]) and (earlier[r, 5:] == 0).all()
+    spoken = schema.group("spoken_entity").index
+    assert np.array_equal(later[spoken], t[spoken])  # not a hand group
+    given = t.copy()
+    given[schema.group("extent_right").index] = -1  # a row not given stays not given
+    assert (retime_hand(given, schema, "right", 3)[schema.group("extent_right").index] == -1).all()
+
+
 def test_edits_cover_every_kind_and_differ_from_the_original():
     schema = load_schema()
     t, other = _labels(schema, seed=0), _labels(schema, n=30, seed=1)
     cycles = {
         n: ClassCycle(schema.group(n).n_classes, np.random.default_rng(0))
-        for n in hand_groups(schema)
+        for n in settable_groups(schema)
     }
-    edits = counterfactual_edits(t, other, schema, cycles, draws=2)
+    edits = counterfactual_edits(t, other, schema, cycles, draws=2, shifts=[-3, 5])
     kinds = [e.kind for e in edits]
     assert kinds.count(SWAP_HANDS) == 1 and kinds.count(OTHER_CLIP) == 1
-    assert kinds.count(SET_CLASS) == 2 * len(hand_groups(schema))
+    assert kinds.count(RETIME) == 2  # one per hand
+    assert kinds.count(SET_CLASS) == 2 * len(settable_groups(schema))
     assert all(not np.array_equal(e.labels, t) for e in edits)
     assert fit_length(other, 40).shape == t.shape and (fit_length(other, 40)[:, 30:] == 0).all()
 
@@ -128,21 +163,24 @@ def test_an_obedient_model_scores_one_and_a_deaf_one_never_moves():
     schema = load_schema()
     clips = [_labels(schema, seed=s) for s in range(3)]
     generate, recognise = _oracle(clips)
-    obey = counterfactual_control(generate, recognise, clips, schema, seed=0)
+    obey = counterfactual_control(generate, recognise, clips, schema, seed=0, shift=4)
     for name in hand_groups(schema):
         s = obey["per_group"][name]
         assert s["accuracy"] == 1.0 and s["edited_accuracy"] == 1.0
         assert s["changed_to_requested"] == 1.0
-    assert set(obey["per_kind"]) == {SWAP_HANDS, SET_CLASS, OTHER_CLIP}
+    assert set(obey["per_kind"]) == {SWAP_HANDS, SET_CLASS, RETIME, OTHER_CLIP}
+    assert obey["shift_frames"] == 4 and obey["per_kind"][RETIME]["n_edits"] == 2 * len(clips)
+    unshifted = counterfactual_control(generate, recognise, clips, schema, seed=0)
+    assert RETIME not in unshifted["per_kind"]  # shift 0: no retime edits
 
     def deaf(i, tables):  # always the clip's own motion
         return np.repeat(tables[:1], len(tables), axis=0)
 
-    ignore = counterfactual_control(deaf, recognise, clips, schema, seed=0)
+    ignore = counterfactual_control(deaf, recognise, clips, schema, seed=0, shift=4)
     for name in hand_groups(schema):
         s = ignore["per_group"][name]
         assert s["edited_accuracy"] == 0.0 and s["changed_to_requested"] == 0.0
-    for kind in (SWAP_HANDS, SET_CLASS, OTHER_CLIP):
+    for kind in (SWAP_HANDS, SET_CLASS, RETIME, OTHER_CLIP):
         per = obey["per_kind"][kind]["per_group"]
         assert per and all(v["edited_accuracy"] == 1.0 for v in per.values())
         assert all(
@@ -150,7 +188,7 @@ def test_an_obedient_model_scores_one_and_a_deaf_one_never_moves():
         )
     # a one-group edit changes one group per edit: every hand group has its own set_class edits
     per = obey["per_kind"][SET_CLASS]["per_group"]
-    assert set(per) == set(hand_groups(schema)) and all(v["n_edits"] == 3 for v in per.values())
+    assert set(per) == set(settable_groups(schema)) and all(v["n_edits"] == 3 for v in per.values())
     assert ignore["hand_groups"]["changed_to_requested"] == 0.0
 
 

@@ -187,7 +187,10 @@ def test_counterfactual_control_is_scored_against_the_edited_request(evaluated):
     cf = report["corpora"]["saga"]["rows"]["model"]["counterfactual_control"]
     ceiling = report["corpora"]["saga"]["rows"]["ground_truth"]["control"]["per_group"]
     assert cf["n_clips"] == report["corpora"]["saga"]["n_clips"]
-    assert set(cf["per_kind"]) == {"swap_hands", "set_class", "other_clip"}
+    assert set(cf["per_kind"]) == {"swap_hands", "set_class", "retime", "other_clip"}
+    assert cf["shift_frames"] == round(0.5 * 15)  # retime: a hand's gestures moved 0.5 s
+    assert "phase_right" not in cf["per_kind"]["set_class"]["per_group"]  # phase keeps order
+    assert "phase_right" in cf["per_kind"]["retime"]["per_group"]
     # per kind, per group: the edits of each kind alone add up to the pooled edits
     for name in ("phase_right", "hand_shape_left"):
         kinds = [k["per_group"][name] for k in cf["per_kind"].values() if name in k["per_group"]]

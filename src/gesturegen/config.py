@@ -410,8 +410,9 @@ class TrainConfig:
     # shares above, so its two arms are trained alike)
     mirror_speaker: str = "unknown"
     # generator stage, with loss.control > 0: share of the annotated samples of a batch that
-    # are generated a second time under an edited label table (hands swapped or classes
-    # exchanged), judged by the control term alone (no target motion exists for them)
+    # are generated a second time under an edited label table (hands swapped, classes
+    # exchanged, or a hand's gestures moved in time), judged by the control term alone (no
+    # target motion exists for them)
     control_edit_prob: float = 1.0
     # which groups of an edited table the guide judges: "all" hand groups, or only those the
     # edit "changed" (the others are left free, as a one-group request leaves them)

@@ -67,6 +67,13 @@ class LabelGroup:
     def categorical(self) -> bool:
         return self.kind == "categorical"
 
+    @property
+    def sequential(self) -> bool:
+        """Whether the classes are the successive phases of one movement (a grammar: prep ->
+        [pre.hold] -> stroke -> [post.hold] -> retr), not alternatives: one run cannot take
+        another class without breaking the sequence around it."""
+        return self.vocabulary == "phase"
+
 
 def canonical_string(text: str) -> str:
     """The one string normalisation for label values: NFC, casefold, collapse whitespace."""

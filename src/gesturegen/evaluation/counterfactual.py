@@ -10,7 +10,13 @@ request. Three kinds of edit (:func:`counterfactual_edits`):
 - ``set_class``: one categorical group is set to another class on every run of frames where it
   holds a class (``> 0``); the new class of each run is drawn without replacement from a
   seeded cycle over the group's classes (so every class is requested about equally often:
-  stratified), skipping the run's own class;
+  stratified), skipping the run's own class. Not for a *sequential* group (gesture phase:
+  :attr:`~gesturegen.labels.LabelGroup.sequential`), whose classes are the successive phases
+  of one movement: a run set to another phase asks for a sequence no movement has (a
+  retraction from rest, a post-stroke hold with no stroke before it);
+- ``retime``: every group of one hand shifted in time by ``shift`` frames (earlier or later,
+  seeded), the vacated frames asked for nothing: the same gestures, each moved off the words
+  it was planned on. This is the phase group's own edit (when does the stroke come?);
 - ``other_clip``: the whole label table of another annotated clip (cropped, or padded with
   "nothing").
 
@@ -40,8 +46,10 @@ import numpy as np
 from gesturegen.labels import UNANNOTATED, LabelSchema
 from gesturegen.metrics.control import confusion_matrix, control_scores
 
-SWAP_HANDS, SET_CLASS, OTHER_CLIP = "swap_hands", "set_class", "other_clip"
-EDIT_KINDS = (SWAP_HANDS, SET_CLASS, OTHER_CLIP)
+SWAP_HANDS, SET_CLASS, RETIME, OTHER_CLIP = "swap_hands", "set_class", "retime", "other_clip"
+EDIT_KINDS = (SWAP_HANDS, SET_CLASS, RETIME, OTHER_CLIP)
+RETIME_S = 0.5  # how far ``retime`` moves a hand's gestures (seconds)
+HANDS = ("left", "right")
 # the per-group scores kept for each edit kind (``per_kind.KIND.per_group.GROUP``)
 KIND_GROUP_KEYS = ("edited_accuracy", "changed_to_requested", "n_edited", "n_edits")
 
@@ -64,6 +72,16 @@ class Edit:
 def hand_groups(schema: LabelSchema) -> list[str]:
     """Names of the categorical groups that belong to one hand (``*_left`` / ``*_right``)."""
     return [g.name for g in schema.categorical_groups if g.hand is not None]
+
+
+def settable_groups(schema: LabelSchema) -> list[str]:
+    """The hand groups ``set_class`` edits: every one with >= 2 classes that is not
+    sequential (gesture phase keeps its order; ``retime`` edits it)."""
+    return [
+        n
+        for n in hand_groups(schema)
+        if schema.group(n).n_classes >= 2 and not schema.group(n).sequential
+    ]
 
 
 def swap_hands(labels: np.ndarray, schema: LabelSchema) -> np.ndarray:
@@ -125,6 +143,24 @@ def set_other_class(labels: np.ndarray, row: int, cycle: ClassCycle) -> np.ndarr
     return out
 
 
+def retime_hand(labels: np.ndarray, schema: LabelSchema, hand: str, shift: int) -> np.ndarray:
+    """``(G, T)`` labels with every categorical group of ``hand`` moved ``shift`` frames later
+    (earlier when negative); a frame it vacates is asked for nothing (0), or stays "not given"
+    (-1) where the row's edge frame is not given."""
+    out = np.array(labels, np.float32, copy=True)
+    rows = [g.index for g in schema.categorical_groups if g.hand == hand]
+    n = out.shape[1]
+    k = max(-n, min(n, int(shift)))
+    edge = out[rows, 0] if k > 0 else out[rows, -1]
+    moved = np.repeat(np.where(edge < 0, -1.0, 0.0)[:, None], n, axis=1).astype(np.float32)
+    if k >= 0:
+        moved[:, k:] = out[rows, : n - k]
+    else:
+        moved[:, : n + k] = out[rows, -k:]
+    out[rows] = moved
+    return out
+
+
 def fit_length(labels: np.ndarray, n_frames: int) -> np.ndarray:
     """``(G, T')`` -> ``(G, n_frames)``: cropped, or padded with "nothing" (0)."""
     labels = np.asarray(labels, np.float32)
@@ -140,6 +176,7 @@ def counterfactual_edits(
     schema: LabelSchema,
     cycles: dict[str, ClassCycle],
     draws: int = 1,
+    shifts: Sequence[int] = (),
 ) -> list[Edit]:
     """The edited requests of one clip.
 
@@ -147,9 +184,11 @@ def counterfactual_edits(
         labels: ``(G, T)`` the clip's own request.
         other: ``(G, T')`` the labels of another annotated clip (None: no ``other_clip``).
         schema: the label schema.
-        cycles: one :class:`ClassCycle` per hand group (shared across clips so the
-            stratification holds over the whole split).
+        cycles: one :class:`ClassCycle` per group ``set_class`` edits (shared across clips so
+            the stratification holds over the whole split; :func:`settable_groups`).
         draws: ``set_class`` edits per group.
+        shifts: one ``retime`` shift in frames per hand, in the order of the schema's hands
+            (left, right); empty: no ``retime`` edit.
 
     Returns:
         The edits whose table differs from ``labels`` (an edit that changes nothing, e.g. a
@@ -163,6 +202,8 @@ def counterfactual_edits(
             edited = set_other_class(labels, row, cycle)
             if edited is not None:
                 out.append(Edit(SET_CLASS, name, edited))
+    for hand, shift in zip(HANDS, shifts):
+        out.append(Edit(RETIME, None, retime_hand(labels, schema, hand, shift)))
     if other is not None:
         out.append(Edit(OTHER_CLIP, None, fit_length(other, labels.shape[1])))
     return [e for e in out if not np.array_equal(e.labels, labels)]
@@ -265,6 +306,7 @@ def counterfactual_cases(
     schema: LabelSchema,
     seed: int = 0,
     draws: int = 1,
+    shift: int = 0,
 ) -> dict[str, list[Case]]:
     """Generate every annotated clip under its edits and recognise the results.
 
@@ -275,16 +317,15 @@ def counterfactual_cases(
         recognised_edited), ...]}`` for every kind of :data:`EDIT_KINDS`, each ``(G, T)``.
     """
     rng = np.random.default_rng(seed)
-    cycles = {
-        n: ClassCycle(schema.group(n).n_classes, rng)
-        for n in hand_groups(schema)
-        if schema.group(n).n_classes >= 2
-    }
+    cycles = {n: ClassCycle(schema.group(n).n_classes, rng) for n in settable_groups(schema)}
+    directions = np.random.default_rng([seed, 1])  # retime: earlier or later, per clip and hand
     cases: dict[str, list[Case]] = {k: [] for k in EDIT_KINDS}
     n = len(clip_labels)
     for i, labels in enumerate(clip_labels):
         other = clip_labels[(i + 1) % n] if n > 1 else None
-        edits = counterfactual_edits(labels, other, schema, cycles, draws)
+        signs = directions.choice([-1, 1], size=len(HANDS))
+        shifts = [int(s) * shift for s in signs] if shift > 0 else []
+        edits = counterfactual_edits(labels, other, schema, cycles, draws, shifts)
         if not edits:
             continue
         tables = np.stack([labels, *[e.labels for e in edits]]).astype(np.float32)
@@ -317,6 +358,7 @@ def counterfactual_control(
     seed: int = 0,
     draws: int = 1,
     ceiling: dict[str, dict] | None = None,
+    shift: int = 0,
 ) -> dict:
     """Generate every annotated clip under its edits, recognise, score.
 
@@ -328,6 +370,7 @@ def counterfactual_control(
         schema: the label schema.
         seed: seed of the stratified class draws.
         draws: ``set_class`` edits per group and clip.
+        shift: frames a ``retime`` edit moves a hand's gestures (0: no ``retime`` edits).
         ceiling: the ground-truth row's per-group control scores (their ``accuracy`` is the
             ceiling printed beside each group).
 
@@ -339,7 +382,7 @@ def counterfactual_control(
     """
     hands = hand_groups(schema)
     cases = counterfactual_cases(
-        generate_tables, recognise_positions, clip_labels, schema, seed, draws
+        generate_tables, recognise_positions, clip_labels, schema, seed, draws, shift
     )
     n = len(clip_labels)
     every = [c for k in EDIT_KINDS for c in cases[k]]
@@ -363,5 +406,6 @@ def counterfactual_control(
         "hand_groups": summarise(per_group, hands),
         "n_clips": n,
         "draws": draws,
+        "shift_frames": shift,
         "seed": seed,
     }

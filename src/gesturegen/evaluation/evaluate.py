@@ -51,7 +51,8 @@ unannotated corpora are reported separately, as the paper reports SaGA and BiGe)
   motion (the ceiling). Summaries are unweighted means over groups.
 * ``counterfactual_control`` (model row of annotated corpora, ``counterfactual_draws >= 1``):
   the annotated clips generated again under edited requests (hands swapped, one hand group
-  set to another class, another clip's labels) and scored against the *edited* request
+  set to another class, one hand's gestures moved 0.5 s in time, another clip's labels) and
+  scored against the *edited* request
   (:mod:`gesturegen.evaluation.counterfactual`): per group ``accuracy``, ``macro_f1``,
   ``majority_rate``, ``edited_accuracy``, ``changed_to_requested``, ``n`` and the recogniser's
   ``ceiling`` (its ground-truth accuracy), plus summaries per edit kind and over the hand
@@ -83,7 +84,7 @@ from gesturegen.evaluation.clips import (
     model_space,
     recognise,
 )
-from gesturegen.evaluation.counterfactual import counterfactual_control
+from gesturegen.evaluation.counterfactual import RETIME_S, counterfactual_control
 from gesturegen.evaluation.joins import JoinAccumulator, unblended_sequence
 from gesturegen.io.prepared import DatasetManifest, read_manifest
 from gesturegen.metrics import (
@@ -475,8 +476,9 @@ def _counterfactual(
         return recognise(recognizer, model_space(positions, space)[1], schema)
 
     labels = [lab for _, lab in sources]
+    shift = round(RETIME_S * pipe.cfg.data.fps)
     return counterfactual_control(
-        generate_tables, recognise_positions, labels, schema, seed, draws, ceiling
+        generate_tables, recognise_positions, labels, schema, seed, draws, ceiling, shift
     )
 
 

@@ -54,6 +54,7 @@ class ControlTerm:
         seed_frames: M, the given frames at the start of every window (not scored).
         edit_prob: share of the annotated samples generated again under an edited table.
         scope: ``"all"`` hand groups judged, or only the ``"changed"`` ones.
+        fps: frames per second, which sets how far an edit may retime a hand (0: never).
     """
 
     def __init__(
@@ -63,9 +64,10 @@ class ControlTerm:
         seed_frames: int,
         edit_prob: float,
         scope: str = "all",
+        fps: float = 0.0,
     ) -> None:
         self.guide = guide.eval().requires_grad_(False)
-        self.editor = LabelEditor.from_schema(schema)
+        self.editor = LabelEditor.from_schema(schema, fps)
         categorical = [g.index for g in schema.categorical_groups]
         self.heads = [categorical.index(r) for r in self.editor.rows]  # guide head per row
         self.seed_frames = seed_frames

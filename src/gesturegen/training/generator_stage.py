@@ -234,6 +234,7 @@ class GeneratorStage(Stage):
                 cfg.data.seed_frames,
                 cfg.train.control_edit_prob,
                 cfg.train.control_scope,
+                cfg.data.fps,
             )
         return cls(fabric, cfg, generator, critic, space, control)
 
