@@ -147,6 +147,12 @@ def main() -> int:
         help="an earlier --out: each seed keeps DIR/seed_SEED's codec, aPN, embedder and "
         "recogniser and trains only the generator",
     )
+    ap.add_argument(
+        "--retrain-guide",
+        action="store_true",
+        help="with --reuse-stages: train the guide anew instead of keeping DIR's (for a "
+        "train.control_noise override, which changes how the guide trains)",
+    )
     args = ap.parse_args()
     out: Path = args.out
     base = packaged_config_path("tiny")
@@ -178,6 +184,8 @@ def main() -> int:
             if args.reuse_stages is not None:
                 shutil.rmtree(run, ignore_errors=True)
                 copy_without_generator(args.reuse_stages / f"seed_{seed}", run)
+                if args.retrain_guide:
+                    (run / "guide.safetensors").unlink(missing_ok=True)
                 if control_on(seeded) and not (run / "guide.safetensors").is_file():
                     train_guide(run, out / "data", seeded)  # the control term's recogniser
                 train(run, out / "data", seeded, "generator")

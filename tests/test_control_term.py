@@ -188,6 +188,20 @@ def test_control_scope_changed_scores_only_the_rows_the_edit_changed():
     assert not torch.isclose(scores["changed"], scores["all"])
 
 
+def test_control_noise_perturbs_what_the_guide_reads():
+    """``train.control_noise``: the guide reads the generated motion plus Gaussian noise, so the
+    term differs from the clean one for the same edits; it is checked to be >= 0."""
+    batch = _batch([True, True, True])
+    values = {}
+    for noise in (0.0, 0.5):
+        term = ControlTerm(_guide(0), SCHEMA, seed_frames=4, edit_prob=1.0, noise=noise)
+        torch.manual_seed(7)  # the same edits
+        values[noise] = term(_Generator(), batch)
+    assert torch.isfinite(values[0.5]) and not torch.isclose(values[0.0], values[0.5])
+    with pytest.raises(ConfigError, match="control_noise"):
+        TrainConfig(control_noise=-0.1)
+
+
 def test_control_scope_is_checked():
     with pytest.raises(ConfigError, match="control_scope"):
         TrainConfig(control_scope="some")

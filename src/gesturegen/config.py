@@ -417,10 +417,16 @@ class TrainConfig:
     # which groups of an edited table the guide judges: "all" hand groups, or only those the
     # edit "changed" (the others are left free, as a one-group request leaves them)
     control_scope: str = "all"
+    # std of the Gaussian noise on the (standardised) motion the guide reads, both while the
+    # guide trains and in the control term: a guide that reads noisy motion cannot be pleased
+    # by a perturbation smaller than the noise (0: clean)
+    control_noise: float = 0.0
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.control_edit_prob <= 1.0:
             raise ConfigError("train.control_edit_prob must be in [0, 1]")
+        if self.control_noise < 0:
+            raise ConfigError("train.control_noise must be >= 0")
         if self.control_scope not in CONTROL_SCOPES:
             raise ConfigError(f"train.control_scope must be one of {', '.join(CONTROL_SCOPES)}")
         if not 0.0 <= self.mirror_prob <= 1.0:

@@ -55,6 +55,8 @@ class ControlTerm:
         edit_prob: share of the annotated samples generated again under an edited table.
         scope: ``"all"`` hand groups judged, or only the ``"changed"`` ones.
         fps: frames per second, which sets how far an edit may retime a hand (0: never).
+        noise: std of the Gaussian noise added to the generated motion before the guide
+            reads it (``train.control_noise``; 0: clean).
     """
 
     def __init__(
@@ -65,6 +67,7 @@ class ControlTerm:
         edit_prob: float,
         scope: str = "all",
         fps: float = 0.0,
+        noise: float = 0.0,
     ) -> None:
         self.guide = guide.eval().requires_grad_(False)
         self.editor = LabelEditor.from_schema(schema, fps)
@@ -73,6 +76,7 @@ class ControlTerm:
         self.seed_frames = seed_frames
         self.edit_prob = edit_prob
         self.scope = scope
+        self.noise = noise
 
     def score(self, motion: Tensor, labels: Tensor) -> Tensor:
         """Cross-entropy of the guide on ``motion (B, T, J, 3)`` against ``labels (B, G, T)``
@@ -109,4 +113,7 @@ class ControlTerm:
         if self.scope == "changed":
             changed = (edited.labels != before).any(dim=-1, keepdim=True)  # (B, G, 1)
             labels = torch.where(changed, labels, torch.full_like(labels, -1.0))
-        return self.score(out.motion, labels)
+        motion = out.motion
+        if self.noise > 0:
+            motion = motion + self.noise * torch.randn_like(motion)
+        return self.score(motion, labels)

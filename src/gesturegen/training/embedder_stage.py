@@ -155,6 +155,7 @@ class RecognizerStage(Stage):
                 normalizer.mean, normalizer.std, annotated_training_windows(data.root)[0]
             )
         self._optimizers = {self.name: make_optimizer(self.recognizer.parameters(), self.config)}
+        self.noise = 0.0  # std of the Gaussian noise on the training motion (the guide's)
         self.mirror = None
         if cfg.recognizer.mirror:
             space = MotionSpace(normalizer, UPPER_BODY).as_module()
@@ -179,6 +180,8 @@ class RecognizerStage(Stage):
 
     def train_step(self, batch: GestureBatch, state: LoopState) -> dict[str, float]:
         motion, labels = self._augmented(batch)
+        if self.noise > 0:
+            motion = motion + self.noise * torch.randn_like(motion)
         loss = recognizer_loss(self.wrapped(motion), labels, self.categorical_rows)
         self.update(loss)
         return {"loss": float(loss.detach())}
@@ -207,3 +210,8 @@ class GuideStage(RecognizerStage):
     """
 
     name = GUIDE
+
+    def __init__(self, fabric: L.Fabric, data: TrainingData, cfg: ExperimentConfig) -> None:
+        super().__init__(fabric, data, cfg)
+        # the control term reads generated motion through the same noise
+        self.noise = cfg.train.control_noise

@@ -235,6 +235,7 @@ class GeneratorStage(Stage):
                 cfg.train.control_edit_prob,
                 cfg.train.control_scope,
                 cfg.data.fps,
+                cfg.train.control_noise,
             )
         return cls(fabric, cfg, generator, critic, space, control)
 
