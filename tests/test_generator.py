@@ -148,6 +148,26 @@ def test_label_path_matters_when_on(generator: GestureGenerator) -> None:
     assert (changed - base).abs().max().item() > 1e-6
 
 
+def test_label_skip_feeds_the_label_embedding_to_the_aligner() -> None:
+    """``generator.label_skip``: the aligner reads the label embedding beside the backbone's
+    features (a wider first layer), so the same weights elsewhere give another motion; the
+    eval fast path agrees with ``forward``; without label input there is nothing to skip."""
+    skip = _build(_model_cfg(label_skip=True)).eval()
+    plain = _build().eval()
+    width = TINY.generator.hidden + TINY.generator.label_dim
+    assert skip.label_skip and not plain.label_skip and skip.aligner.in_dim == width
+    inputs = _inputs()
+    out = skip(inputs).motion
+    assert out.shape == plain(inputs).motion.shape
+    assert (skip.infer(inputs) - out).abs().max().item() <= 1e-4
+    labels = inputs.labels.clone()
+    labels[:, SCHEMA.group("extent_right").index, 10:30] = SCHEMA.encode("extent_right", "LARGE")
+    moved = skip(dataclasses.replace(inputs, labels=labels)).motion
+    assert (moved - out).abs().max().item() > 1e-6
+    off = _build(_model_cfg(label_skip=True, use_labels=False)).eval()
+    assert not off.label_skip and off.aligner.in_dim == TINY.generator.hidden
+
+
 def test_label_path_absent_when_off() -> None:
     g = _build(_model_cfg(use_labels=False)).eval()
     assert LABELS not in g.conditions

@@ -306,6 +306,10 @@ class GeneratorConfig:
     # the distal finger bones predicted in each hand's own frame from the features and the
     # label embedding (models/finger_head.py); off: every joint from the codec (paper)
     finger_head: bool = False
+    # the label embedding also goes straight into the temporal aligner, beside the backbone's
+    # features (as it goes into the finger head), so a label has a short path to the decoded
+    # arm; off: labels reach the aligner only through the backbone (paper)
+    label_skip: bool = False
     # training: chance that a sample's speaker id is replaced by 0 (unknown speaker), so that
     # the unknown-speaker row, used for every speaker outside the training split, is trained
     speaker_drop_prob: float = 0.1

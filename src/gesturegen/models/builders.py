@@ -129,7 +129,7 @@ def build_generator(
         skip_dim=conditions.skip_dim,
     )
     aligner = TemporalAligner(
-        in_dim=m.hidden,
+        in_dim=m.hidden + (m.label_dim if m.use_labels and m.label_skip else 0),
         speaker_dim=m.speaker_dim,
         hidden=m.hidden,
         top_tokens=codec.top_tokens,

@@ -146,6 +146,8 @@ class GestureGenerator(nn.Module):
         self.aligner = aligner
         self.speaker_decision = speaker_decision
         self.finger_head = finger_head
+        # the aligner reads the label embedding beside the features when its input is wider
+        self.label_skip = LABELS in conditions and aligner.in_dim > backbone.out_dim
         self.audio_frames_per_frame: int = conditions[ONSETS].audio_frames_per_frame
 
     def forward(self, inputs: GeneratorInputs) -> GeneratorOutput:
@@ -165,8 +167,11 @@ class GestureGenerator(nn.Module):
         c = self.conditions(inputs)
         features = self.backbone(self.fusion_norm(c.fused), c.skip)
         speaker = c.outputs[SPEAKER]
-        aligned = self.aligner(features, self.codec.decode_latents, speaker.code)
         labels = c.outputs.get(LABELS)
+        aligner_in = features
+        if self.label_skip:
+            aligner_in = _head_features(features, None if labels is None else labels.embedding)
+        aligned = self.aligner(aligner_in, self.codec.decode_latents, speaker.code)
         motion = aligned.motion
         if self.finger_head is not None:
             label_features = None if labels is None else labels.embedding
@@ -215,7 +220,10 @@ class GestureGenerator(nn.Module):
             c = self.conditions.infer(inputs)
             features = self.backbone.infer(self.fusion_norm(c.fused), c.skip)
             speaker = c.outputs[SPEAKER].code
-            motion = self.aligner.infer(features, self.codec.decode_latents, speaker)
+            aligner_in = features
+            if self.label_skip:
+                aligner_in = _head_features(features, c.outputs.get(LABELS))
+            motion = self.aligner.infer(aligner_in, self.codec.decode_latents, speaker)
             if self.finger_head is not None:
                 label_features = c.outputs.get(LABELS)
                 seen = None if label_features is None else inputs.labels
