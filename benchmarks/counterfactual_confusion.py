@@ -29,9 +29,9 @@ from gesturegen.errors import UserError
 from gesturegen.evaluation.clips import annotated_eval_clips, model_space, recognise
 from gesturegen.evaluation.counterfactual import (
     EDIT_KINDS,
-    RETIME_S,
     counterfactual_cases,
     edited_confusion,
+    retime_frames,
     score_counterfactual,
 )
 from gesturegen.evaluation.evaluate import generation_request
@@ -73,7 +73,7 @@ def main(argv: list[str] | None = None) -> int:
         return recognise(recognizer, model_space(positions, space)[1], schema)
 
     labels = [c.labels for c in clips]
-    shift = round(RETIME_S * pipe.cfg.data.fps)
+    shift = retime_frames(pipe.cfg.data.fps)
     cases = counterfactual_cases(
         generate_tables, recognise_positions, labels, schema, args.seed, args.draws, shift
     )

@@ -74,6 +74,11 @@ def hand_groups(schema: LabelSchema) -> list[str]:
     return [g.name for g in schema.categorical_groups if g.hand is not None]
 
 
+def retime_frames(fps: float) -> int:
+    """Frames a ``retime`` edit moves a hand's gestures at ``fps`` (:data:`RETIME_S`)."""
+    return round(RETIME_S * fps)
+
+
 def settable_groups(schema: LabelSchema) -> list[str]:
     """The hand groups ``set_class`` edits: every one with >= 2 classes that is not
     sequential (gesture phase keeps its order; ``retime`` edits it)."""

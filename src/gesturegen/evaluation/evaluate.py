@@ -84,7 +84,7 @@ from gesturegen.evaluation.clips import (
     model_space,
     recognise,
 )
-from gesturegen.evaluation.counterfactual import RETIME_S, counterfactual_control
+from gesturegen.evaluation.counterfactual import counterfactual_control, retime_frames
 from gesturegen.evaluation.joins import JoinAccumulator, unblended_sequence
 from gesturegen.io.prepared import DatasetManifest, read_manifest
 from gesturegen.metrics import (
@@ -476,7 +476,7 @@ def _counterfactual(
         return recognise(recognizer, model_space(positions, space)[1], schema)
 
     labels = [lab for _, lab in sources]
-    shift = round(RETIME_S * pipe.cfg.data.fps)
+    shift = retime_frames(pipe.cfg.data.fps)
     return counterfactual_control(
         generate_tables, recognise_positions, labels, schema, seed, draws, ceiling, shift
     )

@@ -168,15 +168,15 @@ class GestureGenerator(nn.Module):
         features = self.backbone(self.fusion_norm(c.fused), c.skip)
         speaker = c.outputs[SPEAKER]
         labels = c.outputs.get(LABELS)
-        aligner_in = features
-        if self.label_skip:
-            aligner_in = _head_features(features, None if labels is None else labels.embedding)
+        label_features = None if labels is None else labels.embedding
+        needed = self.label_skip or self.finger_head is not None  # a concat only when read
+        with_labels = _head_features(features, label_features) if needed else features
+        aligner_in = with_labels if self.label_skip else features
         aligned = self.aligner(aligner_in, self.codec.decode_latents, speaker.code)
         motion = aligned.motion
         if self.finger_head is not None:
-            label_features = None if labels is None else labels.embedding
             seen = None if labels is None else labels.labels
-            motion = self.finger_head(motion, _head_features(features, label_features), seen)
+            motion = self.finger_head(motion, with_labels, seen)
         return GeneratorOutput(
             motion=motion,
             label_kl=c.kl[LABELS] if LABELS in c.kl else speaker.kl.new_zeros(()),
@@ -220,15 +220,14 @@ class GestureGenerator(nn.Module):
             c = self.conditions.infer(inputs)
             features = self.backbone.infer(self.fusion_norm(c.fused), c.skip)
             speaker = c.outputs[SPEAKER].code
-            aligner_in = features
-            if self.label_skip:
-                aligner_in = _head_features(features, c.outputs.get(LABELS))
+            label_features = c.outputs.get(LABELS)
+            needed = self.label_skip or self.finger_head is not None
+            with_labels = _head_features(features, label_features) if needed else features
+            aligner_in = with_labels if self.label_skip else features
             motion = self.aligner.infer(aligner_in, self.codec.decode_latents, speaker)
             if self.finger_head is not None:
-                label_features = c.outputs.get(LABELS)
                 seen = None if label_features is None else inputs.labels
-                head_in = _head_features(features, label_features)
-                motion = self.finger_head(motion, head_in, seen)
+                motion = self.finger_head(motion, with_labels, seen)
         return motion.clone()  # a normal tensor: callers may edit it in place
 
     def critic_conditions(
@@ -320,5 +319,6 @@ class GestureGenerator(nn.Module):
 
 
 def _head_features(features: Tensor, labels: Tensor | None) -> Tensor:
-    """The finger head's input: ``(B, T, H [+ Dl])`` backbone features and label embedding."""
+    """The finger head's (and, with ``label_skip``, the aligner's) input: ``(B, T, H [+ Dl])``
+    backbone features and label embedding."""
     return features if labels is None else torch.cat([features, labels], dim=-1)

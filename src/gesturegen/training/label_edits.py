@@ -102,12 +102,13 @@ class LabelEditor:
             remapped = torch.gather(table, 1, ids.clamp(-1, c) + 1)
             out[:, row] = torch.where(chosen[:, None] & known, remapped, out[:, row])
         if self.max_shift > 0:
-            for rows in self.hands:
+            for hand in self.hands:
+                rows = list(hand)
                 chosen = (~swap) & (uniform(b) < RETIME_PROB)  # (B,)
                 size = 1 + (uniform(b) * self.max_shift).long().clamp(max=self.max_shift - 1)
                 sign = torch.where(uniform(b) < 0.5, -1, 1).to(device)
-                shifted = retime(out[:, list(rows)], sign * size)  # (B, H, T)
-                out[:, list(rows)] = torch.where(chosen[:, None, None], shifted, out[:, list(rows)])
+                shifted = retime(out[:, rows], sign * size)  # (B, H, T)
+                out[:, rows] = torch.where(chosen[:, None, None], shifted, out[:, rows])
         return out
 
 
