@@ -10,6 +10,11 @@ LARGE / SMALL and D-O / D-KO ratios beside the synthetic renderer's own ratios
 (``EXTENT_SPAN`` and ``ZONE_RADIUS`` of :mod:`gesturegen.corpora.synthetic.paths`), which a
 model that follows these groups would approach.
 
+Then, with each clip's own labels (nothing edited), the same figures per class for the
+generated motion beside the ground truth, and the mean wrist speed per phase class, generated
+over ground truth: a model that moves the wrist during a stroke as the data does has a stroke
+speed ratio near 1, whatever it makes of extent and wrist distance.
+
 Usage::
 
     python benchmarks/form_response.py --run demo_out/run --data demo_out/data
@@ -26,6 +31,7 @@ from gesturegen.corpora.synthetic.paths import BODY_CENTRE, EXTENT_SPAN, ZONE_RA
 from gesturegen.evaluation.clips import annotated_eval_clips
 from gesturegen.evaluation.counterfactual import class_runs
 from gesturegen.evaluation.evaluate import generation_request
+from gesturegen.labels import LabelSchema
 from gesturegen.pipeline import GesturePipeline
 from gesturegen.skeleton import LEFT_WRIST, RIGHT_WRIST, UPPER_BODY
 
@@ -55,9 +61,14 @@ def main() -> int:
     clips = annotated_eval_clips(args.data, args.split, cfg, space, schema)
     sides = (("right", RIGHT_WRIST), ("left", LEFT_WRIST))
     ratios: dict[str, list[float]] = {f"{b}_{s}": [] for s, _ in sides for b in EDITS}
+    own: dict[tuple[str, str, str], list[float]] = {}  # (group, class, "gen"/"gt") -> figures
+    speed: dict[tuple[str, str], list[float]] = {}  # (side, phase class) -> [gen, gt] sums
     for clip in clips:
         request = dataclasses.replace(generation_request(pipe, clip, 0), timeline=None)
         labels = clip.labels.astype(np.float32)
+        generated = pipe.generate_variants(request, labels[None])[0]
+        truth = clip.gt_positions[: len(generated)]
+        collect_own(schema, labels, generated, truth, sides, own, speed)
         for side, joint in sides:
             for base, (low, high, _) in EDITS.items():
                 group = schema.group(f"{base}_{side}")
@@ -76,6 +87,7 @@ def main() -> int:
                     a = run_figure(base, small[s:e, joint] - small[s:e, NECK])
                     b = run_figure(base, large[s:e, joint] - large[s:e, NECK])
                     ratios[group.name].append(b / max(a, 1e-9))
+    print("edited requests (every other group kept):")
     print(f"{'group':22s} {'asked':>14s} {'generated ratio':>16s} {'renderer':>9s} {'runs':>5s}")
     for name, values in ratios.items():
         if values:
@@ -84,7 +96,61 @@ def main() -> int:
                 f"{name:22s} {high + ' / ' + low:>14s} {np.median(values):16.3f} "
                 f"{rendered:9.3f} {len(values):5d}"
             )
+    print_own(own, speed)
     return 0
+
+
+def collect_own(
+    schema: LabelSchema,
+    labels: np.ndarray,
+    generated: np.ndarray,
+    truth: np.ndarray,
+    sides: tuple[tuple[str, int], ...],
+    own: dict[tuple[str, str, str], list[float]],
+    speed: dict[tuple[str, str], list[float]],
+) -> None:
+    """Add one clip's own-label figures: per run of an extent / wrist-distance class the
+    figure of the generated and the true wrist, and per phase class the summed wrist speed."""
+    for side, joint in sides:
+        for base in EDITS:
+            group = schema.group(f"{base}_{side}")
+            for s, e, c in class_runs(labels[group.index]):
+                if e - s < 4:
+                    continue
+                name = group.classes[c - 1].name
+                for source, motion in (("gen", generated), ("gt", truth)):
+                    figure = run_figure(base, motion[s:e, joint] - motion[s:e, NECK])
+                    own.setdefault((group.name, name, source), []).append(figure)
+        phase = schema.group(f"phase_{side}")
+        ids = np.rint(labels[phase.index, 1:]).astype(int)
+        for source, motion in (("gen", generated), ("gt", truth)):
+            wrist = motion[:, joint] - motion[:, NECK]
+            step = np.linalg.norm(np.diff(wrist, axis=0), axis=1)
+            for c in range(1, len(phase.classes) + 1):
+                if (ids == c).any():
+                    sums = speed.setdefault((side, phase.classes[c - 1].name), [0.0, 0.0, 0.0])
+                    sums[0 if source == "gen" else 1] += float(step[ids == c].sum())
+                    if source == "gen":
+                        sums[2] += float((ids == c).sum())
+
+
+def print_own(
+    own: dict[tuple[str, str, str], list[float]], speed: dict[tuple[str, str], list[float]]
+) -> None:
+    """Print the own-label tables collected by :func:`collect_own`."""
+    print("\nown labels, per class (median over runs; generated / ground truth):")
+    print(f"{'group':22s} {'class':>8s} {'generated':>10s} {'truth':>8s} {'runs':>5s}")
+    for group, name, source in sorted(own):
+        if source == "gen":
+            gen, gt = own[(group, name, "gen")], own[(group, name, "gt")]
+            print(
+                f"{group:22s} {name:>8s} {np.median(gen):10.4f} {np.median(gt):8.4f} {len(gen):5d}"
+            )
+    print("\nwrist speed per phase class, own labels (generated / ground truth):")
+    print(f"{'hand':6s} {'phase':>10s} {'ratio':>7s} {'frames':>7s}")
+    for (side, name), (gen, gt, n) in sorted(speed.items()):
+        if gt > 0:
+            print(f"{side:6s} {name:>10s} {gen / gt:7.3f} {int(n):7d}")
 
 
 if __name__ == "__main__":
