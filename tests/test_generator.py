@@ -288,6 +288,35 @@ def test_aligner_decodes_all_frames_in_one_call(generator: GestureGenerator) -> 
     assert out.residual.abs().max() <= 1.0
 
 
+def test_direct_residual_reads_the_features_beside_the_latents() -> None:
+    """``generator.direct_residual``: the residual head reads the backbone features beside the
+    latents (a wider head); with its feature columns zeroed it is the latents-only head of the
+    same weights, with them it moves the motion; the eval fast path agrees with ``forward``."""
+    direct = _build(_model_cfg(direct_residual=True)).eval()
+    plain = _build().eval()
+    aligner, codec = direct.aligner, direct.codec
+    latent, width = aligner.latent_dim, TINY.generator.hidden
+    assert aligner.residual.in_features == latent + width
+    assert plain.aligner.residual.in_features == latent
+    features = torch.randn(2, 13, width)
+    speaker = torch.randn(2, TINY.generator.speaker_dim)
+    with torch.no_grad():
+        out = aligner(features, codec.decode_latents, speaker)
+        expected = torch.tanh(aligner.residual(torch.cat([out.latents, features], -1)))
+        assert torch.allclose(out.residual, expected.reshape(out.residual.shape), atol=1e-6)
+        fast = aligner.infer(features, codec.decode_latents, speaker)
+        assert (fast - out.motion).abs().max().item() <= 1e-4
+        aligner.residual.weight[:, latent:] = 0.0
+        blind = aligner(features, codec.decode_latents, speaker)
+        head = torch.tanh(
+            F.linear(blind.latents, aligner.residual.weight[:, :latent], aligner.residual.bias)
+        )
+    assert torch.allclose(blind.residual, head.reshape(blind.residual.shape), atol=1e-6)
+    assert (blind.motion - out.motion).abs().max().item() > 1e-4
+    inputs = _inputs()
+    assert (direct.infer(inputs) - direct(inputs).motion).abs().max().item() <= 1e-4
+
+
 def test_set_dropout_updates_every_dropout() -> None:
     g = _build()
     predictor = g.conditions[APN].predictor

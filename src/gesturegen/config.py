@@ -310,6 +310,10 @@ class GeneratorConfig:
     # features (as it goes into the finger head), so a label has a short path to the decoded
     # arm; off: labels reach the aligner only through the backbone (paper)
     label_skip: bool = False
+    # the aligner's residual head reads the backbone features beside the predicted latents, so
+    # a frame can move by less than the codec decoder resolves (a stroke's path: docs/
+    # decisions.md, "The codec's resolution"); off: the residual reads the latents alone
+    direct_residual: bool = False
     # training: chance that a sample's speaker id is replaced by 0 (unknown speaker), so that
     # the unknown-speaker row, used for every speaker outside the training split, is trained
     speaker_drop_prob: float = 0.1

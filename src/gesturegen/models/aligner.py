@@ -83,6 +83,9 @@ class TemporalAligner(nn.Module):
         code_dim: width of one latent vector.
         n_joints: joints J.
         dropout: dropout between layers.
+        direct_residual: the residual head reads the frame's features beside its latents
+            (``generator.direct_residual``), so a frame can move by more than the codec decoder
+            resolves; off: the latents alone (the reference).
     """
 
     def __init__(
@@ -95,8 +98,10 @@ class TemporalAligner(nn.Module):
         code_dim: int,
         n_joints: int,
         dropout: float,
+        direct_residual: bool = False,
     ) -> None:
         super().__init__()
+        self.direct_residual = direct_residual
         self.in_dim = in_dim
         self.speaker_dim = speaker_dim
         self.top_tokens = top_tokens
@@ -114,7 +119,9 @@ class TemporalAligner(nn.Module):
             Mish(),
             nn.Linear(hidden, self.latent_dim),
         )
-        self.residual = nn.Linear(self.latent_dim, n_joints * 3)
+        self.residual = nn.Linear(
+            self.latent_dim + (in_dim if direct_residual else 0), n_joints * 3
+        )
         self._packed: WeightCache[list[PackedLinear]] = WeightCache()
 
     def _pack(self) -> list[PackedLinear]:
@@ -139,6 +146,11 @@ class TemporalAligner(nn.Module):
                 raise ValueError(f"speaker code (B, {self.speaker_dim}) required")
             parts.append(speaker[:, None, :].expand(b, t, self.speaker_dim))
         return torch.cat(parts, dim=-1)
+
+    def _residual_input(self, latents: Tensor, features: Tensor) -> Tensor:
+        """``(B, T, L [+ H])``: what the residual head reads (the features with
+        ``direct_residual``)."""
+        return torch.cat([latents, features], dim=-1) if self.direct_residual else latents
 
     def infer(
         self,
@@ -179,7 +191,8 @@ class TemporalAligner(nn.Module):
         else:
             decoded = decode(top, bottom)  # (N, w, J, 3)
         windows = decoded.reshape(b, t, *decoded.shape[1:])
-        res = torch.tanh(residual(latents)).reshape(b, t, self.n_joints, 3)
+        res = torch.tanh(residual(self._residual_input(latents, features)))
+        res = res.reshape(b, t, self.n_joints, 3)
         return overlap_average(windows) + res
 
     def forward(
@@ -210,6 +223,7 @@ class TemporalAligner(nn.Module):
         ):
             raise ValueError(f"decoder returned {tuple(decoded.shape)}, expected (N, w, J, 3)")
         windows = decoded.reshape(b, t, *decoded.shape[1:])
-        residual = torch.tanh(self.residual(latents)).reshape(b, t, self.n_joints, 3)
+        residual = torch.tanh(self.residual(self._residual_input(latents, features)))
+        residual = residual.reshape(b, t, self.n_joints, 3)
         motion = overlap_average(windows) + residual
         return AlignerOutput(motion=motion, latents=latents, windows=windows, residual=residual)

@@ -137,6 +137,7 @@ def build_generator(
         code_dim=codec.code_dim,
         n_joints=dims.n_joints,
         dropout=p,
+        direct_residual=m.direct_residual,
     )
     speaker_decision = SpeakerDecision(dims.n_joints, m.speaker_channels, m.speaker_proj_dim, p)
     finger_head = None
