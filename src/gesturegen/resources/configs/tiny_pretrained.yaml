@@ -2,7 +2,8 @@
 # cores. Same architecture as paper.yaml, narrow widths.
 # With the pretrained encoders of paper_pretrained.yaml: the bundled Whisper tiny.en encoder
 # (extra asr) and MiniLM (extra text), the finger head with few-group timelines (docs/
-# decisions.md, "Hand shape: a finger head"), the control term and the mirror shares below.
+# decisions.md, "Hand shape: a finger head"), the control term, the mirror shares and the
+# aligner inputs below.
 # Otherwise identical to tiny.yaml.
 name: tiny_pretrained
 # Half the samples come from the annotated corpus (the paper: 1 of 5), so that label control
@@ -43,6 +44,11 @@ generator:
   # the distal finger bones in each hand's own frame from a fitted shape library (decisions:
   # "Hand shape: a finger head"); without it the requested hand shape never reaches the fingers
   finger_head: true
+  # the label embedding goes straight into the temporal aligner, and the aligner's residual
+  # reads the features beside the codec latents: the tiny codec cannot carry a stroke's path
+  # (decisions: "The codec's resolution: strokes do not get through")
+  label_skip: true
+  direct_residual: true
 loss:
   hand_shape: 20.0  # the finger head's bones are judged in the hand frame
   # a second recogniser (the guide) reads motion generated under edited label tables, and its
