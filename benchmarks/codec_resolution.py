@@ -33,6 +33,7 @@ from gesturegen.errors import UserError
 from gesturegen.evaluation.clips import annotated_eval_clips
 from gesturegen.labels import load_schema
 from gesturegen.models.aligner import overlap_average, window_offset
+from gesturegen.models.loaders import load_codec
 from gesturegen.models.motion_codec import MotionCodec
 from gesturegen.skeleton import LEFT_WRIST, RIGHT_WRIST, UPPER_BODY
 
@@ -86,11 +87,7 @@ def main(argv: list[str] | None = None) -> int:
         space = MotionSpace.load(args.run / "normalizer.npz")
         schema = load_schema()
         source = RunDir(args.codec) if args.codec else run
-        if not source.has_weights("codec"):
-            raise UserError(f"{source.weights_path('codec')}: missing; train the codec stage")
-        codec = MotionCodec(source.config().codec, space.n_joints)
-        source.load_weights("codec", codec)
-        codec.freeze()
+        codec = load_codec(source, source.config(), source.dims(), "the oracle aligner")
         clips = annotated_eval_clips(args.data, args.split, cfg, space, schema)
     except (UserError, FileNotFoundError) as exc:
         print(exc)

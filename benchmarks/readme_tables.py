@@ -155,7 +155,7 @@ def main() -> int:
     ap.add_argument(
         "--seeds-block",
         default="control-seeds",
-        help="README block the --seeds table fills (control-seeds, demo-seeds, finger-head-seeds)",
+        help="README block the --seeds table fills (e.g. control-seeds, demo-seeds, aligner-seeds)",
     )
     ap.add_argument(
         "--readme", type=Path, default=Path(__file__).resolve().parents[1] / "README.md"

@@ -106,3 +106,43 @@ def test_recognizer_ceiling_scores_the_codec_reconstruction(tiny_run, capsys):
     with torch.no_grad():
         top, bottom = codec.encode(torch.from_numpy(x[None, :n]))
     np.testing.assert_allclose(y, codec.decode_ids(top, bottom)[0].numpy(), atol=1e-6)
+
+
+def test_codec_resolution_refuses_a_missing_run(tmp_path, capsys):
+    bench = _benchmark("codec_resolution.py")
+    assert bench.main([str(tmp_path / "run"), str(tmp_path / "data")]) == 2
+    assert capsys.readouterr().out.strip()
+
+
+@pytest.mark.xdist_group("tiny_run")
+def test_codec_resolution_oracle_aligner(tiny_run, capsys):
+    """The oracle aligner: the ground truth's own sliding windows averaged give it back
+    exactly (speed ratio 1, error 0); every frame's window is the one the aligner predicts
+    there; the back-to-back variant is the codec's ordinary reconstruction."""
+    import torch
+
+    from gesturegen.checkpoint import RunDir
+    from gesturegen.models.aligner import window_offset
+    from gesturegen.models.loaders import load_codec
+
+    bench = _benchmark("codec_resolution.py")
+    _, data, run = tiny_run
+    assert bench.main([str(run), str(data), "--split", "train"]) == 0
+    rows = {r.split()[0]: r.split()[1:] for r in capsys.readouterr().out.splitlines()[2:]}
+    assert set(rows) == {"continuous", "quantised", "identity", "back_to_back"}
+    assert [float(v) for v in rows["identity"]] == [1.0, 0.0]
+    assert all(float(v[0]) >= 0.0 and float(v[1]) > 0.0 for k, v in rows.items() if k != "identity")
+    codec = load_codec(RunDir(run), RunDir(run).config(), RunDir(run).dims())
+    w, c = codec.window, window_offset(codec.window)
+    x = torch.from_numpy(
+        np.random.default_rng(0).normal(size=(3 * w + 1, 53, 3)).astype(np.float32)
+    )
+    windows = bench.sliding_windows(x, w)
+    assert windows.shape == (len(x), w, 53, 3)
+    assert torch.equal(windows[5, c], x[5]) and torch.equal(windows[5, 0], x[5 - c])
+    out = bench.oracle_variants(codec, x)
+    assert all(v.shape == x.shape for v in out.values())
+    torch.testing.assert_close(out["identity"], x)
+    with torch.no_grad():
+        recon = codec(x[None, : 3 * w]).recon[0]
+    torch.testing.assert_close(out["back_to_back"][: 3 * w], recon)

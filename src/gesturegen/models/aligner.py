@@ -7,7 +7,9 @@ re-quantisation; gradients flow through the decoder into the generator), giving 
 ``w`` frames per frame. The window predicted at frame ``s`` covers frames
 ``s - c, ..., s - c + w - 1`` with ``c = (w - 1) // 2``: for ``w = 4`` its frames 0, 1, 2, 3
 land on ``s - 1, s, s + 1, s + 2``. Output frame ``t`` is the mean of every window frame that
-lands on ``t`` (fewer at the sequence ends) plus a residual ``tanh(Linear(latent_t))``.
+lands on ``t`` (fewer at the sequence ends) plus a residual ``tanh(Linear(latent_t))`` (with
+``direct_residual``, ``tanh(Linear([latent_t, feat_t]))``: the tiny codec places the wrist
+only to about 2.5 cm, docs/decisions.md, "The codec's resolution").
 
 The reference (§2.6) used frames 0..2 of each window (offsets -1, 0, +1) and fed previously
 decoded windows back into a Python loop over frames; here all ``w`` frames are used and the
@@ -84,8 +86,8 @@ class TemporalAligner(nn.Module):
         n_joints: joints J.
         dropout: dropout between layers.
         direct_residual: the residual head reads the frame's features beside its latents
-            (``generator.direct_residual``), so a frame can move by more than the codec decoder
-            resolves; off: the latents alone (the reference).
+            (``generator.direct_residual``), so a frame can move by steps finer than the codec
+            decoder resolves; off: the latents alone (the reference).
     """
 
     def __init__(
