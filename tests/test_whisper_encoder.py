@@ -173,10 +173,13 @@ def test_pipeline_pieces_follow_chunks_and_cores(features):
 
 
 # what the demo config adds beyond its encoders (docs/decisions.md, "Hand shape: a finger head"
-# "Mirror share at the demo budget" and "Mirroring the unannotated samples")
+# "Mirror share at the demo budget", "Mirroring the unannotated samples" and "The codec's
+# resolution")
 DEMO_GENERATOR = {
     ("generator", "finger_head"): True,
     ("generator", "label_few_groups_prob"): 0.5,
+    ("generator", "label_skip"): True,
+    ("generator", "direct_residual"): True,
     ("loss", "hand_shape"): 20.0,
     ("loss", "control"): 8.0,
     ("train", "mirror_prob"): 0.25,
@@ -186,7 +189,7 @@ DEMO_GENERATOR = {
 
 def test_pretrained_configs_differ_from_their_base_only_in_the_encoders():
     """... and ``tiny_pretrained``, the demo's config, also in its finger-head generator, its
-    control term and its mirror shares."""
+    aligner inputs, its control term and its mirror shares."""
     for base in ("tiny", "paper"):
         plain, pre = (config_to_dict(load_config(n)) for n in (base, f"{base}_pretrained"))
         assert plain["data"]["speech_encoder_path"] == plain["data"]["text_encoder_path"] == ""
