@@ -100,15 +100,20 @@ def main(argv: list[str] | None = None) -> int:
         labels = clip.labels
         truth = clip.gt_positions[: labels.shape[1]]
         x = torch.from_numpy(np.ascontiguousarray(space.encode(truth), np.float32))
+        hands = []  # per hand: its stroke frames, the true wrist and its stroke path length
+        for side, joint in SIDES:
+            phase = schema.group(f"phase_{side}")
+            stroke = np.rint(labels[phase.index, 1:]) == schema.encode(phase.name, "stroke")
+            true = truth[:, joint] - truth[:, NECK]
+            true_path = float(np.linalg.norm(np.diff(true, axis=0), axis=1)[stroke].sum())
+            hands.append((joint, stroke, true, true_path))
         for name, motion in oracle_variants(codec, x).items():
             pos = space.decode(motion.numpy())
             acc = sums.setdefault(name, [0.0, 0.0, 0.0, 0.0])
-            for side, joint in SIDES:
-                phase = schema.group(f"phase_{side}")
-                stroke = np.rint(labels[phase.index, 1:]) == schema.encode(phase.name, "stroke")
-                wrist, true = pos[:, joint] - pos[:, NECK], truth[:, joint] - truth[:, NECK]
+            for joint, stroke, true, true_path in hands:
+                wrist = pos[:, joint] - pos[:, NECK]
                 acc[0] += float(np.linalg.norm(np.diff(wrist, axis=0), axis=1)[stroke].sum())
-                acc[1] += float(np.linalg.norm(np.diff(true, axis=0), axis=1)[stroke].sum())
+                acc[1] += true_path
                 acc[2] += float(np.linalg.norm(wrist - true, axis=1).sum())
                 acc[3] += len(wrist)
     print(f"{len(clips)} {args.split} clips, codec window {codec.window}")

@@ -62,7 +62,7 @@ def main() -> int:
     sides = (("right", RIGHT_WRIST), ("left", LEFT_WRIST))
     ratios: dict[str, list[float]] = {f"{b}_{s}": [] for s, _ in sides for b in EDITS}
     own: dict[tuple[str, str, str], list[float]] = {}  # (group, class, "gen"/"gt") -> figures
-    speed: dict[tuple[str, str], list[float]] = {}  # (side, phase class) -> [gen, gt] sums
+    speed: dict[tuple[str, str], list[float]] = {}  # (side, phase) -> [gen, gt, frames]
     for clip in clips:
         request = dataclasses.replace(generation_request(pipe, clip, 0), timeline=None)
         labels = clip.labels.astype(np.float32)
@@ -123,15 +123,17 @@ def collect_own(
                     own.setdefault((group.name, name, source), []).append(figure)
         phase = schema.group(f"phase_{side}")
         ids = np.rint(labels[phase.index, 1:]).astype(int)
-        for source, motion in (("gen", generated), ("gt", truth)):
-            wrist = motion[:, joint] - motion[:, NECK]
-            step = np.linalg.norm(np.diff(wrist, axis=0), axis=1)
-            for c in range(1, len(phase.classes) + 1):
-                if (ids == c).any():
-                    sums = speed.setdefault((side, phase.classes[c - 1].name), [0.0, 0.0, 0.0])
-                    sums[0 if source == "gen" else 1] += float(step[ids == c].sum())
-                    if source == "gen":
-                        sums[2] += float((ids == c).sum())
+        gen_step, gt_step = (
+            np.linalg.norm(np.diff(m[:, joint] - m[:, NECK], axis=0), axis=1)
+            for m in (generated, truth)
+        )
+        for c, cls in enumerate(phase.classes, start=1):
+            frames = ids == c
+            if frames.any():
+                sums = speed.setdefault((side, cls.name), [0.0, 0.0, 0.0])
+                sums[0] += float(gen_step[frames].sum())
+                sums[1] += float(gt_step[frames].sum())
+                sums[2] += float(frames.sum())
 
 
 def print_own(

@@ -169,9 +169,7 @@ class GestureGenerator(nn.Module):
         speaker = c.outputs[SPEAKER]
         labels = c.outputs.get(LABELS)
         label_features = None if labels is None else labels.embedding
-        needed = self.label_skip or self.finger_head is not None  # a concat only when read
-        with_labels = _head_features(features, label_features) if needed else features
-        aligner_in = with_labels if self.label_skip else features
+        aligner_in, with_labels = self._aligner_and_head_inputs(features, label_features)
         aligned = self.aligner(aligner_in, self.codec.decode_latents, speaker.code)
         motion = aligned.motion
         if self.finger_head is not None:
@@ -221,14 +219,22 @@ class GestureGenerator(nn.Module):
             features = self.backbone.infer(self.fusion_norm(c.fused), c.skip)
             speaker = c.outputs[SPEAKER].code
             label_features = c.outputs.get(LABELS)
-            needed = self.label_skip or self.finger_head is not None
-            with_labels = _head_features(features, label_features) if needed else features
-            aligner_in = with_labels if self.label_skip else features
+            aligner_in, with_labels = self._aligner_and_head_inputs(features, label_features)
             motion = self.aligner.infer(aligner_in, self.codec.decode_latents, speaker)
             if self.finger_head is not None:
                 seen = None if label_features is None else inputs.labels
                 motion = self.finger_head(motion, with_labels, seen)
         return motion.clone()  # a normal tensor: callers may edit it in place
+
+    def _aligner_and_head_inputs(
+        self, features: Tensor, label_features: Tensor | None
+    ) -> tuple[Tensor, Tensor]:
+        """The aligner's and the finger head's inputs: ``(B, T, H [+ Dl])`` each, the backbone
+        features with the label embedding beside them where ``label_skip`` / the head read it
+        (the concatenation is built once, and only when one of them reads it)."""
+        needed = self.label_skip or self.finger_head is not None
+        with_labels = _head_features(features, label_features) if needed else features
+        return (with_labels if self.label_skip else features), with_labels
 
     def critic_conditions(
         self, inputs: GeneratorInputs, output: GeneratorOutput | None = None
