@@ -228,6 +228,10 @@ class RecognizerConfig:
     # per-hand gesture features beside the directions (fingers in the hand's frame, wrist
     # offset from the body centre, speeds, range of movement); see models/label_recognizer.py
     features: bool = True
+    # a corpus folder whose annotated train-split clips the evaluation recogniser (the judge)
+    # also trains on, motion and labels only; "" = none. The guide and the generator never
+    # read it (training/judge_data.py; decisions: "A judge with its own corpus")
+    corpus: str = ""
 
     def __post_init__(self) -> None:
         if self.channels < 1 or self.res_channels < 1 or self.n_blocks < 0:
@@ -272,6 +276,10 @@ class LossConfig:
     # motion codec
     codec_recon: float = 1.0
     codec_velocity: float = 1.0
+    # Huber on the joint positions rebuilt from the codec's reconstruction (metres): the
+    # direction terms weigh the two arm bones that place a wrist as 4 of 53 joints; 0 in the
+    # paper (docs/decisions.md, "A codec that places the wrist")
+    codec_position: float = 0.0
     codec_commitment: float = 0.25
     codec_gan: float = 0.0  # > 0 adds a WGAN-div critic to codec training (paper)
     # audio codec

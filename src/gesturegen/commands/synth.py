@@ -30,6 +30,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="clips of the unannotated BiGe-like corpus (default 48; 0 skips it)",
     )
     p.add_argument(
+        "--judge-clips",
+        type=int,
+        default=0,
+        metavar="N",
+        help="clips of a third annotated corpus (OUT/judge) for the evaluation recogniser "
+        "alone: train with --set recognizer.corpus=OUT/judge (default 0; built-in "
+        "speech-like audio, all clips in the train split)",
+    )
+    p.add_argument(
         "--speakers",
         type=int,
         default=4,
@@ -99,9 +108,10 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         voice=args.voice,
         independent_forms=args.independent_forms,
+        judge_clips=args.judge_clips,
     )
     parts = []
-    for name, kind in (("saga", "annotated"), ("bige", "unannotated")):
+    for name, kind in (("saga", "annotated"), ("bige", "unannotated"), ("judge", "judge")):
         c = summary["corpora"].get(name)
         if c:
             parts.append(

@@ -23,8 +23,10 @@ from torch import Tensor, nn
 
 from gesturegen.config import ExperimentConfig
 from gesturegen.data.batch import GestureBatch
+from gesturegen.data.dataset import load_normalizer
+from gesturegen.data.motion_space import MotionSpace
 from gesturegen.losses import huber, spectral_loss, velocity_loss
-from gesturegen.losses.reconstruction import codec_loss
+from gesturegen.losses.reconstruction import codec_loss, position_losses
 from gesturegen.models import builders
 from gesturegen.models.generator import CriticConditions
 from gesturegen.skeleton import UPPER_BODY
@@ -80,6 +82,12 @@ class CodecStage(Stage):
         params = [p for m in self._modules.values() for p in m.parameters()]
         self._optimizers = {"codec": make_optimizer(params, self.config)}
         self.adversary: WGANDivCritic | None = None
+        # the position term denormalises with the dataset's motion space
+        self.space = (
+            MotionSpace(load_normalizer(data.root)).as_module().to(fabric.device)
+            if cfg.loss.codec_position > 0
+            else None
+        )
         if cfg.loss.codec_gan > 0:
             frames = dims.window_frames - dims.window_frames % self.codec.window
             critic = builders.build_codec_critic(cfg, dims, frames)
@@ -130,6 +138,12 @@ class CodecStage(Stage):
             + loss_cfg.codec_velocity * vel
             + loss_cfg.codec_commitment * out.commit_loss
         )
+        if self.space is not None:
+            pos = position_losses(
+                out.recon, motion, self.space.denormalize, UPPER_BODY, loss_cfg.huber_delta
+            )["position"]
+            terms["motion_position"] = pos
+            total = total + loss_cfg.codec_position * pos
         if adversarial and self.adversary is not None:
             critic = self.adversary.update(motion, out.recon, _UNCONDITIONAL)["critic"]
             adv = self.adversary.generator_loss(out.recon, _UNCONDITIONAL)

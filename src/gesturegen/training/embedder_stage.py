@@ -31,6 +31,7 @@ on the ablation flags, so one trained pair serves every variant of an ablation.
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -56,11 +57,14 @@ from gesturegen.modules.motion_space import MotionMirror
 from gesturegen.skeleton import UPPER_BODY
 from gesturegen.training.common import OptimizerStep, make_optimizer
 from gesturegen.training.data import TrainingData
+from gesturegen.training.judge_data import JudgeTrainingData, judge_windows
 from gesturegen.training.stage import Stage
 from gesturegen.training.state import LoopState
 
 if TYPE_CHECKING:
     import lightning as L
+
+log = logging.getLogger(__name__)
 
 
 class EmbedderStage(Stage):
@@ -142,9 +146,11 @@ class RecognizerStage(Stage):
     name = RECOGNIZER
     annotated_only = True
     part_of = EMBEDDER
+    reads_judge_corpus = True  # recognizer.corpus adds training windows (not to the guide)
 
     def __init__(self, fabric: L.Fabric, data: TrainingData, cfg: ExperimentConfig) -> None:
         super().__init__(fabric)
+        self.cfg = cfg
         self.config = cfg.train.recognizer
         schema = load_schema()
         self.categorical_rows = [g.index for g in schema.categorical_groups]
@@ -156,10 +162,27 @@ class RecognizerStage(Stage):
             )
         self._optimizers = {self.name: make_optimizer(self.recognizer.parameters(), self.config)}
         self.noise = 0.0  # std of the Gaussian noise on the training motion (the guide's)
+        self.judge_corpus = cfg.recognizer.corpus if self.reads_judge_corpus else ""
         self.mirror = None
         if cfg.recognizer.mirror:
             space = MotionSpace(normalizer, UPPER_BODY).as_module()
             self.mirror = MotionMirror(space, schema.mirror_order).to(fabric.device)
+
+    def training_data(self, data: TrainingData):
+        """The dataset, or with ``recognizer.corpus`` the dataset's annotated training windows
+        and the judge corpus's (:mod:`~gesturegen.training.judge_data`)."""
+        if not self.judge_corpus:
+            return data
+        motion, labels = judge_windows(
+            self.judge_corpus, self.cfg, ds.load_normalizer(data.root), load_schema()
+        )
+        log.info(
+            "%s: %d training windows of %s beside the dataset's",
+            self.name,
+            len(motion),
+            self.judge_corpus,
+        )
+        return JudgeTrainingData(data, motion, labels)
 
     def _augmented(self, batch: GestureBatch) -> tuple[Tensor, Tensor]:
         """``(motion, labels)`` of the batch, followed by its mirror image when enabled."""
@@ -210,6 +233,7 @@ class GuideStage(RecognizerStage):
     """
 
     name = GUIDE
+    reads_judge_corpus = False  # the generator's training signal: the dataset alone
 
     def __init__(self, fabric: L.Fabric, data: TrainingData, cfg: ExperimentConfig) -> None:
         super().__init__(fabric, data, cfg)

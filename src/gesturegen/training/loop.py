@@ -336,7 +336,8 @@ class StageLoop:
         assert stage is not None, "_fit() runs inside run(stage)"
         cfg = stage.config
         only = stage.annotated_only
-        steps_in_epoch = self.data.steps_per_epoch(cfg, annotated_only=only)
+        train_data = stage.training_data(self.data)
+        steps_in_epoch = train_data.steps_per_epoch(cfg, annotated_only=only)
         if cfg.steps_per_epoch:
             steps_in_epoch = min(steps_in_epoch, cfg.steps_per_epoch)
         val_batches = self.data.val_batches(cfg, annotated_only=only)
@@ -347,7 +348,7 @@ class StageLoop:
             for m in self.modules.values():
                 m.train()
             batches = iter(
-                self.data.train_loader(cfg, s.epoch, s.batch_in_epoch, annotated_only=only)
+                train_data.train_loader(cfg, s.epoch, s.batch_in_epoch, annotated_only=only)
             )
             self._restore_rng()  # after the iterator exists, so resumed RNG streams match
             bar = tqdm(

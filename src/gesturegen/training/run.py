@@ -108,6 +108,9 @@ def train(
     """
     from gesturegen.runtime import seed_everything
 
+    judge = cfg.recognizer.corpus
+    if judge and stage in ("all", "embedder") and not Path(judge).is_dir():
+        raise UserError(f"recognizer.corpus: {judge} is not a corpus folder")  # before training
     fabric, data, run = _open(run_dir, data_dir, cfg, resume)
     if fabric.global_rank == 0:
         run.initialise(cfg, data_dir, data.dims())

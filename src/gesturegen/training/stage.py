@@ -33,6 +33,7 @@ if TYPE_CHECKING:
     import lightning as L
 
     from gesturegen.training.common import OptimizerStep
+    from gesturegen.training.data import TrainingData
     from gesturegen.training.state import LoopState
 
 
@@ -60,6 +61,12 @@ class Stage:
 
     def __init__(self, fabric: L.Fabric) -> None:
         self.fabric = fabric
+
+    def training_data(self, data: TrainingData):
+        """Where the loop draws this stage's training batches: ``data`` itself, or a stand-in
+        with the same ``steps_per_epoch`` / ``train_loader`` (the recogniser's judge corpus,
+        :class:`~gesturegen.training.judge_data.JudgeTrainingData`)."""
+        return data
 
     # -- what is trained -------------------------------------------------------------------
     def modules(self) -> dict[str, nn.Module]:

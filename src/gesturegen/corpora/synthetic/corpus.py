@@ -50,9 +50,12 @@ logger = logging.getLogger(__name__)
 
 ANNOTATED_CORPUS = "synth-saga"
 UNANNOTATED_CORPUS = "synth-bige"
-ANNOTATED_DIR, UNANNOTATED_DIR = "saga", "bige"
+# the judge corpus: more annotated clips of the annotated corpus's speakers, from their own
+# random streams, for the evaluation recogniser alone (recognizer.corpus)
+JUDGE_CORPUS = "synth-judge"
+ANNOTATED_DIR, UNANNOTATED_DIR, JUDGE_DIR = "saga", "bige", "judge"
 SOURCE_FPS = 30.0  # motion is stored at 30 fps so that prepare exercises resampling to 15
-_CORPUS_CODE = {ANNOTATED_CORPUS: 1, UNANNOTATED_CORPUS: 2}
+_CORPUS_CODE = {ANNOTATED_CORPUS: 1, UNANNOTATED_CORPUS: 2, JUDGE_CORPUS: 3}
 _TOPIC_SIZE = 8  # landmarks a recording talks about most
 MIN_SECONDS, MAX_SECONDS = 4.0, 600.0
 
@@ -246,11 +249,13 @@ def synthesize_corpus(
     progress: tqdm | None = None,
     voice: NeuralVoice | None = None,
     independent_forms: float = 0.0,
+    all_train: bool = False,
 ) -> dict:
     """Write the clips of ``specs`` and ``splits.json`` into ``corpus_dir``, one clip at a time.
 
     ``voice``: the neural voice that speaks the clips (``None``: built-in speech-like audio).
-    ``independent_forms``: see :func:`synthesize_clip`.
+    ``independent_forms``: see :func:`synthesize_clip`. ``all_train``: every clip in the
+    train split (the judge corpus) instead of :func:`assign_splits`.
 
     The corpus is built in a hidden temporary folder next to ``corpus_dir`` and renamed when
     complete, so an interrupted run never leaves a corpus that looks whole.
@@ -275,7 +280,11 @@ def synthesize_corpus(
             seconds += clip.duration
             if progress is not None:
                 progress.update(1)
-        splits = assign_splits(specs)
+        splits = (
+            dict.fromkeys((s.clip_id for s in specs), "train")
+            if all_train
+            else assign_splits(specs)
+        )
         write_splits(tmp, splits)
         if final.exists():
             old = final.parent / f".{final.name}.old{os.getpid()}"
@@ -309,8 +318,10 @@ def synthesize_corpora(
     progress: bool = True,
     voice: str = "synthetic",
     independent_forms: float = 0.0,
+    judge_clips: int = 0,
 ) -> dict:
-    """Write the annotated corpus to ``OUT/saga`` and the unannotated one to ``OUT/bige``.
+    """Write the annotated corpus to ``OUT/saga`` and the unannotated one to ``OUT/bige``
+    (and with ``judge_clips`` a judge corpus to ``OUT/judge``).
 
     Args:
         out_dir: output folder (created).
@@ -328,11 +339,17 @@ def synthesize_corpora(
             (practice, position, hand shape, wrist distance, extent) are drawn independently
             of the words and of each other, so every group must be read from its own label;
             the unannotated corpus keeps the words' forms. 0 (the default) draws none.
+        judge_clips: clips of a third, annotated corpus ``OUT/judge`` (``synth-judge``) for
+            the evaluation recogniser alone (``recognizer.corpus``): the annotated corpus's
+            speakers and forms, its own random streams (no clip repeats one of ``OUT/saga``),
+            every clip in the train split, always the built-in speech-like audio (the
+            recogniser reads motion and labels only; the words' timing differs from a
+            neural voice's, the gestures' kinds and forms do not). 0 (the default) skips it.
 
     Returns:
         ``{"out_dir", "clips", "seconds", "voice", "speech", "corpora": {"saga": {...},
         "bige": {...}}}`` with the per-corpus summaries of :func:`synthesize_corpus`
-        (skipped corpora absent); ``voice`` is ``"tts"`` or ``"synthetic"`` (what was used),
+        (and ``"judge"``; skipped corpora absent); ``voice`` is ``"tts"`` or ``"synthetic"`` (what was used),
         ``speech`` the line of :func:`~gesturegen.corpora.synthetic.tts.speech_line`.
 
     Raises:
@@ -342,7 +359,12 @@ def synthesize_corpora(
     from gesturegen.corpora.synthetic.tts import load_voice, resolve_voice, speech_line
 
     _check(
-        annotated_clips, unannotated_clips, speakers, seconds, seed, label_noise, independent_forms
+        (annotated_clips, unannotated_clips, judge_clips),
+        speakers,
+        seconds,
+        seed,
+        label_noise,
+        independent_forms,
     )
     use_tts = resolve_voice(voice)
     out = Path(out_dir)
@@ -362,9 +384,10 @@ def synthesize_corpora(
             plan_corpus(UNANNOTATED_CORPUS, unannotated_clips, all_spk, seconds, False),
         ),
     ]
+    judge = plan_corpus(JUDGE_CORPUS, judge_clips, annotated_spk, seconds, True)
     corpora = {}
     with tqdm(
-        total=annotated_clips + unannotated_clips,
+        total=annotated_clips + unannotated_clips + judge_clips,
         disable=not progress,
         unit="clip",
         desc="synth",
@@ -377,6 +400,10 @@ def synthesize_corpora(
                     out / folder, specs, styles, seed, label_noise, bar, neural, share
                 )
                 logger.debug("synth: wrote %s", corpora[folder])
+        if judge:
+            corpora[JUDGE_DIR] = synthesize_corpus(
+                out / JUDGE_DIR, judge, styles, seed, label_noise, bar, None, 0.0, all_train=True
+            )
     return {
         "out_dir": str(out),
         "clips": sum(c["clips"] for c in corpora.values()),
@@ -387,11 +414,13 @@ def synthesize_corpora(
     }
 
 
-def _check(annotated, unannotated, speakers, seconds, seed, label_noise, independent_forms) -> None:
-    if annotated < 0 or unannotated < 0:
+def _check(counts, speakers, seconds, seed, label_noise, independent_forms) -> None:
+    if min(counts) < 0:
         raise UserError("clip counts must be >= 0")
-    if annotated + unannotated == 0:
-        raise UserError("nothing to write: --annotated-clips and --unannotated-clips are both 0")
+    if sum(counts) == 0:
+        raise UserError(
+            "nothing to write: --annotated-clips, --unannotated-clips and --judge-clips are all 0"
+        )
     if speakers < 1:
         raise UserError(f"--speakers must be >= 1, got {speakers}")
     if not (MIN_SECONDS <= seconds <= MAX_SECONDS):
