@@ -1,4 +1,5 @@
-"""The judge corpus: ``synth --judge-clips`` and ``recognizer.corpus`` (training/judge_data.py)."""
+"""The recognisers' own corpora: ``synth --judge-clips / --guide-clips`` and
+``recognizer.corpus`` / ``recognizer.guide_corpus`` (training/judge_data.py)."""
 
 from __future__ import annotations
 
@@ -15,12 +16,18 @@ from gesturegen.errors import UserError
 
 @pytest.fixture(scope="module")
 def judge_corpus(tmp_path_factory):
-    """A 3-clip annotated corpus and a 3-clip judge corpus of the same seed (8 s clips)."""
+    """A 3-clip annotated corpus and 3-clip judge and guide corpora of the same seed (8 s)."""
     from gesturegen.corpora.synthetic import synthesize_corpora
 
     out = tmp_path_factory.mktemp("judge")
     summary = synthesize_corpora(
-        out, annotated_clips=3, unannotated_clips=0, judge_clips=3, seconds=8.0, progress=False
+        out,
+        annotated_clips=3,
+        unannotated_clips=0,
+        judge_clips=3,
+        guide_clips=3,
+        seconds=8.0,
+        progress=False,
     )
     return out, summary
 
@@ -29,19 +36,24 @@ def test_synth_writes_a_judge_corpus_from_its_own_streams(judge_corpus):
     from gesturegen.io.corpus_folder import list_clips, read_clip
 
     out, summary = judge_corpus
-    assert summary["corpora"]["judge"]["clips"] == 3
-    splits = json.loads((out / "judge" / "splits.json").read_text())
-    assert set(splits.values()) == {"train"}  # the judge trains on every clip
-    saga = {c: read_clip(out / "saga" / c) for c in list_clips(out / "saga")}
-    judge = {c: read_clip(out / "judge" / c) for c in list_clips(out / "judge")}
-    assert all(c.annotated for c in judge.values())
-    assert {c.speaker for c in judge.values()} <= {c.speaker for c in saga.values()}
-    shared = sorted(set(saga) & set(judge))
-    assert shared  # the same clip ids (speaker, recording, clip) ...
-    for cid in shared:  # ... but other words, gestures and motion: no test clip is repeated
-        assert [w.word for w in saga[cid].words] != [w.word for w in judge[cid].words]
-        n = min(len(saga[cid].positions), len(judge[cid].positions))
-        assert not np.allclose(saga[cid].positions[:n], judge[cid].positions[:n])
+    clips = {}
+    for name in ("saga", "judge", "guide"):
+        clips[name] = {c: read_clip(out / name / c) for c in list_clips(out / name)}
+    for name in ("judge", "guide"):
+        assert summary["corpora"][name]["clips"] == 3
+        splits = json.loads((out / name / "splits.json").read_text())
+        assert set(splits.values()) == {"train"}  # the recogniser trains on every clip
+        assert all(c.annotated for c in clips[name].values())
+        speakers = {c.speaker for c in clips[name].values()}
+        assert speakers <= {c.speaker for c in clips["saga"].values()}
+    for a, b in (("saga", "judge"), ("saga", "guide"), ("judge", "guide")):
+        shared = sorted(set(clips[a]) & set(clips[b]))
+        assert shared  # the same clip ids (speaker, recording, clip) ...
+        for cid in shared:  # ... but other words, gestures and motion: no clip repeats
+            x, y = clips[a][cid], clips[b][cid]
+            assert [w.word for w in x.words] != [w.word for w in y.words]
+            n = min(len(x.positions), len(y.positions))
+            assert not np.allclose(x.positions[:n], y.positions[:n])
 
 
 def test_judge_windows_are_the_windows_prepare_writes(judge_corpus, tmp_path):
@@ -108,18 +120,22 @@ def _stage_steps(data, tmp, overrides):
 
 
 @pytest.mark.xdist_group("tiny_run")
-def test_recognizer_corpus_trains_the_judge_alone(tiny_run, judge_corpus, tmp_path):
-    """recognizer.corpus adds the judge corpus's windows to the recogniser's epochs (more
-    steps, other weights); the guide, the generator's training signal, keeps the dataset's."""
+def test_each_recogniser_reads_its_own_corpus(tiny_run, judge_corpus, tmp_path):
+    """recognizer.corpus adds the judge corpus's windows to the judge's epochs (more steps,
+    other weights) and not to the guide's; recognizer.guide_corpus the other way round."""
     _, data, _ = tiny_run
     out, _ = judge_corpus
     plain_steps, plain_guide, plain = _stage_steps(data, tmp_path / "a", [])
     steps, guide, judged = _stage_steps(
         data, tmp_path / "b", [f"recognizer.corpus={out / 'judge'}"]
     )
-    assert steps > plain_steps
-    assert guide == plain_guide
+    assert steps > plain_steps and guide == plain_guide
     assert any(not torch.equal(plain[k], judged[k]) for k in plain)
+    steps, guide, same = _stage_steps(
+        data, tmp_path / "c", [f"recognizer.guide_corpus={out / 'guide'}"]
+    )
+    assert steps == plain_steps and guide > plain_guide
+    assert all(torch.equal(plain[k], same[k]) for k in plain)  # the judge is untouched
 
 
 def test_recognizer_corpus_that_does_not_exist_is_one_line_and_exit_2(tiny_run, tmp_path, capsys):

@@ -399,6 +399,43 @@ def test_codec_gan_changes_the_codec_gradients_linearly(dataset):
         torch.testing.assert_close(g2[k] - g0[k], 2 * (g1[k] - g0[k]), rtol=1e-4, atol=1e-7)
 
 
+def test_codec_position_term_is_the_rebuilt_joint_huber_and_moves_the_gradients(dataset):
+    """``loss.codec_position``: the codec's loss gains ``w * motion_position`` (the Huber on
+    joint positions rebuilt from reconstruction and target), so the gradient changes by
+    exactly ``w`` times that term's gradient."""
+    from lightning import Fabric
+
+    from gesturegen.data.dataset import PreparedDataset
+    from gesturegen.training.codec_stage import CodecStage
+    from gesturegen.training.data import TrainingData
+    from gesturegen.training.loop import setup_stage
+    from gesturegen.training.state import LoopState
+
+    ds = PreparedDataset(dataset, "train")
+    batch = collate([ds[i] for i in range(8)])
+    out = {}
+    for w in (0.0, 50.0, 100.0):
+        cfg = load_config(TINY, [f"loss.codec_position={w}"])
+        torch.manual_seed(0)
+        stage = CodecStage(
+            Fabric(accelerator="cpu", devices=1), TrainingData.open(dataset, cfg), cfg
+        )
+        setup_stage(stage.fabric, stage, LoopState())
+        terms = stage.losses(batch)
+        stage.codec.zero_grad(set_to_none=True)
+        terms["loss"].backward()
+        grads = {k: p.grad.clone() for k, p in stage.codec.named_parameters() if p.grad is not None}
+        out[w] = terms, grads, stage
+    assert "motion_position" not in out[0.0][0]
+    pos = out[100.0][0]["motion_position"]
+    torch.testing.assert_close(out[50.0][0]["motion_position"], pos)
+    assert float(pos) > 0
+    g0, g1, g2 = (out[w][1] for w in (0.0, 50.0, 100.0))
+    assert any(not torch.allclose(g1[k], g0[k]) for k in g0)
+    for k in g0:
+        torch.testing.assert_close(g2[k] - g0[k], 2 * (g1[k] - g0[k]), rtol=1e-3, atol=1e-6)
+
+
 def test_codec_stage_trains_with_the_gan_term(dataset, tmp_path):
     run = tmp_path / "run"
     assert _train(run, dataset, "codec", "loss.codec_gan=0.5") == 0

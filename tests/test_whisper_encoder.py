@@ -173,8 +173,8 @@ def test_pipeline_pieces_follow_chunks_and_cores(features):
 
 
 # what the demo config adds beyond its encoders (docs/decisions.md, "Hand shape: a finger head"
-# "Mirror share at the demo budget", "Mirroring the unannotated samples" and "The codec's
-# resolution")
+# "Mirror share at the demo budget", "Mirroring the unannotated samples", "The codec's
+# resolution" and "A codec that places the wrist")
 DEMO_GENERATOR = {
     ("generator", "finger_head"): True,
     ("generator", "label_few_groups_prob"): 0.5,
@@ -182,6 +182,7 @@ DEMO_GENERATOR = {
     ("generator", "direct_residual"): True,
     ("loss", "hand_shape"): 20.0,
     ("loss", "control"): 8.0,
+    ("loss", "codec_position"): 1000.0,
     ("train", "mirror_prob"): 0.25,
     ("train", "mirror_unlabelled_prob"): 0.5,
 }

@@ -229,9 +229,13 @@ class RecognizerConfig:
     # offset from the body centre, speeds, range of movement); see models/label_recognizer.py
     features: bool = True
     # a corpus folder whose annotated train-split clips the evaluation recogniser (the judge)
-    # also trains on, motion and labels only; "" = none. The guide and the generator never
-    # read it (training/judge_data.py; decisions: "A judge with its own corpus")
+    # also trains on, motion and labels only; "" = none. Nothing else reads it
+    # (training/judge_data.py; decisions: "A judge with its own corpus")
     corpus: str = ""
+    # the same for the guide (the control term's recogniser, loss.control > 0): its own
+    # corpus, disjoint from the judge's, so the judge still scores with data the generator's
+    # training never touched
+    guide_corpus: str = ""
 
     def __post_init__(self) -> None:
         if self.channels < 1 or self.res_channels < 1 or self.n_blocks < 0:

@@ -39,6 +39,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "speech-like audio, all clips in the train split)",
     )
     p.add_argument(
+        "--guide-clips",
+        type=int,
+        default=0,
+        metavar="N",
+        help="the same for the guide recogniser of the control term (OUT/guide, "
+        "--set recognizer.guide_corpus=OUT/guide), disjoint from the judge's (default 0)",
+    )
+    p.add_argument(
         "--speakers",
         type=int,
         default=4,
@@ -109,9 +117,15 @@ def run(args: argparse.Namespace) -> int:
         voice=args.voice,
         independent_forms=args.independent_forms,
         judge_clips=args.judge_clips,
+        guide_clips=args.guide_clips,
     )
     parts = []
-    for name, kind in (("saga", "annotated"), ("bige", "unannotated"), ("judge", "judge")):
+    for name, kind in (
+        ("saga", "annotated"),
+        ("bige", "unannotated"),
+        ("judge", "judge"),
+        ("guide", "guide"),
+    ):
         c = summary["corpora"].get(name)
         if c:
             parts.append(

@@ -146,7 +146,7 @@ class RecognizerStage(Stage):
     name = RECOGNIZER
     annotated_only = True
     part_of = EMBEDDER
-    reads_judge_corpus = True  # recognizer.corpus adds training windows (not to the guide)
+    corpus_key = "corpus"  # the recognizer.* key naming this recogniser's extra corpus
 
     def __init__(self, fabric: L.Fabric, data: TrainingData, cfg: ExperimentConfig) -> None:
         super().__init__(fabric)
@@ -162,25 +162,30 @@ class RecognizerStage(Stage):
             )
         self._optimizers = {self.name: make_optimizer(self.recognizer.parameters(), self.config)}
         self.noise = 0.0  # std of the Gaussian noise on the training motion (the guide's)
-        self.judge_corpus = cfg.recognizer.corpus if self.reads_judge_corpus else ""
+        self.extra_corpus = getattr(cfg.recognizer, self.corpus_key)
         self.mirror = None
         if cfg.recognizer.mirror:
             space = MotionSpace(normalizer, UPPER_BODY).as_module()
             self.mirror = MotionMirror(space, schema.mirror_order).to(fabric.device)
 
     def training_data(self, data: TrainingData):
-        """The dataset, or with ``recognizer.corpus`` the dataset's annotated training windows
-        and the judge corpus's (:mod:`~gesturegen.training.judge_data`)."""
-        if not self.judge_corpus:
+        """The dataset, or with an extra corpus (``recognizer.corpus`` for the judge,
+        ``recognizer.guide_corpus`` for the guide) the dataset's annotated training windows and
+        that corpus's (:mod:`~gesturegen.training.judge_data`)."""
+        if not self.extra_corpus:
             return data
         motion, labels = judge_windows(
-            self.judge_corpus, self.cfg, ds.load_normalizer(data.root), load_schema()
+            self.extra_corpus,
+            self.cfg,
+            ds.load_normalizer(data.root),
+            load_schema(),
+            key=f"recognizer.{self.corpus_key}",
         )
         log.info(
             "%s: %d training windows of %s beside the dataset's",
             self.name,
             len(motion),
-            self.judge_corpus,
+            self.extra_corpus,
         )
         return JudgeTrainingData(data, motion, labels)
 
@@ -233,7 +238,7 @@ class GuideStage(RecognizerStage):
     """
 
     name = GUIDE
-    reads_judge_corpus = False  # the generator's training signal: the dataset alone
+    corpus_key = "guide_corpus"  # its own extra corpus, disjoint from the judge's
 
     def __init__(self, fabric: L.Fabric, data: TrainingData, cfg: ExperimentConfig) -> None:
         super().__init__(fabric, data, cfg)

@@ -39,7 +39,11 @@ log = logging.getLogger(__name__)
 
 
 def judge_windows(
-    corpus: str | Path, cfg: ExperimentConfig, normalizer: Normalizer, schema: LabelSchema
+    corpus: str | Path,
+    cfg: ExperimentConfig,
+    normalizer: Normalizer,
+    schema: LabelSchema,
+    key: str = "recognizer.corpus",
 ) -> tuple[np.ndarray, np.ndarray]:
     """The training windows of a judge corpus's annotated train-split clips.
 
@@ -48,6 +52,7 @@ def judge_windows(
         cfg: experiment config (``data.fps``, ``data.window_frames``, ``data.stride``).
         normalizer: the prepared dataset's normaliser (the recogniser's model space).
         schema: the label schema.
+        key: the config key that named the corpus (for error messages).
 
     Returns:
         ``motion (N, T, J, 3) float32`` in model space and ``labels (N, G, T) float32``
@@ -59,11 +64,11 @@ def judge_windows(
     """
     root = Path(corpus)
     if not root.is_dir():
-        raise UserError(f"recognizer.corpus: {root} is not a corpus folder")
+        raise UserError(f"{key}: {root} is not a corpus folder")
     try:
         splits = read_splits(root)
     except (FileNotFoundError, ValueError, AttributeError) as exc:
-        raise UserError(f"recognizer.corpus: {root / 'splits.json'} unreadable ({exc})") from None
+        raise UserError(f"{key}: {root / 'splits.json'} unreadable ({exc})") from None
     data = cfg.data
     t_win = data.window_frames
     space = MotionSpace(normalizer)
@@ -74,7 +79,7 @@ def judge_windows(
         try:
             clip = read_clip(root / clip_id)
         except (OSError, ValueError, KeyError, UnicodeDecodeError) as exc:
-            raise UserError(f"recognizer.corpus: {root / clip_id}: {exc}") from None
+            raise UserError(f"{key}: {root / clip_id}: {exc}") from None
         if not clip.annotated:
             continue
         pos = resample(np.asarray(clip.positions, np.float32), clip.fps, data.fps)
@@ -86,11 +91,11 @@ def judge_windows(
                 clip.labels, clip.words, len(pos), data.fps, schema, clip.annotated_groups
             )  # (G, K)
         except LabelError as exc:
-            raise UserError(f"recognizer.corpus: {root / clip_id / 'labels.tsv'}: {exc}") from None
+            raise UserError(f"{key}: {root / clip_id / 'labels.tsv'}: {exc}") from None
         motion.append(gather_windows(space.encode(pos).astype(np.float32), starts, t_win))
         labels.append(gather_windows(table.T, starts, t_win).transpose(0, 2, 1))
     if not motion:
-        raise UserError(f"recognizer.corpus: {root} holds no annotated train-split clip")
+        raise UserError(f"{key}: {root} holds no annotated train-split clip")
     return np.concatenate(motion), np.concatenate(labels).astype(np.float32)
 
 

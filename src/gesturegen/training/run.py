@@ -108,9 +108,10 @@ def train(
     """
     from gesturegen.runtime import seed_everything
 
-    judge = cfg.recognizer.corpus
-    if judge and stage in ("all", "embedder") and not Path(judge).is_dir():
-        raise UserError(f"recognizer.corpus: {judge} is not a corpus folder")  # before training
+    for key in ("corpus", "guide_corpus"):  # checked before any stage trains
+        folder = getattr(cfg.recognizer, key)
+        if folder and stage in ("all", "embedder") and not Path(folder).is_dir():
+            raise UserError(f"recognizer.{key}: {folder} is not a corpus folder")
     fabric, data, run = _open(run_dir, data_dir, cfg, resume)
     if fabric.global_rank == 0:
         run.initialise(cfg, data_dir, data.dims())

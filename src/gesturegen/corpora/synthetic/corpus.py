@@ -52,10 +52,11 @@ ANNOTATED_CORPUS = "synth-saga"
 UNANNOTATED_CORPUS = "synth-bige"
 # the judge corpus: more annotated clips of the annotated corpus's speakers, from their own
 # random streams, for the evaluation recogniser alone (recognizer.corpus)
-JUDGE_CORPUS = "synth-judge"
-ANNOTATED_DIR, UNANNOTATED_DIR, JUDGE_DIR = "saga", "bige", "judge"
+# and the guide corpus the same for the guide recogniser (recognizer.guide_corpus)
+JUDGE_CORPUS, GUIDE_CORPUS = "synth-judge", "synth-guide"
+ANNOTATED_DIR, UNANNOTATED_DIR, JUDGE_DIR, GUIDE_DIR = "saga", "bige", "judge", "guide"
 SOURCE_FPS = 30.0  # motion is stored at 30 fps so that prepare exercises resampling to 15
-_CORPUS_CODE = {ANNOTATED_CORPUS: 1, UNANNOTATED_CORPUS: 2, JUDGE_CORPUS: 3}
+_CORPUS_CODE = {ANNOTATED_CORPUS: 1, UNANNOTATED_CORPUS: 2, JUDGE_CORPUS: 3, GUIDE_CORPUS: 4}
 _TOPIC_SIZE = 8  # landmarks a recording talks about most
 MIN_SECONDS, MAX_SECONDS = 4.0, 600.0
 
@@ -319,6 +320,7 @@ def synthesize_corpora(
     voice: str = "synthetic",
     independent_forms: float = 0.0,
     judge_clips: int = 0,
+    guide_clips: int = 0,
 ) -> dict:
     """Write the annotated corpus to ``OUT/saga`` and the unannotated one to ``OUT/bige``
     (and with ``judge_clips`` a judge corpus to ``OUT/judge``).
@@ -345,11 +347,13 @@ def synthesize_corpora(
             every clip in the train split, always the built-in speech-like audio (the
             recogniser reads motion and labels only; the words' timing differs from a
             neural voice's, the gestures' kinds and forms do not). 0 (the default) skips it.
+        guide_clips: the same for ``OUT/guide`` (``synth-guide``, ``recognizer.guide_corpus``),
+            from streams of its own again: no clip repeats one of the judge corpus.
 
     Returns:
         ``{"out_dir", "clips", "seconds", "voice", "speech", "corpora": {"saga": {...},
         "bige": {...}}}`` with the per-corpus summaries of :func:`synthesize_corpus`
-        (and ``"judge"``; skipped corpora absent); ``voice`` is ``"tts"`` or ``"synthetic"`` (what was used),
+        (and ``"judge"``, ``"guide"``; skipped corpora absent); ``voice`` is ``"tts"`` or ``"synthetic"`` (what was used),
         ``speech`` the line of :func:`~gesturegen.corpora.synthetic.tts.speech_line`.
 
     Raises:
@@ -359,7 +363,7 @@ def synthesize_corpora(
     from gesturegen.corpora.synthetic.tts import load_voice, resolve_voice, speech_line
 
     _check(
-        (annotated_clips, unannotated_clips, judge_clips),
+        (annotated_clips, unannotated_clips, judge_clips, guide_clips),
         speakers,
         seconds,
         seed,
@@ -384,10 +388,13 @@ def synthesize_corpora(
             plan_corpus(UNANNOTATED_CORPUS, unannotated_clips, all_spk, seconds, False),
         ),
     ]
-    judge = plan_corpus(JUDGE_CORPUS, judge_clips, annotated_spk, seconds, True)
+    extra = [
+        (JUDGE_DIR, plan_corpus(JUDGE_CORPUS, judge_clips, annotated_spk, seconds, True)),
+        (GUIDE_DIR, plan_corpus(GUIDE_CORPUS, guide_clips, annotated_spk, seconds, True)),
+    ]
     corpora = {}
     with tqdm(
-        total=annotated_clips + unannotated_clips + judge_clips,
+        total=annotated_clips + unannotated_clips + judge_clips + guide_clips,
         disable=not progress,
         unit="clip",
         desc="synth",
@@ -400,10 +407,11 @@ def synthesize_corpora(
                     out / folder, specs, styles, seed, label_noise, bar, neural, share
                 )
                 logger.debug("synth: wrote %s", corpora[folder])
-        if judge:
-            corpora[JUDGE_DIR] = synthesize_corpus(
-                out / JUDGE_DIR, judge, styles, seed, label_noise, bar, None, 0.0, all_train=True
-            )
+        for folder, specs in extra:  # the recognisers' own corpora
+            if specs:
+                corpora[folder] = synthesize_corpus(
+                    out / folder, specs, styles, seed, label_noise, bar, None, 0.0, all_train=True
+                )
     return {
         "out_dir": str(out),
         "clips": sum(c["clips"] for c in corpora.values()),
@@ -419,7 +427,8 @@ def _check(counts, speakers, seconds, seed, label_noise, independent_forms) -> N
         raise UserError("clip counts must be >= 0")
     if sum(counts) == 0:
         raise UserError(
-            "nothing to write: --annotated-clips, --unannotated-clips and --judge-clips are all 0"
+            "nothing to write: --annotated-clips, --unannotated-clips, --judge-clips and "
+            "--guide-clips are all 0"
         )
     if speakers < 1:
         raise UserError(f"--speakers must be >= 1, got {speakers}")

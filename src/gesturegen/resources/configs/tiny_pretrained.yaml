@@ -54,6 +54,9 @@ loss:
   # a second recogniser (the guide) reads motion generated under edited label tables, and its
   # cross-entropy against the edit trains the generator (decisions: "A control term")
   control: 8.0
+  # the codec also places the joints in metres: without it the codec's own latents of a
+  # stroke keep a fifth of its speed (decisions: "A codec that places the wrist")
+  codec_position: 1000.0
 train:
   mirror_prob: 0.25  # generator: a quarter of the samples mirrored, as the unknown speaker (docs/decisions.md, "Mirror share at the demo budget")
   mirror_unlabelled_prob: 0.5  # half of the unannotated clips' samples (docs/decisions.md, "Mirroring the unannotated samples")
