@@ -160,3 +160,11 @@ def test_every_config_key_is_read_outside_config_py():
 
     walk(ExperimentConfig, "")
     assert not unread, f"config keys nothing reads: {unread}"
+
+
+def test_an_empty_override_clears_a_text_key():
+    """``--set recognizer.corpus=`` (YAML reads the empty value as null) gives "", the key's
+    "none", instead of a type error."""
+    cfg = load_config(None, ["recognizer.corpus=/some/where"])
+    assert cfg.recognizer.corpus == "/some/where"
+    assert load_config(None, ["recognizer.corpus=/x", "recognizer.corpus="]).recognizer.corpus == ""

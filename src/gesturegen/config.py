@@ -637,6 +637,8 @@ def _coerce(hint, value, where: str):
             return float(value)  # PyYAML reads `3e-4` as a string
         except ValueError:
             raise ConfigError(f"{where}: expected float, got {value!r}") from None
+    if hint is str and value is None:
+        return ""  # `--set data.text_encoder_path=` (YAML reads an empty value as null)
     if hint is bool and not isinstance(value, bool):
         raise ConfigError(f"{where}: expected bool, got {value!r}")
     if hint is int and (isinstance(value, bool) or not isinstance(value, int)):

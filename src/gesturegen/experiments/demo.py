@@ -32,13 +32,13 @@ log = logging.getLogger(__name__)
 # moved far less on real speech (docs/decisions.md, "Independent forms").
 DEMO_SIZES = {"annotated_clips": 32}
 QUICK_SIZES = {"annotated_clips": 6, "unannotated_clips": 12, "seconds": 12.0}
-# The recognisers' own corpora (`synth --judge-clips / --guide-clips`, OUT/corpus/judge and
-# OUT/corpus/guide): more annotated clips of the same speakers, motion and labels only, for the
-# evaluation recogniser (recognizer.corpus) and, disjoint from it, the control term's guide
-# (recognizer.guide_corpus). Trained on the 27 annotated training clips alone, the judge
-# reached 0.78-0.97 on the test clips and passed motion a better judge rejects, and the guide
-# taught the generator too little (docs/decisions.md, "A judge with its own corpus").
-RECOGNIZER_CLIPS = {"demo": 192, "quick": 6}
+# The judge's own corpus (`synth --judge-clips`, OUT/corpus/judge): more annotated clips of the
+# same speakers, motion and labels only, for the evaluation recogniser (recognizer.corpus).
+# Trained on the 27 annotated training clips alone, the judge reached 0.78-0.97 on the test
+# clips and passed motion a better judge rejects. The guide keeps the training clips: a guide
+# with a corpus of its own taught the generator cues that only it reads (docs/decisions.md,
+# "A judge with its own corpus").
+JUDGE_CLIPS = {"demo": 192, "quick": 6}
 FEATURE_INTERVAL_S = 2.5  # feature-variance intervals: 8 per 20 s clip, >= 12 on the test split
 
 
@@ -82,9 +82,10 @@ PRETRAINED_DEMO_SCHEDULE = (
     "train.gan_warmup_epochs=7",
     "train.dropout_every=4",
     "train.recognizer.epochs=20",
-    # the recognisers read 8 times the windows with their own corpora: 29 of their 116 steps
-    # per epoch, 580 steps in all (1160 gave ceilings within 0.04; decisions: "A judge ...")
-    "train.recognizer.steps_per_epoch=29",
+    # the judge reads 8 times the windows with its own corpus: 24 of its 116 steps per epoch,
+    # 480 in all (1160 gave ceilings within 0.04; decisions: "A judge with its own corpus");
+    # the guide's 14 steps per epoch are under the cap
+    "train.recognizer.steps_per_epoch=24",
 )
 
 
@@ -141,15 +142,12 @@ def run_demo(
         cfg_path, line, schedule = demo_config()
         log.info("%s", line)
         overrides = (*schedule, *overrides)  # the user's --set wins
-    corpus = (out / "corpus").resolve()
-    overrides = (
-        f"recognizer.corpus={corpus / 'judge'}",
-        f"recognizer.guide_corpus={corpus / 'guide'}",
-        *overrides,
-    )
+    overrides = (f"recognizer.corpus={(out / 'corpus' / 'judge').resolve()}", *overrides)
     cfg: ExperimentConfig = load_config(cfg_path, list(overrides))
-    n = RECOGNIZER_CLIPS["quick" if quick else "demo"]
-    sizes = {**(QUICK_SIZES if quick else DEMO_SIZES), "judge_clips": n, "guide_clips": n}
+    sizes = {
+        **(QUICK_SIZES if quick else DEMO_SIZES),
+        "judge_clips": JUDGE_CLIPS["quick" if quick else "demo"],
+    }
 
     t = time.perf_counter()
     # the neural voice of the tts extra speaks the transcripts when it is installed
