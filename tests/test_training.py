@@ -429,7 +429,7 @@ def test_codec_position_term_is_the_rebuilt_joint_huber_and_moves_the_gradients(
     assert "motion_position" not in out[0.0][0]
     pos = out[100.0][0]["motion_position"]
     torch.testing.assert_close(out[50.0][0]["motion_position"], pos)
-    assert float(pos) > 0
+    assert float(pos.detach()) > 0
     g0, g1, g2 = (out[w][1] for w in (0.0, 50.0, 100.0))
     assert any(not torch.allclose(g1[k], g0[k]) for k in g0)
     for k in g0:

@@ -138,7 +138,8 @@ def annotated_training_windows(
 
 
 class RecognizerStage(Stage):
-    """The control label recogniser on the annotated training windows. Saves ``recognizer``.
+    """The control label recogniser (the judge) on the annotated training windows, and those
+    of ``recognizer.corpus`` when it names a corpus. Saves ``recognizer``.
 
     Recorded inside the embedder's ``meta.json`` entry (``stages.embedder.recognizer``).
     """

@@ -8,11 +8,13 @@ windows (``data.window_frames`` every ``data.stride`` frames), labels rasterised
 rasterises them. Only motion and labels are read; no audio feature is computed, so a corpus of
 a few hundred clips costs seconds.
 
-Nothing else reads these clips: the guide (the generator's control term), the codec, the aPN,
-the embedder and the generator train on the prepared dataset alone, and validation stays on its
-val split. So the judge that scores control has seen more annotated motion than the model it
-judges, and none of it was the model's training data (docs/decisions.md, "A judge with its own
-corpus").
+Nothing else reads these clips: the codec, the aPN, the embedder and the generator train on
+the prepared dataset alone, and validation stays on its val split. So the judge that scores
+control has seen more annotated motion than the model it judges, and none of it was the
+model's training data. ``recognizer.guide_corpus`` gives the guide (the control term's
+recogniser) a corpus of its own the same way; the demo leaves it empty, since a guide trained
+on more data taught the generator cues that only it reads (docs/decisions.md, "A judge with
+its own corpus").
 """
 
 from __future__ import annotations
