@@ -115,7 +115,7 @@ log = logging.getLogger(__name__)
 
 _WINDOWS_PER_WRITE = 64  # windows gathered at once (about 5 MB of audio)
 # a bad clip: ClipError and LabelError are ValueErrors; unreadable files raise the others
-_CLIP_ERRORS = (ValueError, OSError, UnicodeDecodeError, KeyError)
+CLIP_ERRORS = (ValueError, OSError, UnicodeDecodeError, KeyError)
 
 
 @dataclass(frozen=True)
@@ -264,8 +264,18 @@ def _open_corpus(spec: CorpusSpec) -> tuple[dict[str, str], list[str]]:
     return splits, list_clips(spec.path)
 
 
-def _motion_15(clip: Clip, cfg: DataConfig) -> np.ndarray:
+def clip_motion(clip: Clip, cfg: DataConfig) -> np.ndarray:
+    """The clip's joint positions ``(K, J, 3)`` float32 resampled to ``cfg.fps``."""
     return resample(np.asarray(clip.positions, np.float32), clip.fps, cfg.fps)
+
+
+def clip_label_table(clip: Clip, n_frames: int, cfg: DataConfig, schema) -> np.ndarray:
+    """The clip's label table ``(G, n_frames)`` at ``cfg.fps`` (groups without a tier stay -1).
+
+    Raises:
+        LabelError: a label interval the schema does not accept.
+    """
+    return rasterise(clip.labels, clip.words, n_frames, cfg.fps, schema, clip.annotated_groups)
 
 
 def _progress(total: int, desc: str, enabled: bool) -> tqdm:
@@ -363,10 +373,10 @@ class _Scan:
             return
         try:
             clip = read_clip(spec.path / cid)
-        except _CLIP_ERRORS as exc:
+        except CLIP_ERRORS as exc:
             self.skip(spec.name, cid, str(exc))
             return
-        pos = _motion_15(clip, data)
+        pos = clip_motion(clip, data)
         nw = n_windows(len(pos), data.window_frames, data.stride)
         if nw == 0:
             log.warning(
@@ -619,9 +629,9 @@ def _write_clip(
     """
     try:
         clip = read_clip(rec.path)
-    except _CLIP_ERRORS as exc:
+    except CLIP_ERRORS as exc:
         raise UserError(f"{rec.path}: changed while preparing ({exc})") from None
-    pos = _motion_15(clip, data)
+    pos = clip_motion(clip, data)
     if len(pos) != rec.n_frames:
         raise UserError(f"{rec.path}: changed while preparing (frame count)")
     a = data.audio_frames_per_motion_frame
@@ -635,9 +645,7 @@ def _write_clip(
     onsets = detect_onsets(audio, data, data.sample_rate, rec.n_frames * a)  # (K * A,)
     words = words_to_frames(clip.words, rec.n_frames, data.fps, vocab)  # (K,)
     try:
-        labels = rasterise(  # (G, K); groups without a tier stay -1
-            clip.labels, clip.words, rec.n_frames, data.fps, schema, clip.annotated_groups
-        )
+        labels = clip_label_table(clip, rec.n_frames, data, schema)  # (G, K)
     except LabelError as exc:
         raise UserError(f"{rec.path / 'labels.tsv'}: {exc}") from None
     extra = (

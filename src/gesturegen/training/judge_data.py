@@ -19,7 +19,6 @@ its own corpus").
 
 from __future__ import annotations
 
-import logging
 from pathlib import Path
 
 import numpy as np
@@ -30,14 +29,12 @@ from gesturegen.config import ExperimentConfig, StageConfig
 from gesturegen.data import dataset as ds
 from gesturegen.data.motion_space import MotionSpace
 from gesturegen.data.normalization import Normalizer
+from gesturegen.data.prepare import CLIP_ERRORS, clip_label_table, clip_motion
 from gesturegen.data.windows import gather_windows, window_starts
 from gesturegen.errors import UserError
 from gesturegen.io.corpus_folder import list_clips, read_clip, read_splits
-from gesturegen.labels import LabelError, LabelSchema, rasterise
-from gesturegen.skeleton import resample
+from gesturegen.labels import LabelError, LabelSchema
 from gesturegen.training.data import TrainingData
-
-log = logging.getLogger(__name__)
 
 
 def judge_windows(
@@ -80,18 +77,16 @@ def judge_windows(
             continue
         try:
             clip = read_clip(root / clip_id)
-        except (OSError, ValueError, KeyError, UnicodeDecodeError) as exc:
+        except CLIP_ERRORS as exc:
             raise UserError(f"{key}: {root / clip_id}: {exc}") from None
         if not clip.annotated:
             continue
-        pos = resample(np.asarray(clip.positions, np.float32), clip.fps, data.fps)
+        pos = clip_motion(clip, data)
         starts = window_starts(len(pos), t_win, data.stride)
         if not len(starts):
             continue
         try:
-            table = rasterise(
-                clip.labels, clip.words, len(pos), data.fps, schema, clip.annotated_groups
-            )  # (G, K)
+            table = clip_label_table(clip, len(pos), data, schema)  # (G, K)
         except LabelError as exc:
             raise UserError(f"{key}: {root / clip_id / 'labels.tsv'}: {exc}") from None
         motion.append(gather_windows(space.encode(pos).astype(np.float32), starts, t_win))
@@ -135,7 +130,7 @@ class JudgeTrainingData:
         train = ds.PreparedDataset(base.root, "train")
         index = np.flatnonzero(train.annotated_mask())
         if not len(index):
-            raise UserError("recognizer.corpus: the dataset has no annotated training window")
+            raise UserError(f"{base.root}: no annotated training window for the recogniser")
         self.own = torch.utils.data.Subset(train, index.tolist())
         self.judge = _JudgeWindows(motion, labels, train[int(index[0])])
         self.items = torch.utils.data.ConcatDataset([self.own, self.judge])
