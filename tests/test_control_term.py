@@ -205,3 +205,26 @@ def test_control_noise_perturbs_what_the_guide_reads():
 def test_control_scope_is_checked():
     with pytest.raises(ConfigError, match="control_scope"):
         TrainConfig(control_scope="some")
+
+
+def test_adversarial_guide_batches_stay_in_the_ball_and_raise_the_loss():
+    """``train.control_adversarial``: the guide's attacked copy of a batch lies within the
+    radius of the clean motion, raises the guide's loss, leaves its parameters without
+    gradient; the key is checked to be >= 0."""
+    from gesturegen.losses.recognizer import recognizer_loss
+    from gesturegen.training.embedder_stage import attacked
+
+    guide = _guide(0).train(False)
+    rows = [g.index for g in SCHEMA.categorical_groups]
+    batch = _batch([True, True, True])
+    torch.manual_seed(3)
+    moved = attacked(guide, batch.motion, batch.labels, rows, eps=0.2)
+    assert float((moved - batch.motion).abs().max()) <= 0.2 + 1e-6
+    assert float((moved - batch.motion).abs().max()) > 0.1
+    assert all(p.grad is None for p in guide.parameters())
+    with torch.no_grad():
+        clean = recognizer_loss(guide(batch.motion), batch.labels, rows)
+        worse = recognizer_loss(guide(moved), batch.labels, rows)
+    assert float(worse) > float(clean)
+    with pytest.raises(ConfigError, match="control_adversarial"):
+        TrainConfig(control_adversarial=-0.1)

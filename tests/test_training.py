@@ -538,8 +538,9 @@ def test_finger_and_timeline_keys_change_the_training(
 def test_control_term_trains_a_guide_and_reaches_the_generator(full_run, dataset, tmp_path):
     """``loss.control``: the embedder stage's second recogniser (the guide) differs from the
     judge; the generator's weights depend on ``loss.control`` and on
-    ``train.control_edit_prob``, ``train.control_scope`` and ``train.control_noise`` (same seed
-    and steps otherwise), and the log has the term; the guide depends on ``train.control_noise``."""
+    ``train.control_edit_prob``, ``train.control_scope``, ``train.control_noise`` and
+    ``loss.form`` (same seed and steps otherwise), and the log has the terms; the guide depends on ``train.control_noise`` and
+    ``train.control_adversarial``."""
     from gesturegen.training.run import train_guide
 
     base = [*FAST, "train.accelerator=cpu", "train.recognizer.epochs=1"]
@@ -558,6 +559,7 @@ def test_control_term_trains_a_guide_and_reaches_the_generator(full_run, dataset
         "no_edits": ("loss.control=2.0", "train.control_edit_prob=0.0"),
         "changed": ("loss.control=2.0", "train.control_scope=changed"),
         "noisy": ("loss.control=2.0", "train.control_noise=0.3"),
+        "form": ("loss.control=2.0", "loss.form=5.0"),
         "no_labels": ("loss.control=2.0", "generator.use_labels=false"),  # nothing to obey
     }.items():
         run = tmp_path / name
@@ -566,8 +568,15 @@ def test_control_term_trains_a_guide_and_reaches_the_generator(full_run, dataset
         weights[name] = _tensors(run, "generator")
         logged = (run / "logs" / "generator.csv").read_text()
         assert ("train/control" in logged) == (name not in ("off", "no_labels"))
+        assert ("train/form" in logged) == (name == "form")
     keys = [k for k in weights["off"] if not k.startswith("codec.")]
-    for a, b in (("off", "on"), ("on", "no_edits"), ("on", "changed"), ("on", "noisy")):
+    for a, b in (
+        ("off", "on"),
+        ("on", "no_edits"),
+        ("on", "changed"),
+        ("on", "noisy"),
+        ("on", "form"),
+    ):
         assert any(not torch.equal(weights[a][k], weights[b][k]) for k in keys), (a, b)
     # train.control_noise also trains the guide on noisy motion (same seed otherwise)
     noisy = _copy_pretrained(full_run, tmp_path / "noisy_guide")
@@ -575,6 +584,13 @@ def test_control_term_trains_a_guide_and_reaches_the_generator(full_run, dataset
     clean = _tensors(noisy, "guide")
     train_guide(
         noisy, dataset, load_config(TINY, [*base, "loss.control=2.0", "train.control_noise=0.3"])
+    )
+    assert any(not torch.equal(clean[k], _tensors(noisy, "guide")[k]) for k in clean)
+    # train.control_adversarial trains the guide on attacked copies too
+    train_guide(
+        noisy,
+        dataset,
+        load_config(TINY, [*base, "loss.control=2.0", "train.control_adversarial=0.1"]),
     )
     assert any(not torch.equal(clean[k], _tensors(noisy, "guide")[k]) for k in clean)
 

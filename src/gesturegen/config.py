@@ -268,6 +268,11 @@ class LossConfig:
     # under edited label tables (training/control_term.py, training/label_edits.py), against
     # the edited hand groups; 0 in the paper, and the guide is then not trained
     control: float = 0.0
+    # with loss.control > 0: on the same edited generations, the mean absolute difference
+    # between the wrist's path size (extent) and mean distance from the body (wrist distance)
+    # of each requested class and that class's mean in the annotated training windows
+    # (training/form_term.py); 0: not computed
+    form: float = 0.0
     gan: float = 2.0  # generator WGAN term
     speaker_kl: float = 0.004
     label_kl: float = 0.0  # KL of the label latents (0: none, as the reference; see decisions)
@@ -441,12 +446,19 @@ class TrainConfig:
     # guide trains and in the control term: a guide that reads noisy motion cannot be pleased
     # by a perturbation smaller than the noise (0: clean)
     control_noise: float = 0.0
+    # radius (L-infinity, standardised motion units) of the adversarial perturbation the
+    # guide also trains on: each guide batch is seen once more after one signed-gradient step
+    # from a random start inside the ball, so a change smaller than the radius cannot move its
+    # reading and the generator must change the form itself (0: not trained adversarially)
+    control_adversarial: float = 0.0
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.control_edit_prob <= 1.0:
             raise ConfigError("train.control_edit_prob must be in [0, 1]")
         if self.control_noise < 0:
             raise ConfigError("train.control_noise must be >= 0")
+        if self.control_adversarial < 0:
+            raise ConfigError("train.control_adversarial must be >= 0")
         if self.control_scope not in CONTROL_SCOPES:
             raise ConfigError(f"train.control_scope must be one of {', '.join(CONTROL_SCOPES)}")
         if not 0.0 <= self.mirror_prob <= 1.0:
@@ -535,6 +547,13 @@ class ExperimentConfig:
     generator: GeneratorConfig = field(default_factory=GeneratorConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
+
+    def __post_init__(self) -> None:
+        if self.loss.form < 0 or (self.loss.form > 0 and self.loss.control <= 0):
+            raise ConfigError(
+                "loss.form must be >= 0 and needs loss.control > 0 (it scores the control "
+                "term's edited generations)"
+            )
 
 
 def load_config(path: str | Path | None = None, overrides: Sequence[str] = ()) -> ExperimentConfig:

@@ -36,6 +36,7 @@ from gesturegen.losses.recognizer import recognizer_loss
 from gesturegen.models.conditioning import GeneratorInputs
 from gesturegen.models.generator import GeneratorOutput
 from gesturegen.models.label_recognizer import LabelRecognizer
+from gesturegen.training.form_term import FormTargets
 from gesturegen.training.label_edits import LabelEditor
 
 
@@ -57,6 +58,8 @@ class ControlTerm:
         fps: frames per second, which sets how far an edit may retime a hand (0: never).
         noise: std of the Gaussian noise added to the generated motion before the guide
             reads it (``train.control_noise``; 0: clean).
+        form: the arm's form targets (``loss.form > 0``), scored on the same edited
+            generations (:mod:`~gesturegen.training.form_term`), or None.
     """
 
     def __init__(
@@ -68,6 +71,7 @@ class ControlTerm:
         scope: str = "all",
         fps: float = 0.0,
         noise: float = 0.0,
+        form: FormTargets | None = None,
     ) -> None:
         self.guide = guide.eval().requires_grad_(False)
         self.editor = LabelEditor.from_schema(schema, fps)
@@ -77,6 +81,7 @@ class ControlTerm:
         self.edit_prob = edit_prob
         self.scope = scope
         self.noise = noise
+        self.form = form
 
     def score(self, motion: Tensor, labels: Tensor) -> Tensor:
         """Cross-entropy of the guide on ``motion (B, T, J, 3)`` against ``labels (B, G, T)``
@@ -101,10 +106,21 @@ class ControlTerm:
         Returns:
             Scalar; a constant 0 when no sample is edited.
         """
+        return self.terms(generate, batch)["control"]
+
+    def terms(
+        self,
+        generate: Callable[[GeneratorInputs], GeneratorOutput],
+        batch: GestureBatch,
+    ) -> dict[str, Tensor]:
+        """``{"control": the guide's cross-entropy}``, and ``"form"`` (the form term on the
+        same edited generations) when form targets are given; constant zeros when no sample is
+        edited."""
         annotated = batch.annotated.to(batch.motion.device)
         pick = annotated & (torch.rand(len(batch), device=batch.motion.device) < self.edit_prob)
         if not bool(pick.any()):
-            return batch.motion.new_zeros(())
+            zero = batch.motion.new_zeros(())
+            return {"control": zero} if self.form is None else {"control": zero, "form": zero}
         edited = batch.select(pick)
         before = edited.labels
         edited.labels = self.editor.edit(before)
@@ -114,6 +130,9 @@ class ControlTerm:
             changed = (edited.labels != before).any(dim=-1, keepdim=True)  # (B, G, 1)
             labels = torch.where(changed, labels, torch.full_like(labels, -1.0))
         motion = out.motion
+        terms = {}
+        if self.form is not None:
+            terms["form"] = self.form.loss(motion, labels)
         if self.noise > 0:
             motion = motion + self.noise * torch.randn_like(motion)
-        return self.score(motion, labels)
+        return {"control": self.score(motion, labels), **terms}

@@ -137,6 +137,19 @@ def annotated_training_windows(
     return motion, torch.from_numpy(np.stack([it["labels"] for it in items]))
 
 
+def attacked(
+    recognizer: nn.Module, motion: Tensor, labels: Tensor, rows: list[int], eps: float
+) -> Tensor:
+    """``motion (B, T, J, 3)`` moved inside the L-infinity ball of radius ``eps`` to raise the
+    recogniser's loss against ``labels (B, G, T)`` (categorical ``rows``): a random start, then
+    one signed-gradient step of 1.25 x ``eps``, clipped to the ball. Detached; the
+    recogniser's parameters get no gradient."""
+    delta = ((torch.rand_like(motion) * 2 - 1) * eps).requires_grad_(True)
+    loss = recognizer_loss(recognizer(motion + delta), labels, rows)
+    (grad,) = torch.autograd.grad(loss, delta)
+    return (motion + (delta + 1.25 * eps * grad.sign()).clamp(-eps, eps)).detach()
+
+
 class RecognizerStage(Stage):
     """The control label recogniser (the judge) on the annotated training windows, and those
     of ``recognizer.corpus`` when it names a corpus. Saves ``recognizer``.
@@ -245,3 +258,23 @@ class GuideStage(RecognizerStage):
         super().__init__(fabric, data, cfg)
         # the control term reads generated motion through the same noise
         self.noise = cfg.train.control_noise
+        self.adversarial = cfg.train.control_adversarial
+
+    def train_step(self, batch: GestureBatch, state: LoopState) -> dict[str, float]:
+        """As the judge's, and with ``train.control_adversarial > 0`` on the batch's attacked
+        copy beside it (twice the windows)."""
+        if self.adversarial <= 0:
+            return super().train_step(batch, state)
+        motion, labels = self._augmented(batch)
+        if self.noise > 0:
+            motion = motion + self.noise * torch.randn_like(motion)
+        motion = torch.cat(
+            [
+                motion,
+                attacked(self.wrapped, motion, labels, self.categorical_rows, self.adversarial),
+            ]
+        )
+        labels = torch.cat([labels, labels])
+        loss = recognizer_loss(self.wrapped(motion), labels, self.categorical_rows)
+        self.update(loss)
+        return {"loss": float(loss.detach())}

@@ -52,6 +52,7 @@ from gesturegen.training.common import OptimizerStep, make_optimizer
 from gesturegen.training.control_term import ControlTerm, control_on
 from gesturegen.training.data import TrainingData
 from gesturegen.training.embedder_stage import annotated_training_windows
+from gesturegen.training.form_term import FormTargets
 from gesturegen.training.stage import Stage
 from gesturegen.training.state import LoopState
 
@@ -228,6 +229,11 @@ class GeneratorStage(Stage):
         if control_on(cfg):
             schema = load_schema()
             guide = load_guide(run, cfg, dims.n_joints, schema, "the control term (loss.control)")
+            form = None
+            if cfg.loss.form > 0:  # the arm's size and place, on the same edited generations
+                motion, labels = annotated_training_windows(data.root)
+                form = FormTargets.fit(normalizer.mean, normalizer.std, motion, labels, schema)
+                form.to(fabric.device)
             control = ControlTerm(
                 guide,
                 schema,
@@ -236,6 +242,7 @@ class GeneratorStage(Stage):
                 cfg.train.control_scope,
                 cfg.data.fps,
                 cfg.train.control_noise,
+                form,
             )
         return cls(fabric, cfg, generator, critic, space, control)
 
@@ -330,9 +337,11 @@ class GeneratorStage(Stage):
         loss = terms["total"]
         metrics = {k: float(v.detach()) for k, v in terms.items()}
         if self.control is not None:
-            control = self.control(self.wrapped, batch)
-            loss = loss + self.cfg.loss.control * control
-            metrics["control"] = float(control.detach())
+            control = self.control.terms(self.wrapped, batch)
+            loss = loss + self.cfg.loss.control * control["control"]
+            if "form" in control:
+                loss = loss + self.cfg.loss.form * control["form"]
+            metrics.update({k: float(v.detach()) for k, v in control.items()})
         if adversarial:
             cond = self.generator.critic_conditions(inputs, out)
             for _ in range(max(1, self.cfg.train.critic_steps)):

@@ -21,11 +21,14 @@ from gesturegen.corpora.synthetic.timeseries import minimum_jerk
 
 BODY_CENTRE = np.array([0.0, -0.05, 0.0])  # between neck and spine: the wrist-distance origin
 # distance of the stroke centre from the body centre per wrist-distance class (close -> far)
-ZONE_RADIUS = {"D-KO": 0.075, "D-CE": 0.09, "D-C": 0.11, "D-EK": 0.14, "D-O": 0.17, "0": 0.10}
-DEFAULT_RADIUS = 0.11
+ZONE_RADIUS = {"D-KO": 0.06, "D-CE": 0.09, "D-C": 0.12, "D-EK": 0.15, "D-O": 0.18, "0": 0.105}
+DEFAULT_RADIUS = 0.12
 # overall size of the stroke path per extent class
-EXTENT_SPAN = {"0": 0.02, "SMALL": 0.04, "MEDIUM": 0.065, "LARGE": 0.095}
+EXTENT_SPAN = {"0": 0.02, "SMALL": 0.04, "MEDIUM": 0.07, "LARGE": 0.12}
 DEFAULT_SPAN = 0.06
+# a speaker's amplitude scales the extent span only weakly, so one speaker's LARGE stays larger
+# than another's MEDIUM
+AMPLITUDE_POWER = 0.3
 BEAT_SCALE = 0.6  # beats are quick flicks: a fraction of the extent span
 
 # pointing direction per position gloss: (x toward the speaker's left, x toward the hand's
@@ -197,7 +200,7 @@ def stroke_samples(
     """
     sx = 1.0 if side == "left" else -1.0
     u = minimum_jerk(np.linspace(0.0, 1.0, n))
-    span = EXTENT_SPAN.get(form.extent, DEFAULT_SPAN) * style.amplitude
+    span = EXTENT_SPAN.get(form.extent, DEFAULT_SPAN) * style.amplitude**AMPLITUDE_POWER
     span *= float(rng.uniform(0.9, 1.1))
     radius = ZONE_RADIUS.get(form.wrist_distance, DEFAULT_RADIUS)
     ex = np.array([sx, 0.0, 0.0])  # toward the hand's own side
@@ -289,7 +292,23 @@ def stroke_samples(
     if form.phrase.endswith("-beat"):
         local = local - (0.15 * np.abs(np.sin(3 * np.pi * u)))[:, None] * ey
     palm = _orthogonal_palm(palm, hand_dir, sx)
-    return StrokeSamples(wrist=home + span * local, fingers=fingers, hand_dir=hand_dir, palm=palm)
+    if form.phrase != "move":  # the extent is the size of the path, whatever its practice
+        local = local / max(float(np.linalg.norm(local.max(0) - local.min(0))), 1e-6)
+    wrist = home + span * local
+    if form.phrase != "move":  # the zone is the stroke's mean distance from the body centre
+        wrist = _at_mean_distance(wrist, radius)
+    return StrokeSamples(wrist=wrist, fingers=fingers, hand_dir=hand_dir, palm=palm)
+
+
+def _at_mean_distance(wrist: np.ndarray, radius: float) -> np.ndarray:
+    """The path ``(N, 3)`` moved along the direction of its centre from the body centre until
+    its mean distance from the body centre is ``radius``."""
+    out = wrist
+    for _ in range(3):
+        rel = out - BODY_CENTRE
+        d = _unit(rel.mean(0))
+        out = out + (radius - float(np.linalg.norm(rel, axis=1).mean())) * d
+    return out
 
 
 def _orthogonal_palm(palm: np.ndarray, hand_dir: np.ndarray, sx: float) -> np.ndarray:

@@ -54,6 +54,10 @@ loss:
   # a second recogniser (the guide) reads motion generated under edited label tables, and its
   # cross-entropy against the edit trains the generator (decisions: "A control term")
   control: 8.0
+  # the same edited generations: each requested extent / wrist distance class asks for its
+  # training mean of the wrist's path size / distance from the body (decisions: "The arm
+  # follows extent and wrist distance: a form term")
+  form: 20.0
   # the codec also places the joints in metres: without it the codec's own latents of a
   # stroke keep a fifth of its speed (decisions: "A codec that places the wrist")
   codec_position: 1000.0

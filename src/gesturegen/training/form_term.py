@@ -1,0 +1,143 @@
+"""The form term (``loss.form``): an edited stroke takes the size and the place its labels name.
+
+Two hand groups name a measurable property of the arm: ``extent`` the size of the wrist's
+path, ``wrist_distance`` how far from the body the hand works. The guide recogniser's gradient
+can be met by changes too small to move the arm (docs/decisions.md, "The arm follows extent
+and wrist distance: a form term"), so this term asks for the property itself. For every window,
+hand, group and class, the frames requesting that class give one statistic of the generated
+motion:
+
+- ``extent``: the size of the wrist's path over those frames (the diagonal of its bounding box);
+- ``wrist_distance``: the wrist's mean distance from the body centre (midway between neck and
+  spine) over those frames;
+
+both in arm units (template upper arm). Its target is the mean of the same statistic over the
+annotated training windows' ground truth for that class (:meth:`FormTargets.fit`), so the
+targets are the corpus's own reading of its labels, not numbers of ours. The term is the mean
+absolute difference over every (window, group, class) with at least :data:`MIN_FRAMES`
+requested frames. It is computed on the control term's edited generations
+(:class:`~gesturegen.training.control_term.ControlTerm`), where no target motion exists.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from gesturegen.labels import LabelSchema
+from gesturegen.models.label_recognizer import SIDES, GestureFeatures
+from gesturegen.skeleton import UPPER_BODY, Skeleton
+
+FORM_GROUPS = ("extent", "wrist_distance")  # size of the path, distance from the body
+MIN_FRAMES = 3  # frames of one class in a window for its statistic to count
+
+
+class FormTargets:
+    """Per-class targets of the arm statistics and the term that compares motion with them.
+
+    Args:
+        features: a :class:`GestureFeatures` holding the motion normaliser (rebuilds positions).
+        rows: ``{(group, side): label row}`` for the groups of :data:`FORM_GROUPS`.
+        targets: ``{(group, side): (C_g + 1,)}`` target statistic per class (NaN: no class
+            data, never scored; index 0, "none", is never scored).
+    """
+
+    def __init__(
+        self,
+        features: GestureFeatures,
+        rows: dict[tuple[str, str], int],
+        targets: dict[tuple[str, str], Tensor],
+    ) -> None:
+        self.features = features
+        self.rows = rows
+        self.targets = targets
+
+    @classmethod
+    def fit(
+        cls,
+        direction_mean: np.ndarray,
+        direction_std: np.ndarray,
+        motion: Tensor,
+        labels: Tensor,
+        schema: LabelSchema,
+        skeleton: Skeleton = UPPER_BODY,
+    ) -> FormTargets:
+        """Targets from ground-truth windows.
+
+        Args:
+            direction_mean: ``(J, 3)`` mean of the normaliser the motion was normalised with.
+            direction_std: ``(J, 3)`` its scale.
+            motion: ``(N, T, J, 3)`` normalised annotated training windows.
+            labels: ``(N, G, T)`` their labels.
+            schema: the label schema.
+        """
+        features = GestureFeatures(skeleton)
+        features.direction_mean.copy_(torch.as_tensor(direction_mean, dtype=torch.float32))
+        features.direction_std.copy_(torch.as_tensor(direction_std, dtype=torch.float32))
+        rows = {(g, s): schema.group(f"{g}_{s}").index for g in FORM_GROUPS for s in SIDES}
+        counts = {key: schema.group(f"{key[0]}_{key[1]}").n_classes + 1 for key in rows}
+        empty = {key: torch.full((n,), float("nan")) for key, n in counts.items()}
+        out = cls(features, rows, empty)
+        if len(motion) == 0:
+            return out
+        with torch.no_grad():
+            stats = out.statistics(motion, labels)
+        for key, (value, valid) in stats.items():
+            total = (value * valid).sum(0)
+            n = valid.sum(0)
+            target = torch.where(n > 0, total / n.clamp_min(1), torch.full_like(total, np.nan))
+            target[0] = float("nan")  # "none" asks for no stroke: nothing to measure
+            out.targets[key] = target
+        return out
+
+    def to(self, device: torch.device | str) -> FormTargets:
+        self.features = self.features.to(device)
+        self.targets = {k: v.to(device) for k, v in self.targets.items()}
+        return self
+
+    def statistics(self, motion: Tensor, labels: Tensor) -> dict[tuple[str, str], tuple]:
+        """``{(group, side): (value (B, C + 1), valid (B, C + 1))}``: the statistic of each
+        class's requested frames per window, and whether it has :data:`MIN_FRAMES` of them.
+
+        Args:
+            motion: ``(B, T, J, 3)`` normalised directions.
+            labels: ``(B, G, T)`` requested labels (``-1`` frames belong to no class).
+        """
+        f = self.features
+        pos = f.positions(motion)
+        centre = 0.5 * (pos[:, :, f.neck] + pos[:, :, f.spine])  # (B, T, 3)
+        out = {}
+        for (group, side), row in self.rows.items():
+            wrist = pos[:, :, f.joints[side]["wrist"]] / f.arm_unit  # (B, T, 3)
+            n_classes = self.targets[(group, side)].shape[0]
+            ids = labels[:, row].round().long()  # (B, T)
+            mask = ids[..., None] == torch.arange(n_classes, device=ids.device)  # (B, T, C + 1)
+            n = mask.sum(1)  # (B, C + 1)
+            if group == "wrist_distance":
+                dist = (wrist - centre / f.arm_unit).norm(dim=-1)  # (B, T)
+                value = (mask * dist[..., None]).sum(1) / n.clamp_min(1)
+            else:  # extent: the bounding box of the wrist over the class's frames
+                w = wrist[:, :, None, :]  # (B, T, 1, 3)
+                m = mask[..., None]
+                big = torch.finfo(wrist.dtype).max
+                top = torch.where(m, w, torch.full_like(w, -big)).amax(1)  # (B, C + 1, 3)
+                low = torch.where(m, w, torch.full_like(w, big)).amin(1)
+                value = torch.where((n >= 1)[..., None], top - low, torch.zeros_like(top)).norm(
+                    dim=-1
+                )
+            out[(group, side)] = (value, (n >= MIN_FRAMES).to(value.dtype))
+        return out
+
+    def loss(self, motion: Tensor, labels: Tensor) -> Tensor:
+        """Mean absolute difference between the statistics of ``motion (B, T, J, 3)`` under
+        ``labels (B, G, T)`` and their targets, over every scored (window, group, class);
+        a zero attached to the graph when none is scored."""
+        terms, counts = [], []
+        for key, (value, valid) in self.statistics(motion, labels).items():
+            target = self.targets[key]
+            scored = valid * torch.isfinite(target).to(valid.dtype)[None]
+            diff = (value - torch.nan_to_num(target)[None]).abs()
+            terms.append((diff * scored).sum())
+            counts.append(scored.sum())
+        return torch.stack(terms).sum() / torch.stack(counts).sum().clamp_min(1)

@@ -1,0 +1,82 @@
+"""The form term (``loss.form``, training/form_term.py): per-class targets of the wrist's path
+size and distance from the body, fitted on ground truth, and the term that compares them."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from gesturegen.config import ConfigError, load_config
+from gesturegen.corpora.synthetic import synthesize_corpora
+from gesturegen.data import dataset as ds
+from gesturegen.data.prepare import prepare_dataset
+from gesturegen.labels import load_schema
+from gesturegen.training.embedder_stage import annotated_training_windows
+from gesturegen.training.form_term import FormTargets
+
+SCHEMA = load_schema()
+
+
+@pytest.fixture(scope="module")
+def windows(tmp_path_factory):
+    """``(targets, motion, labels)`` of a small synthetic corpus's annotated training windows."""
+    root = tmp_path_factory.mktemp("form")
+    synthesize_corpora(
+        root / "raw", annotated_clips=8, unannotated_clips=0, speakers=2, seconds=12.0,
+        seed=0, progress=False,
+    )  # fmt: skip
+    cfg = load_config("tiny")
+    prepare_dataset(root / "data", [("saga", root / "raw" / "saga")], cfg, progress=False)
+    motion, labels = annotated_training_windows(root / "data")
+    norm = ds.load_normalizer(root / "data")
+    return FormTargets.fit(norm.mean, norm.std, motion, labels, SCHEMA), motion, labels
+
+
+def _class_targets(form: FormTargets, group: str, side: str) -> dict[str, float]:
+    g = SCHEMA.group(f"{group}_{side}")
+    t = form.targets[(group, side)]
+    return {c.name: float(t[c.id]) for c in g.classes if torch.isfinite(t[c.id])}
+
+
+def test_targets_follow_the_corpus_sizes_and_zones(windows):
+    """On the synthetic corpus, where extent sets the path size and the zone its distance from
+    the body, the fitted targets are ordered as the classes; "none" has no target."""
+    form, _, _ = windows
+    for side in ("left", "right"):
+        ext = _class_targets(form, "extent", side)
+        present = [c for c in ("SMALL", "MEDIUM", "LARGE") if c in ext]
+        assert len(present) >= 2
+        assert all(ext[a] < ext[b] for a, b in zip(present, present[1:]))
+        zone = _class_targets(form, "wrist_distance", side)
+        order = [c for c in ("D-KO", "D-CE", "D-C", "D-EK", "D-O") if c in zone]
+        assert len(order) >= 3
+        assert all(zone[a] < zone[b] for a, b in zip(order, order[1:]))
+        assert not torch.isfinite(form.targets[("extent", side)][0])
+
+
+def test_the_term_measures_a_mismatch_and_reaches_the_motion(windows):
+    """Ground truth under its own labels scores lower than under labels whose extent and
+    wrist distance are exchanged for other classes; the term has a gradient on the motion;
+    labels with no form class give a zero."""
+    form, motion, labels = windows
+    own = form.loss(motion, labels)
+    wrong = labels.clone()
+    for group, n in (("extent", 4), ("wrist_distance", 6)):
+        for side in ("left", "right"):
+            row = SCHEMA.group(f"{group}_{side}").index
+            held = wrong[:, row] > 0
+            wrong[:, row] = torch.where(held, (wrong[:, row] % n) + 1, wrong[:, row])
+    assert float(form.loss(motion, wrong)) > 1.3 * float(own)
+    x = motion[:8].clone().requires_grad_(True)
+    form.loss(x, labels[:8]).backward()
+    assert x.grad is not None and float(x.grad.abs().sum()) > 0
+    none = torch.zeros_like(labels[:4])
+    assert float(form.loss(motion[:4], none)) == 0.0
+
+
+def test_form_needs_the_control_term():
+    with pytest.raises(ConfigError, match="loss.form"):
+        load_config("tiny", ["loss.form=1.0", "loss.control=0"])
+    with pytest.raises(ConfigError, match="loss.form"):
+        load_config("tiny", ["loss.form=-1.0", "loss.control=1.0"])
+    assert load_config("tiny", ["loss.form=1.0", "loss.control=1.0"]).loss.form == 1.0
