@@ -74,9 +74,10 @@ def test_the_term_measures_a_mismatch_and_reaches_the_motion(windows):
     assert float(form.loss(motion[:4], none)) == 0.0
 
 
-def test_form_needs_the_control_term():
-    with pytest.raises(ConfigError, match="loss.form"):
-        load_config("tiny", ["loss.form=1.0", "loss.control=0"])
+def test_form_is_checked_and_rides_on_the_control_term():
+    """``loss.form`` must be >= 0; without the control term it is accepted, so a config that
+    turns the control term off (``--set loss.control=0``) keeps working."""
     with pytest.raises(ConfigError, match="loss.form"):
         load_config("tiny", ["loss.form=-1.0", "loss.control=1.0"])
     assert load_config("tiny", ["loss.form=1.0", "loss.control=1.0"]).loss.form == 1.0
+    assert load_config("tiny", ["loss.form=1.0", "loss.control=0"]).loss.form == 1.0

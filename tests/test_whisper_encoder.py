@@ -182,6 +182,7 @@ DEMO_GENERATOR = {
     ("generator", "direct_residual"): True,
     ("loss", "hand_shape"): 20.0,
     ("loss", "control"): 8.0,
+    ("loss", "form"): 20.0,
     ("loss", "codec_position"): 1000.0,
     ("train", "mirror_prob"): 0.25,
     ("train", "mirror_unlabelled_prob"): 0.5,

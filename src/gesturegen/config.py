@@ -268,7 +268,8 @@ class LossConfig:
     # under edited label tables (training/control_term.py, training/label_edits.py), against
     # the edited hand groups; 0 in the paper, and the guide is then not trained
     control: float = 0.0
-    # with loss.control > 0: on the same edited generations, the mean absolute difference
+    # with loss.control > 0 (else unused, and the generator stage logs so): on the control
+    # term's edited generations, the mean absolute difference
     # between the wrist's path size (extent) and mean distance from the body (wrist distance)
     # of each requested class and that class's mean in the annotated training windows
     # (training/form_term.py); 0: not computed
@@ -549,11 +550,8 @@ class ExperimentConfig:
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
 
     def __post_init__(self) -> None:
-        if self.loss.form < 0 or (self.loss.form > 0 and self.loss.control <= 0):
-            raise ConfigError(
-                "loss.form must be >= 0 and needs loss.control > 0 (it scores the control "
-                "term's edited generations)"
-            )
+        if self.loss.form < 0:
+            raise ConfigError(f"loss.form must be >= 0, got {self.loss.form}")
 
 
 def load_config(path: str | Path | None = None, overrides: Sequence[str] = ()) -> ExperimentConfig:

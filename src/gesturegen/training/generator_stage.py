@@ -20,6 +20,7 @@ including the restored epoch).
 from __future__ import annotations
 
 import dataclasses
+import logging
 from typing import TYPE_CHECKING
 
 import torch
@@ -58,6 +59,8 @@ from gesturegen.training.state import LoopState
 
 if TYPE_CHECKING:
     import lightning as L
+
+log = logging.getLogger(__name__)
 
 
 DISTAL_JOINTS = distal_joints("left") + distal_joints("right")  # the finger head's bones
@@ -226,6 +229,8 @@ class GeneratorStage(Stage):
             generator.finger_head.fit(normalizer.mean, normalizer.std, motion, labels)
         space = MotionSpace(normalizer).as_module()
         control = None
+        if cfg.loss.form > 0 and not control_on(cfg):
+            log.warning("loss.form has no effect without the control term (loss.control > 0)")
         if control_on(cfg):
             schema = load_schema()
             guide = load_guide(run, cfg, dims.n_joints, schema, "the control term (loss.control)")
