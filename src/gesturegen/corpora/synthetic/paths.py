@@ -3,8 +3,8 @@
 A stroke's form follows its labels: the practice picks the movement (indexing pushes the hand
 toward the spoken direction, drawing and shaping trace the outline of the spoken entity,
 sizing moves both hands apart, grasping closes the hand, counting taps once per counted
-item...), the wrist-distance zone sets how far from the body centre the stroke happens, the
-extent sets its size and the hand shape its fingers. Coordinates: y up, +x is the speaker's
+item...), the wrist-distance zone sets the stroke's mean distance from the body centre, the extent
+the size of the wrist's path (whatever the practice) and the hand shape its fingers. Coordinates: y up, +x is the speaker's
 left, +z forward, neck at the origin (the skeleton's convention).
 """
 
@@ -20,10 +20,10 @@ from gesturegen.corpora.synthetic.style import SpeakerStyle
 from gesturegen.corpora.synthetic.timeseries import minimum_jerk
 
 BODY_CENTRE = np.array([0.0, -0.05, 0.0])  # between neck and spine: the wrist-distance origin
-# distance of the stroke centre from the body centre per wrist-distance class (close -> far)
+# mean distance of the stroke from the body centre per wrist-distance class (close -> far)
 ZONE_RADIUS = {"D-KO": 0.06, "D-CE": 0.09, "D-C": 0.12, "D-EK": 0.15, "D-O": 0.18, "0": 0.105}
 DEFAULT_RADIUS = 0.12
-# overall size of the stroke path per extent class
+# size of the wrist's path (bounding-box diagonal) per extent class
 EXTENT_SPAN = {"0": 0.02, "SMALL": 0.04, "MEDIUM": 0.07, "LARGE": 0.12}
 DEFAULT_SPAN = 0.06
 # a speaker's amplitude scales the extent span only weakly, so one speaker's LARGE stays larger
@@ -195,8 +195,11 @@ def stroke_samples(
     """Sample the stroke of ``side`` (``"left"``/``"right"``) at ``n`` points.
 
     The points are spaced by a minimum-jerk profile, so uniform times give a bell-shaped
-    velocity. The path size is the extent span times the speaker amplitude (times a small
-    random factor), the path centre sits at the wrist-distance radius from the body centre.
+    velocity. Every practice's path (but a ``move`` phrase's self-touch) is scaled to a
+    bounding-box diagonal of 1, so the wrist's path size is the extent span times the speaker
+    amplitude to the power :data:`AMPLITUDE_POWER` (times a small random factor), and the path
+    is moved along its centre's direction until its mean distance from the body centre is the
+    wrist-distance radius.
     """
     sx = 1.0 if side == "left" else -1.0
     u = minimum_jerk(np.linspace(0.0, 1.0, n))
