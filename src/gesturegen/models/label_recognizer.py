@@ -158,6 +158,13 @@ class GestureFeatures(nn.Module):
         return torch.cat([x, frame_velocity(x)], -1)
 
     @torch.no_grad()
+    def set_normalizer(self, direction_mean: np.ndarray, direction_std: np.ndarray) -> None:
+        """Take the motion normaliser (``(J, 3)`` mean and scale) that :meth:`positions`
+        undoes; the feature statistics are left as they are."""
+        self.direction_mean.copy_(torch.as_tensor(direction_mean, dtype=torch.float32))
+        self.direction_std.copy_(torch.as_tensor(direction_std, dtype=torch.float32))
+
+    @torch.no_grad()
     def fit(
         self,
         direction_mean: np.ndarray,
@@ -173,8 +180,7 @@ class GestureFeatures(nn.Module):
             motion: ``(N, T, J, 3)`` normalised training windows.
             batch_size: windows per feature pass.
         """
-        self.direction_mean.copy_(torch.as_tensor(direction_mean, dtype=torch.float32))
-        self.direction_std.copy_(torch.as_tensor(direction_std, dtype=torch.float32))
+        self.set_normalizer(direction_mean, direction_std)
         motion = motion.to(self.direction_mean.device)
         parts = [
             self.raw_features(motion[i : i + batch_size]) for i in range(0, len(motion), batch_size)

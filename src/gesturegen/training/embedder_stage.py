@@ -220,10 +220,16 @@ class RecognizerStage(Stage):
         self.wrapped = modules[self.name]
         self.update = updates[self.name]
 
-    def train_step(self, batch: GestureBatch, state: LoopState) -> dict[str, float]:
+    def training_batch(self, batch: GestureBatch) -> tuple[Tensor, Tensor]:
+        """``(motion, labels)`` one step trains on: the batch (and its mirror image), with
+        the noise of ``self.noise`` when it is > 0."""
         motion, labels = self._augmented(batch)
         if self.noise > 0:
             motion = motion + self.noise * torch.randn_like(motion)
+        return motion, labels
+
+    def train_step(self, batch: GestureBatch, state: LoopState) -> dict[str, float]:
+        motion, labels = self.training_batch(batch)
         loss = recognizer_loss(self.wrapped(motion), labels, self.categorical_rows)
         self.update(loss)
         return {"loss": float(loss.detach())}
@@ -260,21 +266,11 @@ class GuideStage(RecognizerStage):
         self.noise = cfg.train.control_noise
         self.adversarial = cfg.train.control_adversarial
 
-    def train_step(self, batch: GestureBatch, state: LoopState) -> dict[str, float]:
-        """As the judge's, and with ``train.control_adversarial > 0`` on the batch's attacked
-        copy beside it (twice the windows)."""
+    def training_batch(self, batch: GestureBatch) -> tuple[Tensor, Tensor]:
+        """As the judge's, and with ``train.control_adversarial > 0`` the attacked copy beside
+        it (twice the windows)."""
+        motion, labels = super().training_batch(batch)
         if self.adversarial <= 0:
-            return super().train_step(batch, state)
-        motion, labels = self._augmented(batch)
-        if self.noise > 0:
-            motion = motion + self.noise * torch.randn_like(motion)
-        motion = torch.cat(
-            [
-                motion,
-                attacked(self.wrapped, motion, labels, self.categorical_rows, self.adversarial),
-            ]
-        )
-        labels = torch.cat([labels, labels])
-        loss = recognizer_loss(self.wrapped(motion), labels, self.categorical_rows)
-        self.update(loss)
-        return {"loss": float(loss.detach())}
+            return motion, labels
+        moved = attacked(self.wrapped, motion, labels, self.categorical_rows, self.adversarial)
+        return torch.cat([motion, moved]), torch.cat([labels, labels])

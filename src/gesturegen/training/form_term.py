@@ -73,8 +73,7 @@ class FormTargets:
             schema: the label schema.
         """
         features = GestureFeatures(skeleton)
-        features.direction_mean.copy_(torch.as_tensor(direction_mean, dtype=torch.float32))
-        features.direction_std.copy_(torch.as_tensor(direction_std, dtype=torch.float32))
+        features.set_normalizer(direction_mean, direction_std)
         rows = {(g, s): schema.group(f"{g}_{s}").index for g in FORM_GROUPS for s in SIDES}
         counts = {key: schema.group(f"{key[0]}_{key[1]}").n_classes + 1 for key in rows}
         empty = {key: torch.full((n,), float("nan")) for key, n in counts.items()}

@@ -224,9 +224,11 @@ class GeneratorStage(Stage):
         generator = builders.build_generator(cfg, dims, codec, apn, audio_codec)
         critic = builders.build_critic(cfg, dims)
         normalizer = load_normalizer(data.root)
+        windows = None  # the annotated training windows, read once for whoever fits on them
+        if generator.finger_head is not None or (control_on(cfg) and cfg.loss.form > 0):
+            windows = annotated_training_windows(data.root)
         if generator.finger_head is not None:
-            motion, labels = annotated_training_windows(data.root)
-            generator.finger_head.fit(normalizer.mean, normalizer.std, motion, labels)
+            generator.finger_head.fit(normalizer.mean, normalizer.std, *windows)
         space = MotionSpace(normalizer).as_module()
         control = None
         if cfg.loss.form > 0 and not control_on(cfg):
@@ -236,8 +238,7 @@ class GeneratorStage(Stage):
             guide = load_guide(run, cfg, dims.n_joints, schema, "the control term (loss.control)")
             form = None
             if cfg.loss.form > 0:  # the arm's size and place, on the same edited generations
-                motion, labels = annotated_training_windows(data.root)
-                form = FormTargets.fit(normalizer.mean, normalizer.std, motion, labels, schema)
+                form = FormTargets.fit(normalizer.mean, normalizer.std, *windows, schema)
                 form.to(fabric.device)
             control = ControlTerm(
                 guide,

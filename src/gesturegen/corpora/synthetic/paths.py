@@ -3,9 +3,10 @@
 A stroke's form follows its labels: the practice picks the movement (indexing pushes the hand
 toward the spoken direction, drawing and shaping trace the outline of the spoken entity,
 sizing moves both hands apart, grasping closes the hand, counting taps once per counted
-item...), the wrist-distance zone sets the stroke's mean distance from the body centre, the extent
-the size of the wrist's path (whatever the practice) and the hand shape its fingers. Coordinates: y up, +x is the speaker's
-left, +z forward, neck at the origin (the skeleton's convention).
+item...), the wrist-distance zone sets the stroke's mean distance from the body centre, the
+extent the size of the wrist's path (whatever the practice) and the hand shape its fingers.
+Coordinates: y up, +x is the speaker's left, +z forward, neck at the origin (the skeleton's
+convention).
 """
 
 from __future__ import annotations
@@ -295,11 +296,11 @@ def stroke_samples(
     if form.phrase.endswith("-beat"):
         local = local - (0.15 * np.abs(np.sin(3 * np.pi * u)))[:, None] * ey
     palm = _orthogonal_palm(palm, hand_dir, sx)
-    if form.phrase != "move":  # the extent is the size of the path, whatever its practice
+    if form.phrase == "move":  # the self-touch keeps its own size and place
+        wrist = home + span * local
+    else:  # extent: the size of the path, whatever its practice; zone: its mean distance
         local = local / max(float(np.linalg.norm(local.max(0) - local.min(0))), 1e-6)
-    wrist = home + span * local
-    if form.phrase != "move":  # the zone is the stroke's mean distance from the body centre
-        wrist = _at_mean_distance(wrist, radius)
+        wrist = _at_mean_distance(home + span * local, radius)
     return StrokeSamples(wrist=wrist, fingers=fingers, hand_dir=hand_dir, palm=palm)
 
 
