@@ -1,5 +1,6 @@
-"""The form term (``loss.form``, training/form_term.py): per-class targets of the wrist's path
-size and distance from the body, fitted on ground truth, and the term that compares them."""
+"""The form terms (``loss.form``, ``loss.form_velocity``, training/form_term.py): per-class
+targets of the wrist's path size, distance from the body and velocity per axis, fitted on
+ground truth, and the term that compares them."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from gesturegen.data import dataset as ds
 from gesturegen.data.prepare import prepare_dataset
 from gesturegen.labels import load_schema
 from gesturegen.training.embedder_stage import annotated_training_windows
-from gesturegen.training.form_term import FormTargets
+from gesturegen.training.form_term import VELOCITY_GROUPS, FormTargets
 
 SCHEMA = load_schema()
 
@@ -81,3 +82,57 @@ def test_form_is_checked_and_rides_on_the_control_term():
         load_config("tiny", ["loss.form=-1.0", "loss.control=1.0"])
     assert load_config("tiny", ["loss.form=1.0", "loss.control=1.0"]).loss.form == 1.0
     assert load_config("tiny", ["loss.form=1.0", "loss.control=0"]).loss.form == 1.0
+
+
+def _velocity_targets(windows) -> FormTargets:
+    form, motion, labels = windows
+    f = form.features
+    return FormTargets.fit(
+        f.direction_mean.numpy(), f.direction_std.numpy(), motion, labels, SCHEMA,
+        groups=VELOCITY_GROUPS, fps=25.0,
+    )  # fmt: skip
+
+
+def test_velocity_targets_follow_the_corpus_movements(windows):
+    """On the synthetic corpus a counting stroke taps up and down and a hold stays still: the
+    fitted velocity of ``counting`` is mostly vertical, a post-stroke hold's wrist is slower
+    than a stroke's on every axis; targets are (C + 1, 3) and "none" has none."""
+    targets = _velocity_targets(windows)
+    for side in ("left", "right"):
+        phase = targets.targets[("phase", side)]
+        g = SCHEMA.group(f"phase_{side}")
+        ids = {c.name: c.id for c in g.classes}
+        assert phase.shape == (g.n_classes + 1, 3)
+        assert not torch.isfinite(phase[0]).any()
+        assert bool((phase[ids["post.hold"]] < phase[ids["stroke"]]).all())
+    practice = SCHEMA.group("practice_right")
+    t = targets.targets[("practice", "right")]
+    counting = {c.name: c.id for c in practice.classes}["counting"]
+    if torch.isfinite(t[counting]).all():  # counting occurs in these 8 clips
+        assert float(t[counting, 1]) > 2 * float(t[counting, [0, 2]].max())
+
+
+def test_the_velocity_term_measures_a_mismatch_and_reaches_the_motion(windows):
+    """Ground truth under its own phase labels scores lower than with strokes and holds
+    exchanged; the term has a gradient on the motion."""
+    _, motion, labels = windows
+    targets = _velocity_targets(windows)
+    own = targets.loss(motion, labels)
+    wrong = labels.clone()
+    for side in ("left", "right"):
+        g = SCHEMA.group(f"phase_{side}")
+        ids = {c.name: c.id for c in g.classes}
+        row = wrong[:, g.index]
+        stroke, hold = row == ids["stroke"], row == ids["post.hold"]
+        row[stroke], row[hold] = float(ids["post.hold"]), float(ids["stroke"])
+    assert float(targets.loss(motion, wrong)) > 1.1 * float(own)
+    x = motion[:8].clone().requires_grad_(True)
+    targets.loss(x, labels[:8]).backward()
+    assert x.grad is not None and float(x.grad.abs().sum()) > 0
+
+
+def test_form_velocity_is_checked():
+    """``loss.form_velocity`` must be >= 0."""
+    with pytest.raises(ConfigError, match="loss.form_velocity"):
+        load_config("tiny", ["loss.form_velocity=-1.0", "loss.control=1.0"])
+    assert load_config("tiny", ["loss.form_velocity=2.0"]).loss.form_velocity == 2.0

@@ -505,3 +505,40 @@ def test_seed_fingers_switch_decides_whether_seed_fingers_matter(seed_fingers: b
         base, fing, wrist = g(x).motion, g(y).motion, g(z).motion
     assert not torch.allclose(base, wrist)  # the body of the seed always counts
     assert torch.allclose(base, fing) != seed_fingers
+
+
+def test_audio_codec_latents_are_computed_once_per_waveform(monkeypatch) -> None:
+    """Outside inference mode the frozen audio codec's latents of a waveform are computed once
+    and then read from the condition's cache (the same values, row by row, whatever the batch
+    they come in); a codec weight change drops the cache; inference mode never caches."""
+    gen = _build()
+    cond = gen.conditions["audio_codec"]
+    codec = cond.codec
+    calls: list[int] = []
+    real = codec.frame_latents
+
+    def counted(audio: torch.Tensor, n_frames: int) -> torch.Tensor:
+        calls.append(audio.shape[0])
+        return real(audio, n_frames)
+
+    monkeypatch.setattr(codec, "frame_latents", counted)
+    inputs = _inputs(b=3)
+    with torch.no_grad():
+        direct = real(inputs.audio, inputs.n_frames)
+        first = cond.frame_latents(inputs.audio, inputs.n_frames)
+        again = cond.frame_latents(inputs.audio[[2, 0]], inputs.n_frames)  # a subset, reordered
+    assert calls == [3]
+    assert torch.equal(first, direct) and torch.equal(again, direct[[2, 0]])
+    other = dataclasses.replace(inputs, audio=inputs.audio.flip(-1))
+    with torch.no_grad():
+        mixed = torch.cat([inputs.audio[:1], other.audio[:1]])
+        cond.frame_latents(mixed, inputs.n_frames)  # one row known, one new
+    assert calls == [3, 1]
+    with torch.no_grad():
+        codec.quantizer.codebook.mul_(1.0)  # an in-place write: the weights changed
+    cond.frame_latents(inputs.audio, inputs.n_frames)
+    assert calls == [3, 1, 3]
+    with torch.inference_mode():
+        cond(inputs)
+        cond(inputs)
+    assert calls == [3, 1, 3, 3, 3]

@@ -274,6 +274,10 @@ class LossConfig:
     # of each requested class and that class's mean in the annotated training windows
     # (training/form_term.py); 0: not computed
     form: float = 0.0
+    # the same, for how the wrist moves: per requested phase, phrase and practice class its
+    # mean absolute velocity along each body axis against that class's training mean
+    # (training/form_term.py); 0: not computed
+    form_velocity: float = 0.0
     gan: float = 2.0  # generator WGAN term
     speaker_kl: float = 0.004
     label_kl: float = 0.0  # KL of the label latents (0: none, as the reference; see decisions)
@@ -550,8 +554,9 @@ class ExperimentConfig:
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
 
     def __post_init__(self) -> None:
-        if self.loss.form < 0:
-            raise ConfigError(f"loss.form must be >= 0, got {self.loss.form}")
+        for key in ("form", "form_velocity"):
+            if getattr(self.loss, key) < 0:
+                raise ConfigError(f"loss.{key} must be >= 0, got {getattr(self.loss, key)}")
 
 
 def load_config(path: str | Path | None = None, overrides: Sequence[str] = ()) -> ExperimentConfig:

@@ -27,6 +27,7 @@ Shapes: B batch, T frames, M seed frames, J joints, F audio feature channels, G 
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Protocol
@@ -45,6 +46,7 @@ from gesturegen.models.speaker import SpeakerEncoder
 from gesturegen.models.speech_encoder import FrameProjection, SpeechEncoder
 from gesturegen.models.text_encoder import TextEncoder
 from gesturegen.modules.lanes import run_pair
+from gesturegen.modules.weight_cache import WeightCache
 
 
 class BatchFields(Protocol):
@@ -251,6 +253,7 @@ class AudioCodecCondition(Condition):
     """
 
     second_lane = True
+    cache_rows = 1 << 16  # most waveforms whose latents are kept (training windows)
 
     def __init__(self, codec: AudioCodec, projection: FrameProjection, skip: bool = True) -> None:
         if projection.feature_dim != codec.out_dim:
@@ -261,14 +264,43 @@ class AudioCodecCondition(Condition):
         super().__init__(projection.out_dim, skip)
         self.codec = codec.freeze()
         self.projection = projection
+        self._latents: WeightCache[dict[bytes, Tensor]] = WeightCache()
 
     def forward(self, inputs: GeneratorInputs) -> Tensor:
-        """``(B, T, out_dim)`` projected codec latents of ``inputs.audio``."""
+        """``(B, T, out_dim)`` projected codec latents of ``inputs.audio``.
+
+        Outside inference mode (training, validation) the frozen codec's latents of each row
+        come from a cache keyed by the row's samples and ``T`` (:meth:`frame_latents`): the
+        training windows are the same every epoch, and the control term reads a batch's
+        windows a second time, so the codec runs once per window (it was 40% of a tiny
+        generator forward). The cache is dropped when a codec weight changes.
+        """
         if inputs.audio is None:
             raise ValueError("the generator uses the audio codec: inputs.audio is required")
         with torch.no_grad():
-            latents = self.codec.frame_latents(inputs.audio, inputs.n_frames)
+            if torch.is_inference_mode_enabled():  # inference: the codec's fast path
+                latents = self.codec.frame_latents(inputs.audio, inputs.n_frames)
+            else:
+                latents = self.frame_latents(inputs.audio, inputs.n_frames)
         return self.projection(latents)
+
+    def frame_latents(self, audio: Tensor, n_frames: int) -> Tensor:
+        """``(B, n_frames, codec.out_dim)``: :meth:`AudioCodec.frame_latents` of ``audio (B,
+        S)``, computed only for the rows not cached yet (at most :attr:`cache_rows` kept)."""
+        cache = self._latents.get(self.codec, dict)
+        tail = int(n_frames).to_bytes(4, "little")
+        rows = audio.detach().to("cpu", torch.float32).contiguous().numpy()
+        keys = [hashlib.blake2b(r.tobytes(), digest_size=16).digest() + tail for r in rows]
+        found: dict[int, Tensor] = {i: cache[k] for i, k in enumerate(keys) if k in cache}
+        missing = [i for i in range(len(keys)) if i not in found]
+        if missing:
+            pick = torch.tensor(missing, device=audio.device)
+            fresh = self.codec.frame_latents(audio.index_select(0, pick), n_frames)
+            for i, latents in zip(missing, fresh):
+                found[i] = latents
+                if len(cache) < self.cache_rows:
+                    cache[keys[i]] = latents
+        return torch.stack([found[i] for i in range(len(keys))])
 
 
 class SpeechCondition(Condition):

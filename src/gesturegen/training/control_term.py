@@ -60,6 +60,8 @@ class ControlTerm:
             reads it (``train.control_noise``; 0: clean).
         form: the arm's form targets (``loss.form > 0``), scored on the same edited
             generations (:mod:`~gesturegen.training.form_term`), or None.
+        form_velocity: the wrist's velocity targets (``loss.form_velocity > 0``), the same
+            way, or None.
     """
 
     def __init__(
@@ -72,6 +74,7 @@ class ControlTerm:
         fps: float = 0.0,
         noise: float = 0.0,
         form: FormTargets | None = None,
+        form_velocity: FormTargets | None = None,
     ) -> None:
         self.guide = guide.eval().requires_grad_(False)
         self.editor = LabelEditor.from_schema(schema, fps)
@@ -82,6 +85,7 @@ class ControlTerm:
         self.scope = scope
         self.noise = noise
         self.form = form
+        self.form_velocity = form_velocity
 
     def score(self, motion: Tensor, labels: Tensor) -> Tensor:
         """Cross-entropy of the guide on ``motion (B, T, J, 3)`` against ``labels (B, G, T)``
@@ -113,14 +117,16 @@ class ControlTerm:
         generate: Callable[[GeneratorInputs], GeneratorOutput],
         batch: GestureBatch,
     ) -> dict[str, Tensor]:
-        """``{"control": the guide's cross-entropy}``, and ``"form"`` (the form term on the
-        same edited generations) when form targets are given; constant zeros when no sample is
-        edited."""
+        """``{"control": the guide's cross-entropy}``, and ``"form"`` / ``"form_velocity"``
+        (the form terms on the same edited generations) when their targets are given; constant
+        zeros when no sample is edited."""
         annotated = batch.annotated.to(batch.motion.device)
         pick = annotated & (torch.rand(len(batch), device=batch.motion.device) < self.edit_prob)
+        forms = {"form": self.form, "form_velocity": self.form_velocity}
+        forms = {k: v for k, v in forms.items() if v is not None}
         if not bool(pick.any()):
             zero = batch.motion.new_zeros(())
-            return {"control": zero} if self.form is None else {"control": zero, "form": zero}
+            return {"control": zero, **{k: zero for k in forms}}
         edited = batch.select(pick)
         before = edited.labels
         edited.labels = self.editor.edit(before)
@@ -130,9 +136,7 @@ class ControlTerm:
             changed = (edited.labels != before).any(dim=-1, keepdim=True)  # (B, G, 1)
             labels = torch.where(changed, labels, torch.full_like(labels, -1.0))
         motion = out.motion
-        terms = {}
-        if self.form is not None:
-            terms["form"] = self.form.loss(motion, labels)
+        terms = {k: f.loss(motion, labels) for k, f in forms.items()}
         if self.noise > 0:
             motion = motion + self.noise * torch.randn_like(motion)
         return {"control": self.score(motion, labels), **terms}

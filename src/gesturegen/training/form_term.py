@@ -11,7 +11,15 @@ motion:
 - ``wrist_distance``: the wrist's mean distance from the body centre (midway between neck and
   spine) over those frames;
 
-both in arm units (template upper arm). Its target is the mean of the same statistic over the
+both in arm units (template upper arm). The velocity term (``loss.form_velocity``, a second
+:class:`FormTargets` over :data:`VELOCITY_GROUPS`) asks for how the wrist moves instead:
+
+- ``phase``, ``phrase``, ``practice``: the wrist's mean absolute velocity along each body
+  axis (x across, y up, z forward; arm units per second) over those frames, so a counting
+  stroke taps up and down, an indexing one pushes forward, a hold stays still (without it
+  every practice was drawn as one outward sweep: ``benchmarks/stroke_paths.py``).
+
+Its target is the mean of the same statistic over the
 annotated training windows' ground truth for that class (:meth:`FormTargets.fit`), so the
 targets are the corpus's own reading of its labels, not numbers of ours. The term is the mean
 absolute difference over every (window, group, class) with at least :data:`MIN_FRAMES`
@@ -30,6 +38,7 @@ from gesturegen.models.label_recognizer import SIDES, GestureFeatures
 from gesturegen.skeleton import UPPER_BODY, Skeleton
 
 FORM_GROUPS = ("extent", "wrist_distance")  # size of the path, distance from the body
+VELOCITY_GROUPS = ("phase", "phrase", "practice")  # how the wrist moves along each axis
 MIN_FRAMES = 3  # frames of one class in a window for its statistic to count
 
 
@@ -38,9 +47,11 @@ class FormTargets:
 
     Args:
         features: a :class:`GestureFeatures` holding the motion normaliser (rebuilds positions).
-        rows: ``{(group, side): label row}`` for the groups of :data:`FORM_GROUPS`.
-        targets: ``{(group, side): (C_g + 1,)}`` target statistic per class (NaN: no class
-            data, never scored; index 0, "none", is never scored).
+        rows: ``{(group, side): label row}`` for its groups (of :data:`FORM_GROUPS` or
+            :data:`VELOCITY_GROUPS`).
+        targets: ``{(group, side): (C_g + 1, K)}`` target statistic per class (``K`` 1, or 3
+            for a velocity; NaN: no class data, never scored; index 0, "none", never scored).
+        fps: frames per second (the velocity statistic's time unit).
     """
 
     def __init__(
@@ -48,10 +59,12 @@ class FormTargets:
         features: GestureFeatures,
         rows: dict[tuple[str, str], int],
         targets: dict[tuple[str, str], Tensor],
+        fps: float = 1.0,
     ) -> None:
         self.features = features
         self.rows = rows
         self.targets = targets
+        self.fps = fps
 
     @classmethod
     def fit(
@@ -62,6 +75,8 @@ class FormTargets:
         labels: Tensor,
         schema: LabelSchema,
         skeleton: Skeleton = UPPER_BODY,
+        groups: tuple[str, ...] = FORM_GROUPS,
+        fps: float = 1.0,
     ) -> FormTargets:
         """Targets from ground-truth windows.
 
@@ -71,20 +86,26 @@ class FormTargets:
             motion: ``(N, T, J, 3)`` normalised annotated training windows.
             labels: ``(N, G, T)`` their labels.
             schema: the label schema.
+            groups: :data:`FORM_GROUPS` (``loss.form``) or :data:`VELOCITY_GROUPS`
+                (``loss.form_velocity``).
+            fps: frames per second of the motion.
         """
         features = GestureFeatures(skeleton)
         features.set_normalizer(direction_mean, direction_std)
-        rows = {(g, s): schema.group(f"{g}_{s}").index for g in FORM_GROUPS for s in SIDES}
+        rows = {(g, s): schema.group(f"{g}_{s}").index for g in groups for s in SIDES}
         counts = {key: schema.group(f"{key[0]}_{key[1]}").n_classes + 1 for key in rows}
-        empty = {key: torch.full((n,), float("nan")) for key, n in counts.items()}
-        out = cls(features, rows, empty)
+        empty = {
+            key: torch.full((n, 3 if key[0] in VELOCITY_GROUPS else 1), float("nan"))
+            for key, n in counts.items()
+        }
+        out = cls(features, rows, empty, fps)
         if len(motion) == 0:
             return out
         with torch.no_grad():
             stats = out.statistics(motion, labels)
         for key, (value, valid) in stats.items():
-            total = (value * valid).sum(0)
-            n = valid.sum(0)
+            total = (value * valid[..., None]).sum(0)  # (C + 1, K)
+            n = valid.sum(0)[:, None]
             target = torch.where(n > 0, total / n.clamp_min(1), torch.full_like(total, np.nan))
             target[0] = float("nan")  # "none" asks for no stroke: nothing to measure
             out.targets[key] = target
@@ -96,7 +117,7 @@ class FormTargets:
         return self
 
     def statistics(self, motion: Tensor, labels: Tensor) -> dict[tuple[str, str], tuple]:
-        """``{(group, side): (value (B, C + 1), valid (B, C + 1))}``: the statistic of each
+        """``{(group, side): (value (B, C + 1, K), valid (B, C + 1))}``: the statistic of each
         class's requested frames per window, and whether it has :data:`MIN_FRAMES` of them.
 
         Args:
@@ -113,9 +134,16 @@ class FormTargets:
             ids = labels[:, row].round().long()  # (B, T)
             mask = ids[..., None] == torch.arange(n_classes, device=ids.device)  # (B, T, C + 1)
             n = mask.sum(1)  # (B, C + 1)
+            if group in VELOCITY_GROUPS:  # mean |velocity| per axis over the class's frames
+                speed = (wrist[:, 1:] - wrist[:, :-1]).abs() * self.fps  # (B, T - 1, 3)
+                m = mask[:, 1:].to(speed.dtype)  # a frame's velocity from the frame before it
+                n = m.sum(1)
+                value = torch.einsum("btc,btk->bck", m, speed) / n.clamp_min(1)[..., None]
+                out[(group, side)] = (value, (n >= MIN_FRAMES).to(value.dtype))
+                continue
             if group == "wrist_distance":
                 dist = (wrist - centre / f.arm_unit).norm(dim=-1)  # (B, T)
-                value = (mask * dist[..., None]).sum(1) / n.clamp_min(1)
+                value = ((mask * dist[..., None]).sum(1) / n.clamp_min(1))[..., None]
             else:  # extent: the bounding box of the wrist over the class's frames
                 w = wrist[:, :, None, :]  # (B, T, 1, 3)
                 m = mask[..., None]
@@ -123,7 +151,7 @@ class FormTargets:
                 top = torch.where(m, w, torch.full_like(w, -big)).amax(1)  # (B, C + 1, 3)
                 low = torch.where(m, w, torch.full_like(w, big)).amin(1)
                 value = torch.where((n >= 1)[..., None], top - low, torch.zeros_like(top)).norm(
-                    dim=-1
+                    dim=-1, keepdim=True
                 )
             out[(group, side)] = (value, (n >= MIN_FRAMES).to(value.dtype))
         return out
@@ -134,9 +162,9 @@ class FormTargets:
         a zero attached to the graph when none is scored."""
         terms, counts = [], []
         for key, (value, valid) in self.statistics(motion, labels).items():
-            target = self.targets[key]
-            scored = valid * torch.isfinite(target).to(valid.dtype)[None]
-            diff = (value - torch.nan_to_num(target)[None]).abs()
+            target = self.targets[key]  # (C + 1, K)
+            scored = valid * torch.isfinite(target[:, 0]).to(valid.dtype)[None]
+            diff = (value - torch.nan_to_num(target)[None]).abs().sum(-1)  # L1 over K
             terms.append((diff * scored).sum())
             counts.append(scored.sum())
         return torch.stack(terms).sum() / torch.stack(counts).sum().clamp_min(1)
