@@ -174,14 +174,12 @@ def test_pipeline_pieces_follow_chunks_and_cores(features):
 
 # what the demo config adds beyond its encoders (docs/decisions.md, "Hand shape: a finger head"
 # "Mirror share at the demo budget", "Mirroring the unannotated samples", "The codec's
-# resolution", "A codec that places the wrist" and "Every practice is drawn as one stroke")
+# resolution" and "A codec that places the wrist")
 DEMO_GENERATOR = {
     ("generator", "finger_head"): True,
     ("generator", "label_few_groups_prob"): 0.5,
     ("generator", "label_skip"): True,
     ("generator", "direct_residual"): True,
-    ("generator", "label_group_dim"): 16,
-    ("generator", "label_dim"): 96,
     ("loss", "hand_shape"): 20.0,
     ("loss", "control"): 8.0,
     ("loss", "form"): 20.0,
@@ -193,7 +191,7 @@ DEMO_GENERATOR = {
 
 def test_pretrained_configs_differ_from_their_base_only_in_the_encoders():
     """... and ``tiny_pretrained``, the demo's config, also in its finger-head generator, its
-    aligner inputs, its label embedding, its control term and its mirror shares."""
+    aligner inputs, its control term and its mirror shares."""
     for base in ("tiny", "paper"):
         plain, pre = (config_to_dict(load_config(n)) for n in (base, f"{base}_pretrained"))
         assert plain["data"]["speech_encoder_path"] == plain["data"]["text_encoder_path"] == ""

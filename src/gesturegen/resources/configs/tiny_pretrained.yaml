@@ -33,11 +33,8 @@ generator:
   audio_codec_dim: 16
   text_dim: 32
   speaker_dim: 8
-  # a wider label embedding than tiny.yaml's 8 / 32: over training seeds 0-2 counterfactual
-  # accuracy 0.778 (0.772-0.779) against 0.759 (0.753-0.783) (decisions: "Every practice is
-  # drawn as one stroke")
-  label_group_dim: 16
-  label_dim: 96
+  label_group_dim: 8
+  label_dim: 32
   apn_dim: 16
   speaker_proj_dim: 16
   speaker_channels: 16
