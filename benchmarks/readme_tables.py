@@ -6,12 +6,13 @@ replaced by the table made from its source:
 * ``demo-training``, ``demo-handedness``, ``demo-features``: ``DEMO/demo_numbers.json``;
 * ``demo-evaluation``, ``demo-counterfactual``: ``DEMO/evaluation/report.json``;
 * ``control-seeds`` (or the block ``--seeds-block`` names, e.g. ``demo-seeds``,
-  ``finger-head-seeds``): ``SEEDS/control_seeds.json`` (``benchmarks/control_seeds.py``);
+  ``finger-head-seeds``): ``SEEDS/control_seeds.json`` (``benchmarks/control_seeds.py``;
+  several folders are merged seed by seed, e.g. one seed retrained beside two others);
 * ``ablation``: ``ABLATION/ablation.md`` (``gesturegen ablate``), its tables as written.
 
 A block whose source is not given (or missing) is left as it is. Usage::
 
-    python benchmarks/readme_tables.py --demo demo_out [--seeds DIR] [--seeds-block NAME]
+    python benchmarks/readme_tables.py --demo demo_out [--seeds DIR [DIR ...]] [--seeds-block NAME]
         [--ablation DIR] [--readme README.md] [--check]
 
 ``--check`` only reports which blocks would change (exit 1 if any).
@@ -24,6 +25,8 @@ import json
 import re
 import sys
 from pathlib import Path
+
+import numpy as np
 
 from gesturegen.evaluation.report import (
     counterfactual_table,
@@ -122,9 +125,28 @@ def without_headings(md: str) -> str:
     return "\n".join(keep).strip()
 
 
+def merged_seeds(folders: list[Path]) -> dict | None:
+    """The ``control_seeds.json`` of ``folders`` as one result: their per-seed figures (a seed
+    in a later folder replaces an earlier one's) and the median, min and max over all seeds;
+    None when no folder has one."""
+    per_seed: dict[str, dict[str, float]] = {}
+    for folder in folders:
+        path = folder / "control_seeds.json"
+        if path.is_file():
+            per_seed.update(json.loads(path.read_text())["per_seed"])
+    if not per_seed:
+        return None
+    keys = dict.fromkeys(k for figures in per_seed.values() for k in figures)
+    summary = {}
+    for k in keys:
+        vals = np.array([f[k] for f in per_seed.values() if k in f], float)
+        summary[k] = {"median": float(np.median(vals)), "min": vals.min(), "max": vals.max()}
+    return {"seeds": sorted(per_seed, key=int), "per_seed": per_seed, "summary": summary}
+
+
 def tables(
     demo: Path | None,
-    seeds: Path | None,
+    seeds: list[Path] | None,
     ablation: Path | None,
     seeds_block: str = "control-seeds",
 ) -> dict[str, str]:
@@ -140,8 +162,9 @@ def tables(
         report = json.loads((demo / "evaluation" / "report.json").read_text())
         out["demo-evaluation"] = evaluation_table(report, "tiny demo model")
         out["demo-counterfactual"] = counterfactual_table(report)
-    if seeds is not None and (seeds / "control_seeds.json").is_file():
-        out[seeds_block] = seeds_table(json.loads((seeds / "control_seeds.json").read_text()))
+    result = merged_seeds(seeds) if seeds else None
+    if result is not None:
+        out[seeds_block] = seeds_table(result)
     if ablation is not None and (ablation / "ablation.md").is_file():
         out["ablation"] = without_headings((ablation / "ablation.md").read_text())
     return out
@@ -150,7 +173,12 @@ def tables(
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--demo", type=Path)
-    ap.add_argument("--seeds", type=Path)
+    ap.add_argument(
+        "--seeds",
+        type=Path,
+        nargs="+",
+        help="control_seeds.py --out folder(s); several are merged seed by seed",
+    )
     ap.add_argument("--ablation", type=Path)
     ap.add_argument(
         "--seeds-block",

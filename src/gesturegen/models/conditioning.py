@@ -273,7 +273,9 @@ class AudioCodecCondition(Condition):
         come from a cache keyed by the row's samples and ``T`` (:meth:`frame_latents`): the
         training windows are the same every epoch, and the control term reads a batch's
         windows a second time, so the codec runs once per window (it was 40% of a tiny
-        generator forward). The cache is dropped when a codec weight changes.
+        generator forward). The cache is dropped when a codec weight changes. The values are
+        the codec's up to float rounding: computed in a batch of another size, a near-tie may
+        round to another code.
         """
         if inputs.audio is None:
             raise ValueError("the generator uses the audio codec: inputs.audio is required")
