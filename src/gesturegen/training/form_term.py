@@ -16,8 +16,9 @@ both in arm units (template upper arm). The velocity term (``loss.form_velocity`
 
 - ``phase``, ``phrase``, ``practice``: the wrist's mean absolute velocity along each body
   axis (x across, y up, z forward; arm units per second) over those frames, so a counting
-  stroke taps up and down, an indexing one pushes forward, a hold stays still (without it
-  every practice was drawn as one outward sweep: ``benchmarks/stroke_paths.py``).
+  stroke taps up and down, an indexing one pushes forward, a hold stays still. It was aimed
+  at every practice being drawn as one outward sweep (``benchmarks/stroke_paths.py``) and,
+  measured, did not change that (docs/decisions.md, "Every practice is drawn as one stroke").
 
 Its target is the mean of the same statistic over the
 annotated training windows' ground truth for that class (:meth:`FormTargets.fit`), so the
