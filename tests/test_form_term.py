@@ -94,9 +94,10 @@ def _velocity_targets(windows) -> FormTargets:
 
 
 def test_velocity_targets_follow_the_corpus_movements(windows):
-    """On the synthetic corpus a counting stroke taps up and down and a hold stays still: the
-    fitted velocity of ``counting`` is mostly vertical, a post-stroke hold's wrist is slower
-    than a stroke's on every axis; targets are (C + 1, 3) and "none" has none."""
+    """On the synthetic corpus sizing moves the hands apart, an action pushes forward and a
+    hold stays still: the fitted velocity of ``sizing`` is mostly across the body, that of the
+    right hand's ``action`` mostly forward, a post-stroke hold's wrist is slower than a
+    stroke's on every axis; targets are (C + 1, 3) and "none" has none."""
     targets = _velocity_targets(windows)
     for side in ("left", "right"):
         phase = targets.targets[("phase", side)]
@@ -105,11 +106,14 @@ def test_velocity_targets_follow_the_corpus_movements(windows):
         assert phase.shape == (g.n_classes + 1, 3)
         assert not torch.isfinite(phase[0]).any()
         assert bool((phase[ids["post.hold"]] < phase[ids["stroke"]]).all())
-    practice = SCHEMA.group("practice_right")
-    t = targets.targets[("practice", "right")]
-    counting = {c.name: c.id for c in practice.classes}["counting"]
-    if torch.isfinite(t[counting]).all():  # counting occurs in these 8 clips
-        assert float(t[counting, 1]) > 2 * float(t[counting, [0, 2]].max())
+    ids = {c.name: c.id for c in SCHEMA.group("practice_right").classes}  # same on both hands
+    for side in ("left", "right"):
+        sizing = targets.targets[("practice", side)][ids["sizing"]]  # (across, up, forward)
+        assert bool(torch.isfinite(sizing).all())  # sizing occurs in these 8 clips
+        assert float(sizing[0]) > 2 * float(sizing[1:].max())
+    action = targets.targets[("practice", "right")][ids["action"]]
+    assert bool(torch.isfinite(action).all())
+    assert float(action[2]) > 2 * float(action[:2].max())
 
 
 def test_the_velocity_term_measures_a_mismatch_and_reaches_the_motion(windows):

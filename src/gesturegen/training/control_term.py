@@ -24,7 +24,7 @@ fixed.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 import torch
 from torch import Tensor
@@ -58,10 +58,9 @@ class ControlTerm:
         fps: frames per second, which sets how far an edit may retime a hand (0: never).
         noise: std of the Gaussian noise added to the generated motion before the guide
             reads it (``train.control_noise``; 0: clean).
-        form: the arm's form targets (``loss.form > 0``), scored on the same edited
-            generations (:mod:`~gesturegen.training.form_term`), or None.
-        form_velocity: the wrist's velocity targets (``loss.form_velocity > 0``), the same
-            way, or None.
+        forms: the form terms scored on the same edited generations, by their loss key
+            (``"form"``: the arm's size and place, ``"form_velocity"``: how the wrist moves;
+            :data:`~gesturegen.training.form_term.FORM_TERMS`); None or empty: none.
     """
 
     def __init__(
@@ -73,8 +72,7 @@ class ControlTerm:
         scope: str = "all",
         fps: float = 0.0,
         noise: float = 0.0,
-        form: FormTargets | None = None,
-        form_velocity: FormTargets | None = None,
+        forms: Mapping[str, FormTargets] | None = None,
     ) -> None:
         self.guide = guide.eval().requires_grad_(False)
         self.editor = LabelEditor.from_schema(schema, fps)
@@ -84,8 +82,7 @@ class ControlTerm:
         self.edit_prob = edit_prob
         self.scope = scope
         self.noise = noise
-        self.form = form
-        self.form_velocity = form_velocity
+        self.forms = dict(forms or {})
 
     def score(self, motion: Tensor, labels: Tensor) -> Tensor:
         """Cross-entropy of the guide on ``motion (B, T, J, 3)`` against ``labels (B, G, T)``
@@ -117,16 +114,14 @@ class ControlTerm:
         generate: Callable[[GeneratorInputs], GeneratorOutput],
         batch: GestureBatch,
     ) -> dict[str, Tensor]:
-        """``{"control": the guide's cross-entropy}``, and ``"form"`` / ``"form_velocity"``
-        (the form terms on the same edited generations) when their targets are given; constant
-        zeros when no sample is edited."""
+        """``{"control": the guide's cross-entropy}``, and each of :attr:`forms` by its key
+        (the form terms on the same edited generations); constant zeros when no sample is
+        edited."""
         annotated = batch.annotated.to(batch.motion.device)
         pick = annotated & (torch.rand(len(batch), device=batch.motion.device) < self.edit_prob)
-        forms = {"form": self.form, "form_velocity": self.form_velocity}
-        forms = {k: v for k, v in forms.items() if v is not None}
         if not bool(pick.any()):
             zero = batch.motion.new_zeros(())
-            return {"control": zero, **{k: zero for k in forms}}
+            return {"control": zero, **{k: zero for k in self.forms}}
         edited = batch.select(pick)
         before = edited.labels
         edited.labels = self.editor.edit(before)
@@ -136,7 +131,7 @@ class ControlTerm:
             changed = (edited.labels != before).any(dim=-1, keepdim=True)  # (B, G, 1)
             labels = torch.where(changed, labels, torch.full_like(labels, -1.0))
         motion = out.motion
-        terms = {k: f.loss(motion, labels) for k, f in forms.items()}
+        terms = {k: f.loss(motion, labels) for k, f in self.forms.items()}
         if self.noise > 0:
             motion = motion + self.noise * torch.randn_like(motion)
         return {"control": self.score(motion, labels), **terms}

@@ -40,6 +40,8 @@ from gesturegen.skeleton import UPPER_BODY, Skeleton
 
 FORM_GROUPS = ("extent", "wrist_distance")  # size of the path, distance from the body
 VELOCITY_GROUPS = ("phase", "phrase", "practice")  # how the wrist moves along each axis
+# the terms by their loss key (``loss.form``, ``loss.form_velocity``) and the groups each scores
+FORM_TERMS = {"form": FORM_GROUPS, "form_velocity": VELOCITY_GROUPS}
 MIN_FRAMES = 3  # frames of one class in a window for its statistic to count
 
 

@@ -53,7 +53,7 @@ from gesturegen.training.common import OptimizerStep, make_optimizer
 from gesturegen.training.control_term import ControlTerm, control_on
 from gesturegen.training.data import TrainingData
 from gesturegen.training.embedder_stage import annotated_training_windows
-from gesturegen.training.form_term import VELOCITY_GROUPS, FormTargets
+from gesturegen.training.form_term import FORM_TERMS, FormTargets
 from gesturegen.training.stage import Stage
 from gesturegen.training.state import LoopState
 
@@ -224,35 +224,34 @@ class GeneratorStage(Stage):
         generator = builders.build_generator(cfg, dims, codec, apn, audio_codec)
         critic = builders.build_critic(cfg, dims)
         normalizer = load_normalizer(data.root)
+        weighted = [key for key in FORM_TERMS if getattr(cfg.loss, key) > 0]
         windows = None  # the annotated training windows, read once for whoever fits on them
-        forms = cfg.loss.form > 0 or cfg.loss.form_velocity > 0
-        if generator.finger_head is not None or (control_on(cfg) and forms):
+        if generator.finger_head is not None or (control_on(cfg) and weighted):
             windows = annotated_training_windows(data.root)
         if generator.finger_head is not None:
             generator.finger_head.fit(normalizer.mean, normalizer.std, *windows)
         space = MotionSpace(normalizer).as_module()
         control = None
-        for key in ("form", "form_velocity"):
-            if getattr(cfg.loss, key) > 0 and not control_on(cfg):
+        if not control_on(cfg):
+            for key in weighted:
                 log.warning(
                     "loss.%s has no effect without the control term (loss.control > 0)", key
                 )
         if control_on(cfg):
             schema = load_schema()
             guide = load_guide(run, cfg, dims.n_joints, schema, "the control term (loss.control)")
-            form = velocity = None
-            if cfg.loss.form > 0:  # the arm's size and place, on the same edited generations
-                form = FormTargets.fit(normalizer.mean, normalizer.std, *windows, schema)
-                form.to(fabric.device)
-            if cfg.loss.form_velocity > 0:  # how the wrist moves, on the same generations
-                velocity = FormTargets.fit(
+            # the form terms, on the same edited generations (training/form_term.py)
+            forms = {
+                key: FormTargets.fit(
                     normalizer.mean,
                     normalizer.std,
                     *windows,
                     schema,
-                    groups=VELOCITY_GROUPS,
+                    groups=FORM_TERMS[key],
                     fps=cfg.data.fps,
                 ).to(fabric.device)
+                for key in weighted
+            }
             control = ControlTerm(
                 guide,
                 schema,
@@ -261,8 +260,7 @@ class GeneratorStage(Stage):
                 cfg.train.control_scope,
                 cfg.data.fps,
                 cfg.train.control_noise,
-                form,
-                velocity,
+                forms,
             )
         return cls(fabric, cfg, generator, critic, space, control)
 
@@ -359,9 +357,8 @@ class GeneratorStage(Stage):
         if self.control is not None:
             control = self.control.terms(self.wrapped, batch)
             loss = loss + self.cfg.loss.control * control["control"]
-            for key in ("form", "form_velocity"):
-                if key in control:
-                    loss = loss + getattr(self.cfg.loss, key) * control[key]
+            for key in self.control.forms:  # each weighted by loss.KEY
+                loss = loss + getattr(self.cfg.loss, key) * control[key]
             metrics.update({k: float(v.detach()) for k, v in control.items()})
         if adversarial:
             cond = self.generator.critic_conditions(inputs, out)
