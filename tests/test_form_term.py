@@ -1,6 +1,6 @@
-"""The form terms (``loss.form``, ``loss.form_velocity``, training/form_term.py): per-class
-targets of the wrist's path size, distance from the body and velocity per axis, fitted on
-ground truth, and the term that compares them."""
+"""The form terms (``loss.form``, ``loss.form_velocity``, ``loss.form_place``,
+training/form_term.py): per-class targets of the wrist's path size, distance from the body,
+velocity per axis and place, fitted on ground truth, and the term that compares them."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from gesturegen.data import dataset as ds
 from gesturegen.data.prepare import prepare_dataset
 from gesturegen.labels import load_schema
 from gesturegen.training.embedder_stage import annotated_training_windows
-from gesturegen.training.form_term import VELOCITY_GROUPS, FormTargets
+from gesturegen.training.form_term import PLACE_GROUPS, VELOCITY_GROUPS, FormTargets
 
 SCHEMA = load_schema()
 
@@ -140,3 +140,59 @@ def test_form_velocity_is_checked():
     with pytest.raises(ConfigError, match="loss.form_velocity"):
         load_config("tiny", ["loss.form_velocity=-1.0", "loss.control=1.0"])
     assert load_config("tiny", ["loss.form_velocity=2.0"]).loss.form_velocity == 2.0
+
+
+def _place_targets(windows) -> FormTargets:
+    form, motion, labels = windows
+    f = form.features
+    return FormTargets.fit(
+        f.direction_mean.numpy(), f.direction_std.numpy(), motion, labels, SCHEMA,
+        groups=PLACE_GROUPS,
+    )  # fmt: skip
+
+
+def test_place_targets_follow_where_the_corpus_puts_its_gestures(windows):
+    """On the synthetic corpus a position places the gesture: the fitted mean wrist offset
+    of every position class is (C + 1, 3), "none" has none, each hand works on its own side
+    (x: the left hand's offsets are further left than the right hand's), a gesture "below"
+    is made lower than one "towards" the listener, and the classes' places differ."""
+    targets = _place_targets(windows)
+    g = SCHEMA.group("gesture_position_right")
+    for side in ("left", "right"):
+        t = targets.targets[("gesture_position", side)]
+        assert t.shape == (g.n_classes + 1, 3)
+        assert not torch.isfinite(t[0]).any()
+    left = targets.targets[("gesture_position", "left")]
+    right = targets.targets[("gesture_position", "right")]
+    seen_l, seen_r = (t[torch.isfinite(t[:, 0])] for t in (left, right))
+    assert len(seen_l) >= 1 and len(seen_r) >= 3  # the classes these 8 clips place
+    assert float(seen_l[:, 0].min()) > float(seen_r[:, 0].max())  # +x is the speaker's left
+    ids = {c.gloss: c.id for c in g.classes}
+    assert float(right[ids["below"], 1]) < float(right[ids["towards"], 1]) - 0.3  # lower
+    spread = (seen_r[:, None] - seen_r[None]).norm(dim=-1).max()
+    assert float(spread) > 0.3  # arm units: the classes are not one place
+
+
+def test_the_place_term_measures_a_mismatch_and_reaches_the_motion(windows):
+    """Ground truth under its own positions scores lower than with every position run moved
+    to another class; the term has a gradient on the motion."""
+    _, motion, labels = windows
+    targets = _place_targets(windows)
+    own = targets.loss(motion, labels)
+    wrong = labels.clone()
+    n = SCHEMA.group("gesture_position_right").n_classes
+    for side in ("left", "right"):
+        row = SCHEMA.group(f"gesture_position_{side}").index
+        held = wrong[:, row] > 0
+        wrong[:, row] = torch.where(held, (wrong[:, row] + 3) % n + 1, wrong[:, row])
+    assert float(targets.loss(motion, wrong)) > 1.1 * float(own)
+    x = motion[:8].clone().requires_grad_(True)
+    targets.loss(x, labels[:8]).backward()
+    assert x.grad is not None and float(x.grad.abs().sum()) > 0
+
+
+def test_form_place_is_checked():
+    """``loss.form_place`` must be >= 0."""
+    with pytest.raises(ConfigError, match="loss.form_place"):
+        load_config("tiny", ["loss.form_place=-1.0", "loss.control=1.0"])
+    assert load_config("tiny", ["loss.form_place=2.0"]).loss.form_place == 2.0

@@ -539,7 +539,8 @@ def test_control_term_trains_a_guide_and_reaches_the_generator(full_run, dataset
     """``loss.control``: the embedder stage's second recogniser (the guide) differs from the
     judge; the generator's weights depend on ``loss.control`` and on
     ``train.control_edit_prob``, ``train.control_scope``, ``train.control_noise`` and
-    ``loss.form`` and ``loss.form_velocity`` (same seed and steps otherwise), and the log has
+    ``loss.form``, ``loss.form_velocity`` and ``loss.form_place`` (same seed and steps
+    otherwise), and the log has
     the terms; the guide depends on ``train.control_noise`` and
     ``train.control_adversarial``."""
     from gesturegen.training.run import train_guide
@@ -562,6 +563,7 @@ def test_control_term_trains_a_guide_and_reaches_the_generator(full_run, dataset
         "noisy": ("loss.control=2.0", "train.control_noise=0.3"),
         "form": ("loss.control=2.0", "loss.form=5.0"),
         "velocity": ("loss.control=2.0", "loss.form_velocity=2.0"),
+        "place": ("loss.control=2.0", "loss.form_place=2.0"),
         "no_labels": ("loss.control=2.0", "generator.use_labels=false"),  # nothing to obey
     }.items():
         run = tmp_path / name
@@ -572,6 +574,7 @@ def test_control_term_trains_a_guide_and_reaches_the_generator(full_run, dataset
         assert ("train/control" in logged) == (name not in ("off", "no_labels"))
         assert ("train/form," in logged) == (name == "form")
         assert ("train/form_velocity" in logged) == (name == "velocity")
+        assert ("train/form_place" in logged) == (name == "place")
     keys = [k for k in weights["off"] if not k.startswith("codec.")]
     for a, b in (
         ("off", "on"),
@@ -580,6 +583,7 @@ def test_control_term_trains_a_guide_and_reaches_the_generator(full_run, dataset
         ("on", "noisy"),
         ("on", "form"),
         ("on", "velocity"),
+        ("on", "place"),
     ):
         assert any(not torch.equal(weights[a][k], weights[b][k]) for k in keys), (a, b)
     # train.control_noise also trains the guide on noisy motion (same seed otherwise)

@@ -278,6 +278,10 @@ class LossConfig:
     # mean absolute velocity along each body axis against that class's training mean
     # (training/form_term.py); 0: not computed
     form_velocity: float = 0.0
+    # the same, for where the hand works: per requested gesture-position class the wrist's mean
+    # offset from the body centre (x, y, z) against that class's training mean
+    # (training/form_term.py); 0: not computed
+    form_place: float = 0.0
     gan: float = 2.0  # generator WGAN term
     speaker_kl: float = 0.004
     label_kl: float = 0.0  # KL of the label latents (0: none, as the reference; see decisions)
@@ -328,6 +332,18 @@ class GeneratorConfig:
     # the distal finger bones predicted in each hand's own frame from the features and the
     # label embedding (models/finger_head.py); off: every joint from the codec (paper)
     finger_head: bool = False
+    # with finger_head: the head also sets the palm (the hand-wrist link and the first bone of
+    # every finger) from its shape library, in the frame of the palm the codec generated; off:
+    # the palm is the codec's (decisions: "The palm carries the hand shape")
+    finger_head_palm: bool = False
+    # with finger_head_palm: a learnt turn of each hand's palm frame from the features and the
+    # one-hot practice, phrase and gesture-position requests (models/finger_head.py); off: the
+    # hand points the way the codec's palm does
+    hand_turn: bool = False
+    # with finger_head: a requested hand shape forms over the preparation just before it and
+    # dissolves over the retraction just after it, as the data's fingers do; off: it switches
+    # at the hand-shape run's own boundaries (models/finger_head.py)
+    finger_ramp: bool = False
     # the label embedding also goes straight into the temporal aligner, beside the backbone's
     # features (as it goes into the finger head), so a label has a short path to the decoded
     # arm; off: labels reach the aligner only through the backbone (paper)
@@ -377,6 +393,12 @@ class GeneratorConfig:
             raise ConfigError("generator transformer layer counts must be >= 0")
         if min(self.first_gru_layers, self.gru_layers) < 1:
             raise ConfigError("generator GRU layer counts must be >= 1")
+        if self.finger_head_palm and not self.finger_head:
+            raise ConfigError("generator.finger_head_palm needs generator.finger_head")
+        if self.finger_ramp and not self.finger_head:
+            raise ConfigError("generator.finger_ramp needs generator.finger_head")
+        if self.hand_turn and not self.finger_head_palm:
+            raise ConfigError("generator.hand_turn needs generator.finger_head_palm")
 
 
 @dataclass(frozen=True)
@@ -554,7 +576,7 @@ class ExperimentConfig:
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
 
     def __post_init__(self) -> None:
-        for key in ("form", "form_velocity"):
+        for key in ("form", "form_velocity", "form_place"):
             if getattr(self.loss, key) < 0:
                 raise ConfigError(f"loss.{key} must be >= 0, got {getattr(self.loss, key)}")
 

@@ -37,7 +37,14 @@ from gesturegen.models.conditioning import (
     TextCondition,
 )
 from gesturegen.models.critic import MotionCritic
-from gesturegen.models.finger_head import SIDES, FingerHead
+from gesturegen.models.finger_head import (
+    RAMP_APPROACH,
+    RAMP_RETRACTION,
+    SIDES,
+    TURN_GROUPS,
+    FingerHead,
+    PhaseRows,
+)
 from gesturegen.models.generator import GestureGenerator
 from gesturegen.models.label_encoder import LabelEncoder
 from gesturegen.models.label_recognizer import LabelRecognizer
@@ -147,7 +154,25 @@ def build_generator(
         shapes = [by_name[f"hand_shape_{side}"] for side in SIDES]  # left, right
         rows = (shapes[0].index, shapes[1].index)
         classes = (shapes[0].n_classes, shapes[1].n_classes)
-        finger_head = FingerHead(width, m.hidden, rows, classes)
+        turn = ()
+        if m.hand_turn:
+            turn = tuple(
+                (by_name[f"{group}_{side}"].index, by_name[f"{group}_{side}"].n_classes)
+                for group in TURN_GROUPS
+                for side in SIDES
+            )
+        phases = None
+        if m.finger_ramp:
+            phase = [by_name[f"phase_{side}"] for side in SIDES]
+            ids = {c.name: k + 1 for k, c in enumerate(phase[0].classes)}
+            phases = PhaseRows(
+                rows=(phase[0].index, phase[1].index),
+                approach=tuple(ids[n] for n in RAMP_APPROACH if n in ids),
+                retraction=tuple(ids[n] for n in RAMP_RETRACTION if n in ids),
+            )
+        finger_head = FingerHead(
+            width, m.hidden, rows, classes, palm=m.finger_head_palm, turn_groups=turn, phases=phases
+        )
     return GestureGenerator(conditions, backbone, aligner, codec, speaker_decision, finger_head)
 
 

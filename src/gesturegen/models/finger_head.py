@@ -15,6 +15,15 @@ head splits the hand in two:
   (zeros where it is unspecified), then rotated into the body frame by the frame of
   the generated palm, scaled to the template bone lengths and normalised into model space.
 
+With ``palm`` (``generator.finger_head_palm``) the head sets the palm's bones too (the
+hand-wrist link and the first bone of every finger: the thumb's abduction and the spread of
+the knuckles are there), in the frame the codec's palm spans; the codec then only says which
+way the hand points. On the demo model the judge read the hand shape of its own-label
+generations of the test clips at 0.745 / 0.787 (left / right) with the codec's palm and at
+0.793 / 0.838 with the library's (same weights, library refitted: docs/decisions.md, "The palm
+carries the hand shape"). With ``turn_groups`` (``generator.hand_turn``) a second MLP turns
+that frame, from the features and the one-hot practice, phrase and gesture-position requests.
+
 A hand shape is then one fixed pattern of local directions whatever the arm does. The base of
 that pattern is a **shape library** fitted from the data (:meth:`FingerHead.fit`): for every
 hand-shape class of each hand, the mean local direction of every distal bone over the annotated
@@ -38,6 +47,8 @@ Shapes: B batch, T frames, J joints, F input features.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import torch
 import torch.nn.functional as F
@@ -53,11 +64,23 @@ SETTLE_FRAMES = 3  # frames at each end of a class run left out of the library (
 DISTAL = tuple(
     f"{finger}_{k}" for finger in ("thumb", "index", "middle", "ring", "pinky") for k in (2, 3, 4)
 )
+# the phases a requested shape forms over / dissolves over (``generator.finger_ramp``)
+RAMP_APPROACH = ("prep", "pre.hold")
+RAMP_RETRACTION = ("retr",)
+# the groups whose requests the hand turn reads, per hand (``generator.hand_turn``)
+TURN_GROUPS = ("practice", "phrase", "gesture_position")
+# the palm: the hand-wrist link and the first bone of every finger (``palm=True`` sets them too)
+PALM = ("hand_wrist",) + tuple(f"{f}_1" for f in ("thumb", "index", "middle", "ring", "pinky"))
 
 
 def distal_joints(side: str, skeleton: Skeleton = UPPER_BODY) -> list[int]:
     """Indices of ``side``'s 15 distal finger bones (:data:`DISTAL`), the bones the head sets."""
     return [skeleton.index(f"{side}_{name}") for name in DISTAL]
+
+
+def head_bones(palm: bool) -> tuple[str, ...]:
+    """The bones a head sets, per hand: :data:`DISTAL`, then :data:`PALM` with ``palm``."""
+    return DISTAL + PALM if palm else DISTAL
 
 
 def _palm_frame(raw: Tensor, ids: dict[str, int]) -> Tensor:
@@ -68,6 +91,59 @@ def _palm_frame(raw: Tensor, ids: dict[str, int]) -> Tensor:
         raw[..., ids["index_1"], :] - raw[..., ids["hand_wrist"], :] - raw[..., ids["pinky_1"], :]
     )
     return hand_frame(raw[..., ids["middle_1"], :], lateral)
+
+
+@dataclass(frozen=True)
+class PhaseRows:
+    """Where the ramp of ``FingerHead(phases=...)`` reads the gesture phase: the phase row of
+    each hand ``(left, right)`` and the class ids of the phases a shape forms over
+    (``approach``: preparation, pre-stroke hold) and dissolves over (``retraction``)."""
+
+    rows: tuple[int, int]
+    approach: tuple[int, ...]
+    retraction: tuple[int, ...]
+
+
+def _run_bounds(mask: Tensor) -> tuple[Tensor, Tensor]:
+    """``(B, T)`` first and last frame of the run of ``True`` in ``mask (B, T)`` that holds
+    each frame (meaningless where ``mask`` is False)."""
+    b, t = mask.shape
+    idx = torch.arange(t, device=mask.device).expand(b, t)
+    before = F.pad(mask, (1, 0))[:, :-1]
+    after = F.pad(mask, (0, 1))[:, 1:]
+    start = torch.where(mask & ~before, idx, -1).cummax(1).values
+    end = torch.where(mask & ~after, idx, t).flip(1).cummin(1).values.flip(1)
+    return start, end
+
+
+def _ramped(hot: Tensor, ids: Tensor, phase: Tensor, phases: PhaseRows) -> Tensor:
+    """The one-hot request ``hot (B, T, C + 2)`` with a ramp into each shape run: over a run
+    of approach frames (no shape there, class 0) just before a shape run, the weight of
+    that shape rises linearly toward the run (the rest of the weight stays on "no hand
+    shape"); over a run of retraction frames just after one it falls."""
+    b, t = ids.shape
+    idx = torch.arange(t, device=ids.device).expand(b, t)
+    out = hot
+    for kinds, forward in ((phases.approach, True), (phases.retraction, False)):
+        mask = (ids == 0) & torch.isin(phase, torch.tensor(kinds, device=ids.device))
+        if not bool(mask.any()):
+            continue
+        start, end = _run_bounds(mask)
+        if forward:  # the shape the run leads into, and how far into the run a frame is
+            near = end + 1
+            w = (idx - start + 1).float() / (end - start + 2).float()
+        else:
+            near = start - 1
+            w = (end - idx + 1).float() / (end - start + 2).float()
+        inside = (near >= 0) & (near < t)
+        target = ids.gather(1, near.clamp(0, t - 1))
+        take = mask & inside & (target > 0)
+        if not bool(take.any()):
+            continue
+        w = torch.where(take, w, torch.zeros_like(w))[..., None]  # (B, T, 1)
+        goal = F.one_hot((target + 1).clamp(0, hot.shape[-1] - 1), hot.shape[-1]).float()
+        out = (1 - w) * out + w * goal
+    return out
 
 
 def _settled(ids: Tensor, margin: int = SETTLE_FRAMES) -> Tensor:
@@ -96,6 +172,19 @@ class FingerHead(nn.Module):
         shape_rows: label row of each hand's hand-shape group, ``(left, right)``.
         shape_classes: class count C of each of those groups.
         skeleton: the kinematic tree (the palm joints and bone lengths).
+        palm: also set the palm bones (:data:`PALM`) from the library and the MLP, in the
+            frame of the palm the codec generated (``generator.finger_head_palm``); off: the
+            palm stays the codec's.
+        turn_groups: ``(label row, class count)`` of the groups whose one-hot request the
+            **turn** reads (``generator.hand_turn``: practice, phrase and gesture position of
+            both hands); with ``palm``, a second MLP turns each hand's palm frame by a rotation
+            (axis-angle in that frame, starting at none) from the features and those requests,
+            so a requested practice can hold the hand the way the data does (the codec's palm
+            is off by about 24 degrees about the finger axis on the demo model); empty: no turn.
+        phases: with it (``generator.finger_ramp``), a requested hand shape forms over the
+            preparation (and pre-stroke hold) run just before its run and dissolves over the
+            retraction just after it, as the fingers of the data do, instead of switching at
+            the shape's own boundaries; None: no ramp.
     """
 
     direction_mean: Tensor
@@ -108,9 +197,14 @@ class FingerHead(nn.Module):
         shape_rows: tuple[int, int],
         shape_classes: tuple[int, int],
         skeleton: Skeleton = UPPER_BODY,
+        palm: bool = False,
+        turn_groups: tuple[tuple[int, int], ...] = (),
+        phases: PhaseRows | None = None,
     ) -> None:
         super().__init__()
         self.in_dim = in_dim
+        self.palm = palm
+        self.bones = head_bones(palm)
         self.shape_rows = tuple(shape_rows)
         self.shape_classes = tuple(shape_classes)
         n = skeleton.n_joints
@@ -121,32 +215,45 @@ class FingerHead(nn.Module):
             }
             for side in SIDES
         }
-        self.distal = {side: distal_joints(side, skeleton) for side in SIDES}
+        # the joints the head sets, per hand (the distal bones first)
+        self.joints = {
+            side: [skeleton.index(f"{side}_{name}") for name in self.bones] for side in SIDES
+        }
         raw = torch.as_tensor(positions_to_directions(template_pose(skeleton)), dtype=torch.float32)
         local = []
         for side in SIDES:
             frame = _palm_frame(raw, self.ids[side])  # (3, 3)
-            dirs = F.normalize(raw[self.distal[side]], dim=-1)  # (15, 3)
+            dirs = F.normalize(raw[self.joints[side]], dim=-1)  # (K, 3)
             local.append(dirs @ frame)  # coordinates in the frame
-        self.register_buffer("template_local", torch.stack(local), False)  # (2, 15, 3)
+        self.register_buffer("template_local", torch.stack(local), False)  # (2, K, 3)
         lengths = torch.as_tensor(skeleton.bone_lengths, dtype=torch.float32)
         self.register_buffer(
-            "lengths", torch.stack([lengths[self.distal[s]] for s in SIDES]), False
-        )  # (2, 15)
+            "lengths", torch.stack([lengths[self.joints[s]] for s in SIDES]), False
+        )  # (2, K)
         self.register_buffer("direction_mean", torch.zeros(n, 3))
         self.register_buffer("direction_std", torch.ones(n, 3))
         rows = max(self.shape_classes) + 1
-        library = self.template_local[:, None].expand(2, rows, len(DISTAL), 3).clone()
-        self.register_buffer("library", library)  # (2, C + 1, 15, 3), fitted by fit()
+        library = self.template_local[:, None].expand(2, rows, len(self.bones), 3).clone()
+        self.register_buffer("library", library)  # (2, C + 1, K, 3), fitted by fit()
         half = BLEND_FRAMES // 2
         kernel = torch.cat([torch.arange(1, half + 2), torch.arange(half, 0, -1)]).float()
         self.register_buffer("kernel", (kernel / kernel.sum())[None, None], False)  # (1, 1, K)
         width = in_dim + sum(c + 1 for c in self.shape_classes)
         self.net = nn.Sequential(
-            nn.Linear(width, hidden), Mish(), nn.Linear(hidden, 2 * len(DISTAL) * 3)
+            nn.Linear(width, hidden), Mish(), nn.Linear(hidden, 2 * len(self.bones) * 3)
         )
         nn.init.zeros_(self.net[-1].weight)
         nn.init.zeros_(self.net[-1].bias)
+        if turn_groups and not palm:
+            raise ValueError("the hand turn needs the palm (palm=True): it turns the whole hand")
+        self.phases = phases
+        self.turn_groups = tuple(tuple(g) for g in turn_groups)
+        self.turn = None
+        if self.turn_groups:
+            turn_width = in_dim + sum(c + 1 for _, c in self.turn_groups)
+            self.turn = nn.Sequential(nn.Linear(turn_width, hidden), Mish(), nn.Linear(hidden, 6))
+            nn.init.zeros_(self.turn[-1].weight)
+            nn.init.zeros_(self.turn[-1].bias)
 
     @torch.no_grad()
     def fit(
@@ -171,11 +278,15 @@ class FingerHead(nn.Module):
             return self
         motion = motion.to(self.direction_mean.device)
         raw = motion * self.direction_std + self.direction_mean
-        local = [self._local(raw, side).flatten(0, 1) for side in SIDES]  # (N * T, 15, 3) each
-        ids = [
-            _settled(labels[:, row].round().long()).flatten().to(raw.device)
-            for row in self.shape_rows
-        ]
+        local = [self._local(raw, side).flatten(0, 1) for side in SIDES]  # (N * T, K, 3) each
+        ids = []
+        for s, row in enumerate(self.shape_rows):
+            k = _settled(labels[:, row].round().long())
+            if self.phases is not None:  # with the ramp, a moving hand is no resting hand
+                phase = labels[:, self.phases.rows[s]].round().long()
+                kinds = torch.tensor(self.phases.approach + self.phases.retraction)
+                k = torch.where((k == 0) & torch.isin(phase, kinds), -1, k)
+            ids.append(k.flatten().to(raw.device))
         flip = torch.tensor([1.0, 1.0, -1.0], device=raw.device)
         for s, c in enumerate(self.shape_classes):
             # the other hand's frames count too, mirrored: a reflection keeps the finger and
@@ -189,26 +300,51 @@ class FingerHead(nn.Module):
         return self
 
     def _local(self, raw: Tensor, side: str) -> Tensor:
-        """``(..., 15, 3)`` unit directions of ``side``'s distal bones in its palm frame, of raw
+        """``(..., K, 3)`` unit directions of the bones ``side``'s head sets in its palm frame, of raw
         child - parent vectors ``(..., J, 3)``."""
         frame = _palm_frame(raw, self.ids[side])
-        dirs = F.normalize(raw[..., self.distal[side], :], dim=-1)
+        dirs = F.normalize(raw[..., self.joints[side], :], dim=-1)
         return torch.einsum("...kc,...cf->...kf", dirs, frame)
 
     def requests(self, labels: Tensor | None, b: int, t: int) -> list[Tensor]:
         """Per hand ``(B, T, C + 2)`` the one-hot hand-shape request: channel 0 "unspecified",
         channel ``k + 1`` class ``k`` (every frame unspecified without labels)."""
         out = []
-        for row, c in zip(self.shape_rows, self.shape_classes):
+        for s, (row, c) in enumerate(zip(self.shape_rows, self.shape_classes)):
             if labels is None:
                 ids = torch.full((b, t), -1, dtype=torch.long, device=self.library.device)
             else:
                 ids = labels[:, row].round().long()  # (B, T)
-            out.append(F.one_hot((ids + 1).clamp(0, c + 1), c + 2).float())
+            hot = F.one_hot((ids + 1).clamp(0, c + 1), c + 2).float()
+            if self.phases is not None and labels is not None:
+                phase = labels[:, self.phases.rows[s]].round().long()
+                hot = _ramped(hot, ids, phase, self.phases)
+            out.append(hot)
         return out
 
+    def turns(self, features: Tensor, labels: Tensor | None) -> Tensor | None:
+        """``(B, T, 2, 3, 3)`` each hand's turn within its palm frame (None without one): the
+        rotation of the axis-angle the turn MLP gives for the features and the one-hot requests
+        of :attr:`turn_groups` (zeros where a group is unspecified)."""
+        if self.turn is None:
+            return None
+        b, t = features.shape[:2]
+        hots = []
+        for row, c in self.turn_groups:
+            if labels is None:
+                hots.append(features.new_zeros(b, t, c + 1))
+                continue
+            ids = labels[:, row].round().long()  # (B, T), -1 unspecified
+            hot = F.one_hot((ids + 1).clamp(0, c + 1), c + 2)[..., 1:]
+            hots.append(hot.to(features.dtype))
+        omega = self.turn(torch.cat([features, *hots], -1)).view(b, t, 2, 3)
+        x, y, z = omega.unbind(-1)
+        zero = torch.zeros_like(x)
+        skew = torch.stack([zero, -z, y, z, zero, -x, -y, x, zero], -1).view(b, t, 2, 3, 3)
+        return torch.linalg.matrix_exp(skew)
+
     def base(self, requests: list[Tensor]) -> tuple[Tensor, Tensor]:
-        """``(B, T, 2, 15, 3)`` library entries of the :meth:`requests`, blended at changes (the
+        """``(B, T, 2, K, 3)`` library entries of the :meth:`requests`, blended at changes (the
         template hand where the shape is unspecified), and ``(B, T, 2)`` the weight of
         "unspecified" in that blend (1: no shape requested, 0: a shape requested)."""
         out, free = [], []
@@ -223,7 +359,8 @@ class FingerHead(nn.Module):
         return torch.stack(out, 2), torch.stack(free, 2)
 
     def forward(self, motion: Tensor, features: Tensor, labels: Tensor | None = None) -> Tensor:
-        """Replace the distal finger bones of ``motion``.
+        """Replace the bones the head sets (:func:`head_bones`: the distal finger bones, and the
+        palm with ``palm``) of ``motion``.
 
         Args:
             motion: ``(B, T, J, 3)`` generated motion (model space).
@@ -231,7 +368,8 @@ class FingerHead(nn.Module):
             labels: ``(B, G, T)`` the label request (-1 unspecified), or None.
 
         Returns:
-            ``(B, T, J, 3)``: ``motion`` with the 30 distal finger bones predicted here.
+            ``(B, T, J, 3)``: ``motion`` with the head's bones (30 distal, 42 with the palm)
+            predicted here, in the frame of ``motion``'s own palm.
         """
         if features.shape[:2] != motion.shape[:2] or features.shape[-1] != self.in_dim:
             raise ValueError(
@@ -242,15 +380,18 @@ class FingerHead(nn.Module):
         raw = motion * self.direction_std + self.direction_mean  # (B, T, J, 3)
         requests = self.requests(labels, b, t)
         shapes = [hot[..., 1:].to(features.dtype) for hot in requests]  # 0 where unspecified
-        delta = self.net(torch.cat([features, *shapes], -1)).view(b, t, 2, len(DISTAL), 3)
+        delta = self.net(torch.cat([features, *shapes], -1)).view(b, t, 2, len(self.bones), 3)
         base, free = self.base(requests)
         # a requested shape holds as the library has it; the MLP shapes unspecified hands
-        local = F.normalize(base + delta * free[..., None, None], dim=-1)  # (B, T, 2, 15, 3)
+        local = F.normalize(base + delta * free[..., None, None], dim=-1)  # (B, T, 2, K, 3)
+        turns = self.turns(features, labels)
         out = motion.clone()
         for s, side in enumerate(SIDES):
             frame = _palm_frame(raw, self.ids[side])  # (B, T, 3, 3)
-            world = torch.einsum("btkf,btcf->btkc", local[:, :, s], frame)  # (B, T, 15, 3)
+            if turns is not None:  # the frame's axes turned within it
+                frame = frame @ turns[:, :, s]
+            world = torch.einsum("btkf,btcf->btkc", local[:, :, s], frame)  # (B, T, K, 3)
             world = world * self.lengths[s][:, None]
-            idx = self.distal[side]
+            idx = self.joints[side]
             out[:, :, idx] = (world - self.direction_mean[idx]) / self.direction_std[idx]
         return out

@@ -20,6 +20,12 @@ both in arm units (template upper arm). The velocity term (``loss.form_velocity`
   at every practice being drawn as one outward sweep (``benchmarks/stroke_paths.py``) and,
   measured, did not change that (docs/decisions.md, "Every practice is drawn as one stroke").
 
+The place term (``loss.form_place``, :data:`PLACE_GROUPS`) asks where the hand works:
+
+- ``gesture_position``: the wrist's mean offset from the body centre (x, y, z; arm units)
+  over those frames, so a gesture placed "on top" is made higher and one "in front" further
+  forward than the corpus's other gestures.
+
 Its target is the mean of the same statistic over the
 annotated training windows' ground truth for that class (:meth:`FormTargets.fit`), so the
 targets are the corpus's own reading of its labels, not numbers of ours. The term is the mean
@@ -40,8 +46,11 @@ from gesturegen.skeleton import UPPER_BODY, Skeleton
 
 FORM_GROUPS = ("extent", "wrist_distance")  # size of the path, distance from the body
 VELOCITY_GROUPS = ("phase", "phrase", "practice")  # how the wrist moves along each axis
-# the terms by their loss key (``loss.form``, ``loss.form_velocity``) and the groups each scores
-FORM_TERMS = {"form": FORM_GROUPS, "form_velocity": VELOCITY_GROUPS}
+PLACE_GROUPS = ("gesture_position",)  # where the wrist is, relative to the body
+# the terms by their loss key (``loss.form``, ``loss.form_velocity``, ``loss.form_place``) and
+# the groups each scores
+FORM_TERMS = {"form": FORM_GROUPS, "form_velocity": VELOCITY_GROUPS, "form_place": PLACE_GROUPS}
+VECTOR_GROUPS = VELOCITY_GROUPS + PLACE_GROUPS  # groups whose statistic has 3 components
 MIN_FRAMES = 3  # frames of one class in a window for its statistic to count
 
 
@@ -98,7 +107,7 @@ class FormTargets:
         rows = {(g, s): schema.group(f"{g}_{s}").index for g in groups for s in SIDES}
         counts = {key: schema.group(f"{key[0]}_{key[1]}").n_classes + 1 for key in rows}
         empty = {
-            key: torch.full((n, 3 if key[0] in VELOCITY_GROUPS else 1), float("nan"))
+            key: torch.full((n, 3 if key[0] in VECTOR_GROUPS else 1), float("nan"))
             for key, n in counts.items()
         }
         out = cls(features, rows, empty, fps)
@@ -142,6 +151,12 @@ class FormTargets:
                 m = mask[:, 1:].to(speed.dtype)  # a frame's velocity from the frame before it
                 n = m.sum(1)
                 value = torch.einsum("btc,btk->bck", m, speed) / n.clamp_min(1)[..., None]
+                out[(group, side)] = (value, (n >= MIN_FRAMES).to(value.dtype))
+                continue
+            if group in PLACE_GROUPS:  # mean offset of the wrist from the body centre
+                offset = wrist - centre / f.arm_unit  # (B, T, 3)
+                m = mask.to(offset.dtype)
+                value = torch.einsum("btc,btk->bck", m, offset) / n.clamp_min(1)[..., None]
                 out[(group, side)] = (value, (n >= MIN_FRAMES).to(value.dtype))
                 continue
             if group == "wrist_distance":
