@@ -174,12 +174,16 @@ def test_pipeline_pieces_follow_chunks_and_cores(features):
 
 # what the demo config adds beyond its encoders (docs/decisions.md, "Hand shape: a finger head"
 # "Mirror share at the demo budget", "Mirroring the unannotated samples", "The codec's
-# resolution" and "A codec that places the wrist")
+# resolution", "A codec that places the wrist" and "The palm carries the hand shape")
 DEMO_GENERATOR = {
     ("generator", "finger_head"): True,
     ("generator", "label_few_groups_prob"): 0.5,
     ("generator", "label_skip"): True,
     ("generator", "direct_residual"): True,
+    ("generator", "finger_head_palm"): True,
+    ("generator", "hand_turn"): True,
+    ("generator", "finger_ramp"): True,
+    ("loss", "form_place"): 3.0,
     ("loss", "hand_shape"): 20.0,
     ("loss", "control"): 8.0,
     ("loss", "form"): 20.0,

@@ -18,10 +18,8 @@ head splits the hand in two:
 With ``palm`` (``generator.finger_head_palm``) the head sets the palm's bones too (the
 hand-wrist link and the first bone of every finger: the thumb's abduction and the spread of
 the knuckles are there), in the frame the codec's palm spans; the codec then only says which
-way the hand points. On the demo model the judge read the hand shape of its own-label
-generations of the test clips at 0.745 / 0.787 (left / right) with the codec's palm and at
-0.793 / 0.838 with the library's (same weights, library refitted: docs/decisions.md, "The palm
-carries the hand shape"). With ``turn_groups`` (``generator.hand_turn``) a second MLP turns
+way the hand points (``benchmarks/hand_parts.py`` measures what the judge reads from each
+part; docs/decisions.md, "The palm carries the hand shape"). With ``turn_groups`` (``generator.hand_turn``) a second MLP turns
 that frame, from the features and the one-hot practice, phrase and gesture-position requests.
 
 A hand shape is then one fixed pattern of local directions whatever the arm does. The base of
@@ -179,8 +177,9 @@ class FingerHead(nn.Module):
             **turn** reads (``generator.hand_turn``: practice, phrase and gesture position of
             both hands); with ``palm``, a second MLP turns each hand's palm frame by a rotation
             (axis-angle in that frame, starting at none) from the features and those requests,
-            so a requested practice can hold the hand the way the data does (the codec's palm
-            is off by about 24 degrees about the finger axis on the demo model); empty: no turn.
+            so a requested practice can hold the hand the way the data does (the codec's
+            lateral palm axis is off by about 24 degrees on the demo model,
+            ``benchmarks/hand_parts.py``); empty: no turn.
         phases: with it (``generator.finger_ramp``), a requested hand shape forms over the
             preparation (and pre-stroke hold) run just before its run and dissolves over the
             retraction just after it, as the fingers of the data do, instead of switching at

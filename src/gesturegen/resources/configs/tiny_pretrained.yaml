@@ -44,6 +44,12 @@ generator:
   # the distal finger bones in each hand's own frame from a fitted shape library (decisions:
   # "Hand shape: a finger head"); without it the requested hand shape never reaches the fingers
   finger_head: true
+  # the head also sets the palm (hand-wrist link, first bones: thumb abduction, knuckle spread)
+  # from its library, turns the palm frame from the practice / phrase / position requests, and
+  # forms a shape over its preparation (decisions: "The palm carries the hand shape")
+  finger_head_palm: true
+  hand_turn: true
+  finger_ramp: true
   # the label embedding goes straight into the temporal aligner, and the aligner's residual
   # reads the features beside the codec latents: the tiny codec cannot carry a stroke's path
   # (decisions: "The codec's resolution: strokes do not get through")
@@ -61,6 +67,9 @@ loss:
   # the codec also places the joints in metres: without it the codec's own latents of a
   # stroke keep a fifth of its speed (decisions: "A codec that places the wrist")
   codec_position: 1000.0
+  # each requested gesture position asks for its training mean of the wrist's place relative
+  # to the body (decisions: "The palm carries the hand shape"); 20 cost phase and handedness
+  form_place: 3.0
 train:
   mirror_prob: 0.25  # generator: a quarter of the samples mirrored, as the unknown speaker (docs/decisions.md, "Mirror share at the demo budget")
   mirror_unlabelled_prob: 0.5  # half of the unannotated clips' samples (docs/decisions.md, "Mirroring the unannotated samples")
