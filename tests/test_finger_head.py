@@ -215,6 +215,19 @@ def test_with_the_palm_key_a_requested_shape_also_sets_the_palm_in_the_codec_pal
         # the bones that span the frame keep it: the output's palm frame is the input's
         frame_out = _palm_frame(on[0, 3], heads[True].ids["right"])
         np.testing.assert_allclose(frame_out, frame_in, atol=1e-5)
+    # where no shape is requested: with free_palm the codec's palm, else the template's
+    unspecified = torch.full_like(labels, -1.0)
+    kept = FingerHead(2, 4, ROWS, CLASSES, palm=True, free_palm=True)
+    free = kept(motion, torch.zeros(1, t, 2), unspecified)
+    np.testing.assert_allclose(
+        free[..., [thumb, ring], :], motion[..., [thumb, ring], :], atol=1e-6
+    )
+    plain = heads[True](motion, torch.zeros(1, t, 2), unspecified)
+    np.testing.assert_allclose(
+        plain[..., [thumb, ring], :], template[..., [thumb, ring], :], atol=1e-6
+    )
+    with pytest.raises(ValueError, match="free_palm"):
+        FingerHead(2, 4, ROWS, CLASSES, palm=False, free_palm=True)
 
 
 @torch.no_grad()
@@ -257,12 +270,17 @@ def test_the_turn_and_palm_keys_need_their_head():
         load_config("tiny", ("generator.finger_head=true", "generator.hand_turn=true"))
     with pytest.raises(ConfigError, match="finger_ramp needs"):
         load_config("tiny", ("generator.finger_ramp=true",))
+    with pytest.raises(ConfigError, match="free_palm_from_codec needs"):
+        load_config("tiny", ("generator.finger_head=true", "generator.free_palm_from_codec=true"))
 
 
-@pytest.mark.parametrize("key", ["finger_head_palm", "hand_turn", "finger_ramp"])
+@pytest.mark.parametrize(
+    "key", ["finger_head_palm", "hand_turn", "finger_ramp", "free_palm_from_codec"]
+)
 def test_each_head_key_builds_its_part(key):
-    """``generator.finger_head_palm`` / ``hand_turn`` / ``finger_ramp`` reach the head the
-    builder makes (what each part does is tested above)."""
+    """``generator.finger_head_palm`` / ``hand_turn`` / ``finger_ramp`` /
+    ``free_palm_from_codec`` reach the head the builder makes (what each part does is tested
+    above)."""
     from gesturegen.config import load_config
     from gesturegen.data.features.audio import feature_dim
     from gesturegen.dims import ModelDims
@@ -271,7 +289,7 @@ def test_each_head_key_builds_its_part(key):
     heads = {}
     for on in (False, True):
         sets = ["generator.finger_head=true"]
-        if key == "hand_turn":
+        if key in ("hand_turn", "free_palm_from_codec"):
             sets.append("generator.finger_head_palm=true")
         sets.append(f"generator.{key}={str(on).lower()}")
         cfg = load_config("tiny", tuple(sets))
@@ -279,7 +297,12 @@ def test_each_head_key_builds_its_part(key):
             cfg, audio_feature_dim=feature_dim(cfg.data), vocab_size=10, n_speakers=2
         )
         heads[on] = builders.build_fresh_generator(cfg, dims).finger_head
-    part = {"finger_head_palm": "palm", "hand_turn": "turn", "finger_ramp": "phases"}[key]
+    part = {
+        "finger_head_palm": "palm",
+        "hand_turn": "turn",
+        "finger_ramp": "phases",
+        "free_palm_from_codec": "free_palm",
+    }[key]
     assert not getattr(heads[False], part) and getattr(heads[True], part)
     if key == "hand_turn":
         practice = SCHEMA.group("practice_right")

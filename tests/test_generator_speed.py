@@ -110,6 +110,14 @@ VARIANTS = {
     "finger_head_no_labels": dict(
         overrides=("generator.finger_head=true", "generator.use_labels=false")
     ),
+    "finger_head_palm_turn_ramp": dict(
+        overrides=(
+            "generator.finger_head=true",
+            "generator.finger_head_palm=true",
+            "generator.hand_turn=true",
+            "generator.finger_ramp=true",
+        )
+    ),
 }
 
 

@@ -340,6 +340,10 @@ class GeneratorConfig:
     # one-hot practice, phrase and gesture-position requests (models/finger_head.py); off: the
     # hand points the way the codec's palm does
     hand_turn: bool = False
+    # with finger_head_palm: where no hand shape is requested the palm keeps the codec's shape
+    # (label-free generation keeps its variety) instead of the template's (edits are obeyed
+    # better); measured in docs/decisions.md, "The palm carries the hand shape"
+    free_palm_from_codec: bool = False
     # with finger_head: a requested hand shape forms over the preparation just before it and
     # dissolves over the retraction just after it, as the data's fingers do; off: it switches
     # at the hand-shape run's own boundaries (models/finger_head.py)
@@ -397,6 +401,8 @@ class GeneratorConfig:
             raise ConfigError("generator.finger_head_palm needs generator.finger_head")
         if self.finger_ramp and not self.finger_head:
             raise ConfigError("generator.finger_ramp needs generator.finger_head")
+        if self.free_palm_from_codec and not self.finger_head_palm:
+            raise ConfigError("generator.free_palm_from_codec needs generator.finger_head_palm")
         if self.hand_turn and not self.finger_head_palm:
             raise ConfigError("generator.hand_turn needs generator.finger_head_palm")
 

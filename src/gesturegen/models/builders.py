@@ -171,7 +171,14 @@ def build_generator(
                 retraction=tuple(ids[n] for n in RAMP_RETRACTION if n in ids),
             )
         finger_head = FingerHead(
-            width, m.hidden, rows, classes, palm=m.finger_head_palm, turn_groups=turn, phases=phases
+            width,
+            m.hidden,
+            rows,
+            classes,
+            palm=m.finger_head_palm,
+            turn_groups=turn,
+            phases=phases,
+            free_palm=m.free_palm_from_codec,
         )
     return GestureGenerator(conditions, backbone, aligner, codec, speaker_decision, finger_head)
 

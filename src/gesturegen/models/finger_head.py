@@ -18,9 +18,13 @@ head splits the hand in two:
 With ``palm`` (``generator.finger_head_palm``) the head sets the palm's bones too (the
 hand-wrist link and the first bone of every finger: the thumb's abduction and the spread of
 the knuckles are there), in the frame the codec's palm spans; the codec then only says which
-way the hand points (``benchmarks/hand_parts.py`` measures what the judge reads from each
-part; docs/decisions.md, "The palm carries the hand shape"). With ``turn_groups`` (``generator.hand_turn``) a second MLP turns
-that frame, from the features and the one-hot practice, phrase and gesture-position requests.
+way the hand points. Where no shape is requested the palm is the template's plus the MLP's
+correction, as for the distal bones, or with ``free_palm`` the codec's own: a trade measured
+in docs/decisions.md ("The palm carries the hand shape": the template obeys edits better,
+the codec's keeps label-free generation varied;
+``benchmarks/hand_parts.py`` measures what the judge reads from each part of the hand). With
+``turn_groups`` (``generator.hand_turn``) a second MLP turns that frame, from the features and
+the one-hot practice, phrase and gesture-position requests.
 
 A hand shape is then one fixed pattern of local directions whatever the arm does. The base of
 that pattern is a **shape library** fitted from the data (:meth:`FingerHead.fit`): for every
@@ -184,6 +188,9 @@ class FingerHead(nn.Module):
             preparation (and pre-stroke hold) run just before its run and dissolves over the
             retraction just after it, as the fingers of the data do, instead of switching at
             the shape's own boundaries; None: no ramp.
+        free_palm: with ``palm``, where no hand shape is requested the palm keeps the codec's
+            shape (in its own frame, plus the MLP's correction) instead of the template's
+            (``generator.free_palm_from_codec``).
     """
 
     direction_mean: Tensor
@@ -199,6 +206,7 @@ class FingerHead(nn.Module):
         palm: bool = False,
         turn_groups: tuple[tuple[int, int], ...] = (),
         phases: PhaseRows | None = None,
+        free_palm: bool = False,
     ) -> None:
         super().__init__()
         self.in_dim = in_dim
@@ -246,6 +254,9 @@ class FingerHead(nn.Module):
         if turn_groups and not palm:
             raise ValueError("the hand turn needs the palm (palm=True): it turns the whole hand")
         self.phases = phases
+        if free_palm and not palm:
+            raise ValueError("free_palm needs the palm (palm=True)")
+        self.free_palm = free_palm
         self.turn_groups = tuple(tuple(g) for g in turn_groups)
         self.turn = None
         if self.turn_groups:
@@ -381,6 +392,12 @@ class FingerHead(nn.Module):
         shapes = [hot[..., 1:].to(features.dtype) for hot in requests]  # 0 where unspecified
         delta = self.net(torch.cat([features, *shapes], -1)).view(b, t, 2, len(self.bones), 3)
         base, free = self.base(requests)
+        if self.free_palm:  # an unspecified hand keeps the codec's palm, not the template's
+            n = len(DISTAL)
+            codec = torch.stack([self._local(raw, side)[..., n:, :] for side in SIDES], 2)
+            template = self.template_local[None, None, :, n:]  # (1, 1, 2, 6, 3)
+            base = base.clone()
+            base[..., n:, :] = base[..., n:, :] + free[..., None, None] * (codec - template)
         # a requested shape holds as the library has it; the MLP shapes unspecified hands
         local = F.normalize(base + delta * free[..., None, None], dim=-1)  # (B, T, 2, K, 3)
         turns = self.turns(features, labels)
