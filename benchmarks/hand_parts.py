@@ -26,22 +26,22 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from gesturegen.checkpoint import RunDir
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from stroke_paths import open_clips, own_label_motion  # noqa: E402
+
+from gesturegen.checkpoint import RunDir  # noqa: E402
 from gesturegen.config import ConfigError
 from gesturegen.errors import UserError
-from gesturegen.evaluation.clips import annotated_eval_clips, recognise
+from gesturegen.evaluation.clips import recognise
 from gesturegen.evaluation.counterfactual import hand_groups
-from gesturegen.evaluation.evaluate import generation_request
 from gesturegen.models.finger_head import DISTAL, PALM, SIDES, _palm_frame
 from gesturegen.models.loaders import load_recognizer
-from gesturegen.pipeline import GesturePipeline
 from gesturegen.skeleton import UPPER_BODY
 
 VARIANTS = ("gen", "gt hands", "gt distal", "gt orient", "gt shape", "gt")
@@ -88,24 +88,25 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--split", default="test")
     p.add_argument("--max-clips", type=int, default=8)
     args = p.parse_args(argv)
+    opened = open_clips(args.run, args.data, args.split, args.max_clips)
+    if isinstance(opened, str):
+        print(opened)
+        return 2
+    pipe, clips = opened
+    schema, space = pipe.schema, pipe.motion_space
     try:
-        pipe = GesturePipeline.from_checkpoint(args.run)
-        schema, space = pipe.schema, pipe.motion_space
         judge = load_recognizer(RunDir(args.run), pipe.cfg, space.n_joints)
-        clips = annotated_eval_clips(args.data, args.split, pipe.cfg, space, schema)
     except (UserError, ConfigError, FileNotFoundError) as exc:
         print(exc)
         return 2
-    clips = clips[: max(args.max_clips, 1)]
-    if not clips:
-        print(f"{args.data}: no annotated clips in the {args.split} split")
+    if judge is None:
+        print(f"{args.run}: no label recogniser (the judge) in this run")
         return 2
     groups = [g for g in hand_groups(schema) if not g.startswith("gesture_position")]
     hits = {v: {g: [0, 0] for g in groups} for v in VARIANTS}
     angles = []
     for clip in clips:
-        request = dataclasses.replace(generation_request(pipe, clip, 0), timeline=None)
-        generated = pipe.generate_variants(request, clip.labels[None].astype(np.float32))[0]
+        generated = own_label_motion(pipe, clip)
         n = min(len(generated), len(clip.gt_positions), clip.labels.shape[1])
         gen = torch.as_tensor(space.directions(generated[:n]), dtype=torch.float32)
         gt = torch.as_tensor(space.directions(clip.gt_positions[:n]), dtype=torch.float32)

@@ -78,6 +78,28 @@ def nearest_centroid(rows: list[tuple[str, np.ndarray, np.ndarray]]) -> float:
     return float(np.mean(hits))
 
 
+def open_clips(
+    run: Path, data: Path, split: str, max_clips: int
+) -> tuple[GesturePipeline, list] | str:
+    """The run's pipeline and the first ``max_clips`` annotated clips of ``split``, or the one
+    line to print before exiting with 2 (bad run or data, no annotated clips)."""
+    try:
+        pipe = GesturePipeline.from_checkpoint(run)
+        clips = annotated_eval_clips(data, split, pipe.cfg, pipe.motion_space, pipe.schema)
+    except (UserError, ConfigError, FileNotFoundError) as exc:
+        return str(exc)
+    clips = clips[: max(max_clips, 1)]
+    if not clips:
+        return f"{data}: no annotated clips in the {split} split"
+    return pipe, clips
+
+
+def own_label_motion(pipe: GesturePipeline, clip) -> np.ndarray:
+    """``(T, J, 3)`` positions generated for ``clip`` under its own labels (no timeline)."""
+    request = dataclasses.replace(generation_request(pipe, clip, 0), timeline=None)
+    return pipe.generate_variants(request, clip.labels[None].astype(np.float32))[0]
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("run", type=Path)
@@ -86,17 +108,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--hand", choices=("right", "left"), default="right")
     p.add_argument("--max-clips", type=int, default=10)
     args = p.parse_args(argv)
-    try:
-        pipe = GesturePipeline.from_checkpoint(args.run)
-        schema, space = pipe.schema, pipe.motion_space
-        clips = annotated_eval_clips(args.data, args.split, pipe.cfg, space, schema)
-    except (UserError, ConfigError, FileNotFoundError) as exc:
-        print(exc)
+    opened = open_clips(args.run, args.data, args.split, args.max_clips)
+    if isinstance(opened, str):
+        print(opened)
         return 2
-    clips = clips[: max(args.max_clips, 1)]
-    if not clips:
-        print(f"{args.data}: no annotated clips in the {args.split} split")
-        return 2
+    pipe, clips = opened
+    schema = pipe.schema
     practice = schema.group(f"practice_{args.hand}")
     phase = schema.group(f"phase_{args.hand}")
     stroke_id = [c.name for c in phase.classes].index("stroke") + 1
@@ -104,8 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     joint = RIGHT_WRIST if args.hand == "right" else LEFT_WRIST
     rows: list[tuple[str, np.ndarray, np.ndarray]] = []
     for clip in clips:
-        request = dataclasses.replace(generation_request(pipe, clip, 0), timeline=None)
-        generated = pipe.generate_variants(request, clip.labels[None].astype(np.float32))[0]
+        generated = own_label_motion(pipe, clip)
         n = min(len(generated), len(clip.gt_positions), clip.labels.shape[1])
         stroke = np.rint(clip.labels[phase.index, :n]) == stroke_id
         classes = np.rint(clip.labels[practice.index, :n]).astype(int)

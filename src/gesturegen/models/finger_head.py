@@ -294,7 +294,9 @@ class FingerHead(nn.Module):
             k = _settled(labels[:, row].round().long())
             if self.phases is not None:  # with the ramp, a moving hand is no resting hand
                 phase = labels[:, self.phases.rows[s]].round().long()
-                kinds = torch.tensor(self.phases.approach + self.phases.retraction)
+                kinds = torch.tensor(
+                    self.phases.approach + self.phases.retraction, device=phase.device
+                )
                 k = torch.where((k == 0) & torch.isin(phase, kinds), -1, k)
             ids.append(k.flatten().to(raw.device))
         flip = torch.tensor([1.0, 1.0, -1.0], device=raw.device)
