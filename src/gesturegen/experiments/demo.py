@@ -74,17 +74,18 @@ def _first_word(words, candidates: tuple[str, ...]):
 # The demo's schedule for tiny_pretrained, to keep `make demo` near 15 minutes on 2 cores:
 # its generator steps cost twice the tiny config's (384-d Whisper and MiniLM features), so
 # the demo shortens the generator schedule (10 epochs, the GAN term after 7; the regression
-# loss of the full 24-epoch schedule is near its plateau by epoch 7), the codec (5 epochs)
-# and the recogniser (20 epochs). Measured in docs/decisions.md ("Demo budget").
+# loss of the full 24-epoch schedule is near its plateau by epoch 7) and the codec (5
+# epochs). Measured in docs/decisions.md ("Demo budget"). The recognisers keep the config's
+# 40 epochs: at 20 the judge's ceiling stayed under 0.9 for two hand groups (decisions: "The
+# palm carries the hand shape").
 PRETRAINED_DEMO_SCHEDULE = (
     "train.codec.epochs=5",
     "train.generator.epochs=10",
     "train.gan_warmup_epochs=7",
     "train.dropout_every=4",
-    "train.recognizer.epochs=20",
     # the judge reads 8 times the windows with its own corpus: 24 of its 116 steps per epoch,
-    # 480 in all (1160 gave ceilings within 0.04; decisions: "A judge with its own corpus");
-    # the guide's 14 steps per epoch are under the cap
+    # 960 in all (decisions: "A judge with its own corpus"); the guide's 14 steps per epoch
+    # are under the cap
     "train.recognizer.steps_per_epoch=24",
 )
 
