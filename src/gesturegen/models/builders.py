@@ -164,7 +164,7 @@ def build_generator(
         phases = None
         if m.finger_ramp:
             phase = [by_name[f"phase_{side}"] for side in SIDES]
-            ids = {c.name: k + 1 for k, c in enumerate(phase[0].classes)}
+            ids = {c.name: c.id for c in phase[0].classes}
             phases = PhaseRows(
                 rows=(phase[0].index, phase[1].index),
                 approach=tuple(ids[n] for n in RAMP_APPROACH if n in ids),

@@ -95,6 +95,16 @@ def _palm_frame(raw: Tensor, ids: dict[str, int]) -> Tensor:
     return hand_frame(raw[..., ids["middle_1"], :], lateral)
 
 
+def _one_hot_request(labels: Tensor | None, row: int, c: int, b: int, t: int, device) -> Tensor:
+    """``(B, T, C + 2)`` one-hot request of label ``row`` (``C`` classes): channel 0
+    "unspecified" (every frame without labels), channel ``k + 1`` class ``k``."""
+    if labels is None:
+        ids = torch.full((b, t), -1, dtype=torch.long, device=device)
+    else:
+        ids = labels[:, row].round().long()
+    return F.one_hot((ids + 1).clamp(0, c + 1), c + 2)
+
+
 @dataclass(frozen=True)
 class PhaseRows:
     """Where the ramp of ``FingerHead(phases=...)`` reads the gesture phase: the phase row of
@@ -104,6 +114,11 @@ class PhaseRows:
     rows: tuple[int, int]
     approach: tuple[int, ...]
     retraction: tuple[int, ...]
+
+    def moving(self, ids: Tensor, phase: Tensor, kinds: tuple[int, ...]) -> Tensor:
+        """``(B, T)`` frames with no hand shape (class 0 in ``ids``) whose ``phase`` is one of
+        ``kinds`` (:attr:`approach`, :attr:`retraction` or both)."""
+        return (ids == 0) & torch.isin(phase, torch.tensor(kinds, device=phase.device))
 
 
 def _run_bounds(mask: Tensor) -> tuple[Tensor, Tensor]:
@@ -127,7 +142,7 @@ def _ramped(hot: Tensor, ids: Tensor, phase: Tensor, phases: PhaseRows) -> Tenso
     idx = torch.arange(t, device=ids.device).expand(b, t)
     out = hot
     for kinds, forward in ((phases.approach, True), (phases.retraction, False)):
-        mask = (ids == 0) & torch.isin(phase, torch.tensor(kinds, device=ids.device))
+        mask = phases.moving(ids, phase, kinds)
         if not bool(mask.any()):
             continue
         start, end = _run_bounds(mask)
@@ -294,10 +309,8 @@ class FingerHead(nn.Module):
             k = _settled(labels[:, row].round().long())
             if self.phases is not None:  # with the ramp, a moving hand is no resting hand
                 phase = labels[:, self.phases.rows[s]].round().long()
-                kinds = torch.tensor(
-                    self.phases.approach + self.phases.retraction, device=phase.device
-                )
-                k = torch.where((k == 0) & torch.isin(phase, kinds), -1, k)
+                both = self.phases.approach + self.phases.retraction
+                k = torch.where(self.phases.moving(k, phase, both), -1, k)
             ids.append(k.flatten().to(raw.device))
         flip = torch.tensor([1.0, 1.0, -1.0], device=raw.device)
         for s, c in enumerate(self.shape_classes):
@@ -311,10 +324,12 @@ class FingerHead(nn.Module):
                     self.library[s, k] = F.normalize(pooled[pick].mean(0), dim=-1)
         return self
 
-    def _local(self, raw: Tensor, side: str) -> Tensor:
-        """``(..., K, 3)`` unit directions of the bones ``side``'s head sets in its palm frame, of raw
-        child - parent vectors ``(..., J, 3)``."""
-        frame = _palm_frame(raw, self.ids[side])
+    def _local(self, raw: Tensor, side: str, frame: Tensor | None = None) -> Tensor:
+        """``(..., K, 3)`` unit directions of the bones ``side``'s head sets in its palm frame
+        (``frame``, computed from ``raw`` when not given), of raw child - parent vectors
+        ``(..., J, 3)``."""
+        if frame is None:
+            frame = _palm_frame(raw, self.ids[side])
         dirs = F.normalize(raw[..., self.joints[side], :], dim=-1)
         return torch.einsum("...kc,...cf->...kf", dirs, frame)
 
@@ -323,12 +338,9 @@ class FingerHead(nn.Module):
         channel ``k + 1`` class ``k`` (every frame unspecified without labels)."""
         out = []
         for s, (row, c) in enumerate(zip(self.shape_rows, self.shape_classes)):
-            if labels is None:
-                ids = torch.full((b, t), -1, dtype=torch.long, device=self.library.device)
-            else:
-                ids = labels[:, row].round().long()  # (B, T)
-            hot = F.one_hot((ids + 1).clamp(0, c + 1), c + 2).float()
+            hot = _one_hot_request(labels, row, c, b, t, self.library.device).float()
             if self.phases is not None and labels is not None:
+                ids = labels[:, row].round().long()  # (B, T)
                 phase = labels[:, self.phases.rows[s]].round().long()
                 hot = _ramped(hot, ids, phase, self.phases)
             out.append(hot)
@@ -341,14 +353,10 @@ class FingerHead(nn.Module):
         if self.turn is None:
             return None
         b, t = features.shape[:2]
-        hots = []
-        for row, c in self.turn_groups:
-            if labels is None:
-                hots.append(features.new_zeros(b, t, c + 1))
-                continue
-            ids = labels[:, row].round().long()  # (B, T), -1 unspecified
-            hot = F.one_hot((ids + 1).clamp(0, c + 1), c + 2)[..., 1:]
-            hots.append(hot.to(features.dtype))
+        hots = [
+            _one_hot_request(labels, row, c, b, t, features.device)[..., 1:].to(features.dtype)
+            for row, c in self.turn_groups
+        ]
         omega = self.turn(torch.cat([features, *hots], -1)).view(b, t, 2, 3)
         x, y, z = omega.unbind(-1)
         zero = torch.zeros_like(x)
@@ -394,9 +402,13 @@ class FingerHead(nn.Module):
         shapes = [hot[..., 1:].to(features.dtype) for hot in requests]  # 0 where unspecified
         delta = self.net(torch.cat([features, *shapes], -1)).view(b, t, 2, len(self.bones), 3)
         base, free = self.base(requests)
+        frames = [_palm_frame(raw, self.ids[side]) for side in SIDES]  # (B, T, 3, 3) each
         if self.free_palm:  # an unspecified hand keeps the codec's palm, not the template's
             n = len(DISTAL)
-            codec = torch.stack([self._local(raw, side)[..., n:, :] for side in SIDES], 2)
+            codec = torch.stack(
+                [self._local(raw, side, frame)[..., n:, :] for side, frame in zip(SIDES, frames)],
+                2,
+            )
             template = self.template_local[None, None, :, n:]  # (1, 1, 2, 6, 3)
             base = base.clone()
             base[..., n:, :] = base[..., n:, :] + free[..., None, None] * (codec - template)
@@ -404,8 +416,7 @@ class FingerHead(nn.Module):
         local = F.normalize(base + delta * free[..., None, None], dim=-1)  # (B, T, 2, K, 3)
         turns = self.turns(features, labels)
         out = motion.clone()
-        for s, side in enumerate(SIDES):
-            frame = _palm_frame(raw, self.ids[side])  # (B, T, 3, 3)
+        for s, (side, frame) in enumerate(zip(SIDES, frames)):
             if turns is not None:  # the frame's axes turned within it
                 frame = frame @ turns[:, :, s]
             world = torch.einsum("btkf,btcf->btkc", local[:, :, s], frame)  # (B, T, K, 3)

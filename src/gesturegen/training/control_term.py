@@ -59,7 +59,8 @@ class ControlTerm:
         noise: std of the Gaussian noise added to the generated motion before the guide
             reads it (``train.control_noise``; 0: clean).
         forms: the form terms scored on the same edited generations, by their loss key
-            (``"form"``: the arm's size and place, ``"form_velocity"``: how the wrist moves;
+            (``"form"``: the arm's size and distance from the body, ``"form_velocity"``: how
+            the wrist moves, ``"form_place"``: where it works;
             :data:`~gesturegen.training.form_term.FORM_TERMS`); None or empty: none.
     """
 

@@ -54,15 +54,23 @@ VECTOR_GROUPS = VELOCITY_GROUPS + PLACE_GROUPS  # groups whose statistic has 3 c
 MIN_FRAMES = 3  # frames of one class in a window for its statistic to count
 
 
+def _class_mean(mask: Tensor, values: Tensor) -> Tensor:
+    """``(B, C + 1, K)`` mean of ``values (B, T, K)`` over each class's frames of ``mask (B, T,
+    C + 1)`` (0 for a class without frames)."""
+    m = mask.to(values.dtype)
+    return torch.einsum("btc,btk->bck", m, values) / m.sum(1).clamp_min(1)[..., None]
+
+
 class FormTargets:
     """Per-class targets of the arm statistics and the term that compares motion with them.
 
     Args:
         features: a :class:`GestureFeatures` holding the motion normaliser (rebuilds positions).
-        rows: ``{(group, side): label row}`` for its groups (of :data:`FORM_GROUPS` or
-            :data:`VELOCITY_GROUPS`).
+        rows: ``{(group, side): label row}`` for its groups (of :data:`FORM_GROUPS`,
+            :data:`VELOCITY_GROUPS` or :data:`PLACE_GROUPS`).
         targets: ``{(group, side): (C_g + 1, K)}`` target statistic per class (``K`` 1, or 3
-            for a velocity; NaN: no class data, never scored; index 0, "none", never scored).
+            for a velocity or a place; NaN: no class data, never scored; index 0, "none",
+            never scored).
         fps: frames per second (the velocity statistic's time unit).
     """
 
@@ -98,8 +106,8 @@ class FormTargets:
             motion: ``(N, T, J, 3)`` normalised annotated training windows.
             labels: ``(N, G, T)`` their labels.
             schema: the label schema.
-            groups: :data:`FORM_GROUPS` (``loss.form``) or :data:`VELOCITY_GROUPS`
-                (``loss.form_velocity``).
+            groups: :data:`FORM_GROUPS` (``loss.form``), :data:`VELOCITY_GROUPS`
+                (``loss.form_velocity``) or :data:`PLACE_GROUPS` (``loss.form_place``).
             fps: frames per second of the motion.
         """
         features = GestureFeatures(skeleton)
@@ -138,7 +146,7 @@ class FormTargets:
         """
         f = self.features
         pos = f.positions(motion)
-        centre = 0.5 * (pos[:, :, f.neck] + pos[:, :, f.spine])  # (B, T, 3)
+        centre = 0.5 * (pos[:, :, f.neck] + pos[:, :, f.spine]) / f.arm_unit  # (B, T, 3)
         out = {}
         for (group, side), row in self.rows.items():
             wrist = pos[:, :, f.joints[side]["wrist"]] / f.arm_unit  # (B, T, 3)
@@ -148,20 +156,13 @@ class FormTargets:
             n = mask.sum(1)  # (B, C + 1)
             if group in VELOCITY_GROUPS:  # mean |velocity| per axis over the class's frames
                 speed = (wrist[:, 1:] - wrist[:, :-1]).abs() * self.fps  # (B, T - 1, 3)
-                m = mask[:, 1:].to(speed.dtype)  # a frame's velocity from the frame before it
-                n = m.sum(1)
-                value = torch.einsum("btc,btk->bck", m, speed) / n.clamp_min(1)[..., None]
-                out[(group, side)] = (value, (n >= MIN_FRAMES).to(value.dtype))
-                continue
-            if group in PLACE_GROUPS:  # mean offset of the wrist from the body centre
-                offset = wrist - centre / f.arm_unit  # (B, T, 3)
-                m = mask.to(offset.dtype)
-                value = torch.einsum("btc,btk->bck", m, offset) / n.clamp_min(1)[..., None]
-                out[(group, side)] = (value, (n >= MIN_FRAMES).to(value.dtype))
-                continue
-            if group == "wrist_distance":
-                dist = (wrist - centre / f.arm_unit).norm(dim=-1)  # (B, T)
-                value = ((mask * dist[..., None]).sum(1) / n.clamp_min(1))[..., None]
+                mask = mask[:, 1:]  # a frame's velocity from the frame before it
+                n = mask.sum(1)
+                value = _class_mean(mask, speed)
+            elif group in PLACE_GROUPS:  # mean offset of the wrist from the body centre
+                value = _class_mean(mask, wrist - centre)
+            elif group == "wrist_distance":
+                value = _class_mean(mask, (wrist - centre).norm(dim=-1, keepdim=True))
             else:  # extent: the bounding box of the wrist over the class's frames
                 w = wrist[:, :, None, :]  # (B, T, 1, 3)
                 m = mask[..., None]
