@@ -118,6 +118,13 @@ VARIANTS = {
             "generator.finger_ramp=true",
         )
     ),
+    "arm_head_hold": dict(
+        overrides=(
+            "generator.arm_head=true",
+            "generator.hold_still=0.8",
+            "generator.finger_head=true",
+        )
+    ),
 }
 
 

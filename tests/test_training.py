@@ -486,6 +486,9 @@ def test_gan_generator_is_selected_after_the_warm_up(full_run, dataset, tmp_path
         assert _train(run, dataset, "generator", *sets, *extra) == 0
         best[name] = _meta(run)["stages"]["generator"]
     gan = best["gan"]
+    # the restored generator's lead over the truth on the validation windows is recorded
+    assert set(gan["speed_lag_profile"]) == {str(lag) for lag in range(-3, 4)}
+    assert gan["lead_frames"] in (0, 1, 2, 3)
     assert gan["best_epoch"] == 3  # 1-based: the only epoch after the 2 warm-up epochs
     assert gan["adversarial_steps_at_best"] == gan["adversarial_steps"] == 3
     for name in ("no_gan", "warmup_only"):

@@ -348,6 +348,14 @@ class GeneratorConfig:
     # dissolves over the retraction just after it, as the data's fingers do; off: it switches
     # at the hand-shape run's own boundaries (models/finger_head.py)
     finger_ramp: bool = False
+    # a learnt turn of each arm at the shoulder and the elbow, after the codec, from the
+    # features, the one-hot phase, practice, phrase and extent requests and how far into its
+    # phase run a frame is (models/arm_head.py): a practice can take its own path; off: the
+    # arm is the codec's (decisions: "The arm head")
+    arm_head: bool = False
+    # over a requested hold (pre- or post-stroke) of one hand, each bone of that arm moves this
+    # share of the way to its mean over the hold (models/arm_head.py; 0: off, at most 1)
+    hold_still: float = 0.0
     # the label embedding also goes straight into the temporal aligner, beside the backbone's
     # features (as it goes into the finger head), so a label has a short path to the decoded
     # arm; off: labels reach the aligner only through the backbone (paper)
@@ -405,6 +413,12 @@ class GeneratorConfig:
             raise ConfigError("generator.free_palm_from_codec needs generator.finger_head_palm")
         if self.hand_turn and not self.finger_head_palm:
             raise ConfigError("generator.hand_turn needs generator.finger_head_palm")
+        if not 0.0 <= self.hold_still <= 1.0:
+            raise ConfigError("generator.hold_still must be in [0, 1]")
+        if (self.arm_head or self.hold_still > 0) and not self.use_labels:
+            raise ConfigError(
+                "generator.arm_head and generator.hold_still need generator.use_labels"
+            )
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,7 @@ from gesturegen.labels import LabelSchema
 from gesturegen.models.aligner import TemporalAligner
 from gesturegen.models.apn import LabelPredictor, categorical_class_counts
 from gesturegen.models.apn_summary import LabelPredictorSummary
+from gesturegen.models.arm_head import ARM_GROUPS, HOLD_PHASES, ArmHead
 from gesturegen.models.audio_codec import AudioCodec
 from gesturegen.models.backbone import GRUTransformer
 from gesturegen.models.conditioning import (
@@ -180,7 +181,35 @@ def build_generator(
             phases=phases,
             free_palm=m.free_palm_from_codec,
         )
-    return GestureGenerator(conditions, backbone, aligner, codec, speaker_decision, finger_head)
+    arm_head = _arm_head(cfg, dims)
+    return GestureGenerator(
+        conditions, backbone, aligner, codec, speaker_decision, finger_head, arm_head
+    )
+
+
+def _arm_head(cfg: ExperimentConfig, dims: ModelDims) -> ArmHead | None:
+    """The arm head the config asks for (``generator.arm_head``, ``generator.hold_still``)."""
+    m = cfg.generator
+    if not m.arm_head and m.hold_still <= 0:
+        return None
+    by_name = {g.name: g for g in dims.label_groups}
+    phase = [by_name[f"phase_{side}"] for side in SIDES]
+    ids = {c.name: c.id for c in phase[0].classes}
+    groups = ()
+    if m.arm_head:
+        groups = tuple(
+            (by_name[f"{group}_{side}"].index, by_name[f"{group}_{side}"].n_classes)
+            for group in ARM_GROUPS
+            for side in SIDES
+        )
+    return ArmHead(
+        m.hidden + m.label_dim,
+        m.hidden,
+        (phase[0].index, phase[1].index),
+        groups,
+        hold_ids=tuple(ids[n] for n in HOLD_PHASES if n in ids),
+        hold_still=m.hold_still,
+    )
 
 
 def build_fresh_generator(cfg: ExperimentConfig, dims: ModelDims) -> GestureGenerator:

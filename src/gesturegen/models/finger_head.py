@@ -57,7 +57,8 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from gesturegen.modules.activations import Mish
-from gesturegen.modules.kinematics import hand_frame
+from gesturegen.modules.kinematics import axis_angle_matrix, hand_frame
+from gesturegen.modules.runs import run_bounds
 from gesturegen.skeleton import UPPER_BODY, Skeleton, positions_to_directions, template_pose
 
 SIDES = ("left", "right")
@@ -121,18 +122,6 @@ class PhaseRows:
         return (ids == 0) & torch.isin(phase, torch.tensor(kinds, device=phase.device))
 
 
-def _run_bounds(mask: Tensor) -> tuple[Tensor, Tensor]:
-    """``(B, T)`` first and last frame of the run of ``True`` in ``mask (B, T)`` that holds
-    each frame (meaningless where ``mask`` is False)."""
-    b, t = mask.shape
-    idx = torch.arange(t, device=mask.device).expand(b, t)
-    before = F.pad(mask, (1, 0))[:, :-1]
-    after = F.pad(mask, (0, 1))[:, 1:]
-    start = torch.where(mask & ~before, idx, -1).cummax(1).values
-    end = torch.where(mask & ~after, idx, t).flip(1).cummin(1).values.flip(1)
-    return start, end
-
-
 def _ramped(hot: Tensor, ids: Tensor, phase: Tensor, phases: PhaseRows) -> Tensor:
     """The one-hot request ``hot (B, T, C + 2)`` with a ramp into each shape run: over a run
     of approach frames (no shape there, class 0) just before a shape run, the weight of
@@ -145,7 +134,7 @@ def _ramped(hot: Tensor, ids: Tensor, phase: Tensor, phases: PhaseRows) -> Tenso
         mask = phases.moving(ids, phase, kinds)
         if not bool(mask.any()):
             continue
-        start, end = _run_bounds(mask)
+        start, end = run_bounds(mask)
         if forward:  # the shape the run leads into, and how far into the run a frame is
             near = end + 1
             w = (idx - start + 1).float() / (end - start + 2).float()
@@ -357,11 +346,7 @@ class FingerHead(nn.Module):
             _one_hot_request(labels, row, c, b, t, features.device)[..., 1:].to(features.dtype)
             for row, c in self.turn_groups
         ]
-        omega = self.turn(torch.cat([features, *hots], -1)).view(b, t, 2, 3)
-        x, y, z = omega.unbind(-1)
-        zero = torch.zeros_like(x)
-        skew = torch.stack([zero, -z, y, z, zero, -x, -y, x, zero], -1).view(b, t, 2, 3, 3)
-        return torch.linalg.matrix_exp(skew)
+        return axis_angle_matrix(self.turn(torch.cat([features, *hots], -1)).view(b, t, 2, 3))
 
     def base(self, requests: list[Tensor]) -> tuple[Tensor, Tensor]:
         """``(B, T, 2, K, 3)`` library entries of the :meth:`requests`, blended at changes (the

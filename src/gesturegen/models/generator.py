@@ -14,7 +14,10 @@ The block diagram, as :meth:`GestureGenerator.forward` runs it:
 3. the :class:`TemporalAligner` predicts per-frame codec latents and decodes them through the
    frozen codec decoder (conditioned on the speaker code); with ``generator.finger_head`` the
    :class:`~gesturegen.models.finger_head.FingerHead` then sets the distal finger bones in
-   each hand's own frame (from its shape library for a requested hand shape);
+   each hand's own frame (from its shape library for a requested hand shape), after the
+   :class:`~gesturegen.models.arm_head.ArmHead` (``generator.arm_head``,
+   ``generator.hold_still``) turned each arm for the requested stroke and held it still over
+   a requested hold;
 4. :class:`SpeakerDecision` embeds the generated motion for the contrastive speaker loss.
 
 The frozen modules (the motion codec here; the audio codec and the aPN inside their
@@ -32,6 +35,7 @@ import torch
 from torch import Tensor, nn
 
 from gesturegen.models.aligner import TemporalAligner
+from gesturegen.models.arm_head import ArmHead
 from gesturegen.models.backbone import GRUTransformer
 from gesturegen.models.conditioning import (
     LABELS,
@@ -113,6 +117,8 @@ class GestureGenerator(nn.Module):
         codec: frozen motion codec (VQ_G); its decoder is used by the aligner.
         speaker_decision: embedding of generated motion for the contrastive loss.
         finger_head: the distal finger bones in the hands' own frames (None: the codec's).
+        arm_head: each arm turned and held as requested, before the finger head (None: the
+            codec's arms).
 
     Attributes:
         audio_frames_per_frame: audio feature frames per motion frame (of the onset condition).
@@ -126,6 +132,7 @@ class GestureGenerator(nn.Module):
         codec: MotionCodec,
         speaker_decision: SpeakerDecision,
         finger_head: FingerHead | None = None,
+        arm_head: ArmHead | None = None,
     ) -> None:
         super().__init__()
         missing = [k for k in REQUIRED_CONDITIONS if k not in conditions]
@@ -146,6 +153,7 @@ class GestureGenerator(nn.Module):
         self.aligner = aligner
         self.speaker_decision = speaker_decision
         self.finger_head = finger_head
+        self.arm_head = arm_head
         # the aligner reads the label embedding beside the features when its input is wider
         self.label_skip = LABELS in conditions and aligner.in_dim > backbone.out_dim
         self.audio_frames_per_frame: int = conditions[ONSETS].audio_frames_per_frame
@@ -171,10 +179,8 @@ class GestureGenerator(nn.Module):
         label_features = None if labels is None else labels.embedding
         aligner_in, with_labels = self._aligner_and_head_inputs(features, label_features)
         aligned = self.aligner(aligner_in, self.codec.decode_latents, speaker.code)
-        motion = aligned.motion
-        if self.finger_head is not None:
-            seen = None if labels is None else labels.labels
-            motion = self.finger_head(motion, with_labels, seen)
+        seen = None if labels is None else labels.labels
+        motion = self._heads(aligned.motion, with_labels, seen)
         return GeneratorOutput(
             motion=motion,
             label_kl=c.kl[LABELS] if LABELS in c.kl else speaker.kl.new_zeros(()),
@@ -221,10 +227,19 @@ class GestureGenerator(nn.Module):
             label_features = c.outputs.get(LABELS)
             aligner_in, with_labels = self._aligner_and_head_inputs(features, label_features)
             motion = self.aligner.infer(aligner_in, self.codec.decode_latents, speaker)
-            if self.finger_head is not None:
-                seen = None if label_features is None else inputs.labels
-                motion = self.finger_head(motion, with_labels, seen)
+            seen = None if label_features is None else inputs.labels
+            motion = self._heads(motion, with_labels, seen)
         return motion.clone()  # a normal tensor: callers may edit it in place
+
+    def _heads(self, motion: Tensor, features: Tensor, labels: Tensor | None) -> Tensor:
+        """The decoded ``motion (B, T, J, 3)`` through the arm head, then the finger head
+        (each where the generator has it), both reading ``features (B, T, H [+ Dl])`` and the
+        ``labels (B, G, T)`` the label encoder saw (None without labels)."""
+        if self.arm_head is not None:
+            motion = self.arm_head(motion, features, labels)
+        if self.finger_head is not None:
+            motion = self.finger_head(motion, features, labels)
+        return motion
 
     def _aligner_and_head_inputs(
         self, features: Tensor, label_features: Tensor | None
@@ -232,7 +247,7 @@ class GestureGenerator(nn.Module):
         """The aligner's and the finger head's inputs: ``(B, T, H [+ Dl])`` each, the backbone
         features with the label embedding beside them where ``label_skip`` / the head read it
         (the concatenation is built once, and only when one of them reads it)."""
-        needed = self.label_skip or self.finger_head is not None
+        needed = self.label_skip or self.finger_head is not None or self.arm_head is not None
         with_labels = _head_features(features, label_features) if needed else features
         return (with_labels if self.label_skip else features), with_labels
 

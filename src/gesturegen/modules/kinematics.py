@@ -93,3 +93,12 @@ def hand_frame(finger: torch.Tensor, lateral: torch.Tensor) -> torch.Tensor:
     axis = F.normalize(finger, dim=-1)
     lateral = F.normalize(lateral - (lateral * axis).sum(-1, keepdim=True) * axis, dim=-1)
     return torch.stack([axis, lateral, torch.cross(axis, lateral, dim=-1)], -1)
+
+
+def axis_angle_matrix(omega: torch.Tensor) -> torch.Tensor:
+    """``(..., 3, 3)`` rotation matrices of axis-angle vectors ``omega (..., 3)`` (the exponential
+    of their skew matrices; zero: the identity). The turns of the finger head and the arm head."""
+    x, y, z = omega.unbind(-1)
+    zero = torch.zeros_like(x)
+    skew = torch.stack([zero, -z, y, z, zero, -x, -y, x, zero], -1)
+    return torch.linalg.matrix_exp(skew.view(*omega.shape[:-1], 3, 3))

@@ -21,8 +21,10 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+from collections.abc import Iterable
 from typing import TYPE_CHECKING
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
@@ -41,6 +43,7 @@ from gesturegen.losses import (
     supervised_contrastive_loss,
     velocity_loss,
 )
+from gesturegen.metrics.timing import MAX_LAG, lead_frames, speed_lag_profile
 from gesturegen.models import builders
 from gesturegen.models.critic import MotionCritic
 from gesturegen.models.finger_head import distal_joints
@@ -65,6 +68,53 @@ log = logging.getLogger(__name__)
 
 DISTAL_JOINTS = distal_joints("left") + distal_joints("right")  # the finger head's bones
 ADVERSARIAL_STEPS = "adversarial_steps"  # LoopState.counters key: steps with the GAN term
+LEAD_BATCHES = 8  # validation batches per corpus the generator's lead is measured on
+
+
+@torch.no_grad()
+def measure_lead(
+    generator: GestureGenerator,
+    space: MotionSpaceModule,
+    loaders: Iterable[Iterable[GestureBatch]],
+    seed_frames: int,
+    device: torch.device | str = "cpu",
+    batches: int = LEAD_BATCHES,
+) -> dict:
+    """How many frames ``generator``'s wrists run ahead of the ground truth's on windows
+    generated under their own inputs (eval mode; :mod:`gesturegen.metrics.timing`).
+
+    Args:
+        generator: the generator (its mode is restored afterwards).
+        space: the motion space (model space -> positions).
+        loaders: loaders of :class:`GestureBatch` (e.g. one per validation corpus); at most
+            ``batches`` batches of each are read.
+        seed_frames: M (the given frames, not scored).
+        device: where the generator is.
+
+    Returns:
+        ``{"lead_frames": d, "speed_lag_profile": {lag: r}}``, or ``{}`` without windows long
+        enough for the profile.
+    """
+    wrists = [UPPER_BODY.index(f"{side}_wrist") for side in ("left", "right")]
+    m = seed_frames
+    generated, target = [], []
+    was_training = generator.training
+    generator.eval()
+    try:
+        for loader in loaders:
+            for i, batch in enumerate(loader):
+                if i >= batches:
+                    break
+                batch = batch.to(device)
+                out = generator(GeneratorInputs.from_batch(batch, m)).motion
+                generated.append(space.decode(out)[:, m:, wrists].cpu().numpy())
+                target.append(space.decode(batch.motion)[:, m:, wrists].cpu().numpy())
+    finally:
+        generator.train(was_training)
+    if not generated or generated[0].shape[1] <= 2 * MAX_LAG + 2:
+        return {}
+    profile = speed_lag_profile(np.concatenate(generated), np.concatenate(target))
+    return {"lead_frames": lead_frames(profile), "speed_lag_profile": profile}
 
 
 def dropout_at(cfg: ExperimentConfig, epoch: int) -> float:
@@ -194,9 +244,11 @@ class GeneratorStage(Stage):
         critic: MotionCritic,
         space: MotionSpaceModule,
         control: ControlTerm | None = None,
+        data: TrainingData | None = None,
     ) -> None:
         super().__init__(fabric)
         self.cfg = cfg
+        self.data = data  # the validation windows the lead is measured on (None: not measured)
         self.control = control
         if control is not None:
             control.guide.to(fabric.device)
@@ -230,6 +282,8 @@ class GeneratorStage(Stage):
             windows = annotated_training_windows(data.root)
         if generator.finger_head is not None:
             generator.finger_head.fit(normalizer.mean, normalizer.std, *windows)
+        if generator.arm_head is not None:
+            generator.arm_head.fit(normalizer.mean, normalizer.std)
         space = MotionSpace(normalizer).as_module()
         control = None
         if not control_on(cfg):
@@ -262,7 +316,7 @@ class GeneratorStage(Stage):
                 cfg.train.control_noise,
                 forms,
             )
-        return cls(fabric, cfg, generator, critic, space, control)
+        return cls(fabric, cfg, generator, critic, space, control, data)
 
     def modules(self) -> dict[str, nn.Module]:
         return {"generator": self.generator, "critic": self.critic}
@@ -340,7 +394,18 @@ class GeneratorStage(Stage):
             **state.summary(),
             "adversarial_steps": state.counters.get(ADVERSARIAL_STEPS, 0),
             "adversarial_steps_at_best": state.counters_at_best.get(ADVERSARIAL_STEPS, 0),
+            **self.lead(),
         }
+
+    def lead(self) -> dict:
+        """:func:`measure_lead` of the (restored) generator on the validation windows; ``{}``
+        without them."""
+        if self.data is None:
+            return {}
+        loaders = self.data.val_batches(self.config, "val").values()
+        return measure_lead(
+            self.generator, self.space, loaders, self.cfg.data.seed_frames, self.fabric.device
+        )
 
     def step(self, batch: GestureBatch, adversarial: bool) -> dict[str, float]:
         """One generator-stage step on a batch on the device (also timed by the benchmark).
