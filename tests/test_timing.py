@@ -42,3 +42,19 @@ def test_bad_shapes_are_refused():
         speed_lag_profile(np.zeros((2, 20, 3)), np.zeros((2, 20, 3)))
     with pytest.raises(ValueError, match="too few"):
         speed_lag_profile(np.zeros((2, 6, 2, 3)), np.zeros((2, 6, 2, 3)))
+
+
+def test_the_benchmark_refuses_a_missing_run_with_one_line(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "motion_lead.py"
+    done = subprocess.run(
+        [sys.executable, str(script), str(tmp_path / "no_run"), str(tmp_path / "no_data")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 2
+    assert done.stderr.strip().count("\n") == 0 and "no_run" in done.stderr
