@@ -66,16 +66,30 @@ def stroke_runs(stroke: np.ndarray) -> list[tuple[int, int]]:
     return runs
 
 
-def nearest_centroid(rows: list[tuple[str, np.ndarray, np.ndarray]]) -> float:
-    """Share of runs whose generated direction is nearest (cosine) to the true mean direction
-    of its own class."""
-    classes = sorted({c for c, _, _ in rows})
+def class_centroids(rows: list[tuple[str, np.ndarray, np.ndarray]]) -> dict[str, np.ndarray]:
+    """Per class, the unit mean of its runs' true directions."""
     centroids = {}
-    for c in classes:
+    for c in sorted({c for c, _, _ in rows}):
         mean = np.mean([t[3:] for k, t, _ in rows if k == c], axis=0)
         centroids[c] = mean / max(float(np.linalg.norm(mean)), 1e-9)
-    hits = [max(classes, key=lambda k: float(centroids[k] @ g[3:])) == c for c, _, g in rows]
+    return centroids
+
+
+def nearest_centroid(rows: list[tuple[str, np.ndarray, np.ndarray]], truth: bool = False) -> float:
+    """Share of runs whose generated direction (``truth``: the true one, the ceiling the class
+    means allow) is nearest (cosine) to the true mean direction of its own class."""
+    centroids = class_centroids(rows)
+    pick = 1 if truth else 2
+    hits = [max(centroids, key=lambda k: float(centroids[k] @ r[pick][3:])) == r[0] for r in rows]
     return float(np.mean(hits))
+
+
+def centroid_cosine(rows: list[tuple[str, np.ndarray, np.ndarray]], truth: bool = False) -> float:
+    """Mean cosine of each run's generated (``truth``: true) direction with its own class's
+    true mean direction: how far the class means explain a run's path."""
+    centroids = class_centroids(rows)
+    pick = 1 if truth else 2
+    return float(np.mean([float(centroids[r[0]] @ r[pick][3:]) for r in rows]))
 
 
 def open_clips(
@@ -149,12 +163,16 @@ def main(argv: list[str] | None = None) -> int:
         made = np.mean([r[2] for r in mine], axis=0)
         print(f"{c:>18s} {len(mine):3d} | {fmt(truth)} | {fmt(made)}")
     cos = np.mean([float(t[3:] @ g[3:]) for _, t, g in rows])
-    truth_cos = np.mean([float(t[3:] @ t[3:]) for _, t, _ in rows])
-    print(f"mean cosine, generated vs true direction: {cos:.3f} (truth vs itself {truth_cos:.3f})")
+    print(f"mean cosine, generated vs true direction of the same run: {cos:.3f}")
+    print(
+        f"mean cosine with the own class's true mean direction: generated "
+        f"{centroid_cosine(rows):.3f}, truth {centroid_cosine(rows, truth=True):.3f}"
+    )
     n_classes = len({c for c, _, _ in rows})
     print(
         f"nearest-centroid accuracy of the generated direction: {nearest_centroid(rows):.3f} "
-        f"(chance about {1 / n_classes:.3f}, {n_classes} classes)"
+        f"(the true direction's: {nearest_centroid(rows, truth=True):.3f}; chance about "
+        f"{1 / n_classes:.3f}, {n_classes} classes)"
     )
     return 0
 

@@ -146,3 +146,26 @@ def test_codec_resolution_oracle_aligner(tiny_run, capsys):
     with torch.no_grad():
         recon = codec(x[None, : 3 * w]).recon[0]
     torch.testing.assert_close(out["back_to_back"][: 3 * w], recon)
+
+
+def test_stroke_path_figures_and_the_class_centroids():
+    bench = _benchmark("stroke_paths.py")
+    # a straight 0.3 m push forward, and a tap that goes 0.1 m up and comes back
+    push = np.stack([np.zeros(4), np.zeros(4), np.linspace(0, 0.3, 4)], 1)
+    tap = np.array([[0, 0, 0], [0, 0.1, 0], [0, 0, 0.001]], dtype=float)
+    f = bench.path_figures(push)
+    assert f[:3] == pytest.approx([0.3, 1.0, 0.3]) and f[3:] == pytest.approx([0, 0, 1])
+    assert bench.path_figures(tap)[1] < 0.01
+    up, fwd, out = np.eye(3)[1], np.eye(3)[2], np.eye(3)[0]
+    row = lambda c, t, g: (c, np.r_[0, 1, 0, t], np.r_[0, 1, 0, g])  # noqa: E731
+    # generated directions: class a right, class b drawn as class a's
+    rows = [row("a", fwd, fwd), row("a", fwd, fwd), row("b", up, fwd), row("b", out, fwd)]
+    assert bench.nearest_centroid(rows) == pytest.approx(0.5)
+    assert bench.nearest_centroid(rows, truth=True) == pytest.approx(1.0)
+    b = (up + out) / np.linalg.norm(up + out)
+    assert bench.centroid_cosine(rows, truth=True) == pytest.approx((2 + 2 * float(b @ up)) / 4)
+    assert bench.centroid_cosine(rows) == pytest.approx((2 + 2 * float(b @ fwd)) / 4)
+    assert bench.stroke_runs(np.array([1, 1, 1, 1, 0, 1, 1, 0, 1, 1, 1, 1, 1], bool)) == [
+        (0, 4),
+        (8, 13),
+    ]
