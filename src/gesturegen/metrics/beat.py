@@ -52,6 +52,7 @@ import numpy as np
 from scipy.signal import argrelextrema
 
 from gesturegen.metrics.kinematics import joint_speed
+from gesturegen.metrics.onsets import detect_onset_times
 from gesturegen.skeleton import UPPER_BODY, Skeleton
 
 log = logging.getLogger(__name__)
@@ -493,7 +494,10 @@ def motion_beats(
 def audio_onsets(
     audio: np.ndarray, sr: int, hop_length: int = 512, backtrack_rms: bool = False
 ) -> np.ndarray:
-    """Audio onset times in seconds with librosa's onset detector.
+    """Audio onset times in seconds with librosa's default onset detector.
+
+    Computed in numpy by :func:`gesturegen.metrics.onsets.detect_onset_times` (the same
+    onsets as librosa, without its numba compile on first import).
 
     Args:
         audio: ``(S,)`` mono waveform (any float scale).
@@ -506,20 +510,7 @@ def audio_onsets(
     Returns:
         ``(A,)`` onset times in seconds, ascending (empty for silence or too short audio).
     """
-    import librosa  # imported here: slow to import and only needed for audio
-
-    y = np.asarray(audio, dtype=np.float32).reshape(-1)
-    if y.size < hop_length * 2 or not np.any(y):
-        return np.zeros(0)
-    if not backtrack_rms:
-        times = librosa.onset.onset_detect(y=y, sr=sr, hop_length=hop_length, units="time")
-        return np.asarray(times, dtype=np.float64)
-    envelope = librosa.onset.onset_strength(y=y, sr=sr, hop_length=hop_length)
-    frames = librosa.onset.onset_detect(onset_envelope=envelope, sr=sr, hop_length=hop_length)
-    spectrum = np.abs(librosa.stft(y=y, hop_length=hop_length))
-    rms = librosa.feature.rms(S=spectrum, hop_length=hop_length)[0]
-    frames = librosa.onset.onset_backtrack(frames, rms)
-    return np.asarray(librosa.frames_to_time(frames, sr=sr, hop_length=hop_length), np.float64)
+    return detect_onset_times(audio, sr, hop_length, backtrack_rms)
 
 
 def clip_beat_consistency(

@@ -34,6 +34,7 @@ import soundfile as sf
 
 from gesturegen.config import DataConfig
 from gesturegen.errors import UserError, one_line
+from gesturegen.metrics.spectrum import hann_window, mel_filterbank
 
 MEL_FLOOR = 1e-6  # added to mel power before the log
 RMS_FLOOR = 1e-5  # log RMS floor (about -100 dBFS)
@@ -158,42 +159,6 @@ def checked_resample(path: str | Path, audio: np.ndarray, sr: int, target_sr: in
 
 
 # -- features --------------------------------------------------------------------------------
-def _hz_to_mel(f: np.ndarray) -> np.ndarray:
-    """Slaney mel scale (linear below 1 kHz, logarithmic above), as librosa's default."""
-    f = np.asarray(f, np.float64)
-    lin = f / (200.0 / 3)
-    log = 15.0 + np.log(np.maximum(f, 1e-10) / 1000.0) / (np.log(6.4) / 27.0)
-    return np.where(f >= 1000.0, log, lin)
-
-
-def _mel_to_hz(m: np.ndarray) -> np.ndarray:
-    m = np.asarray(m, np.float64)
-    return np.where(m >= 15.0, 1000.0 * np.exp((np.log(6.4) / 27.0) * (m - 15.0)), m * 200.0 / 3)
-
-
-@lru_cache(maxsize=8)
-def mel_filterbank(sr: int, n_fft: int, n_mels: int) -> np.ndarray:
-    """Mel filters ``(n_mels, n_fft // 2 + 1)`` float32 over 0 .. sr/2.
-
-    The same matrix as ``librosa.filters.mel(sr=sr, n_fft=n_fft, n_mels=n_mels)`` (Slaney
-    scale and area normalisation), computed in numpy to keep librosa's import off the path.
-    """
-    freqs = np.linspace(0.0, sr / 2.0, 1 + n_fft // 2)
-    mel_f = _mel_to_hz(np.linspace(_hz_to_mel(0.0), _hz_to_mel(sr / 2.0), n_mels + 2))
-    fdiff = np.diff(mel_f)
-    ramps = mel_f[:, None] - freqs[None, :]
-    lower = -ramps[:-2] / fdiff[:-1, None]
-    upper = ramps[2:] / fdiff[1:, None]
-    weights = np.maximum(0.0, np.minimum(lower, upper))
-    weights *= (2.0 / (mel_f[2:] - mel_f[:-2]))[:, None]
-    return weights.astype(np.float32)
-
-
-@lru_cache(maxsize=8)
-def _hann(n: int) -> np.ndarray:
-    return (0.5 - 0.5 * np.cos(2 * np.pi * np.arange(n) / n)).astype(np.float32)
-
-
 def pitch_window(cfg: DataConfig) -> int:
     """Samples per pitch analysis frame: a power of two holding 3 periods of ``pitch_fmin``."""
     return 1 << int(math.ceil(math.log2(3 * cfg.sample_rate / cfg.pitch_fmin)))
@@ -201,7 +166,7 @@ def pitch_window(cfg: DataConfig) -> int:
 
 @lru_cache(maxsize=8)
 def _window_autocorr(n: int, n_lags: int) -> np.ndarray:
-    w = _hann(n).astype(np.float64)
+    w = hann_window(n).astype(np.float64)
     r = np.fft.irfft(np.abs(np.fft.rfft(w, 2 * n)) ** 2, 2 * n)[:n_lags]
     return (r / r[0]).astype(np.float32)
 
@@ -213,7 +178,7 @@ def _pitch(frames: np.ndarray, sr: int, fmin: float, fmax: float) -> tuple[np.nd
     lag_max = min(win // 2, int(math.ceil(sr / fmin)))
     x = frames - frames.mean(axis=1, keepdims=True)
     rms = np.sqrt(np.mean(x * x, axis=1))
-    spec = scipy.fft.rfft(x * _hann(win), 2 * win, axis=1)
+    spec = scipy.fft.rfft(x * hann_window(win), 2 * win, axis=1)
     r = scipy.fft.irfft((spec * spec.conj()).real, 2 * win, axis=1)[:, : lag_max + 2]
     r = r / np.maximum(r[:, :1], 1e-12) / _window_autocorr(win, lag_max + 2)
     seg = r[:, lag_min - 1 : lag_max + 2]  # lags lag_min-1 .. lag_max+1
@@ -268,7 +233,7 @@ def compute_audio_features(
     tail = max(0, int(centers[-1]) + half + 1 - len(audio))
     padded = np.pad(audio, (half, half + tail))
     mel_fb = mel_filterbank(sr, win, cfg.n_mels)
-    hann = _hann(win)
+    hann = hann_window(win)
     m = cfg.n_mels
     for lo in range(0, n_frames, _CHUNK_FRAMES):
         c = centers[lo : lo + _CHUNK_FRAMES]
@@ -322,7 +287,7 @@ def energy_envelope(audio: np.ndarray, sr: int) -> np.ndarray:
     """
     x = np.asarray(audio, np.float64).reshape(-1)
     n_hops = len(x) // ONSET_HOP + 1
-    w2 = _hann(ONSET_WINDOW).astype(np.float64) ** 2
+    w2 = hann_window(ONSET_WINDOW).astype(np.float64) ** 2
     padded = np.pad(x * x, (ONSET_WINDOW // 2, ONSET_WINDOW))
     power = scipy.signal.oaconvolve(padded, w2[::-1], mode="valid")  # power[i]: frame at i
     ms = np.maximum(power[: n_hops * ONSET_HOP : ONSET_HOP] / w2.sum(), 0.0)
