@@ -32,7 +32,7 @@ from gesturegen.dims import ModelDims
 from gesturegen.labels import load_schema
 from gesturegen.models import builders
 from gesturegen.skeleton import UPPER_BODY, positions_to_directions, template_pose
-from gesturegen.training.fabric_setup import cpu_threads
+from gesturegen.training.fabric_setup import training_threads
 from gesturegen.training.generator_stage import GeneratorStage
 from gesturegen.training.loop import setup_stage
 from gesturegen.training.state import LoopState
@@ -179,6 +179,35 @@ def time_steps(
     return rate
 
 
+def time_recognizer(
+    name: str, cfg: ExperimentConfig, windows: int, warmup: int, steps: int, device: str
+) -> None:
+    """Times label-recogniser training steps (forward, backward, Adam) on random directions of
+    ``windows`` training windows; prints one line."""
+    schema = load_schema()
+    recognizer = builders.build_recognizer(cfg, UPPER_BODY.n_joints, schema).to(device)
+    optimizer = torch.optim.Adam(recognizer.parameters(), lr=1e-3)
+    frames = cfg.data.seed_frames + cfg.data.gen_frames
+    motion = torch.randn(windows, frames, UPPER_BODY.n_joints, 3, device=device)
+
+    def step() -> None:
+        loss = sum(logits.float().mean() for logits in recognizer(motion))
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+
+    for _ in range(warmup):
+        step()
+    start = time.perf_counter()
+    for _ in range(steps):
+        step()
+    seconds = (time.perf_counter() - start) / max(steps, 1)
+    print(
+        f"{name} recogniser step: {seconds:.3f} s/step ({windows} windows, {steps} timed steps, "
+        f"{torch.get_num_threads()} thread(s), {device})"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument(
@@ -197,11 +226,16 @@ def main(argv: list[str] | None = None) -> int:
         help="torch threads (0: what `gesturegen train` uses on CPU)",
     )
     p.add_argument("--device", default="cpu", help="cpu | cuda")
+    p.add_argument(
+        "--recognizer",
+        action="store_true",
+        help="also time label-recogniser steps (its batch, twice with recognizer.mirror)",
+    )
     args = p.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
     elif args.device == "cpu":
-        torch.set_num_threads(cpu_threads())
+        torch.set_num_threads(training_threads())
     load_schema()
     for path in args.configs:
         cfg = load_config(path)
@@ -217,6 +251,9 @@ def main(argv: list[str] | None = None) -> int:
         )
         batch = args.batch or cfg.train.generator.batch_size
         time_steps(name, cfg, dims, modules, batch, args.warmup, args.steps, args.device)
+        if args.recognizer:
+            rec_batch = cfg.train.recognizer.batch_size * (2 if cfg.recognizer.mirror else 1)
+            time_recognizer(name, cfg, rec_batch, args.warmup, args.steps, args.device)
     return 0
 
 

@@ -12,6 +12,9 @@ ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = Path(os.environ.get("GESTUREGEN_FIXTURES", ROOT.parent / "shared" / "fixtures"))
 # pretrained-feature cache of the tests: a fresh folder per session, never the user's home
 os.environ.setdefault("GESTUREGEN_CACHE_DIR", tempfile.mkdtemp(prefix="gesturegen-test-cache-"))
+# one torch thread per test process (training would take every core: pytest-xdist already
+# runs one worker per core); inherited by the CLI subprocesses the tests start
+os.environ.setdefault("GESTUREGEN_THREADS", "1")
 
 
 # Overrides for an embedder stage of one step (the FGD network is not what such a test checks).

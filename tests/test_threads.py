@@ -1,4 +1,4 @@
-"""The CPU thread rule (``runtime.cpu_threads``) and its use around every generator call."""
+"""The CPU thread rules (``runtime.cpu_threads``, ``runtime.training_threads``) and their use."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from gesturegen import runtime
-from gesturegen.runtime import THREADS_ENV, cpu_threads, torch_threads
+from gesturegen.runtime import THREADS_ENV, cpu_threads, torch_threads, training_threads
 
 
 def test_torch_threads_sets_and_restores():
@@ -43,11 +43,44 @@ def test_cpu_threads_rule(monkeypatch, env, omp, cores, processes, expected):
     assert cpu_threads(processes) == expected
 
 
+@pytest.mark.parametrize(
+    ("env", "cores", "processes", "expected"),
+    [
+        ("1", 2, 1, 1),  # GESTUREGEN_THREADS wins
+        (None, 2, 1, 2),  # training takes the process's share of the cores
+        (None, 1, 1, 1),
+        (None, 8, 4, 2),
+        (None, 2, 4, 1),  # at least one
+    ],
+)
+def test_training_threads_rule(monkeypatch, env, cores, processes, expected):
+    monkeypatch.delenv(THREADS_ENV, raising=False)
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    if env is not None:
+        monkeypatch.setenv(THREADS_ENV, env)
+    monkeypatch.setattr(runtime.os, "cpu_count", lambda: cores)
+    assert training_threads(processes) == expected
+
+
+def test_training_sets_its_thread_count(monkeypatch):
+    from gesturegen.config import TrainConfig
+    from gesturegen.training.fabric_setup import make_fabric
+
+    before = torch.get_num_threads()
+    monkeypatch.setenv(THREADS_ENV, "3")
+    try:
+        make_fabric(TrainConfig())
+        assert torch.get_num_threads() == 3
+    finally:
+        torch.set_num_threads(before)
+
+
 def test_an_explicit_omp_num_threads_is_respected(monkeypatch):
     monkeypatch.delenv(THREADS_ENV, raising=False)
     monkeypatch.setenv("OMP_NUM_THREADS", "1")
     monkeypatch.setattr(runtime.os, "cpu_count", lambda: 16)
     assert cpu_threads() == torch.get_num_threads()
+    assert training_threads() == torch.get_num_threads()
 
 
 @pytest.mark.xdist_group("tiny_run")

@@ -39,6 +39,28 @@ def cpu_threads(local_processes: int = 1) -> int:
     return 1 if per_process <= 2 else per_process
 
 
+def training_threads(local_processes: int = 1) -> int:
+    """Intra-op threads for one CPU training process.
+
+    ``GESTUREGEN_THREADS`` wins when set; else an explicit ``OMP_NUM_THREADS`` is respected
+    (returns torch's current count); else ``cpu_count // local_processes`` (at least 1): the
+    process's share of the cores. Unlike inference at batch 1 (:func:`cpu_threads`), a
+    training step's operators are large enough for intra-op threads: on 2 cores with nothing
+    else running, a ``tiny_pretrained`` generator step (batch 32, critic on) took 0.26 s with 2
+    threads against 0.33 s with 1, and a recogniser step (128 windows) 0.68 of its 1-thread
+    time (``benchmarks/train_step.py --threads 1|2 [--recognizer]``). Two trainings sharing
+    the cores should each set ``GESTUREGEN_THREADS=1``.
+    """
+    import torch
+
+    env = os.environ.get(THREADS_ENV, "").strip()
+    if env:
+        return max(1, int(env))
+    if os.environ.get("OMP_NUM_THREADS"):
+        return torch.get_num_threads()
+    return max(1, (os.cpu_count() or 1) // max(1, local_processes))
+
+
 @contextmanager
 def torch_threads(n: int | None) -> Iterator[None]:
     """Run the block with ``n`` torch intra-op threads, restored afterwards (None: unchanged).

@@ -6,9 +6,9 @@ import logging
 import os
 
 from gesturegen.config import TrainConfig
-from gesturegen.runtime import THREADS_ENV, cpu_threads
+from gesturegen.runtime import THREADS_ENV, training_threads
 
-__all__ = ["THREADS_ENV", "cpu_threads", "make_fabric"]
+__all__ = ["THREADS_ENV", "make_fabric", "training_threads"]
 
 log = logging.getLogger(__name__)
 
@@ -18,7 +18,7 @@ def make_fabric(cfg: TrainConfig):
 
     Under ``torchrun`` (or SLURM) the process group comes from the environment; otherwise
     Fabric starts the extra local processes itself when ``devices > 1``. On CPU the torch
-    thread count is set by :func:`cpu_threads`.
+    thread count is set by :func:`~gesturegen.runtime.training_threads`.
     """
     import torch
     from lightning.fabric import Fabric
@@ -44,7 +44,7 @@ def make_fabric(cfg: TrainConfig):
     fabric.launch()
     if accelerator == "cpu":
         local = int(os.environ.get("LOCAL_WORLD_SIZE", cfg.devices if world > 1 else 1))
-        torch.set_num_threads(cpu_threads(local))
+        torch.set_num_threads(training_threads(local))
     if fabric.world_size > 1 and fabric.global_rank == 0:
         log.info("distributed training: %d processes (%s)", fabric.world_size, strategy)
     os.environ.setdefault("GESTUREGEN_RANK", str(fabric.global_rank))
