@@ -24,42 +24,28 @@ def test_torch_threads_sets_and_restores():
 
 
 @pytest.mark.parametrize(
-    ("env", "omp", "cores", "processes", "expected"),
+    ("rule", "env", "cores", "processes", "expected"),
     [
-        ("3", None, 2, 1, 3),  # GESTUREGEN_THREADS wins
-        (None, None, 2, 1, 1),  # 2 cores: one thread
-        (None, None, 1, 1, 1),
-        (None, None, 8, 1, 8),
-        (None, None, 8, 4, 1),  # 2 cores per process
-        (None, None, 16, 2, 8),
+        (cpu_threads, "3", 2, 1, 3),  # GESTUREGEN_THREADS wins
+        (cpu_threads, None, 2, 1, 1),  # inference on 2 cores: one thread
+        (cpu_threads, None, 1, 1, 1),
+        (cpu_threads, None, 8, 1, 8),
+        (cpu_threads, None, 8, 4, 1),  # 2 cores per process
+        (cpu_threads, None, 16, 2, 8),
+        (training_threads, "1", 2, 1, 1),  # GESTUREGEN_THREADS wins
+        (training_threads, None, 2, 1, 2),  # training takes the process's share of the cores
+        (training_threads, None, 1, 1, 1),
+        (training_threads, None, 8, 4, 2),
+        (training_threads, None, 2, 4, 1),  # at least one
     ],
 )
-def test_cpu_threads_rule(monkeypatch, env, omp, cores, processes, expected):
+def test_thread_rules(monkeypatch, rule, env, cores, processes, expected):
     monkeypatch.delenv(THREADS_ENV, raising=False)
     monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
     if env is not None:
         monkeypatch.setenv(THREADS_ENV, env)
     monkeypatch.setattr(runtime.os, "cpu_count", lambda: cores)
-    assert cpu_threads(processes) == expected
-
-
-@pytest.mark.parametrize(
-    ("env", "cores", "processes", "expected"),
-    [
-        ("1", 2, 1, 1),  # GESTUREGEN_THREADS wins
-        (None, 2, 1, 2),  # training takes the process's share of the cores
-        (None, 1, 1, 1),
-        (None, 8, 4, 2),
-        (None, 2, 4, 1),  # at least one
-    ],
-)
-def test_training_threads_rule(monkeypatch, env, cores, processes, expected):
-    monkeypatch.delenv(THREADS_ENV, raising=False)
-    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
-    if env is not None:
-        monkeypatch.setenv(THREADS_ENV, env)
-    monkeypatch.setattr(runtime.os, "cpu_count", lambda: cores)
-    assert training_threads(processes) == expected
+    assert rule(processes) == expected
 
 
 def test_training_sets_its_thread_count(monkeypatch):
