@@ -9,6 +9,7 @@ import soundfile as sf
 from conftest import fixture_path
 from gesturegen.metrics import onsets
 from gesturegen.metrics.beat import audio_onsets
+from gesturegen.metrics.spectrum import power_spectrogram
 
 
 def _speech_like(sr: int, seconds: float, seed: int) -> np.ndarray:
@@ -56,7 +57,7 @@ def test_the_onsets_are_librosas_on_real_speech(backtrack_rms):
 def test_the_onsets_are_librosas_on_synthetic_audio_at_any_rate(sr):
     librosa = pytest.importorskip("librosa")
     y = _speech_like(sr, 6.0, seed=sr)
-    env = onsets.onset_strength(y, sr, 512)
+    env = onsets.onset_strength(power_spectrogram(y, 512, onsets.N_FFT), sr, 512)
     np.testing.assert_allclose(
         env, librosa.onset.onset_strength(y=y, sr=sr, hop_length=512), rtol=1e-4, atol=1e-4
     )

@@ -17,17 +17,9 @@ import numpy as np
 THREADS_ENV = "GESTUREGEN_THREADS"  # torch intra-op threads of training and the generator (CPU)
 
 
-def cpu_threads(local_processes: int = 1) -> int:
-    """Intra-op threads for one CPU process that trains or runs the generator.
-
-    ``GESTUREGEN_THREADS`` wins when set; else an explicit ``OMP_NUM_THREADS`` is respected
-    (returns torch's current count); else ``cpu_count // local_processes``, except that 2 or
-    fewer cores per process give 1 thread. The small models of the CPU configs gain little from
-    intra-op parallelism, while OpenMP threads that share cores wait for each other at every
-    operator: measured on 2 idle cores, a tiny-config training step 0.338 s with 1 thread and
-    0.366 s with 2, and one generator chunk at inference 6 ms (tiny) / 48 ms (paper) with 1
-    thread against 18 / 70 ms with 2 (``benchmarks/inference.py --threads 1|2``).
-    """
+def _chosen_threads() -> int | None:
+    """The thread count the user chose, or None: ``GESTUREGEN_THREADS`` when set, else torch's
+    current count when ``OMP_NUM_THREADS`` is set explicitly."""
     import torch
 
     env = os.environ.get(THREADS_ENV, "").strip()
@@ -35,6 +27,23 @@ def cpu_threads(local_processes: int = 1) -> int:
         return max(1, int(env))
     if os.environ.get("OMP_NUM_THREADS"):
         return torch.get_num_threads()
+    return None
+
+
+def cpu_threads(local_processes: int = 1) -> int:
+    """Intra-op threads for one CPU process that runs the generator (inference).
+
+    ``GESTUREGEN_THREADS`` wins when set; else an explicit ``OMP_NUM_THREADS`` is respected
+    (returns torch's current count); else ``cpu_count // local_processes``, except that 2 or
+    fewer cores per process give 1 thread. The generator's operators at batch 1 are small,
+    and OpenMP threads that share cores wait for each other at every operator: measured on 2
+    idle cores, one generator chunk at inference 6 ms (tiny) / 48 ms (paper) with 1 thread
+    against 18 / 70 ms with 2 (``benchmarks/inference.py --threads 1|2``). Training has its own
+    rule, :func:`training_threads`.
+    """
+    chosen = _chosen_threads()
+    if chosen is not None:
+        return chosen
     per_process = (os.cpu_count() or 1) // max(1, local_processes)
     return 1 if per_process <= 2 else per_process
 
@@ -51,13 +60,9 @@ def training_threads(local_processes: int = 1) -> int:
     time (``benchmarks/train_step.py --threads 1|2 [--recognizer]``). Two trainings sharing
     the cores should each set ``GESTUREGEN_THREADS=1``.
     """
-    import torch
-
-    env = os.environ.get(THREADS_ENV, "").strip()
-    if env:
-        return max(1, int(env))
-    if os.environ.get("OMP_NUM_THREADS"):
-        return torch.get_num_threads()
+    chosen = _chosen_threads()
+    if chosen is not None:
+        return chosen
     return max(1, (os.cpu_count() or 1) // max(1, local_processes))
 
 

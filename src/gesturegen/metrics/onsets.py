@@ -40,9 +40,9 @@ AMIN = 1e-10
 DELTA = 0.07
 
 
-def onset_strength(y: np.ndarray, sr: int, hop: int) -> np.ndarray:
-    """``(T,)`` float32 spectral-flux onset envelope of ``y`` (steps 1-3 of the module doc)."""
-    power = power_spectrogram(y, hop, N_FFT)
+def onset_strength(power: np.ndarray, sr: int, hop: int) -> np.ndarray:
+    """``(T,)`` float32 spectral-flux onset envelope (steps 1-3 of the module doc) of the power
+    spectrogram ``power (T, N_FFT // 2 + 1)`` (:func:`power_spectrogram` with ``N_FFT``)."""
     mel = power @ mel_filterbank(int(sr), N_FFT, N_MELS).T  # (T, 128)
     db = 10.0 * np.log10(np.maximum(mel, AMIN))
     db = np.maximum(db, db.max() - TOP_DB).astype(np.float32)
@@ -84,14 +84,14 @@ def peak_frames(
     return np.asarray(keep, np.int64)
 
 
-def rms_energy(y: np.ndarray, hop: int, n_fft: int = N_FFT) -> np.ndarray:
-    """``(T,)`` RMS of each centred Hann frame from its power spectrum (Parseval, the DC and
-    Nyquist bins counted once)."""
-    power = power_spectrogram(y, hop, n_fft).astype(np.float64)
-    power[:, 0] *= 0.5
-    if n_fft % 2 == 0:
-        power[:, -1] *= 0.5
-    return np.sqrt(2.0 * power.sum(axis=1) / n_fft**2)
+def rms_energy(power: np.ndarray) -> np.ndarray:
+    """``(T,)`` RMS of each frame from its power spectrum ``power (T, n_fft // 2 + 1)`` of an
+    even ``n_fft`` (Parseval, the DC and Nyquist bins counted once)."""
+    n_fft = 2 * (power.shape[1] - 1)
+    p = power.astype(np.float64)
+    p[:, 0] *= 0.5
+    p[:, -1] *= 0.5
+    return np.sqrt(2.0 * p.sum(axis=1) / n_fft**2)
 
 
 def backtrack(frames: np.ndarray, energy: np.ndarray) -> np.ndarray:
@@ -119,7 +119,8 @@ def detect_onset_times(
     y = np.asarray(audio, np.float32).reshape(-1)
     if y.size < hop * 2 or not np.any(y):
         return np.zeros(0)
-    frames = peak_frames(onset_strength(y, sr, hop), sr, hop)
+    power = power_spectrogram(y, hop, N_FFT)  # one spectrogram for the onsets and the energy
+    frames = peak_frames(onset_strength(power, sr, hop), sr, hop)
     if backtrack_rms and len(frames):
-        frames = backtrack(frames, rms_energy(y, hop))
+        frames = backtrack(frames, rms_energy(power))
     return frames.astype(np.float64) * hop / sr
