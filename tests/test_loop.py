@@ -9,11 +9,12 @@ import torch
 from lightning.fabric import Fabric
 
 from gesturegen.checkpoint import RunDir
-from gesturegen.config import StageConfig
+from gesturegen.config import ConfigError, StageConfig
 from gesturegen.training.common import OptimizerStep
 from gesturegen.training.loop import StageLoop
 from gesturegen.training.stage import Stage
 from gesturegen.training.state import LoopState, is_finished
+from gesturegen.training.weight_average import WeightAverage, decay_at
 
 X = torch.randn(64, 5, generator=torch.Generator().manual_seed(0))
 Y = X @ torch.arange(5.0) + 0.1
@@ -238,3 +239,66 @@ def test_selection_state_is_resumed_exactly(tmp_path):
     assert a.state.best_epoch >= 2 and b.state.counters == a.state.counters == {"late": 16}
     for p, q in zip(full.parameters(), resumed.parameters()):
         assert torch.equal(p, q)
+
+
+# -- the moving average of the weights (StageConfig.ema_decay) -------------------------------
+
+
+def test_weight_average_follows_the_closed_form_and_swaps_back():
+    live = torch.nn.Linear(3, 1)
+    frozen = torch.nn.Linear(3, 1).requires_grad_(False)
+    avg = WeightAverage({"live": live, "frozen": frozen}, 0.9)
+    assert set(avg.shadow) == {"live.weight", "live.bias"}  # frozen weights are not averaged
+    start = live.weight.detach().clone()
+    expected = start.clone()
+    for t in range(30):
+        with torch.no_grad():
+            live.weight.add_(1.0)
+        d = min(0.9, (1 + t) / (10 + t))
+        expected = d * expected + (1 - d) * live.weight.detach()
+        avg.update()
+    assert decay_at(0.9, 0) == pytest.approx(0.1) and decay_at(0.9, 1000) == 0.9
+    assert torch.allclose(avg.shadow["live.weight"], expected)
+    now = live.weight.detach().clone()
+    with avg.applied():
+        assert torch.allclose(live.weight, expected)
+        assert not torch.allclose(live.weight, now)
+    assert torch.equal(live.weight, now)  # the live weights are back after the block
+    state = avg.state_dict()
+    other = WeightAverage({"live": live, "frozen": frozen}, 0.9)
+    other.load_state_dict(state)
+    assert other.updates == 30 and torch.equal(
+        other.shadow["live.weight"], avg.shadow["live.weight"]
+    )
+
+
+def test_ema_decay_saves_the_averaged_weights_and_resumes_exactly(tmp_path):
+    cfg = StageConfig(epochs=3, checkpoint_every=3, patience=0, ema_decay=0.9)
+    plain, _ = _run(tmp_path / "plain", dataclasses.replace(cfg, ema_decay=0.0))
+    averaged, loop = _run(tmp_path / "a", cfg)
+    # the same training steps as without the average, but the restored (saved) weights are
+    # the average's at the best epoch, not the live ones
+    saved = torch.nn.Sequential(torch.nn.Dropout(0.2), torch.nn.Linear(5, 1))
+    RunDir(tmp_path / "a").load_weights("toy", saved)
+    assert torch.equal(saved[1].weight, averaged[1].weight)
+    assert not torch.allclose(saved[1].weight, plain[1].weight)
+    assert torch.equal(loop.best_modules["toy"]["1.weight"], saved[1].weight)
+    best = loop.state.best_epoch
+    assert loop.state.history[best]["val_loss"] == loop.state.best_val
+    # the average does not change training: the live weights at the end are the plain run's
+    live_a = RunDir(tmp_path / "a").load_state("toy")["modules"]["toy"]
+    live_plain = RunDir(tmp_path / "plain").load_state("toy")["modules"]["toy"]
+    assert torch.equal(live_a["1.weight"], live_plain["1.weight"])
+    shadow = RunDir(tmp_path / "a").load_state("toy")["average"]["shadow"]["toy.1.weight"]
+    assert not torch.allclose(shadow, live_a["1.weight"])
+    # killed mid-epoch 2 and resumed: the average (and so the saved weights) are identical
+    _run(tmp_path / "b", dataclasses.replace(cfg, max_steps=11))
+    assert RunDir(tmp_path / "b").load_state("toy")["average"]["updates"] == 11
+    resumed, _ = _run(tmp_path / "b", cfg, resume=True)
+    for p, q in zip(averaged.parameters(), resumed.parameters()):
+        assert torch.equal(p, q)
+
+
+def test_ema_decay_out_of_range_is_a_config_error():
+    with pytest.raises(ConfigError, match="ema_decay"):
+        StageConfig(ema_decay=1.0)

@@ -436,6 +436,13 @@ class StageConfig:
     checkpoint_every: int = 500  # steps between resumable checkpoints
     patience: int = 20  # early stopping: epochs without validation improvement (0 = off)
     val_batches: int = 0  # validation batches per corpus (0 = all)
+    # decay of a moving average of the trainable weights (0 = off): validation, the best epoch
+    # and the saved weights are the average's (training/weight_average.py)
+    ema_decay: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.ema_decay < 1.0:
+            raise ConfigError("train.<stage>.ema_decay must be in [0, 1)")
 
 
 def _stage(**kw) -> StageConfig:

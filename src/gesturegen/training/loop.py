@@ -8,7 +8,10 @@ selectable, :meth:`Stage.selectable`), the one "finished" rule
 (:func:`is_finished`), the closing block and exact resume: model and optimiser states, epoch,
 batch offset inside the epoch (the sampler skips what was consumed), the updates skipped for a
 non-finite gradient, and the torch (CPU and CUDA), NumPy and Python RNG states of every rank are
-saved every ``checkpoint_every`` steps.
+saved every ``checkpoint_every`` steps. With ``ema_decay > 0`` in the stage config the loop also
+keeps a moving average of the trainable weights (:mod:`~gesturegen.training.weight_average`):
+validation, the best epoch and the saved weights are the average's, training goes on with the
+live weights, and the average is part of the resumable state.
 
 Under DDP every rank runs the loop; only rank 0 writes checkpoints, CSV and TensorBoard, and
 the validation metrics of rank 0 are broadcast so all ranks take the same early-stopping and
@@ -29,6 +32,7 @@ import os
 import random
 import time
 from collections.abc import Iterable, Sequence
+from contextlib import AbstractContextManager, nullcontext
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -41,6 +45,7 @@ from gesturegen.training.common import OptimizerStep
 from gesturegen.training.data import TrainingData, per_corpus_mean
 from gesturegen.training.stage import Stage
 from gesturegen.training.state import LoopState, is_finished
+from gesturegen.training.weight_average import WeightAverage
 
 if TYPE_CHECKING:
     import lightning as L
@@ -136,6 +141,7 @@ class StageLoop:
         self.modules: dict[str, nn.Module] = {}  # the stage's raw trainable modules
         self.optimizers: dict[str, torch.optim.Optimizer] = {}  # Fabric-wrapped
         self.best_modules: dict[str, dict] | None = None  # state dicts of the best epoch
+        self.average: WeightAverage | None = None  # the moving average (ema_decay > 0)
         self._rng_to_restore: dict | None = None
         self.logger: MetricLogger | None = None
 
@@ -171,6 +177,7 @@ class StageLoop:
         self.data.reset_consumed()
         self.modules = stage.modules()
         self.optimizers = setup_stage(self.fabric, stage, self.state)
+        self.average = WeightAverage(self.modules, cfg.ema_decay) if cfg.ema_decay > 0 else None
         if resume:
             self.try_resume()
         self._fit()
@@ -221,6 +228,7 @@ class StageLoop:
             "modules": {k: self._raw(m).state_dict() for k, m in self.modules.items()},
             "optimizers": {k: o.state_dict() for k, o in self.optimizers.items()},
             "best_modules": self.best_modules or {},
+            "average": self.average.state_dict() if self.average is not None else None,
             "torch_rng": rng_per_rank[0]["torch"],
             "python_rng": rng_per_rank[0]["python"],
             "rng_per_rank": rng_per_rank,
@@ -260,6 +268,11 @@ class StageLoop:
         for k, o in self.optimizers.items():
             o.load_state_dict(snap["optimizers"][k])
         self.best_modules = snap.get("best_modules") or None
+        if self.average is not None:
+            if snap.get("average") is None:
+                log.warning("%s: checkpoint has no weight average; it starts afresh", self.name)
+            else:
+                self.average.load_state_dict(snap["average"])
         per_rank = snap.get("rng_per_rank") or [
             {"torch": snap["torch_rng"], "python": snap["python_rng"]}
         ]
@@ -367,6 +380,8 @@ class StageLoop:
                 except StopIteration:
                     break
                 metrics = stage.train_step(batch.to(self.fabric.device), s)
+                if self.average is not None:
+                    self.average.update()
                 s.step += 1
                 s.batch_in_epoch += 1
                 bar.update(1)
@@ -388,11 +403,21 @@ class StageLoop:
         return s
 
     def _end_epoch(self, val_batches: dict[str, Iterable], t0: float) -> None:
-        """Validate, log, keep the best weights, count bad epochs, move to the next epoch."""
-        stage, s = self.stage, self.state
-        cfg = stage.config
+        """Validate, log, keep the best weights, count bad epochs, move to the next epoch
+        (with the averaged weights in place when ``ema_decay > 0``)."""
         for m in self.modules.values():
             m.eval()
+        with self.averaged():
+            self._validate(val_batches, t0)
+
+    def averaged(self) -> AbstractContextManager:
+        """The averaged weights in the modules inside the block (``ema_decay > 0``)."""
+        return self.average.applied() if self.average is not None else nullcontext()
+
+    def _validate(self, val_batches: dict[str, Iterable], t0: float) -> None:
+        """:meth:`_end_epoch` with the weights to judge in place."""
+        stage, s = self.stage, self.state
+        cfg = stage.config
         with torch.no_grad():
             val = per_corpus_mean(stage.val_step, val_batches, cfg.val_batches, self.fabric.device)
         if self.fabric.world_size > 1:  # one decision for all ranks (rank 0's numbers)
