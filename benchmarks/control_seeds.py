@@ -29,7 +29,8 @@ With ``--reuse-stages DIR`` (the ``--out`` of an earlier run of this script) eve
 the codec, aPN, embedder and recogniser of ``DIR/seed_SEED`` and trains only the generator
 under the overrides (they must leave the earlier stages' config alone, e.g. ``generator.*`` and
 ``loss.hand_shape``): the figures then differ from ``DIR``'s in the generator alone. With
-``loss.control > 0`` a guide recogniser is trained first where ``DIR`` has none; the judge
+``loss.control > 0`` the guide recognisers ``DIR`` lacks (of ``recognizer.guides``) are trained
+first; the judge
 (the recogniser the figures are scored with) stays ``DIR``'s.
 
 Usage::
@@ -63,6 +64,7 @@ from gesturegen.experiments.real_speech import real_speech_figures as speech_fig
 from gesturegen.io.corpus_folder import read_clip, read_splits
 from gesturegen.io.word_timings import read_word_timings
 from gesturegen.labels import load_schema
+from gesturegen.models.builders import GUIDE
 from gesturegen.pipeline import GesturePipeline
 from gesturegen.runtime import atomic_write_json
 from gesturegen.training.control_term import control_on
@@ -185,9 +187,10 @@ def main() -> int:
                 shutil.rmtree(run, ignore_errors=True)
                 copy_without_generator(args.reuse_stages / f"seed_{seed}", run)
                 if args.retrain_guide:
-                    (run / "guide.safetensors").unlink(missing_ok=True)
-                if control_on(seeded) and not (run / "guide.safetensors").is_file():
-                    train_guide(run, out / "data", seeded)  # the control term's recogniser
+                    for path in run.glob(f"{GUIDE}*.safetensors"):
+                        path.unlink()
+                if control_on(seeded):  # the control term's recognisers DIR lacks
+                    train_guide(run, out / "data", seeded, only_missing=True)
                 train(run, out / "data", seeded, "generator")
             else:
                 train(run, out / "data", seeded, "all")

@@ -131,7 +131,7 @@ def test_control_term_scores_edited_copies_of_the_annotated_samples():
     assert torch.isclose(value, term.score(gen(SimpleNamespace(labels=edited)).motion, edited))
     value.backward()
     assert gen.weight.grad is not None and gen.weight.grad.abs().sum() > 0
-    assert all(p.grad is None for p in term.guide.parameters())  # the guide stays fixed
+    assert all(p.grad is None for p in term.guides[0].parameters())  # the guide stays fixed
 
 
 @pytest.mark.parametrize("annotated, edit_prob", [([False, False], 1.0), ([True, True], 0.0)])
@@ -228,3 +228,27 @@ def test_adversarial_guide_batches_stay_in_the_ball_and_raise_the_loss():
     assert float(worse) > float(clean)
     with pytest.raises(ConfigError, match="control_adversarial"):
         TrainConfig(control_adversarial=-0.1)
+
+
+def test_several_guides_score_the_mean_of_their_cross_entropies():
+    """``recognizer.guides > 1``: the term is the mean of each guide's own term, and every
+    guide's gradient reaches the motion."""
+    first, second = _guide(1), _guide(2)
+    motion = torch.randn(3, 16, 53, 3, requires_grad=True)
+    labels = _labels(3, 16, 2)
+    one = [
+        ControlTerm(g, SCHEMA, seed_frames=4, edit_prob=1.0).score(motion, labels)
+        for g in (first, second)
+    ]
+    both = ControlTerm([first, second], SCHEMA, seed_frames=4, edit_prob=1.0)
+    value = both.score(motion, labels)
+    assert len(both.guides) == 2 and not torch.isclose(one[0], one[1])
+    assert torch.isclose(value, (one[0] + one[1]) / 2)
+    (grad,) = torch.autograd.grad(value, motion)
+    (grad_first,) = torch.autograd.grad(one[0], motion)
+    assert not torch.allclose(grad, grad_first)
+
+
+def test_recognizer_guides_is_checked():
+    with pytest.raises(ConfigError, match="recognizer.guides"):
+        RecognizerConfig(guides=0)

@@ -542,8 +542,8 @@ def test_control_term_trains_a_guide_and_reaches_the_generator(full_run, dataset
     """``loss.control``: the embedder stage's second recogniser (the guide) differs from the
     judge; the generator's weights depend on ``loss.control`` and on
     ``train.control_edit_prob``, ``train.control_scope``, ``train.control_noise`` and
-    ``loss.form``, ``loss.form_velocity`` and ``loss.form_place`` (same seed and steps
-    otherwise), and the log has
+    ``loss.form``, ``loss.form_velocity``, ``loss.form_place`` and ``recognizer.guides`` (same
+    seed and steps otherwise), and the log has
     the terms; the guide depends on ``train.control_noise`` and
     ``train.control_adversarial``."""
     from gesturegen.training.run import train_guide
@@ -556,6 +556,14 @@ def test_control_term_trains_a_guide_and_reaches_the_generator(full_run, dataset
     assert guide.keys() == judge.keys()
     assert any(not torch.equal(guide[k], judge[k]) for k in guide)
     assert "guide" in _meta(source)["stages"]["embedder"]
+    # recognizer.guides=2: only the missing second guide is trained, from another draw
+    before = _tensors(source, "guide")
+    two = load_config(TINY, [*base, "loss.control=2.0", "recognizer.guides=2"])
+    assert list(train_guide(source, dataset, two, only_missing=True)) == ["guide_2"]
+    second = _tensors(source, "guide_2")
+    assert all(torch.equal(before[k], _tensors(source, "guide")[k]) for k in before)
+    assert any(not torch.equal(second[k], before[k]) for k in second)
+    assert "guide_2" in _meta(source)["stages"]["embedder"]
     sets = ("train.generator.epochs=1", "train.generator.steps_per_epoch=3")
     weights = {}
     for name, extra in {
@@ -568,6 +576,7 @@ def test_control_term_trains_a_guide_and_reaches_the_generator(full_run, dataset
         "velocity": ("loss.control=2.0", "loss.form_velocity=2.0"),
         "place": ("loss.control=2.0", "loss.form_place=2.0"),
         "no_labels": ("loss.control=2.0", "generator.use_labels=false"),  # nothing to obey
+        "two_guides": ("loss.control=2.0", "recognizer.guides=2"),
     }.items():
         run = tmp_path / name
         shutil.copytree(source, run)
@@ -587,6 +596,7 @@ def test_control_term_trains_a_guide_and_reaches_the_generator(full_run, dataset
         ("on", "form"),
         ("on", "velocity"),
         ("on", "place"),
+        ("on", "two_guides"),
     ):
         assert any(not torch.equal(weights[a][k], weights[b][k]) for k in keys), (a, b)
     # train.control_noise also trains the guide on noisy motion (same seed otherwise)

@@ -236,8 +236,14 @@ class RecognizerConfig:
     # corpus, disjoint from the judge's, so the judge still scores with data the generator's
     # training never touched
     guide_corpus: str = ""
+    # how many guides the control term averages (each trained from its own RNG state): a cue
+    # the generator learns must then be read by every one of them, not only by one network
+    # (decisions: "Two guides")
+    guides: int = 1
 
     def __post_init__(self) -> None:
+        if self.guides < 1:
+            raise ConfigError("recognizer.guides must be >= 1")
         if self.channels < 1 or self.res_channels < 1 or self.n_blocks < 0:
             raise ConfigError("recognizer.channels/res_channels must be >= 1, n_blocks >= 0")
         if self.kernel_size < 1 or self.kernel_size % 2 != 1:

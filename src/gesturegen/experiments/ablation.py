@@ -68,7 +68,8 @@ _FLAGS = ("generator.use_labels", "generator.use_apn")
 def _seed_variant(shared: RunDir, run: RunDir) -> None:
     """Copy the shared stage weights and summaries into a variant folder (missing files only)."""
     run.root.mkdir(parents=True, exist_ok=True)
-    for name in SHARED_WEIGHTS:
+    more_guides = sorted(p.stem for p in shared.root.glob(f"{GUIDE}_*.safetensors"))
+    for name in (*SHARED_WEIGHTS, *more_guides):  # guide_2 ...: recognizer.guides > 1
         src, dst = shared.weights_path(name), run.weights_path(name)
         if src.is_file() and not dst.is_file():
             tmp = dst.with_name(f".{dst.name}.tmp")

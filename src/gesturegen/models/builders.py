@@ -376,6 +376,11 @@ RECOGNIZER = "recognizer"
 GUIDE = "guide"  # the second recogniser, read by the generator's control term (loss.control)
 
 
+def guide_names(n: int) -> list[str]:
+    """The weight-file names of ``n`` guides (``recognizer.guides``): guide, guide_2, ..."""
+    return [GUIDE if k == 0 else f"{GUIDE}_{k + 1}" for k in range(n)]
+
+
 def build_embedder(cfg: ExperimentConfig, n_joints: int) -> MotionEmbedder:
     """A fresh :class:`MotionEmbedder` (FGD feature space) over ``N = cfg.data.gen_frames``
     frames of ``n_joints``."""

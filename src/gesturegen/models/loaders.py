@@ -38,7 +38,8 @@ _MADE_BY = {
 
 def _load(run: RunDir, name: str, module: nn.Module, needed_by: str = "") -> nn.Module:
     if not run.has_weights(name):
-        stage, switch = _MADE_BY.get(name, (name, ""))
+        made_by = _MADE_BY[builders.GUIDE] if name.startswith(f"{builders.GUIDE}_") else None
+        stage, switch = made_by or _MADE_BY.get(name, (name, ""))
         why = f"{needed_by} needs it; " if needed_by else ""
         alt = f" (or set {switch})" if switch else ""
         raise UserError(
@@ -120,10 +121,13 @@ def load_recognizer(
     return _load(run, builders.RECOGNIZER, builders.build_recognizer(cfg, n_joints, schema))
 
 
-def load_guide(
+def load_guides(
     run: RunDir, cfg: ExperimentConfig, n_joints: int, schema: LabelSchema, needed_by: str = ""
-) -> LabelRecognizer:
-    """The guide recogniser of ``run`` (``loss.control > 0``), frozen: the generator's control
-    term reads it; evaluation scores with the other recogniser (:func:`load_recognizer`)."""
-    guide = builders.build_recognizer(cfg, n_joints, schema)
-    return _load(run, builders.GUIDE, guide, needed_by)
+) -> list[LabelRecognizer]:
+    """The ``recognizer.guides`` guide recognisers of ``run`` (``loss.control > 0``), frozen:
+    the generator's control term reads them; evaluation scores with the judge
+    (:func:`load_recognizer`)."""
+    return [
+        _load(run, name, builders.build_recognizer(cfg, n_joints, schema), needed_by)
+        for name in builders.guide_names(cfg.recognizer.guides)
+    ]

@@ -24,7 +24,7 @@ fixed.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 
 import torch
 from torch import Tensor
@@ -47,10 +47,11 @@ def control_on(cfg: ExperimentConfig) -> bool:
 
 
 class ControlTerm:
-    """The guide's cross-entropy on generated motion against the requested hand groups.
+    """The guides' cross-entropy on generated motion against the requested hand groups.
 
     Args:
-        guide: the frozen guide recogniser (eval mode, no trainable parameters).
+        guide: the frozen guide recogniser (eval mode, no trainable parameters), or several
+            (``recognizer.guides``): the term is then the mean of their cross-entropies.
         schema: the label schema (which groups are hand groups, how the hands swap).
         seed_frames: M, the given frames at the start of every window (not scored).
         edit_prob: share of the annotated samples generated again under an edited table.
@@ -66,7 +67,7 @@ class ControlTerm:
 
     def __init__(
         self,
-        guide: LabelRecognizer,
+        guide: LabelRecognizer | Sequence[LabelRecognizer],
         schema: LabelSchema,
         seed_frames: int,
         edit_prob: float,
@@ -75,7 +76,8 @@ class ControlTerm:
         noise: float = 0.0,
         forms: Mapping[str, FormTargets] | None = None,
     ) -> None:
-        self.guide = guide.eval().requires_grad_(False)
+        many = guide if isinstance(guide, Sequence) else [guide]
+        self.guides = [g.eval().requires_grad_(False) for g in many]
         self.editor = LabelEditor.from_schema(schema, fps)
         categorical = [g.index for g in schema.categorical_groups]
         self.heads = [categorical.index(r) for r in self.editor.rows]  # guide head per row
@@ -86,12 +88,15 @@ class ControlTerm:
         self.forms = dict(forms or {})
 
     def score(self, motion: Tensor, labels: Tensor) -> Tensor:
-        """Cross-entropy of the guide on ``motion (B, T, J, 3)`` against ``labels (B, G, T)``
-        over the hand groups, frames ``M..T-1``."""
-        logits = self.guide(motion)
+        """Cross-entropy of the guides on ``motion (B, T, J, 3)`` against ``labels (B, G, T)``
+        over the hand groups, frames ``M..T-1`` (the mean over the guides)."""
         m = self.seed_frames
-        hand = [logits[h][:, m:] for h in self.heads]
-        return recognizer_loss(hand, labels[..., m:], self.editor.rows)
+        losses = []
+        for guide in self.guides:
+            logits = guide(motion)
+            hand = [logits[h][:, m:] for h in self.heads]
+            losses.append(recognizer_loss(hand, labels[..., m:], self.editor.rows))
+        return torch.stack(losses).mean()
 
     def __call__(
         self,

@@ -52,6 +52,7 @@ from gesturegen.models.builders import (
     RECOGNIZER,
     build_embedder,
     build_recognizer,
+    guide_names,
 )
 from gesturegen.modules.motion_space import MotionMirror
 from gesturegen.skeleton import UPPER_BODY
@@ -254,13 +255,18 @@ class GuideStage(RecognizerStage):
     another RNG state: other initial weights, batch order and dropout). The generator's control
     term is trained against this one, while evaluation scores control with the other, so a
     generator that learnt to please its guide is judged by a network it never saw. Recorded in
-    ``meta.json`` as ``stages.embedder.guide``.
+    ``meta.json`` as ``stages.embedder.guide``; with ``recognizer.guides`` = n > 1 the further
+    guides (``index`` 1 .. n-1) are ``guide_2`` .. ``guide_n``, each built after the one before.
     """
 
     name = GUIDE
     corpus_key = "guide_corpus"  # its own extra corpus, disjoint from the judge's
 
-    def __init__(self, fabric: L.Fabric, data: TrainingData, cfg: ExperimentConfig) -> None:
+    def __init__(
+        self, fabric: L.Fabric, data: TrainingData, cfg: ExperimentConfig, index: int = 0
+    ) -> None:
+        # the index-th of recognizer.guides: guide, guide_2, ... (meta: stages.embedder.NAME)
+        self.name = guide_names(index + 1)[-1]
         super().__init__(fabric, data, cfg)
         # the control term reads generated motion through the same noise
         self.noise = cfg.train.control_noise

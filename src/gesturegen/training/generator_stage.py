@@ -48,7 +48,7 @@ from gesturegen.models import builders
 from gesturegen.models.critic import MotionCritic
 from gesturegen.models.finger_head import distal_joints
 from gesturegen.models.generator import GeneratorInputs, GeneratorOutput, GestureGenerator
-from gesturegen.models.loaders import load_generator_parts, load_guide
+from gesturegen.models.loaders import load_generator_parts, load_guides
 from gesturegen.modules.motion_space import MotionMirror
 from gesturegen.skeleton import UPPER_BODY
 from gesturegen.training.adversarial import WGANDivCritic
@@ -251,7 +251,8 @@ class GeneratorStage(Stage):
         self.data = data  # the validation windows the lead is measured on (None: not measured)
         self.control = control
         if control is not None:
-            control.guide.to(fabric.device)
+            for guide in control.guides:
+                guide.to(fabric.device)
         self.config = cfg.train.generator
         self.generator, self.critic = generator, critic
         self.space = space.to(fabric.device)
@@ -293,7 +294,7 @@ class GeneratorStage(Stage):
                 )
         if control_on(cfg):
             schema = load_schema()
-            guide = load_guide(run, cfg, dims.n_joints, schema, "the control term (loss.control)")
+            guides = load_guides(run, cfg, dims.n_joints, schema, "the control term (loss.control)")
             # the form terms, on the same edited generations (training/form_term.py)
             forms = {
                 key: FormTargets.fit(
@@ -307,7 +308,7 @@ class GeneratorStage(Stage):
                 for key in weighted
             }
             control = ControlTerm(
-                guide,
+                guides,
                 schema,
                 cfg.data.seed_frames,
                 cfg.train.control_edit_prob,

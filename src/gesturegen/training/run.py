@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 from gesturegen.checkpoint import RunDir
 from gesturegen.config import ExperimentConfig
 from gesturegen.errors import UserError
+from gesturegen.models.builders import guide_names
 from gesturegen.training.apn_stage import ApnStage
 from gesturegen.training.codec_stage import CodecStage
 from gesturegen.training.control_term import control_on
@@ -60,8 +61,9 @@ def loop_stages(
         yield EmbedderStage(fabric, data, cfg)
         if data.has_annotated("train"):
             yield RecognizerStage(fabric, data, cfg)
-            if control_on(cfg):  # the generator's control term reads it
-                yield GuideStage(fabric, data, cfg)
+            if control_on(cfg):  # the generator's control term reads them
+                for k in range(cfg.recognizer.guides):
+                    yield GuideStage(fabric, data, cfg, k)
         else:
             log.info(
                 "embedder stage: no annotated corpus in the training split; the label "
@@ -126,23 +128,32 @@ def train(
     return results
 
 
-def train_guide(run_dir: str | Path, data_dir: str | Path, cfg: ExperimentConfig) -> dict | None:
-    """Train only the guide recogniser (``loss.control > 0``) into a run whose other stages
-    are kept, e.g. to retrain a generator with the control term on an earlier run's codec,
-    aPN, embedder and recogniser (``benchmarks/control_seeds.py --reuse-stages``). Seeded with
-    ``train.seed + 1`` (not the recogniser's draw), so the two recognisers differ.
+def train_guide(
+    run_dir: str | Path, data_dir: str | Path, cfg: ExperimentConfig, only_missing: bool = False
+) -> dict[str, dict | None]:
+    """Train only the guide recognisers (``loss.control > 0``; with ``only_missing`` those the
+    run lacks) into a run whose other stages are kept, e.g. to retrain a generator with the control term on an
+    earlier run's codec, aPN, embedder and recogniser (``benchmarks/control_seeds.py
+    --reuse-stages``). The k-th guide (0-based, of ``recognizer.guides``) is seeded with
+    ``train.seed + 1 + k`` (not the recogniser's draw), so the recognisers differ.
 
     Raises:
         UserError: the run's stages were trained on another dataset, or the training split
             has no annotated corpus.
 
     Returns:
-        The guide's summary, as ``meta.json`` records it under ``stages.embedder.guide``.
+        By guide name, its summary as ``meta.json`` records it under
+        ``stages.embedder.NAME`` (only the guides it trained).
     """
     from gesturegen.runtime import seed_everything
 
     fabric, data, run = _open(run_dir, data_dir, cfg, resume=False)
     if not data.has_annotated("train"):
         raise UserError(f"{data_dir}: no annotated corpus in the training split; no guide")
-    seed_everything(cfg.train.seed + 1 + fabric.global_rank)
-    return StageLoop(fabric, run, data).run(GuideStage(fabric, data, cfg))
+    out = {}
+    for k, name in enumerate(guide_names(cfg.recognizer.guides)):
+        if only_missing and run.has_weights(name):
+            continue
+        seed_everything(cfg.train.seed + 1 + k + fabric.global_rank)
+        out[name] = StageLoop(fabric, run, data).run(GuideStage(fabric, data, cfg, k))
+    return out
