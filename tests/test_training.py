@@ -556,14 +556,18 @@ def test_control_term_trains_a_guide_and_reaches_the_generator(full_run, dataset
     assert guide.keys() == judge.keys()
     assert any(not torch.equal(guide[k], judge[k]) for k in guide)
     assert "guide" in _meta(source)["stages"]["embedder"]
-    # recognizer.guides=2: only the missing second guide is trained, from another draw
+    # recognizer.guides=2: only the missing second guide is trained, from another draw, for
+    # recognizer.guide_epochs (the judge and the first guide: train.recognizer.epochs=1)
     before = _tensors(source, "guide")
-    two = load_config(TINY, [*base, "loss.control=2.0", "recognizer.guides=2"])
+    two = load_config(
+        TINY, [*base, "loss.control=2.0", "recognizer.guides=2", "recognizer.guide_epochs=2"]
+    )
     assert list(train_guide(source, dataset, two, only_missing=True)) == ["guide_2"]
     second = _tensors(source, "guide_2")
     assert all(torch.equal(before[k], _tensors(source, "guide")[k]) for k in before)
     assert any(not torch.equal(second[k], before[k]) for k in second)
-    assert "guide_2" in _meta(source)["stages"]["embedder"]
+    embedder = _meta(source)["stages"]["embedder"]
+    assert len(embedder["guide_2"]["history"]) == 2 and len(embedder["guide"]["history"]) == 1
     sets = ("train.generator.epochs=1", "train.generator.steps_per_epoch=3")
     weights = {}
     for name, extra in {

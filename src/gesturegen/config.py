@@ -240,10 +240,15 @@ class RecognizerConfig:
     # the generator learns must then be read by every one of them, not only by one network
     # (decisions: "Two guides")
     guides: int = 1
+    # epochs of each guide (0: train.recognizer.epochs, the judge's); the guide's validation
+    # loss is lowest about halfway through the judge's schedule (decisions: "Two guides")
+    guide_epochs: int = 0
 
     def __post_init__(self) -> None:
         if self.guides < 1:
             raise ConfigError("recognizer.guides must be >= 1")
+        if self.guide_epochs < 0:
+            raise ConfigError("recognizer.guide_epochs must be >= 0")
         if self.channels < 1 or self.res_channels < 1 or self.n_blocks < 0:
             raise ConfigError("recognizer.channels/res_channels must be >= 1, n_blocks >= 0")
         if self.kernel_size < 1 or self.kernel_size % 2 != 1:

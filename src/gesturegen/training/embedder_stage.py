@@ -31,6 +31,7 @@ on the ablation flags, so one trained pair serves every variant of an ablation.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -268,6 +269,8 @@ class GuideStage(RecognizerStage):
         # the index-th of recognizer.guides: guide, guide_2, ... (meta: stages.embedder.NAME)
         self.name = guide_names(index + 1)[-1]
         super().__init__(fabric, data, cfg)
+        if cfg.recognizer.guide_epochs > 0:  # else the judge's schedule
+            self.config = dataclasses.replace(self.config, epochs=cfg.recognizer.guide_epochs)
         # the control term reads generated motion through the same noise
         self.noise = cfg.train.control_noise
         self.adversarial = cfg.train.control_adversarial
