@@ -252,3 +252,21 @@ def test_several_guides_score_the_mean_of_their_cross_entropies():
 def test_recognizer_guides_is_checked():
     with pytest.raises(ConfigError, match="recognizer.guides"):
         RecognizerConfig(guides=0)
+
+
+def test_rotated_guides_read_one_guide_per_step_in_turn():
+    """``train.control_rotate_guides``: with a step, the term is guide ``step mod n``'s alone;
+    without one (or without rotation), the mean of all."""
+    first, second = _guide(1), _guide(2)
+    motion = torch.randn(3, 16, 53, 3)
+    labels = _labels(3, 16, 2)
+    alone = [
+        ControlTerm(g, SCHEMA, seed_frames=4, edit_prob=1.0).score(motion, labels)
+        for g in (first, second)
+    ]
+    rotated = ControlTerm([first, second], SCHEMA, seed_frames=4, edit_prob=1.0, rotate=True)
+    assert torch.isclose(rotated.score(motion, labels, step=4), alone[0])
+    assert torch.isclose(rotated.score(motion, labels, step=7), alone[1])
+    assert torch.isclose(rotated.score(motion, labels), (alone[0] + alone[1]) / 2)
+    mean = ControlTerm([first, second], SCHEMA, seed_frames=4, edit_prob=1.0)
+    assert torch.isclose(mean.score(motion, labels, step=7), (alone[0] + alone[1]) / 2)

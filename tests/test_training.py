@@ -542,7 +542,7 @@ def test_control_term_trains_a_guide_and_reaches_the_generator(full_run, dataset
     """``loss.control``: the embedder stage's second recogniser (the guide) differs from the
     judge; the generator's weights depend on ``loss.control`` and on
     ``train.control_edit_prob``, ``train.control_scope``, ``train.control_noise`` and
-    ``loss.form``, ``loss.form_velocity``, ``loss.form_place`` and ``recognizer.guides`` (same
+    ``loss.form``, ``loss.form_velocity``, ``loss.form_place``, ``recognizer.guides`` and ``train.control_rotate_guides`` (same
     seed and steps otherwise), and the log has
     the terms; the guide depends on ``train.control_noise`` and
     ``train.control_adversarial``."""
@@ -581,6 +581,7 @@ def test_control_term_trains_a_guide_and_reaches_the_generator(full_run, dataset
         "place": ("loss.control=2.0", "loss.form_place=2.0"),
         "no_labels": ("loss.control=2.0", "generator.use_labels=false"),  # nothing to obey
         "two_guides": ("loss.control=2.0", "recognizer.guides=2"),
+        "rotated": ("loss.control=2.0", "recognizer.guides=2", "train.control_rotate_guides=true"),
     }.items():
         run = tmp_path / name
         shutil.copytree(source, run)
@@ -601,6 +602,7 @@ def test_control_term_trains_a_guide_and_reaches_the_generator(full_run, dataset
         ("on", "velocity"),
         ("on", "place"),
         ("on", "two_guides"),
+        ("two_guides", "rotated"),
     ):
         assert any(not torch.equal(weights[a][k], weights[b][k]) for k in keys), (a, b)
     # train.control_noise also trains the guide on noisy motion (same seed otherwise)

@@ -516,6 +516,10 @@ class TrainConfig:
     # from a random start inside the ball, so a change smaller than the radius cannot move its
     # reading and the generator must change the form itself (0: not trained adversarially)
     control_adversarial: float = 0.0
+    # with recognizer.guides > 1: each generator step reads one guide, in turn (step mod n),
+    # instead of all of them; the cost of one guide, the mean over n steps (decisions: "Two
+    # guides")
+    control_rotate_guides: bool = False
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.control_edit_prob <= 1.0:

@@ -59,6 +59,8 @@ class ControlTerm:
         fps: frames per second, which sets how far an edit may retime a hand (0: never).
         noise: std of the Gaussian noise added to the generated motion before the guide
             reads it (``train.control_noise``; 0: clean).
+        rotate: with several guides, each call of :meth:`terms` with a ``step`` reads only
+            guide ``step mod n`` (``train.control_rotate_guides``) instead of all.
         forms: the form terms scored on the same edited generations, by their loss key
             (``"form"``: the arm's size and distance from the body, ``"form_velocity"``: how
             the wrist moves, ``"form_place"``: where it works;
@@ -75,6 +77,7 @@ class ControlTerm:
         fps: float = 0.0,
         noise: float = 0.0,
         forms: Mapping[str, FormTargets] | None = None,
+        rotate: bool = False,
     ) -> None:
         many = guide if isinstance(guide, Sequence) else [guide]
         self.guides = [g.eval().requires_grad_(False) for g in many]
@@ -86,13 +89,18 @@ class ControlTerm:
         self.scope = scope
         self.noise = noise
         self.forms = dict(forms or {})
+        self.rotate = rotate
 
-    def score(self, motion: Tensor, labels: Tensor) -> Tensor:
+    def score(self, motion: Tensor, labels: Tensor, step: int | None = None) -> Tensor:
         """Cross-entropy of the guides on ``motion (B, T, J, 3)`` against ``labels (B, G, T)``
-        over the hand groups, frames ``M..T-1`` (the mean over the guides)."""
+        over the hand groups, frames ``M..T-1`` (the mean over the guides; with
+        :attr:`rotate` and a ``step``, guide ``step mod n`` alone)."""
         m = self.seed_frames
+        guides = self.guides
+        if self.rotate and step is not None:
+            guides = [guides[step % len(guides)]]
         losses = []
-        for guide in self.guides:
+        for guide in guides:
             logits = guide(motion)
             hand = [logits[h][:, m:] for h in self.heads]
             losses.append(recognizer_loss(hand, labels[..., m:], self.editor.rows))
@@ -119,10 +127,11 @@ class ControlTerm:
         self,
         generate: Callable[[GeneratorInputs], GeneratorOutput],
         batch: GestureBatch,
+        step: int | None = None,
     ) -> dict[str, Tensor]:
-        """``{"control": the guide's cross-entropy}``, and each of :attr:`forms` by its key
+        """``{"control": the guides' cross-entropy}``, and each of :attr:`forms` by its key
         (the form terms on the same edited generations); constant zeros when no sample is
-        edited."""
+        edited. ``step``: the training step (which guide reads, with :attr:`rotate`)."""
         annotated = batch.annotated.to(batch.motion.device)
         pick = annotated & (torch.rand(len(batch), device=batch.motion.device) < self.edit_prob)
         if not bool(pick.any()):
@@ -140,4 +149,4 @@ class ControlTerm:
         terms = {k: f.loss(motion, labels) for k, f in self.forms.items()}
         if self.noise > 0:
             motion = motion + self.noise * torch.randn_like(motion)
-        return {"control": self.score(motion, labels), **terms}
+        return {"control": self.score(motion, labels, step), **terms}

@@ -316,6 +316,7 @@ class GeneratorStage(Stage):
                 cfg.data.fps,
                 cfg.train.control_noise,
                 forms,
+                cfg.train.control_rotate_guides,
             )
         return cls(fabric, cfg, generator, critic, space, control, data)
 
@@ -380,7 +381,7 @@ class GeneratorStage(Stage):
 
     def train_step(self, batch: GestureBatch, state: LoopState) -> dict[str, float]:
         adversarial = self.adversarial_on(state)
-        metrics = self.step(self.mirrored(batch), adversarial)
+        metrics = self.step(self.mirrored(batch), adversarial, state.step)
         if adversarial:  # counted in the loop state: checkpointed, restored on resume
             state.counters[ADVERSARIAL_STEPS] = state.counters.get(ADVERSARIAL_STEPS, 0) + 1
         return metrics
@@ -408,8 +409,16 @@ class GeneratorStage(Stage):
             self.generator, self.space, loaders, self.cfg.data.seed_frames, self.fabric.device
         )
 
-    def step(self, batch: GestureBatch, adversarial: bool) -> dict[str, float]:
+    def step(
+        self, batch: GestureBatch, adversarial: bool, step: int | None = None
+    ) -> dict[str, float]:
         """One generator-stage step on a batch on the device (also timed by the benchmark).
+
+        Args:
+            batch: the (mirrored) training batch.
+            adversarial: whether the critic trains and the adversarial term counts.
+            step: the loop's step (which guide the control term reads, with
+                ``train.control_rotate_guides``).
 
         Returns:
             The unweighted terms, ``critic`` and ``adversarial`` when ``adversarial``, the
@@ -421,7 +430,7 @@ class GeneratorStage(Stage):
         loss = terms["total"]
         metrics = {k: float(v.detach()) for k, v in terms.items()}
         if self.control is not None:
-            control = self.control.terms(self.wrapped, batch)
+            control = self.control.terms(self.wrapped, batch, step)
             loss = loss + self.cfg.loss.control * control["control"]
             for key in self.control.forms:  # each weighted by loss.KEY
                 loss = loss + getattr(self.cfg.loss, key) * control[key]
