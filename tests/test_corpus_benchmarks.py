@@ -169,3 +169,42 @@ def test_stroke_path_figures_and_the_class_centroids():
         (0, 4),
         (8, 13),
     ]
+
+
+def test_cross_judge_refuses_one_run_or_a_run_without_a_judge(tmp_path, capsys):
+    bench = _benchmark("cross_judge.py")
+    assert bench.main([str(tmp_path / "data"), str(tmp_path / "a")]) == 2
+    (tmp_path / "a").mkdir()
+    assert bench.main([str(tmp_path / "data"), str(tmp_path / "a"), str(tmp_path / "b")]) == 2
+    assert "no generator.safetensors" in capsys.readouterr().err
+
+
+@pytest.mark.xdist_group("tiny_run")
+def test_cross_judge_scores_each_generator_under_each_judge(tiny_run, tmp_path, capsys):
+    """Two runs with the same generator and different judges: each column (one judge) is
+    constant down the rows, and the two columns differ."""
+    import shutil
+
+    import torch
+    from safetensors.torch import load_file, save_file
+
+    from gesturegen.models.builders import RECOGNIZER
+
+    _, data, run = tiny_run
+    other = tmp_path / "other"
+    shutil.copytree(run, other, ignore=shutil.ignore_patterns("state", "tb", "logs"))
+    judge = other / f"{RECOGNIZER}.safetensors"
+    torch.manual_seed(0)
+    save_file(
+        {
+            k: v + 0.5 * torch.randn_like(v) if v.is_floating_point() else v
+            for k, v in load_file(judge).items()
+        },
+        judge,
+    )
+    bench = _benchmark("cross_judge.py")
+    assert bench.main([str(data), str(run), str(other)]) == 0
+    rows = [line.split(" | ")[1:] for line in capsys.readouterr().out.splitlines()[2:]]
+    assert len(rows) == 2 and all(len(r) == 2 for r in rows)
+    assert rows[0][0] == rows[1][0] and rows[0][1] == rows[1][1]  # the same generator
+    assert rows[0][0] != rows[0][1]  # another judge reads the same generations otherwise
