@@ -18,9 +18,7 @@ critic: {channels: 32, res_channels: 16, n_blocks: 2, label_hidden: 16, head_hid
 embedder: {latent: 16, channels: [16, 32, 32], norm_groups: 4, fc_hidden: 64, decoder_hidden: 32,
            decoder_layers: 1}
 # the recogniser scores control; 32 channels underfit the form groups (decisions: Recogniser ceiling)
-# two guides for the control term, 20 epochs each (a guide validates best by about epoch 17):
-# the generator must please both (decisions: "Two guides")
-recognizer: {channels: 64, res_channels: 64, n_blocks: 4, guides: 2, guide_epochs: 20}
+recognizer: {channels: 64, res_channels: 64, n_blocks: 4}
 generator:
   hidden: 64
   heads: 4
